@@ -1,0 +1,12 @@
+# app/: the echo4d command line (a thin layer over the libraries) and, later, the Qt6 workstation.
+file(GLOB ECHO4D_CLI_SOURCES CONFIGURE_DEPENDS
+  ${CMAKE_CURRENT_SOURCE_DIR}/cli/*.cpp ${CMAKE_CURRENT_SOURCE_DIR}/commands/*.cpp)
+list(FILTER ECHO4D_CLI_SOURCES EXCLUDE REGEX ".*/cli/main\\.cpp$")
+# Everything but main() goes into a library so tests can call the commands in-process too.
+add_library(echo4d_cli STATIC ${ECHO4D_CLI_SOURCES})
+target_link_libraries(echo4d_cli PUBLIC echo4d_recon echo4d_acquisition Qt6::Core
+  PRIVATE ${OpenCV_LIBS})
+target_include_directories(echo4d_cli PRIVATE ${OpenCV_INCLUDE_DIRS})
+
+add_executable(echo4d cli/main.cpp)
+target_link_libraries(echo4d PRIVATE echo4d_cli)

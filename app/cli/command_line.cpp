@@ -1,0 +1,140 @@
+#include "app/cli/command_line.h"
+
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+namespace echo4d::cli {
+
+CommandLine::CommandLine(std::string name, std::string summary)
+    : name_(std::move(name)), summary_(std::move(summary)) {
+  parser_.setApplicationDescription(QString::fromStdString("echo4d " + name_ + ": " + summary_));
+  parser_.setSingleDashWordOptionMode(QCommandLineParser::ParseAsLongOptions);
+  parser_.addHelpOption();
+}
+
+void CommandLine::option(const std::string& name, const std::string& description,
+                         const std::string& value_name, const std::string& default_value) {
+  QCommandLineOption opt(QString::fromStdString(name), QString::fromStdString(description),
+                         QString::fromStdString(value_name),
+                         QString::fromStdString(default_value));
+  parser_.addOption(opt);
+}
+
+bool CommandLine::parse(const QStringList& args) {
+  if (!parser_.parse(args)) fail(parser_.errorText().toStdString());
+  if (parser_.isSet("help")) {
+    std::fputs(parser_.helpText().toStdString().c_str(), stdout);
+    return false;
+  }
+  if (!parser_.positionalArguments().isEmpty())
+    fail("unexpected argument '" + parser_.positionalArguments().first().toStdString() + "'");
+  return true;
+}
+
+bool CommandLine::has(const std::string& name) const {
+  return parser_.isSet(QString::fromStdString(name));
+}
+
+std::string CommandLine::text(const std::string& name) const {
+  return parser_.value(QString::fromStdString(name)).toStdString();
+}
+
+std::string CommandLine::required_text(const std::string& name) const {
+  std::string v = text(name);
+  if (v.empty()) fail("missing required option --" + name);
+  return v;
+}
+
+void CommandLine::fail(const std::string& message) const {
+  throw UsageError(message + "\n(see 'echo4d " + name_ + " --help')");
+}
+
+double parse_double(const std::string& text, const std::string& what) {
+  double v = 0;
+  const char* begin = text.data();
+  const char* end = begin + text.size();
+  while (begin < end && *begin == ' ') ++begin;
+  if (begin < end && *begin == '+') ++begin;
+  auto [ptr, ec] = std::from_chars(begin, end, v);
+  if (ec != std::errc() || ptr != end || !std::isfinite(v))
+    throw InputError(what + ": '" + text + "' is not a finite number");
+  return v;
+}
+
+long parse_integer(const std::string& text, const std::string& what) {
+  long v = 0;
+  const char* begin = text.data();
+  const char* end = begin + text.size();
+  auto [ptr, ec] = std::from_chars(begin, end, v);
+  if (ec != std::errc() || ptr != end) throw InputError(what + ": '" + text + "' is not an integer");
+  return v;
+}
+
+double CommandLine::number(const std::string& name) const {
+  try {
+    return parse_double(required_text(name), "--" + name);
+  } catch (const UsageError&) {
+    throw;
+  } catch (const InputError& e) {
+    fail(e.what());
+  }
+}
+
+long CommandLine::integer(const std::string& name) const {
+  try {
+    return parse_integer(required_text(name), "--" + name);
+  } catch (const UsageError&) {
+    throw;
+  } catch (const InputError& e) {
+    fail(e.what());
+  }
+}
+
+std::vector<double> CommandLine::numbers(const std::string& name) const {
+  std::vector<double> out;
+  std::stringstream ss(required_text(name));
+  std::string item;
+  try {
+    while (std::getline(ss, item, ',')) out.push_back(parse_double(item, "--" + name));
+  } catch (const InputError& e) {
+    fail(e.what());
+  }
+  return out;
+}
+
+std::array<double, 3> CommandLine::vec3(const std::string& name) const {
+  std::vector<double> v = numbers(name);
+  if (v.size() != 3) fail("--" + name + " needs three comma-separated numbers x,y,z");
+  return {v[0], v[1], v[2]};
+}
+
+std::array<int, 2> CommandLine::size2(const std::string& name) const {
+  const std::string v = required_text(name);
+  const auto x = v.find('x');
+  if (x == std::string::npos) fail("--" + name + " must look like WIDTHxHEIGHT, e.g. 512x512");
+  long w = 0, h = 0;
+  try {
+    w = parse_integer(v.substr(0, x), "--" + name + " width");
+    h = parse_integer(v.substr(x + 1), "--" + name + " height");
+  } catch (const InputError& e) {
+    fail(e.what());
+  }
+  if (w < 1 || h < 1 || w > 16384 || h > 16384)
+    fail("--" + name + " " + v + ": width and height must be between 1 and 16384");
+  return {static_cast<int>(w), static_cast<int>(h)};
+}
+
+std::string CommandLine::choice(const std::string& name,
+                                const std::vector<std::string>& choices) const {
+  const std::string v = required_text(name);
+  std::string list;
+  for (const auto& c : choices) {
+    if (c == v) return v;
+    list += (list.empty() ? "" : "|") + c;
+  }
+  fail("--" + name + " '" + v + "' is not one of " + list);
+}
+
+}  // namespace echo4d::cli

@@ -1,0 +1,59 @@
+// echo4d: the command line. A thin dispatcher: each subcommand lives in app/commands/ and calls
+// the libraries, so the workstation can call the same code.
+#include <QString>
+#include <QStringList>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "app/cli/command_line.h"
+#include "app/cli/commands.h"
+#include "render/util/error.h"
+
+namespace {
+
+void print_help(std::FILE* out) {
+  std::fprintf(out,
+               "echo4d %s: 4D cardiac ultrasound with controlled-precision volume rendering\n\n"
+               "usage: echo4d SUBCOMMAND [OPTIONS]   (echo4d SUBCOMMAND --help for its options)\n\n"
+               "subcommands:\n",
+               ECHO4D_VERSION);
+  for (const auto& c : echo4d::cli::commands()) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
+  std::fprintf(out,
+               "\nexit status: 0 success, 2 bad input or arguments, 1 internal failure\n"
+               "options: --help, --version\n");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  QStringList args;
+  for (int i = 1; i < argc; ++i) args << QString::fromLocal8Bit(argv[i]);
+  if (args.isEmpty()) {
+    print_help(stderr);
+    return 2;
+  }
+  const std::string first = args.first().toStdString();
+  if (first == "--help" || first == "-h" || first == "help") {
+    print_help(stdout);
+    return 0;
+  }
+  if (first == "--version") {
+    std::printf("echo4d %s\n", ECHO4D_VERSION);
+    return 0;
+  }
+  for (const auto& c : echo4d::cli::commands()) {
+    if (first != c.name) continue;
+    try {
+      return c.run(args);
+    } catch (const echo4d::InputError& e) {
+      std::fprintf(stderr, "echo4d %s: error: %s\n", c.name, e.what());
+      return 2;
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "echo4d %s: internal error: %s\n", c.name, e.what());
+      return 1;
+    }
+  }
+  std::fprintf(stderr, "echo4d: unknown subcommand '%s' (see 'echo4d --help')\n", first.c_str());
+  return 2;
+}

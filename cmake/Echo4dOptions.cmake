@@ -1,0 +1,20 @@
+# Compile options shared by every echo4d target (never by third-party code).
+#
+# -ffp-contract=off: a fused multiply-add changes rounding, and the certified bounds in render/
+# account for rounding operation by operation, so contraction would silently void them.
+# -ffast-math is never used for the same reason.
+add_library(echo4d_options INTERFACE)
+target_compile_options(echo4d_options INTERFACE
+  -Wall -Wextra -Werror -ffp-contract=off -fno-fast-math)
+target_include_directories(echo4d_options INTERFACE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(echo4d_options INTERFACE
+  ECHO4D_VERSION="${PROJECT_VERSION}")
+if(ECHO4D_SANITIZE)
+  target_compile_options(echo4d_options INTERFACE
+    -fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  target_link_options(echo4d_options INTERFACE -fsanitize=address,undefined)
+endif()
+# OpenMP for the per-pixel and per-frame loops; results never depend on the thread count
+# because every pixel is computed independently.
+find_package(OpenMP REQUIRED)
+target_link_libraries(echo4d_options INTERFACE OpenMP::OpenMP_CXX)

@@ -1,0 +1,47 @@
+// Errors that cross module boundaries, and checks that stay on in release builds.
+//
+// Bad input (a file, a manifest line, a command-line value) throws InputError: the command line
+// turns it into a message on stderr and exit status 2. Anything else that escapes is an internal
+// failure (exit status 1). ECHO4D_CHECK guards invariants in every build type, printing the
+// operands, because a silently wrong certified bound is worse than a stopped program.
+#pragma once
+
+#include <sstream>
+#include <stdexcept>
+#include <string>
+
+namespace echo4d {
+
+// A problem with what the user gave us. The message names the file/line/field and the problem.
+class InputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
+// A broken invariant inside echo4d: a bug, never the user's fault.
+class InternalError : public std::logic_error {
+ public:
+  using std::logic_error::logic_error;
+};
+
+namespace detail {
+[[noreturn]] void check_failed(const char* file, int line, const char* expr,
+                               const std::string& detail);
+}  // namespace detail
+
+}  // namespace echo4d
+
+// ECHO4D_CHECK(x) and ECHO4D_CHECK_MSG(x, stream-expression) throw InternalError on failure.
+#define ECHO4D_CHECK(cond)                                                 \
+  do {                                                                     \
+    if (!(cond)) ::echo4d::detail::check_failed(__FILE__, __LINE__, #cond, ""); \
+  } while (0)
+
+#define ECHO4D_CHECK_MSG(cond, msg)                                          \
+  do {                                                                       \
+    if (!(cond)) {                                                           \
+      std::ostringstream echo4d_check_os_;                                   \
+      echo4d_check_os_ << msg;                                               \
+      ::echo4d::detail::check_failed(__FILE__, __LINE__, #cond, echo4d_check_os_.str()); \
+    }                                                                        \
+  } while (0)

@@ -1,0 +1,28 @@
+# GoogleTest suites, one executable per module, each test registered with CTest.
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# Each suite gets the source tree (for tests/data and sample_data); the app suite also gets the
+# built echo4d binary (for the command-line contract tests).
+function(echo4d_test_suite name)
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${name}/*_test.cpp)
+  if(NOT sources)
+    return()
+  endif()
+  add_executable(${name}_tests ${sources})
+  target_link_libraries(${name}_tests PRIVATE ${ARGN} GTest::gtest GTest::gtest_main echo4d_options)
+  target_compile_definitions(${name}_tests PRIVATE
+    ECHO4D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(name STREQUAL "app")
+    # Only the command-line suite needs the binary; the library suites build without it.
+    target_compile_definitions(${name}_tests PRIVATE ECHO4D_BINARY="$<TARGET_FILE:echo4d>")
+    add_dependencies(${name}_tests echo4d)
+  endif()
+  gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 60
+    PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1")
+endfunction()
+
+echo4d_test_suite(render echo4d_render)
+echo4d_test_suite(recon echo4d_recon)
+echo4d_test_suite(acquisition echo4d_acquisition ${OpenCV_LIBS})
+echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel)
