@@ -1,0 +1,51 @@
+// Mapping raw echo intensity on the cylindrical grid to absorption σ and emission ε (thesis
+// §3.1, §6): speckle reduction, Levoy's isosurface opacity for mid-range echoes, absorption from a
+// wanted transparency through a thickness, emission by Phong shading of the gradient computed in
+// cylindrical coordinates. The result lives on the same grid and is interpolated trilinearly in
+// (r, y, φ) like the intensity, so every renderer sees the same continuous σ, ε model.
+#pragma once
+
+#include <Eigen/Core>
+#include <string>
+
+#include "recon/grid/cylindrical.h"
+
+namespace echo4d::recon {
+
+struct EchoMapping {
+  // Speckle reduction: passes of the separable [1 2 1]/4 filter along r, y and φ (index space).
+  int smoothing_passes = 2;
+  // Echo level of the surface of interest and Levoy's shell half-width (mm) around it, on
+  // intensities normalised to [0, 1] (8-bit 255 = 1).
+  double level = 0.35;
+  double shell_width_mm = 2.5;
+  // Absorption from a wanted transparency through a thickness: σ_max = −ln(T) / d, reached
+  // where Levoy's opacity is 1. T = 0.1 through 1.5 mm makes myocardium look solid.
+  double transparency = 0.1;
+  double thickness_mm = 1.5;
+  // Phong shading of the normalised gradient: ka + kd·|n·l| + ks·|n·h|^shininess (two-sided,
+  // since an echo surface has no outside). The light is fixed to the object.
+  double ambient = 0.3;
+  double diffuse = 0.7;
+  double specular = 0.0;
+  double shininess = 16.0;
+  Eigen::Vector3d light = Eigen::Vector3d(0.3, -0.6, 0.75);  // towards the light
+
+  // Throws InputError unless every parameter is finite and in range.
+  void validate() const;
+  std::string to_string() const;
+};
+
+// Cartesian gradient (per mm) of field `f` of the volume at sample (i, j, k): central differences
+// along r, y and φ ((1/r)·∂φ for the tangential part), rotated to Cartesian. At the axis (i = 0)
+// the in-plane gradient is the least-squares plane through the ring i = 1 and the axis sample,
+// so it is well defined and identical for every k.
+Eigen::Vector3d cylindrical_gradient(const grid::CylindricalVolume& volume, int f, int i, int j,
+                                     int k);
+
+// Applies the mapping to field `intensity` (values 0..255) of `echo`. Returns a volume on the same
+// grid with fields "absorption" and "emission" and the same coverage. Samples that are not data
+// get σ = ε = 0: for rendering, unmeasured space is empty (the coverage mask still says so).
+grid::CylindricalVolume map_echo(const grid::CylindricalVolume& echo, const EchoMapping& mapping);
+
+}  // namespace echo4d::recon
