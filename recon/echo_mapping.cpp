@@ -106,13 +106,12 @@ CylindricalVolume map_echo(const CylindricalVolume& echo, const EchoMapping& map
   const grid::CylindricalGrid& g = echo.grid();
   const int fin = echo.field_index("intensity");
 
-  // Speckle reduction works on a normalised copy; the input is never modified.
+  // Speckle reduction works on a copy; the input is never modified.
   CylindricalVolume work(g, {"intensity"});
   {
     auto src = echo.field(fin);
     auto dst = work.field(0);
-    for (std::size_t n = 0; n < src.size(); ++n) dst[n] = src[n] / 255.0f;
-    std::vector<float> v(dst.begin(), dst.end());
+    std::vector<float> v(src.begin(), src.end());
     for (int pass = 0; pass < mapping.smoothing_passes; ++pass)
       for (int axis = 0; axis < 3; ++axis) smooth_axis(v, g, axis);
     std::copy(v.begin(), v.end(), dst.begin());

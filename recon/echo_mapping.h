@@ -15,8 +15,8 @@ namespace echo4d::recon {
 struct EchoMapping {
   // Speckle reduction: passes of the separable [1 2 1]/4 filter along r, y and φ (index space).
   int smoothing_passes = 2;
-  // Echo level of the surface of interest and Levoy's shell half-width (mm) around it, on
-  // intensities normalised to [0, 1] (8-bit 255 = 1).
+  // Echo level of the surface of interest and Levoy's shell half-width (mm) around it, on the
+  // study's intensity scale 0..1 (pixel value / largest value of its bit depth).
   double level = 0.35;
   double shell_width_mm = 2.5;
   // Absorption from a wanted transparency through a thickness: σ_max = −ln(T) / d, reached
@@ -43,7 +43,7 @@ struct EchoMapping {
 Eigen::Vector3d cylindrical_gradient(const grid::CylindricalVolume& volume, int f, int i, int j,
                                      int k);
 
-// Applies the mapping to field `intensity` (values 0..255) of `echo`. Returns a volume on the same
+// Applies the mapping to field `intensity` (values 0..1) of `echo`. Returns a volume on the same
 // grid with fields "absorption" and "emission" and the same coverage. Samples that are not data
 // get σ = ε = 0: for rendering, unmeasured space is empty (the coverage mask still says so).
 grid::CylindricalVolume map_echo(const grid::CylindricalVolume& echo, const EchoMapping& mapping);

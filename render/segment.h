@@ -45,4 +45,10 @@ SegmentResult integrate_segment(const CellValues& cell, const Eigen::Vector3d& f
                                 const Eigen::Vector3d& to, double world_length, Rule rule,
                                 double tolerance);
 
+// The `echo4d integrate` case: world_length is the Euclidean |to - from| in cell-edge units,
+// enclosed rigorously (the rounding of the distance itself is part of the bounds). Added for
+// the command-line contract; same validation as integrate_segment.
+SegmentResult integrate_chord(const CellValues& cell, const Eigen::Vector3d& from,
+                              const Eigen::Vector3d& to, Rule rule, double tolerance);
+
 }  // namespace echo4d::render

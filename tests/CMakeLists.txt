@@ -22,7 +22,11 @@ function(echo4d_test_suite name)
     PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1")
 endfunction()
 
-echo4d_test_suite(render echo4d_render)
-echo4d_test_suite(recon echo4d_recon)
+# render: OpenEXR and OpenCV to read written images back independently of render/image_io;
+# Qt6::Core to parse the JSON reference integrals, quadmath for __float128 references.
+echo4d_test_suite(render echo4d_render OpenEXR::OpenEXR ${OpenCV_LIBS} Qt6::Core quadmath)
+# recon: VTK to write .vti files independently of recon/grid/rect_volume, and (IOImage) to
+# read the cylindrical NRRD files with vtkNrrdReader independently of recon/grid/nrrd_io.
+echo4d_test_suite(recon echo4d_recon VTK::IOXML VTK::CommonDataModel VTK::IOImage)
 echo4d_test_suite(acquisition echo4d_acquisition ${OpenCV_LIBS})
 echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel)

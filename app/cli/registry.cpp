@@ -8,8 +8,18 @@ std::span<const Command> commands() {
   static const std::array table{
       Command{"phantom", "write a simulated rotating-probe study of a beating-heart phantom",
               run_phantom},
+      Command{"sort", "sort EKG-gated slices into one cylindrical volume per cardiac phase",
+              run_sort},
+      Command{"export", "write a sorted study as a ParaView time series (.pvd + .vts)",
+              run_export},
       Command{"demo", "sort the bundled sample study and compare every rendering method",
               run_demo},
+      Command{"integrate", "certified bounds of one-cell volume rendering integrals (JSON lines)",
+              run_integrate},
+      Command{"ray", "certified (cp) or plain (pc) integrals along rays through a .vti volume",
+              run_ray},
+      Command{"render", "render a .vti volume to EXR/PNG, certified per pixel (cp) or plain (pc)",
+              run_render},
   };
   return table;
 }

@@ -76,7 +76,7 @@ TEST(CylindricalGradient, AxisGradientIdenticalForEveryK) {
 }
 
 TEST(EchoMapping, LevoyOpacityOfLinearRampIsTentOfShellWidth) {
-  // Intensity (0..255) = 255·(level + s·x): |∇f| = s per mm after normalisation, so the
+  // Intensity (0..1) = level + s·x: |∇f| = s per mm, so the
   // opacity is 1 − |x|/w inside |x| < w and 0 outside, and σ = opacity·(−ln T / d).
   const grid::CylindricalGrid g = test_grid();
   EchoMapping m;
@@ -89,7 +89,7 @@ TEST(EchoMapping, LevoyOpacityOfLinearRampIsTentOfShellWidth) {
   m.diffuse = 0.0;
   const double s = 0.02;
   auto echo = volume_of(g, {"intensity"},
-                        [&](const Eigen::Vector3d& p, int) { return 255.0 * (0.5 + s * p.x()); });
+                        [&](const Eigen::Vector3d& p, int) { return 0.5 + s * p.x(); });
   const grid::CylindricalVolume out = map_echo(echo, m);
   const double sigma_max = -std::log(0.2) / 2.0;
   int inside = 0;
@@ -110,12 +110,11 @@ TEST(EchoMapping, LevoyOpacityOfLinearRampIsTentOfShellWidth) {
 
 TEST(EchoMapping, NotDataStaysEmptyAndCoverageIsKept) {
   const grid::CylindricalGrid g = test_grid();
-  auto echo = volume_of(g, {"intensity"}, [](const Eigen::Vector3d&, int) { return 90.0; });
+  auto echo = volume_of(g, {"intensity"}, [](const Eigen::Vector3d&, int) { return 0.375; });
   echo.coverage()[g.index(5, 5, 5)] = grid::kNotData;
-  echo.at(0, 5, 5, 5) = 90;
   EchoMapping m;
   m.smoothing_passes = 0;
-  m.level = 90.0 / 255.0;  // every sample on the level set: opacity 1 where data
+  m.level = 0.375;  // every sample on the level set: opacity 1 where data
   const auto out = map_echo(echo, m);
   EXPECT_EQ(out.coverage()[g.index(5, 5, 5)], grid::kNotData);
   EXPECT_EQ(out.at(0, 5, 5, 5), 0.0f);

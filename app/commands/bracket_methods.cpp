@@ -1,0 +1,97 @@
+#include "app/commands/bracket_methods.h"
+
+#include <chrono>
+#include <cstdio>
+
+#include "recon/rect_raycast.h"
+#include "render/util/error.h"
+
+namespace echo4d::cli {
+namespace {
+
+std::string number(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);  // round-trip precision
+  return buf;
+}
+
+const char* method_name(BracketMethod m) { return m == BracketMethod::aeb ? "aeb" : "ftb"; }
+
+}  // namespace
+
+std::optional<BracketMethod> parse_bracket_method(const std::string& name) {
+  if (name == "aeb") return BracketMethod::aeb;
+  if (name == "ftb") return BracketMethod::ftb;
+  return std::nullopt;
+}
+
+BracketCaster::BracketCaster(const grid::RectVolume& volume, BracketMethod method,
+                             double tolerance)
+    : hierarchy_(std::make_unique<recon::RectHierarchy>(volume)),
+      method_(method),
+      tolerance_(tolerance) {
+  if (!(tolerance > 0)) throw InputError("--tol must be > 0");
+}
+
+BracketCaster::~BracketCaster() = default;
+
+std::string BracketCaster::json_fields(const render::Ray& ray) const {
+  recon::BracketResult r;
+  if (method_ == BracketMethod::aeb) {
+    recon::AebOptions options;
+    options.tolerance = tolerance_;
+    r = recon::cast_aeb(*hierarchy_, ray, options);
+  } else {
+    r = recon::cast_ftb(*hierarchy_, ray, recon::FtbOptions{tolerance_});
+  }
+  return ", \"estimate\": " + number(r.intensity.estimate) +
+         ", \"lower\": " + number(r.intensity.lower) + ", \"upper\": " + number(r.intensity.upper) +
+         ", \"transparency\": " + number(r.transparency.estimate) +
+         ", \"transparency_lower\": " + number(r.transparency.lower) +
+         ", \"transparency_upper\": " + number(r.transparency.upper) +
+         ", \"met\": " + (r.met ? "true" : "false") +
+         ", \"quadratures\": " + std::to_string(r.quadratures) +
+         ", \"segments\": " + std::to_string(r.refinements);
+}
+
+render::Image render_bracketed(const grid::RectVolume& volume, const render::Camera& camera,
+                               int width, int height, BracketMethod method, double tolerance,
+                               double relative, render::Rule rule) {
+  const auto start = std::chrono::steady_clock::now();
+  const auto seconds = [&] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  const recon::RectHierarchy hierarchy(volume);
+  std::fprintf(stderr, "render: %s hierarchy %.1f MB (%.2f bytes per voxel) built in %.2f s\n",
+               method_name(method), static_cast<double>(hierarchy.memory_bytes()) / 1e6,
+               static_cast<double>(hierarchy.memory_bytes()) / static_cast<double>(volume.sample_count()),
+               seconds());
+  if (relative > 0) {
+    tolerance = recon::relative_tolerance(volume, camera, width, height, relative, rule);
+    if (!(tolerance > 0))
+      throw InputError("--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
+                       "use --tol for an absolute tolerance");
+    std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%.2f s)\n", relative,
+                 tolerance, seconds());
+  }
+  recon::BracketStats stats;
+  render::Image image;
+  if (method == BracketMethod::aeb) {
+    recon::AebOptions options;
+    options.tolerance = tolerance;
+    options.rule = rule;
+    image = recon::render_aeb(hierarchy, camera, width, height, options, &stats, true);
+  } else {
+    image = recon::render_ftb(hierarchy, camera, width, height, recon::FtbOptions{tolerance},
+                              &stats, true);
+  }
+  std::fprintf(stderr,
+               "render: %s %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
+               "%ld quadratures, %ld refinements, brightest lower bound %.6g (%.2f s)\n",
+               method_name(method), width, height, tolerance, stats.widest_error,
+               stats.unmet_pixels, stats.quadratures, stats.refinements, stats.brightest_lower,
+               seconds());
+  return image;
+}
+
+}  // namespace echo4d::cli

@@ -1,0 +1,147 @@
+// echo4d render: an image of a .vti volume, certified (cp: every pixel's interval at most the
+// tolerance wide, EXR layers estimate/lower/upper/error) or plain (pc).
+#include <QStringList>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <optional>
+#include <string>
+
+#include "app/cli/command_line.h"
+#include "app/cli/commands.h"
+#include "app/commands/bracket_methods.h"
+#include "recon/grid/rect_volume.h"
+#include "recon/rect_raycast.h"
+#include "render/camera.h"
+#include "render/image_io.h"
+#include "render/util/progress.h"
+
+namespace echo4d::cli {
+namespace {
+
+constexpr const char* kCameraHelp =
+    "camera as ';'-separated key=value pairs: eye=x,y,z at=x,y,z up=x,y,z (world "
+    "coordinates) and either fov=DEGREES (perspective, vertical field of view) or ortho=HEIGHT "
+    "(orthographic, world height of the view; rays start on the plane through eye). Keys left "
+    "out keep the default view: looking along -z at the volume's centre from the +z side, up "
+    "+y, fov=30, far enough that the whole box is in the picture. Example: "
+    "\"eye=100,50,300;at=96,56,36;up=0,1,0;fov=25\"";
+
+constexpr const char* kRelTolHelp =
+    "cp: tolerance relative to the brightest pixel, e.g. 0.002 = half a grey level (0.5/255) of "
+    "a display scaled to the brightest pixel. How: a cheap pc pass at one grid spacing finds "
+    "the likely brightest pixels, cp at 1% certifies a lower bound L of their intensity, and "
+    "the image is certified to the absolute tolerance R*L. Since L <= the true brightest "
+    "intensity, the tolerance is never looser than asked";
+
+std::string seconds_since(std::chrono::steady_clock::time_point start) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.2f s",
+                std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count());
+  return buf;
+}
+
+}  // namespace
+
+int run_render(const QStringList& args) {
+  CommandLine cl("render", "render an image of a .vti volume (certified cp, or pc)");
+  cl.option("volume",
+            "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear)", "V.vti");
+  cl.option("method",
+            "cp: controlled precision, every pixel certified to --tol or --rel-tol; pc: "
+            "uncertified piecewise-constant marching at --step; aeb, ftb: certified like cp, by "
+            "adaptive error bracketing or front-to-back over a hierarchy of the volume",
+            "cp|pc|aeb|ftb");
+  cl.option("tol", "cp: absolute tolerance of every pixel's intensity interval (> 0)", "T");
+  cl.option("rel-tol", kRelTolHelp, "R");
+  cl.option("step", "pc: world step length (> 0; default half the smallest grid spacing)", "S");
+  cl.option("rule", "cp: the rule for each cell segment", "pcb|trapezoid|simpson|power|auto",
+            "auto");
+  cl.option("camera", kCameraHelp, "CAMERA", "");
+  cl.option("size", "image size in pixels (default 512x512)", "WxH", "512x512");
+  cl.option("out",
+            "output image: .exr (float layers estimate, lower, upper, error = upper - lower for "
+            "cp; estimate, transparency for pc) or .png (8-bit estimate scaled to the brightest "
+            "pixel, or to --png-scale)",
+            "IMAGE.exr|.png");
+  cl.option("png-scale", "PNG only: the intensity shown as white (default: the brightest pixel)",
+            "S");
+  if (!cl.parse(args)) return 0;
+  const auto usage = [&](const std::string& message) {
+    throw UsageError(message + "\n(see 'echo4d render --help')");
+  };
+
+  const std::string method_name = cl.choice("method", {"cp", "pc", "aeb", "ftb"});
+  // aeb and ftb (issue 5) take cp's options: certified, --tol or --rel-tol.
+  const std::optional<BracketMethod> bracket = parse_bracket_method(method_name);
+  const bool cp = method_name != "pc";
+  const std::filesystem::path out = cl.required_text("out");
+  {
+    const std::string ext = out.extension().string();
+    if (ext != ".exr" && ext != ".png") usage("--out must end in .exr or .png");
+  }
+  const auto size = cl.size2("size");
+  std::optional<double> png_scale;
+  if (cl.has("png-scale")) {
+    png_scale = cl.number("png-scale");
+    if (!(*png_scale > 0)) usage("--png-scale must be > 0");
+  }
+  if (cp) {
+    if (cl.has("step")) usage("--step applies to --method pc; cp chooses its own steps");
+    if (cl.has("tol") == cl.has("rel-tol")) usage("cp needs exactly one of --tol and --rel-tol");
+  } else {
+    if (cl.has("tol") || cl.has("rel-tol"))
+      usage("--tol/--rel-tol apply to --method cp; pc is uncertified (use --step)");
+    if (cl.has("rule")) usage("--rule applies to --method cp");
+  }
+  const render::Rule rule = render::parse_rule(cl.text("rule"));
+  double tolerance = 0, relative = 0;
+  if (cp && cl.has("tol")) {
+    tolerance = cl.number("tol");
+    if (!(tolerance > 0)) usage("--tol must be > 0");
+  }
+  if (cp && cl.has("rel-tol")) {
+    relative = cl.number("rel-tol");
+    if (!(relative > 0)) usage("--rel-tol must be > 0");
+  }
+
+  const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
+  const render::Camera camera = render::Camera::parse(
+      cl.text("camera"), volume.bounds(), static_cast<double>(size[0]) / size[1]);
+  const auto start = std::chrono::steady_clock::now();
+  render::Image image;
+  if (bracket) {
+    image = render_bracketed(volume, camera, size[0], size[1], *bracket, tolerance, relative, rule);
+  } else if (cp) {
+    if (relative > 0) {
+      // A certified lower bound of the brightest pixel first, so the absolute tolerance is
+      // never looser than the relative one asked for (see --help).
+      tolerance = recon::relative_tolerance(volume, camera, size[0], size[1], relative, rule);
+      if (!(tolerance > 0))
+        throw InputError("--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
+                         "use --tol for an absolute tolerance");
+      std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%s)\n", relative,
+                   tolerance, seconds_since(start).c_str());
+    }
+    recon::RenderStats stats;
+    image = recon::render_cp(volume, camera, size[0], size[1], recon::CpOptions{tolerance, rule},
+                             &stats, true);
+    std::fprintf(stderr,
+                 "render: cp %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
+                 "%ld quadratures, %ld segments, brightest lower bound %.6g (%s)\n",
+                 size[0], size[1], tolerance, stats.widest_error, stats.unmet_pixels,
+                 stats.quadratures, stats.segments, stats.brightest_lower,
+                 seconds_since(start).c_str());
+  } else {
+    const double step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
+    if (!(step > 0)) usage("--step must be > 0");
+    image = recon::render_pc(volume, camera, size[0], size[1], recon::PcOptions{step}, true);
+    std::fprintf(stderr, "render: pc %dx%d step %.6g (%s)\n", size[0], size[1], step,
+                 seconds_since(start).c_str());
+  }
+  render::write_image(out, image, png_scale);
+  return 0;
+}
+
+}  // namespace echo4d::cli

@@ -1,0 +1,80 @@
+// The product's reason to exist: render one cardiac phase by several methods and say, per
+// pixel, how far each is from a certified reference. Used by `echo4d demo` and (later)
+// `echo4d compare` and the workstation's side-by-side view.
+//
+// Every method renders the same continuous model: σ and ε from the echo mapping, trilinear in
+// (r, y, φ). The methods that exist so far resample that model onto a rectilinear grid first
+// ("resample-*"), so their common reference, resample-cp, is certified for the resampled model;
+// native cylindrical methods (issue 6) will replace it by a reference certified on the
+// cylindrical grid itself.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "recon/cyl_resample.h"
+#include "recon/echo_mapping.h"
+#include "recon/grid/cylindrical.h"
+#include "render/camera.h"
+#include "render/image.h"
+
+namespace echo4d::app {
+
+struct CompareOptions {
+  int width = 192;
+  int height = 192;
+  std::string camera;       // --camera string; empty: a side view of the heart, apex at the top
+  double rel_tol = 0.002;   // reference tolerance relative to its brightest pixel (½ grey level)
+  double pc_step = 0.5;     // pc step as a fraction of the rectilinear spacing
+  std::vector<std::string> methods = {"resample-cp", "resample-pc"};
+  recon::EchoMapping mapping;
+  recon::ResampleOptions resample;
+};
+
+// Method names known to compare_phase, in the order the montage shows them.
+const std::vector<std::string>& known_methods();
+
+struct MethodOutcome {
+  std::string method;
+  bool certified = false;
+  render::Image image;        // layer "estimate"; certified methods also lower, upper, error
+  double seconds = 0;         // wall time of the render (mapping and resampling reported apart)
+  std::size_t memory_bytes = 0;  // the data structures the method renders from
+  // Against the reference estimate, in grey levels of the reference's brightest pixel.
+  double max_error = 0, mean_error = 0, p99_error = 0;
+  // Certified: max over pixels of the largest distance from the estimate to the reference's
+  // bounds, so |estimate − exact| is at most this everywhere (grey levels).
+  double max_error_bound = 0;
+  double certified_width = 0;  // certified methods: largest upper − lower (grey levels)
+  long unmet_pixels = 0;       // certified methods: pixels whose tolerance was not met
+};
+
+struct PhaseOutcome {
+  int phase = 0;
+  std::string camera;            // the camera used, as a --camera string
+  std::string reference;         // the method the errors are measured against
+  double grey_level = 0;         // intensity of one grey level (reference brightest / 255)
+  double mapping_seconds = 0;    // echo → σ, ε
+  double resample_seconds = 0;   // cylindrical → rectilinear
+  std::size_t rect_samples = 0;  // resampled grid size
+  std::vector<MethodOutcome> methods;
+};
+
+// Renders phase `phase` (its echo volume, field "intensity") with every requested method.
+PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
+                           const CompareOptions& options);
+
+// Writes DIR/phase_KK/<method>.exr and .png (PNG scaled to the reference's brightest pixel).
+void write_phase_images(const std::filesystem::path& dir, const PhaseOutcome& outcome);
+
+// A labelled montage: one row per phase, one column per method, then |method − reference|
+// difference images (scaled ×10 so small errors are visible).
+void write_comparison_montage(const std::filesystem::path& path,
+                              const std::vector<PhaseOutcome>& phases);
+
+// report.json and report.csv (one row per phase and method).
+void write_report(const std::filesystem::path& dir, const std::vector<PhaseOutcome>& phases,
+                  const CompareOptions& options);
+
+}  // namespace echo4d::app

@@ -1,0 +1,272 @@
+// Issue 5's evidence (thesis Figs. 5.24–5.26): whole images of the three synthetic scenes at
+// relative tolerances 170% … 0.2% of the brightest pixel, rendered by FTB, by AEB as the thesis
+// built it, by AEB with each "beyond the thesis" idea alone, by the combination kept, and by cp
+// (issue 4) for context. Counters per image: quadratures, refinements, pixels not met, and
+// `violations` — pixels whose certified interval misses the cp reference interval computed at a
+// 100× tighter tolerance (must be 0). BM_Hierarchy reports the build time and memory.
+//
+// Extra flags (before Google Benchmark's own):
+//   --size=N        image N×N (default 128)
+//   --figures=DIR   after the benchmarks, write DIR/aeb_<scene>.png (min / estimate / max /
+//                   width rows × tolerance columns, the thesis's four-row figure) and
+//                   DIR/aeb_<scene>_ftb.png for the methods run.
+// Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "recon/rect_aeb.h"
+#include "recon/rect_hierarchy.h"
+#include "recon/rect_raycast.h"
+#include "recon/synthetic_scenes_aeb.h"
+#include "recon/synthetic_volumes.h"
+#include "render/image_io.h"
+#include "render/montage.h"
+
+namespace {
+
+using namespace echo4d;
+
+int g_size = 128;
+std::string g_figures;
+
+// The thesis's ladder: each tolerance 4× the next (170%, 43%, 11%, 2.7%, 0.7%, 0.2%).
+const std::vector<double> kRelative{1.7, 0.43, 0.11, 0.027, 0.007, 0.002};
+
+struct Scene {
+  std::string name;
+  grid::RectVolume volume;
+  std::unique_ptr<recon::RectHierarchy> hierarchy;
+  render::Camera camera = render::Camera::framing(Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
+  render::Image reference;  // cp at 100× the tightest tolerance
+  double brightest = 0;     // brightest pixel of the reference (its estimate)
+  double reference_tolerance = 0;
+};
+
+grid::RectVolume make_volume(const std::string& name) {
+  if (name == "cloud") return recon::cloud_grid_scene(64);
+  if (name == "bone") return recon::ct_phantom({192, 112, 73});
+  return recon::electron_density_scene({97, 97, 116});
+}
+
+// Views that fill the picture with each scene (the default framing's 30° with a narrower
+// field of view where the interesting part is small).
+render::Camera camera_for(const std::string& name, const grid::RectVolume& volume) {
+  const char* spec = name == "cloud" ? "fov=19" : name == "bone" ? "fov=24" : "fov=16";
+  return render::Camera::parse(spec, volume.bounds(), 1.0);
+}
+
+Scene& scene(const std::string& name) {
+  static std::map<std::string, std::unique_ptr<Scene>> scenes;
+  auto& slot = scenes[name];
+  if (slot) return *slot;
+  slot = std::make_unique<Scene>();
+  Scene& s = *slot;
+  s.name = name;
+  s.volume = make_volume(name);
+  s.hierarchy = std::make_unique<recon::RectHierarchy>(s.volume);
+  s.camera = camera_for(name, s.volume);
+  // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
+  // the tightest tolerance benchmarked (with a 10% margin on the estimate).
+  const render::Image pc = recon::render_pc(s.volume, s.camera, g_size, g_size, recon::PcOptions{0.5});
+  const double pc_brightest = render::brightest(pc);
+  s.reference_tolerance = 0.9 * pc_brightest * kRelative.back() / 100;
+  s.reference = recon::render_cp(s.volume, s.camera, g_size, g_size,
+                                 recon::CpOptions{s.reference_tolerance});
+  s.brightest = render::brightest(s.reference);
+  std::fprintf(stderr, "scene %s: %dx%dx%d, brightest %.6g, reference tolerance %.3g\n",
+               name.c_str(), s.volume.dims()[0], s.volume.dims()[1], s.volume.dims()[2],
+               s.brightest, s.reference_tolerance);
+  return s;
+}
+
+enum class Method { ftb, aeb_thesis, aeb_adaptive, aeb_cost, aeb_whole, aeb_reuse, aeb_best, cp };
+
+const char* method_name(Method m) {
+  switch (m) {
+    case Method::ftb: return "ftb";
+    case Method::aeb_thesis: return "aeb_thesis";
+    case Method::aeb_adaptive: return "aeb_adaptive";
+    case Method::aeb_cost: return "aeb_cost";
+    case Method::aeb_whole: return "aeb_whole";
+    case Method::aeb_reuse: return "aeb_reuse";
+    case Method::aeb_best: return "aeb_best";
+    case Method::cp: return "cp";
+  }
+  return "?";
+}
+
+// Each idea alone on top of the thesis's AEB with adaptive leaves; aeb_best is the library's
+// default combination (recon::AebOptions{}).
+recon::AebOptions aeb_options(Method m) {
+  recon::AebOptions o;
+  if (m == Method::aeb_best) return o;
+  o.leaf_precision = recon::LeafPrecision::adaptive;
+  o.cost_aware = false;
+  o.whole_levels = 0;
+  o.reuse_pattern = false;
+  switch (m) {
+    case Method::aeb_thesis: o.leaf_precision = recon::LeafPrecision::full; break;
+    case Method::aeb_cost: o.cost_aware = true; break;
+    case Method::aeb_whole: o.whole_levels = 2; break;
+    case Method::aeb_reuse: o.reuse_pattern = true; break;
+    default: break;
+  }
+  return o;
+}
+
+struct Rendered {
+  render::Image image;
+  long quadratures = 0;
+  long refinements = 0;
+  long unmet = 0;
+};
+
+Rendered render_with(const Scene& s, Method m, double tolerance) {
+  Rendered r;
+  if (m == Method::cp) {
+    recon::RenderStats stats;
+    r.image = recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{tolerance}, &stats);
+    r.quadratures = stats.quadratures;
+    r.refinements = stats.quadratures;
+    r.unmet = stats.unmet_pixels;
+    return r;
+  }
+  recon::BracketStats stats;
+  if (m == Method::ftb) {
+    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size, recon::FtbOptions{tolerance}, &stats);
+  } else {
+    recon::AebOptions o = aeb_options(m);
+    o.tolerance = tolerance;
+    r.image = recon::render_aeb(*s.hierarchy, s.camera, g_size, g_size, o, &stats);
+  }
+  r.quadratures = stats.quadratures;
+  r.refinements = stats.refinements;
+  r.unmet = stats.unmet_pixels;
+  return r;
+}
+
+// Pixels whose interval misses the reference interval (both certified: they must intersect).
+long violations(const render::Image& image, const render::Image& reference) {
+  const auto& lo = image.layer("lower");
+  const auto& hi = image.layer("upper");
+  const auto& rlo = reference.layer("lower");
+  const auto& rhi = reference.layer("upper");
+  long bad = 0;
+  for (std::size_t n = 0; n < lo.size(); ++n)
+    if (lo[n] > rhi[n] || hi[n] < rlo[n]) ++bad;
+  return bad;
+}
+
+std::map<std::string, render::Image> g_images;  // "scene/method/index" → last image
+
+void BM_Render(benchmark::State& state, std::string scene_name, Method method, int index) {
+  Scene& s = scene(scene_name);
+  const double tolerance = kRelative[static_cast<std::size_t>(index)] * s.brightest;
+  Rendered r;
+  for (auto _ : state) {
+    r = render_with(s, method, tolerance);
+    benchmark::DoNotOptimize(r.image.layer("estimate").data());
+  }
+  state.counters["relative"] = kRelative[static_cast<std::size_t>(index)];
+  state.counters["tolerance"] = tolerance;
+  state.counters["quadratures"] = static_cast<double>(r.quadratures);
+  state.counters["refinements"] = static_cast<double>(r.refinements);
+  state.counters["unmet"] = static_cast<double>(r.unmet);
+  state.counters["violations"] = static_cast<double>(violations(r.image, s.reference));
+  state.counters["pixels"] = static_cast<double>(g_size) * g_size;
+  g_images[scene_name + "/" + method_name(method) + "/" + std::to_string(index)] = std::move(r.image);
+}
+
+void BM_Hierarchy(benchmark::State& state, std::string scene_name) {
+  const grid::RectVolume volume = make_volume(scene_name);
+  std::size_t bytes = 0;
+  for (auto _ : state) {
+    const recon::RectHierarchy h(volume);
+    bytes = h.memory_bytes();
+    benchmark::DoNotOptimize(bytes);
+  }
+  state.counters["bytes"] = static_cast<double>(bytes);
+  state.counters["bytes_per_voxel"] =
+      static_cast<double>(bytes) / static_cast<double>(volume.sample_count());
+  state.counters["voxels"] = static_cast<double>(volume.sample_count());
+}
+
+void register_all() {
+  const char* scenes[] = {"cloud", "bone", "density"};
+  for (const char* sc : scenes)
+    benchmark::RegisterBenchmark((std::string("BM_Hierarchy/") + sc).c_str(), BM_Hierarchy, std::string(sc))
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  const Method methods[] = {Method::ftb,       Method::aeb_thesis, Method::aeb_adaptive,
+                            Method::aeb_cost,  Method::aeb_whole,  Method::aeb_reuse,
+                            Method::aeb_best,  Method::cp};
+  for (const char* sc : scenes)
+    for (Method m : methods)
+      for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
+        const std::string name = std::string("BM_Render/") + sc + "/" + method_name(m) + "/" + std::to_string(i);
+        benchmark::RegisterBenchmark(name.c_str(), BM_Render, std::string(sc), m, i)
+            ->Unit(benchmark::kMillisecond)
+            ->UseRealTime()
+            ->Iterations(1);
+      }
+}
+
+void write_figures() {
+  std::filesystem::create_directories(g_figures);
+  for (const char* sc : {"cloud", "bone", "density"}) {
+    for (const char* method : {"aeb_best", "ftb"}) {
+      std::vector<render::MontageTile> tiles;
+      const char* rows[] = {"lower", "estimate", "upper", "error"};
+      const char* row_names[] = {"minimum", "estimate", "maximum", "max - min"};
+      bool complete = true;
+      for (int r = 0; r < 4 && complete; ++r)
+        for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
+          const auto it = g_images.find(std::string(sc) + "/" + method + "/" + std::to_string(i));
+          if (it == g_images.end()) {
+            complete = false;
+            break;
+          }
+          char caption[64];
+          std::snprintf(caption, sizeof caption, "%s, %.3g%%", row_names[r], 100 * kRelative[static_cast<std::size_t>(i)]);
+          // One scale for every tile (the reference's brightest pixel), as in the thesis, so
+          // the width row shrinks visibly with the tolerance.
+          tiles.push_back({&it->second, rows[r], scene(sc).brightest, caption, ""});
+        }
+      if (!complete) continue;
+      const std::string file = g_figures + "/aeb_" + sc + (std::string(method) == "ftb" ? "_ftb" : "") + ".png";
+      render::write_montage(file, tiles, static_cast<int>(kRelative.size()),
+                            std::string(sc) + ": " + method + ", rows min / estimate / max / width");
+      std::fprintf(stderr, "wrote %s\n", file.c_str());
+    }
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  std::vector<char*> rest;
+  for (int a = 0; a < argc; ++a) {
+    if (std::strncmp(argv[a], "--size=", 7) == 0) {
+      g_size = std::atoi(argv[a] + 7);
+    } else if (std::strncmp(argv[a], "--figures=", 10) == 0) {
+      g_figures = argv[a] + 10;
+    } else {
+      rest.push_back(argv[a]);
+    }
+  }
+  int rest_count = static_cast<int>(rest.size());
+  register_all();
+  benchmark::Initialize(&rest_count, rest.data());
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  if (!g_figures.empty()) write_figures();
+  return 0;
+}

@@ -1,0 +1,563 @@
+#include "recon/rect_aeb.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "recon/rect_raycast.h"
+#include "recon/rect_traversal.h"
+#include "render/constant_bounds.h"
+#include "render/float_bits.h"
+#include "render/span_tree.h"
+#include "render/util/error.h"
+#include "render/util/progress.h"
+
+namespace echo4d::recon {
+namespace {
+
+using render::Composite;
+using render::next_up;
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+// Below this tolerance (relative to the segment's intensity bound, and absolute for its
+// transparency, which is at most 1) an adaptive leaf asks for machine precision instead and is
+// closed: the power series reaches ~2^-52 at little more cost than 2^-44.
+constexpr double kMachineFloor = 0x1p-44;
+// A revisited adaptive leaf asks for at least this much more precision than last time, so a
+// leaf is integrated a handful of times at most.
+constexpr double kRevisitFactor = 16;
+
+// The ray in grid coordinates: sample (i, j, k) at (i, j, k), point(t) = g0 + t·dg.
+struct Line {
+  Eigen::Vector3d g0 = Eigen::Vector3d::Zero();
+  Eigen::Vector3d dg = Eigen::Vector3d::Zero();
+};
+
+// One segment [t0, t1] of the ray and the smallest node known to contain it.
+struct Segment {
+  double t0 = 0, t1 = 0;
+  HierarchyNode node;
+  CellBox box;
+  bool bottom = false;           // a cell, or a node integrated whole (whole_levels)
+  double last_tolerance = kInf;  // adaptive leaves: tolerance of the last quadrature
+};
+
+// Where a segment's node divides it, if it crosses the node's split plane.
+struct Straddle {
+  bool straddles = false;
+  double t_split = 0;
+  HierarchyNode front, back;
+};
+
+class Geometry {
+ public:
+  Geometry(const RectHierarchy& h, const Line& line) : h_(h), line_(line) {}
+
+  const RectHierarchy& hierarchy() const { return h_; }
+
+  // Descends `s` into children while it lies in one child (no split needed), stopping at a
+  // node of at most `bottom_cells` cells (marked bottom) or at a node whose plane it crosses
+  // (returned).
+  Straddle descend(Segment& s, long bottom_cells) const {
+    s.box = h_.box(s.node);
+    while (!(s.box.is_cell() || s.box.cell_count() <= bottom_cells)) {
+      const RectHierarchy::Split split = h_.split(s.node);
+      const int a = split.axis;
+      if (!split.has_high) {
+        s.node = split.low;
+      } else if (line_.dg[a] == 0) {
+        // Parallel to the plane: wholly on one side (on the plane itself the field is in both
+        // children's ranges, so either is valid).
+        s.node = line_.g0[a] < split.plane ? split.low : split.high;
+      } else {
+        const double t = (split.plane - line_.g0[a]) / line_.dg[a];
+        const bool up = line_.dg[a] > 0;
+        const HierarchyNode& front = up ? split.low : split.high;
+        const HierarchyNode& back = up ? split.high : split.low;
+        if (t <= s.t0) {
+          s.node = back;
+        } else if (t >= s.t1) {
+          s.node = front;
+        } else {
+          s.bottom = false;
+          return {true, t, front, back};
+        }
+      }
+      s.box = h_.box(s.node);
+    }
+    s.bottom = true;
+    return {};
+  }
+
+  // The two parts of a straddling segment, each descended as far as it goes.
+  std::pair<Segment, Segment> halves(const Segment& s, const Straddle& st,
+                                     long bottom_cells) const {
+    Segment f, b;
+    f.t0 = s.t0;
+    f.t1 = st.t_split;
+    f.node = st.front;
+    b.t0 = st.t_split;
+    b.t1 = s.t1;
+    b.node = st.back;
+    descend(f, bottom_cells);
+    descend(b, bottom_cells);
+    return {f, b};
+  }
+
+  // PCB bounds of a segment from its node's intervals (exactly I = 0, T = 1 for an empty node).
+  Composite bounds(const Segment& s, bool& empty) const {
+    const FieldBounds f = h_.bounds(s.node);
+    empty = f.empty();
+    if (empty) return Composite{};
+    Composite c = render::constant_bounds(f.sigma, f.emission, s.t1 - s.t0);
+    if (f.emission.upper == 0) c.intensity = {0, 0, 0};  // no emission: I = 0 exactly
+    return c;
+  }
+
+  // Certified integral of a one-cell segment; its end points are clamped into the cell.
+  render::SegmentResult integrate_cell(const Segment& s, render::Rule rule,
+                                       double tolerance) const {
+    const std::array<int, 3>& c = s.box.lo;
+    const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
+    const Eigen::Vector3d corner(c[0], c[1], c[2]);
+    const Eigen::Vector3d from =
+        (line_.g0 + s.t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+    const Eigen::Vector3d to = (line_.g0 + s.t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+    return render::integrate_segment(values, from, to, s.t1 - s.t0, rule, tolerance);
+  }
+
+ private:
+  const RectHierarchy& h_;
+  Line line_;
+};
+
+Line line_of(const RectHierarchy& h, const render::Ray& ray) {
+  return {h.volume().to_grid(ray.origin),
+          (ray.direction.array() / h.volume().spacing().array()).matrix()};
+}
+
+// An upper bound of the number of cells the ray's part [t0, t1] can cross: one plus the plane
+// crossings, at most |Δg| + 1 per axis.
+double cells_crossed_bound(const Line& line, double t0, double t1) {
+  double n = 1;
+  for (int a = 0; a < 3; ++a) n += std::floor(std::fabs(line.dg[a]) * (t1 - t0)) + 1;
+  return n;
+}
+
+// What the quadratures of a bottom segment gave.
+struct Quadrature {
+  Composite value;
+  bool met = true;
+  long calls = 0;
+  long evaluations = 0;
+};
+
+// Integrates a bottom segment: one cell, or (whole_levels) every non-empty cell of its node
+// along the segment, front to back, each at `tolerance`. The cells are found by splitting at
+// the node planes, so the partition is the one full refinement would give.
+Quadrature integrate_bottom(const Geometry& geo, const Segment& s, render::Rule rule,
+                            double tolerance) {
+  Quadrature q;
+  if (s.box.is_cell()) {
+    const render::SegmentResult r = geo.integrate_cell(s, rule, tolerance);
+    q.value = Composite{r.intensity, r.transparency};
+    q.met = r.met;
+    q.calls = 1;
+    q.evaluations = r.evaluations;
+    return q;
+  }
+  thread_local std::vector<Segment> stack;
+  stack.clear();
+  stack.push_back(s);
+  while (!stack.empty()) {
+    Segment top = stack.back();
+    stack.pop_back();
+    const Straddle st = geo.descend(top, 1);
+    if (st.straddles) {
+      const auto [front, back] = geo.halves(top, st, 1);
+      stack.push_back(back);
+      stack.push_back(front);
+      continue;
+    }
+    if (geo.hierarchy().bounds(top.node).empty()) continue;  // I = 0, T = 1 exactly
+    const render::SegmentResult r = geo.integrate_cell(top, rule, tolerance);
+    ++q.calls;
+    q.evaluations += r.evaluations;
+    q.met = q.met && r.met;
+    q.value = render::over(q.value, Composite{r.intensity, r.transparency});
+  }
+  return q;
+}
+
+Composite miss() { return Composite{}; }
+
+void finish(BracketResult& r, const Composite& c, double tolerance) {
+  r.intensity = c.intensity;
+  r.transparency = c.transparency;
+  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
+  r.transparency.estimate =
+      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
+  r.met = r.intensity.upper - r.intensity.lower <= tolerance;
+}
+
+// The per-ray AEB state: segments (span-tree payloads index it) and the span tree.
+class AebRay {
+ public:
+  AebRay(const RectHierarchy& h, const Line& line, const AebOptions& options, double t_enter,
+         double t_exit)
+      : geo_(h, line),
+        options_(options),
+        bottom_cells_(1L << std::clamp(options.whole_levels, 0, 30)),
+        share_(options.tolerance / cells_crossed_bound(line, t_enter, t_exit)) {
+    segments_.clear();
+    Segment root;
+    root.t0 = t_enter;
+    root.t1 = t_exit;
+    root.node = h.root();
+    geo_.descend(root, bottom_cells_);
+    segments_.push_back(root);
+    const render::SpanTree::Part part = make_part(0);
+    tree_.reset(part.value, 0, part.open, part.weight);
+  }
+
+  render::SpanTree& tree() { return tree_; }
+  BracketResult& result() { return result_; }
+
+  // Splits the nodes listed in `pattern` (the neighbour's splits), front to back, no selection.
+  void presplit(const RefinementPattern& pattern) {
+    thread_local std::vector<int> todo;
+    todo.assign(1, 0);
+    bool any = false;
+    while (!todo.empty()) {
+      const int leaf = todo.back();
+      todo.pop_back();
+      const Segment& s = segments_[tree_.node(leaf).payload];
+      if (s.bottom || !tree_.node(leaf).open) continue;
+      const std::uint64_t id = geo_.hierarchy().node_id(s.node);
+      if (!std::binary_search(pattern.split_nodes.begin(), pattern.split_nodes.end(), id))
+        continue;
+      const auto [f, b] = split_leaf(leaf, false);
+      todo.push_back(b);
+      todo.push_back(f);
+      any = true;
+    }
+    if (any) tree_.recompute_all();
+  }
+
+  void record(RefinementPattern& pattern) const {
+    pattern.split_nodes.clear();
+    for (int n = 0; n < tree_.size(); ++n)
+      if (!tree_.is_leaf(n))
+        pattern.split_nodes.push_back(
+            geo_.hierarchy().node_id(segments_[tree_.node(n).payload].node));
+    std::sort(pattern.split_nodes.begin(), pattern.split_nodes.end());
+  }
+
+  void refine(const render::SpanTree::Selection& sel) {
+    ++result_.refinements;
+    const Segment& s = segments_[tree_.node(sel.leaf).payload];
+    if (!s.bottom) {
+      split_leaf(sel.leaf, true);
+      return;
+    }
+    quadrature(sel);
+  }
+
+ private:
+  render::SpanTree::Part make_part(std::uint32_t index) const {
+    const Segment& s = segments_[index];
+    render::SpanTree::Part p;
+    bool empty = false;
+    p.value = geo_.bounds(s, empty);
+    p.payload = index;
+    p.open = !empty;
+    p.weight = s.bottom ? static_cast<float>(1 / (options_.quadrature_cost *
+                                                  static_cast<double>(s.box.cell_count())))
+                        : 1.0f;
+    return p;
+  }
+
+  std::pair<int, int> split_leaf(int leaf, bool propagate) {
+    Segment s = segments_[tree_.node(leaf).payload];
+    const Straddle st = geo_.descend(s, bottom_cells_);
+    ECHO4D_CHECK_MSG(st.straddles, "AEB split of a segment that does not cross its node plane");
+    const auto [front, back] = geo_.halves(s, st, bottom_cells_);
+    const auto fi = static_cast<std::uint32_t>(segments_.size());
+    segments_.push_back(front);
+    segments_.push_back(back);
+    ++result_.splits;
+    return tree_.split(leaf, make_part(fi), make_part(fi + 1), propagate);
+  }
+
+  void quadrature(const render::SpanTree::Selection& sel) {
+    Segment& s = segments_[tree_.node(sel.leaf).payload];
+    const render::Composite& current = tree_.node(sel.leaf).value;
+    render::Rule rule = options_.rule;
+    double tolerance = 0;
+    if (options_.leaf_precision == LeafPrecision::adaptive) {
+      // The leaf's share of δ, relaxed by what is in front of it and tightened by what is
+      // behind (the transparency's width multiplies the intensity behind), as cp allots it.
+      const double weight =
+          next_up(sel.front_transparency_upper *
+                  next_up(1 + sel.back_intensity_upper + current.intensity.upper));
+      tolerance = share_ / weight;
+      if (s.last_tolerance < kInf) tolerance = std::min(tolerance, s.last_tolerance / kRevisitFactor);
+      if (tolerance < kMachineFloor * std::max(1.0, current.intensity.upper)) tolerance = 0;
+    }
+    if (tolerance == 0) rule = render::Rule::power;
+    const Quadrature q = integrate_bottom(geo_, s, rule, tolerance);
+    s.last_tolerance = tolerance;
+    result_.quadratures += q.calls;
+    result_.evaluations += q.evaluations;
+    // Closed when integrated to machine precision, or when the rule could not meet its
+    // tolerance (rounding is the limit; asking again would not help).
+    const bool open = tolerance > 0 && q.met;
+    tree_.update(sel.leaf, q.value, open, static_cast<float>(1 / options_.quadrature_cost));
+  }
+
+  Geometry geo_;
+  const AebOptions& options_;
+  long bottom_cells_;
+  double share_;
+  static thread_local std::vector<Segment> segments_;
+  static thread_local render::SpanTree tree_;
+  BracketResult result_;
+};
+
+thread_local std::vector<Segment> AebRay::segments_;
+thread_local render::SpanTree AebRay::tree_;
+
+}  // namespace
+
+BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                       const AebOptions& options, const BracketObserver* observer,
+                       RefinementPattern* pattern) {
+  ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
+                   "tolerance " << options.tolerance);
+  BracketResult none;
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
+  if (!clip.hit) {
+    if (pattern) pattern->split_nodes.clear();
+    finish(none, miss(), options.tolerance);
+    return none;
+  }
+  AebRay state(hierarchy, line_of(hierarchy, ray), options, clip.t_enter, clip.t_exit);
+  render::SpanTree& tree = state.tree();
+  if (pattern && options.reuse_pattern && !pattern->split_nodes.empty()) state.presplit(*pattern);
+  if (observer) (*observer)(tree.total());
+  while (!(tree.total().intensity.upper - tree.total().intensity.lower <= options.tolerance) &&
+         tree.any_open()) {
+    const render::SpanTree::Selection sel = tree.select(options.cost_aware);
+    state.refine(sel);
+    if (observer) (*observer)(tree.total());
+  }
+  BracketResult r = state.result();
+  finish(r, tree.total(), options.tolerance);
+  int leaves = 0;
+  for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
+  r.leaves = leaves;
+  r.span_depth = tree.depth();
+  if (pattern) state.record(*pattern);
+  return r;
+}
+
+namespace {
+
+// FTB's stack entry: a segment and the composite of it and everything behind it, bounded by
+// PCB (the "largest possible contribution of the unprocessed rest" is rest.intensity.upper).
+struct FtbEntry {
+  Segment segment;
+  Composite rest;
+};
+
+}  // namespace
+
+BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                       const FtbOptions& options, const BracketObserver* observer) {
+  ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
+                   "tolerance " << options.tolerance);
+  BracketResult r;
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
+  if (!clip.hit) {
+    finish(r, miss(), options.tolerance);
+    return r;
+  }
+  const Geometry geo(hierarchy, line_of(hierarchy, ray));
+  thread_local std::vector<FtbEntry> stack;
+  stack.clear();
+  const auto push = [&](const Segment& s) {
+    bool empty = false;
+    const Composite own = geo.bounds(s, empty);
+    if (empty) return;  // skipped: I = 0, T = 1 exactly
+    const Composite behind = stack.empty() ? Composite{} : stack.back().rest;
+    stack.push_back({s, render::over(own, behind)});
+  };
+  Segment root;
+  root.t0 = clip.t_enter;
+  root.t1 = clip.t_exit;
+  root.node = hierarchy.root();
+  geo.descend(root, 1);
+  push(root);
+
+  Composite front;  // what has been integrated, I = 0, T = 1 to start
+  const auto current = [&] {
+    return stack.empty() ? front : render::over(front, stack.back().rest);
+  };
+  if (observer) (*observer)(current());
+  while (!stack.empty()) {
+    // The rest can add at most T̄_front · Ī_rest: stop once that fits in what is left of δ.
+    const double rest_bound = next_up(front.transparency.upper * stack.back().rest.intensity.upper);
+    if (next_up(front.intensity.upper - front.intensity.lower + rest_bound) <= options.tolerance)
+      break;
+    FtbEntry top = stack.back();
+    stack.pop_back();
+    ++r.refinements;
+    const Straddle st = geo.descend(top.segment, 1);
+    if (st.straddles) {
+      const auto [f, b] = geo.halves(top.segment, st, 1);
+      ++r.splits;
+      push(b);
+      push(f);
+    } else {
+      const render::SegmentResult q = geo.integrate_cell(top.segment, render::Rule::power, 0);
+      ++r.quadratures;
+      r.evaluations += q.evaluations;
+      front = render::over(front, Composite{q.intensity, q.transparency});
+    }
+    if (observer) (*observer)(current());
+  }
+  finish(r, current(), options.tolerance);
+  return r;
+}
+
+namespace {
+
+// Runs pixel(x, y, row_state) for every pixel: rows in parallel with a dynamic schedule, each
+// row in order on one thread with its own fresh state.
+template <class Pixel>
+void for_each_row(int width, int height, bool show_progress, const char* label, Pixel&& pixel) {
+  Progress progress(label, static_cast<std::size_t>(height));
+  const bool draw = show_progress && Progress::enabled();
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int y = 0; y < height; ++y) {
+    RefinementPattern pattern;
+    for (int x = 0; x < width; ++x) pixel(x, y, pattern);
+    if (draw) progress.advance();
+  }
+  if (draw) progress.finish();
+}
+
+render::Image image_of(int width, int height, const std::vector<BracketResult>& results,
+                       BracketStats* stats) {
+  render::Image image(width, height);
+  auto& estimate = image.add_layer("estimate");
+  auto& lower = image.add_layer("lower");
+  auto& upper = image.add_layer("upper");
+  auto& error = image.add_layer("error");
+  auto& quadratures = image.add_layer("quadratures");
+  BracketStats s;
+  for (std::size_t n = 0; n < results.size(); ++n) {
+    const BracketResult& r = results[n];
+    estimate[n] = static_cast<float>(r.intensity.estimate);
+    lower[n] = render::float_down(r.intensity.lower);
+    upper[n] = render::float_up(r.intensity.upper);
+    error[n] = render::float_up(r.intensity.upper - r.intensity.lower);
+    quadratures[n] = static_cast<float>(r.quadratures);
+    ++s.rays;
+    s.quadratures += r.quadratures;
+    s.refinements += r.refinements;
+    s.unmet_pixels += r.met ? 0 : 1;
+    s.widest_error = std::max(s.widest_error, r.intensity.upper - r.intensity.lower);
+    s.brightest_lower = std::max(s.brightest_lower, r.intensity.lower);
+  }
+  if (stats) *stats = s;
+  return image;
+}
+
+}  // namespace
+
+render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
+                         int height, const AebOptions& options, BracketStats* stats,
+                         bool show_progress) {
+  std::vector<BracketResult> results(static_cast<std::size_t>(width) *
+                                     static_cast<std::size_t>(height));
+  for_each_row(width, height, show_progress, "aeb render",
+               [&](int x, int y, RefinementPattern& pattern) {
+                 results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                         static_cast<std::size_t>(x)] =
+                     cast_aeb(hierarchy, camera.pixel_ray(x, y, width, height), options, nullptr,
+                              options.reuse_pattern ? &pattern : nullptr);
+               });
+  return image_of(width, height, results, stats);
+}
+
+render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
+                         int height, const FtbOptions& options, BracketStats* stats,
+                         bool show_progress) {
+  std::vector<BracketResult> results(static_cast<std::size_t>(width) *
+                                     static_cast<std::size_t>(height));
+  for_each_row(width, height, show_progress, "ftb render", [&](int x, int y, RefinementPattern&) {
+    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+            static_cast<std::size_t>(x)] =
+        cast_ftb(hierarchy, camera.pixel_ray(x, y, width, height), options);
+  });
+  return image_of(width, height, results, stats);
+}
+
+render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
+                                 int width, int height, const ProgressiveOptions& options,
+                                 const PassCallback& on_pass) {
+  ECHO4D_CHECK_MSG(options.relative > 0 && options.start_relative >= options.relative &&
+                       options.factor > 1,
+                   "progressive relative " << options.relative << " start "
+                                           << options.start_relative << " factor "
+                                           << options.factor);
+  // δ anchored on a certified lower bound of the brightest pixel; 0 means no pixel is
+  // certifiably bright, and then the absolute tolerance of options.aeb is used throughout.
+  const double unit = relative_tolerance(hierarchy.volume(), camera, width, height, 1.0,
+                                         options.aeb.rule);
+  const double target = unit > 0 ? options.relative * unit : options.aeb.tolerance;
+  double tolerance = unit > 0 ? options.start_relative * unit : target;
+  std::vector<BracketResult> results(static_cast<std::size_t>(width) *
+                                     static_cast<std::size_t>(height));
+  std::vector<char> done(results.size(), 0);
+  render::Image image;
+  for (int pass = 0;; ++pass) {
+    AebOptions aeb = options.aeb;
+    aeb.tolerance = tolerance;
+    BracketStats pass_stats;
+    long recomputed = 0, quadratures = 0, refinements = 0;
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : recomputed, quadratures, refinements)
+    for (int y = 0; y < height; ++y) {
+      RefinementPattern pattern;
+      for (int x = 0; x < width; ++x) {
+        const std::size_t n =
+            static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x);
+        const BracketResult& old = results[n];
+        if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) continue;
+        results[n] = cast_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,
+                              aeb.reuse_pattern ? &pattern : nullptr);
+        done[n] = 1;
+        ++recomputed;
+        quadratures += results[n].quadratures;
+        refinements += results[n].refinements;
+      }
+    }
+    image = image_of(width, height, results, &pass_stats);
+    // This pass's work (the image's statistics describe the current results).
+    pass_stats.rays = recomputed;
+    pass_stats.quadratures = quadratures;
+    pass_stats.refinements = refinements;
+    pass_stats.unmet_pixels = 0;
+    for (const BracketResult& r : results)
+      pass_stats.unmet_pixels += r.intensity.upper - r.intensity.lower <= tolerance ? 0 : 1;
+    const bool last = tolerance <= target;
+    if (on_pass && !on_pass(image, pass, tolerance, pass_stats)) break;
+    if (last) break;
+    tolerance = std::max(target, tolerance / options.factor);
+  }
+  return image;
+}
+
+}  // namespace echo4d::recon

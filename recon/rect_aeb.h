@@ -1,0 +1,140 @@
+// Certified ray integration over a RectHierarchy (method notes §5, thesis §5.2):
+//
+// - AEB, adaptive error bracketing: the ray starts as one segment bounded by PCB from the root's
+//   σ, ε intervals; then select (span-tree descent by the error estimate), refine (split the
+//   segment at its node's plane, PCB bounds for each half from the children's intervals; a
+//   segment inside one cell gets a quadrature rule) and update (leaf-to-root recomposition),
+//   until the ray's intensity interval is at most `tolerance` wide. The interval is certified at
+//   every step, so stopping anywhere (e.g. for a preview) gives valid bounds.
+// - FTB, the thesis's certified front-to-back baseline: refine only the frontmost segment, skip
+//   empty nodes, integrate cells to machine precision, and stop once the accumulated
+//   transparency times the largest possible contribution of the unprocessed rest (PCB upper
+//   bounds) fits in the tolerance.
+//
+// What is certified: the emission-absorption integral of the trilinear data along the ray as cut
+// by the computed (floating-point) plane crossings, each cell piece's end points clamped into
+// its cell — the same convention as cp (recon/rect_raycast.h), to within position rounding.
+// Every PCB bound covers every refinement of its segment, and the refinement of a segment down
+// to cells is unique (split planes depend only on the node), so all intermediate intervals
+// enclose the same value.
+//
+// Beyond the thesis (each measured in docs/results/aeb.md):
+// - leaf_precision = adaptive: a cell segment is integrated by `rule` at the tolerance it needs
+//   now, δ/(n·T̄_front·(1 + Ī_back)) with n the number of cells the ray can cross, and revisited at
+//   a tighter tolerance if the ray later needs it, instead of to machine precision at once
+//   (cheaper intermediate refinement: `auto` picks trapezoid or Simpson at loose tolerances).
+// - cost_aware: selection compares E·weight with weight = 1/(cost of the refinement), preferring
+//   cheap splits over expensive quadratures at equal estimated error.
+// - whole_levels = k: a segment whose node has at most 2^k cells is integrated cell by cell in
+//   one refinement (limits the span tree's depth: fewer selects and updates, no PCB of tiny
+//   nodes).
+// - reuse_pattern (images): each ray first splits the nodes its left neighbour split
+//   (coherence between neighbouring rays), without selection.
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "recon/rect_hierarchy.h"
+#include "render/camera.h"
+#include "render/compositing.h"
+#include "render/image.h"
+#include "render/segment.h"
+
+namespace echo4d::recon {
+
+enum class LeafPrecision {
+  full,      // the thesis: power series to machine precision, never revisited
+  adaptive,  // `rule` at the tolerance needed now, revisited if needed
+};
+
+// The defaults are the combination kept after measuring each idea (docs/results/aeb.md):
+// adaptive leaves, nodes of up to 2 cells integrated whole, the neighbour's pattern reused;
+// cost-aware selection did not pay and is off.
+struct AebOptions {
+  double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
+  render::Rule rule = render::Rule::automatic;  // adaptive leaves
+  LeafPrecision leaf_precision = LeafPrecision::adaptive;
+  bool cost_aware = false;
+  int whole_levels = 1;
+  bool reuse_pattern = true;  // images only (render_aeb / render_progressive)
+  // Relative cost of one quadrature against one split, for cost_aware selection.
+  double quadrature_cost = 8;
+};
+
+struct FtbOptions {
+  double tolerance = 1e-3;
+};
+
+struct BracketResult {
+  render::Amended intensity;     // lower <= exact <= upper; estimate inside
+  render::Amended transparency;  // of the whole ray through the box (AEB; FTB: of what it
+                                 // integrated, with the rest bounded by [0, T̄])
+  bool met = false;              // intensity.upper - intensity.lower <= tolerance
+  long quadratures = 0;          // integrate_segment calls
+  long splits = 0;               // segment splits / descents into a child node
+  long refinements = 0;          // refine steps (splits and quadrature steps)
+  long leaves = 0;               // segments of the final partition (AEB)
+  long evaluations = 0;          // summed SegmentResult::evaluations
+  int span_depth = 0;            // AEB: depth of the final span tree
+};
+
+// The nodes a ray split, to seed its neighbour (AEB reuse_pattern). Sorted node ids.
+struct RefinementPattern {
+  std::vector<std::uint64_t> split_nodes;
+};
+
+// Called with the ray's current composite after the initial bounds and after every refinement
+// (tests check that every intermediate interval encloses the reference).
+using BracketObserver = std::function<void(const render::Composite&)>;
+
+// Thread-safe (per-thread scratch memory, reused). `pattern`: if non-null and
+// options.reuse_pattern, the nodes in it are split first, and on return it holds this ray's.
+BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                       const AebOptions& options, const BracketObserver* observer = nullptr,
+                       RefinementPattern* pattern = nullptr);
+
+BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                       const FtbOptions& options, const BracketObserver* observer = nullptr);
+
+// Whole images: rows in parallel (OpenMP, dynamic schedule), each row's pixels in order by one
+// thread (so reuse_pattern only links pixels of the same row and results do not depend on the
+// thread count). Layers `estimate`, `lower`, `upper`, `error` (upper − lower; bounds rounded
+// outward to float as in render_cp), `quadratures`.
+struct BracketStats {
+  long rays = 0;
+  long quadratures = 0;
+  long refinements = 0;
+  long unmet_pixels = 0;
+  double widest_error = 0;
+  double brightest_lower = 0;
+};
+
+render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
+                         int height, const AebOptions& options, BracketStats* stats = nullptr,
+                         bool show_progress = false);
+render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
+                         int height, const FtbOptions& options, BracketStats* stats = nullptr,
+                         bool show_progress = false);
+
+// Progressive refinement of a whole image (interactive preview): pass 0 certifies every pixel to
+// a coarse tolerance (start_relative × the brightest pixel), each later pass divides the
+// tolerance by `factor` and re-integrates only the pixels whose interval is still too wide,
+// until `relative` is reached. After every pass `on_pass(image, pass, absolute tolerance, stats
+// of that pass)` gets a complete certified image; returning false stops early. The absolute
+// tolerance is anchored on a certified lower bound of the brightest pixel
+// (recon::relative_tolerance), so the last pass meets the same contract as render --rel-tol.
+struct ProgressiveOptions {
+  double relative = 0.002;
+  double start_relative = 1.0;
+  double factor = 4;
+  AebOptions aeb;  // tolerance is set per pass
+};
+using PassCallback =
+    std::function<bool(const render::Image&, int pass, double tolerance, const BracketStats&)>;
+render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
+                                 int width, int height, const ProgressiveOptions& options,
+                                 const PassCallback& on_pass = {});
+
+}  // namespace echo4d::recon

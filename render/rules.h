@@ -1,0 +1,44 @@
+// The four controlled-precision rules for one segment inside one trilinear cell (method notes §3,
+// thesis §4.1), each returning certified [lower, estimate, upper] for the intensity I and the
+// transparency T, plus the automatic choice among them.
+//
+// Shared structure: the segment (s ∈ [0,1], coefficients from trilinear_line.h) is cut into
+// pieces of equal power-of-two length h, small enough that the optical depth across a piece is at
+// most a rule-specific amount (so exponentials never cancel catastrophically and local derivative
+// bounds carry the local attenuation). Each piece is integrated in its own unit variable
+// u ∈ [0,1] (expansion about the piece start) and weighted by the ball enclosure of the
+// transparency in front of it; the truncation budget of a piece is relaxed by that transparency
+// (thesis §4.2). Once the transparency times the largest emission left is below a share of the
+// tolerance, the rest of the segment is bounded by [0, that product] and skipped. T is always
+// exp(-τ(1)) with τ the exact quartic optical depth, so its interval is tight for every rule.
+//
+// Rounding: every quantity is a Ball (render/ball.h), so the returned bounds contain the exact
+// integral of the interpolated data including all floating-point error. `met` is false only when
+// the requested tolerance is below what the rounding (or, for pcb and trapezoid, a work cap: see
+// kMaxPcbPieces, kMaxTrapezoidPanels) allows.
+#pragma once
+
+#include "render/segment.h"
+#include "render/trilinear_line.h"
+
+namespace echo4d::render {
+
+// Work caps of the low-order rules (first and second order: reaching 2^-50 would take ~10^15
+// pieces or ~10^8 panels). Beyond them the rule returns its valid but wider bounds, met = false.
+inline constexpr long kMaxPcbPieces = 1L << 18;
+inline constexpr long kMaxTrapezoidPanels = 1L << 20;
+inline constexpr long kMaxSimpsonPanels = 1L << 16;
+
+SegmentResult integrate_pcb(const SegmentPolynomials& segment, double tolerance);
+SegmentResult integrate_trapezoid(const SegmentPolynomials& segment, double tolerance);
+SegmentResult integrate_simpson(const SegmentPolynomials& segment, double tolerance);
+SegmentResult integrate_power(const SegmentPolynomials& segment, double tolerance);
+
+// The rule `automatic` uses for an absolute tolerance (crossovers measured by bench/rules_bench).
+Rule automatic_rule(double tolerance);
+
+// Dispatch (Rule::automatic resolved by automatic_rule).
+SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule,
+                                    double tolerance);
+
+}  // namespace echo4d::render

@@ -1,0 +1,104 @@
+#include "render/segment.h"
+
+#include <cmath>
+#include <string>
+
+#include "render/rules.h"
+#include "render/trilinear_line.h"
+#include "render/util/error.h"
+
+namespace echo4d::render {
+
+namespace {
+
+std::string number_text(double v) {
+  char buf[40];
+  std::snprintf(buf, sizeof buf, "%.17g", v);
+  return buf;
+}
+
+void validate_field(const std::array<double, 8>& values, const char* name) {
+  for (int i = 0; i < 8; ++i) {
+    const double v = values[i];
+    if (std::isnan(v) || std::isinf(v))
+      throw InputError(std::string(name) + "[" + std::to_string(i) + "] is " + number_text(v) +
+                       ": corner values must be finite");
+    if (v < 0)
+      throw InputError(std::string(name) + "[" + std::to_string(i) + "] = " + number_text(v) +
+                       " is negative: absorption and emission must be >= 0");
+  }
+}
+
+void validate_point(const Eigen::Vector3d& p, const char* name) {
+  for (int i = 0; i < 3; ++i) {
+    if (!std::isfinite(p[i]))
+      throw InputError(std::string(name) + "[" + std::to_string(i) + "] is " + number_text(p[i]) +
+                       ": coordinates must be finite");
+    if (p[i] < 0 || p[i] > 1)
+      throw InputError(std::string(name) + "[" + std::to_string(i) + "] = " + number_text(p[i]) +
+                       " is outside the cell: cell coordinates must lie in [0, 1]");
+  }
+}
+
+void validate(const CellValues& cell, const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+              double tolerance) {
+  validate_field(cell.sigma, "sigma");
+  validate_field(cell.emission, "emission");
+  validate_point(from, "from");
+  validate_point(to, "to");
+  if (!std::isfinite(tolerance) || tolerance < 0)
+    throw InputError("tolerance " + number_text(tolerance) + " must be finite and >= 0");
+}
+
+// A segment of length exactly zero: I = 0 and T = 1 exactly.
+SegmentResult empty_segment() {
+  SegmentResult r;
+  r.intensity = {0, 0, 0};
+  r.transparency = {1, 1, 1};
+  r.met = true;
+  return r;
+}
+
+}  // namespace
+
+Rule parse_rule(std::string_view name) {
+  if (name == "pcb") return Rule::pcb;
+  if (name == "trapezoid") return Rule::trapezoid;
+  if (name == "simpson") return Rule::simpson;
+  if (name == "power") return Rule::power;
+  if (name == "auto") return Rule::automatic;
+  throw InputError("unknown rule '" + std::string(name) +
+                   "' (expected pcb, trapezoid, simpson, power or auto)");
+}
+
+std::string_view rule_name(Rule rule) {
+  switch (rule) {
+    case Rule::pcb: return "pcb";
+    case Rule::trapezoid: return "trapezoid";
+    case Rule::simpson: return "simpson";
+    case Rule::power: return "power";
+    case Rule::automatic: return "auto";
+  }
+  return "?";
+}
+
+SegmentResult integrate_segment(const CellValues& cell, const Eigen::Vector3d& from,
+                                const Eigen::Vector3d& to, double world_length, Rule rule,
+                                double tolerance) {
+  validate(cell, from, to, tolerance);
+  if (!std::isfinite(world_length) || world_length < 0)
+    throw InputError("segment length " + number_text(world_length) + " must be finite and >= 0");
+  if (world_length == 0) return empty_segment();
+  return integrate_polynomials(restrict_to_segment(cell, from, to, Ball(world_length)), rule,
+                               tolerance);
+}
+
+SegmentResult integrate_chord(const CellValues& cell, const Eigen::Vector3d& from,
+                              const Eigen::Vector3d& to, Rule rule, double tolerance) {
+  validate(cell, from, to, tolerance);
+  if (from == to) return empty_segment();
+  return integrate_polynomials(restrict_to_segment(cell, from, to, euclidean_length(from, to)),
+                               rule, tolerance);
+}
+
+}  // namespace echo4d::render

@@ -1,0 +1,179 @@
+#!/usr/bin/env python3
+"""Turns bench/aeb_bench's Google Benchmark JSON into docs/results/aeb.md and PNG plots.
+
+usage: aeb_report.py BENCH.json OUT_DIR SIZE
+"""
+import json
+import math
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+SCENES = [
+    ("cloud", "cloud in front of a grid, 64³ (thesis Fig. 5.24)"),
+    ("bone", "CT-like bone phantom, 192×112×73 (thesis Fig. 5.25)"),
+    ("density", "blobby electron density, 97×97×116 (thesis Fig. 5.26)"),
+]
+METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_best", "cp"]
+LABELS = {
+    "ftb": "FTB (certified front-to-back)",
+    "aeb_thesis": "AEB as in the thesis (leaves to machine precision)",
+    "aeb_adaptive": "AEB, adaptive leaves (cheaper intermediate refinement)",
+    "aeb_cost": "AEB, adaptive + cost-aware selection",
+    "aeb_whole": "AEB, adaptive + depth limited (nodes ≤ 4 cells whole)",
+    "aeb_reuse": "AEB, adaptive + neighbour's pattern reused",
+    "aeb_best": "AEB, kept combination (library default)",
+    "cp": "cp (issue 4, front-to-back per cell, δ/n)",
+}
+
+
+def atomic_write(path, text):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        f.write(text)
+    os.replace(tmp, path)
+
+
+def load(path):
+    with open(path) as f:
+        data = json.load(f)
+    runs, hierarchy = {}, {}
+    for b in data["benchmarks"]:
+        parts = b["name"].split("/")
+        if parts[0] == "BM_Render":
+            scene, method, index = parts[1], parts[2], int(parts[3])
+            runs[(scene, method, index)] = b
+        elif parts[0] == "BM_Hierarchy":
+            hierarchy[parts[1]] = b
+    return data, runs, hierarchy
+
+
+def cpu_ms(b):
+    # Google Benchmark reports cpu_time in the benchmark's unit (ms here).
+    return b["cpu_time"]
+
+
+def main():
+    bench_json, out_dir, size = sys.argv[1], sys.argv[2], int(sys.argv[3])
+    data, runs, hierarchy = load(bench_json)
+    indices = sorted({k[2] for k in runs})
+    md = []
+    md.append("# Adaptive error bracketing (AEB) against the certified front-to-back baseline (FTB)\n")
+    md.append(
+        "Regenerate with `scripts/results/aeb.sh` (bench/aeb_bench, Google Benchmark JSON in "
+        "`docs/results/aeb/aeb_bench.json`). Thesis Figs. 5.24–5.26 on the project's three "
+        f"synthetic scenes, {size}×{size} pixels, one thread (CPU time of the whole image, "
+        f"milliseconds). Machine: {data['context'].get('num_cpus', '?')} shared cores at "
+        f"{data['context'].get('mhz_per_cpu', '?')} MHz, load average "
+        f"{', '.join('%.1f' % x for x in data['context'].get('load_avg', []))} during the run "
+        "(other jobs were running: expect ±20% noise on single timings).\n")
+    md.append(
+        "Tolerances follow the thesis's ladder: δ = relative × I_max with relative = 170%, 43%, 11%, "
+        "2.7%, 0.7%, 0.2% and I_max the brightest pixel of a cp reference image certified at "
+        "100× tighter than the tightest δ. `violations` counts pixels whose certified interval "
+        "misses the reference's certified interval (both contain the exact value, so they must "
+        "intersect); `unmet` pixels wider than δ.\n")
+
+    # Hierarchy memory.
+    md.append("## The hierarchy\n")
+    md.append("| scene | voxels | memory | bytes per voxel | build (1 thread) |")
+    md.append("|---|---|---|---|---|")
+    for scene, _ in SCENES:
+        h = hierarchy.get(scene)
+        if not h:
+            continue
+        md.append(f"| {scene} | {int(h['voxels'])} | {h['bytes'] / 1e6:.2f} MB | "
+                  f"{h['bytes_per_voxel']:.2f} | {cpu_ms(h):.0f} ms |")
+    md.append(
+        "\nImplicit balanced k-d tree (no pointers), float bounds rounded outward, the deepest three "
+        "levels (bricks of ≤ 8 cells down to single cells) computed from the samples on demand. "
+        "The thesis's tree: 2N−1 nodes × 36 bytes = 72 bytes per voxel. (The volume itself holds "
+        "σ and ε as doubles, 16 bytes per voxel, not counted.)\n")
+
+    total_violations = sum(int(b["violations"]) for b in runs.values())
+    total_unmet = sum(int(b["unmet"]) for b in runs.values())
+    md.append("## Certification\n")
+    md.append(f"Over all {len(runs)} images ({len(runs) * size * size} pixels): "
+              f"**{total_violations} violations**, {total_unmet} unmet pixels.\n")
+
+    for scene, title in SCENES:
+        rel = [runs[(scene, "ftb", i)]["relative"] for i in indices if (scene, "ftb", i) in runs]
+        if not rel:
+            continue
+        md.append(f"## {title}\n")
+        md.append(f"![{scene} min/estimate/max/width](aeb/aeb_{scene}.png)\n")
+        md.append(f"![{scene} time and quadratures](aeb/aeb_{scene}_plot.png)\n")
+        md.append("CPU ms (quadratures in thousands):\n")
+        md.append("| method | " + " | ".join(f"{100 * r:.3g}%" for r in rel) + " |")
+        md.append("|---|" + "---|" * len(rel))
+        for m in METHODS:
+            cells = []
+            for i in indices:
+                b = runs.get((scene, m, i))
+                cells.append("—" if b is None else f"{cpu_ms(b):.0f} ({b['quadratures'] / 1e3:.1f}k)")
+            md.append(f"| {m} | " + " | ".join(cells) + " |")
+        ratios = []
+        for i in indices:
+            f, a = runs.get((scene, "ftb", i)), runs.get((scene, "aeb_best", i))
+            if f and a:
+                ratios.append(cpu_ms(f) / cpu_ms(a))
+        md.append("\nFTB time / AEB (kept) time: " + ", ".join(f"{r:.2f}×" for r in ratios) + "\n")
+
+        fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+        for m, style in [("ftb", "k-o"), ("aeb_thesis", "b--s"), ("aeb_best", "r-^"), ("cp", "g:d"),
+                         ("aeb_adaptive", "c-."), ("aeb_whole", "m-."), ("aeb_reuse", "y-.")]:
+            xs, ts, qs = [], [], []
+            for i in indices:
+                b = runs.get((scene, m, i))
+                if b:
+                    xs.append(100 * b["relative"])
+                    ts.append(cpu_ms(b))
+                    qs.append(b["quadratures"] / 1e3)
+            if xs:
+                axes[0].plot(xs, ts, style, label=m)
+                axes[1].plot(xs, qs, style, label=m)
+        for ax, ylabel in [(axes[0], "CPU ms per image"), (axes[1], "quadratures (thousands)")]:
+            ax.set_xscale("log")
+            ax.invert_xaxis()
+            ax.set_xlabel("relative tolerance δ / I_max (%)")
+            ax.set_ylabel(ylabel)
+            ax.grid(True, which="both", alpha=0.3)
+        axes[0].legend(fontsize=8)
+        fig.suptitle(f"{scene}: {size}×{size}, one thread")
+        fig.tight_layout()
+        png = os.path.join(out_dir, "aeb", f"aeb_{scene}_plot.png")
+        fig.savefig(png + ".tmp.png", dpi=90)
+        os.replace(png + ".tmp.png", png)
+        plt.close(fig)
+
+    # Targets.
+    md.append("## Targets (issue 5)\n")
+
+    def ratio(scene, i, num, den):
+        a, b = runs.get((scene, num, i)), runs.get((scene, den, i))
+        return cpu_ms(a) / cpu_ms(b) if a and b else float("nan")
+
+    rel_all = [runs[("cloud", "ftb", i)]["relative"] for i in indices]
+    # 1% lies between 2.7% and 0.7% on the ladder: report both neighbours.
+    near = [i for i in indices if 0.005 <= rel_all[i] <= 0.03]
+    cloud = [ratio("cloud", i, "ftb", "aeb_best") for i in near]
+    md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB/AEB = " +
+              ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
+              (" — **met**" if cloud and min(cloud) >= 10 else " — **not met**"))
+    bone = [ratio("bone", i, "aeb_best", "ftb") for i in indices]
+    md.append("- Bone, AEB ≤ 1.1× FTB's time at every tolerance: AEB/FTB = " +
+              ", ".join(f"{r:.2f}" for r in bone) +
+              (" — **met**" if bone and max(bone) <= 1.1 else " — **not met**"))
+    md.append(f"- Every certified pixel holds against the cp reference: {total_violations} violations"
+              + (" — **met**" if total_violations == 0 else " — **not met**") + "\n")
+
+    md.append(open(os.path.join(os.path.dirname(__file__), "aeb_discussion.md")).read())
+    atomic_write(os.path.join(out_dir, "aeb.md"), "\n".join(md) + "\n")
+
+
+if __name__ == "__main__":
+    main()

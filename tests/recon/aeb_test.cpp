@@ -1,0 +1,383 @@
+// AEB and FTB against independent answers: the long-double Gauss–Legendre ray reference of
+// tests/recon/ray_reference.h (brute-force plane crossings, no shared code) must lie inside the
+// ray's interval at EVERY step of refinement (through the observer), for every variant; the
+// final intervals must meet the tolerance and agree with cp; closed forms for constant volumes;
+// missing rays; images that do not depend on the thread count; progressive passes that stay
+// certified and end at the requested relative tolerance.
+//
+// Slack against the reference: the certified value is the integral along the ray as cut by the
+// floating-point plane crossings (end points clamped into cells, as cp does), while the
+// reference integrates the exact line. The two differ by position rounding, O(1e-16) relative
+// per cell; kGeometrySlack (1e-12 relative) covers that with room and is far below every
+// tolerance tested here (>= 1e-8).
+#include "recon/rect_aeb.h"
+
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "recon/rect_raycast.h"
+#include "recon/rect_traversal.h"
+#include "recon/synthetic_volumes.h"
+#include "tests/recon/ray_reference.h"
+
+namespace echo4d::recon {
+namespace {
+
+constexpr unsigned kSeed = 31337u;
+constexpr double kGeometrySlack = 1e-12;
+
+double uniform(std::mt19937& rng, double lo, double hi) {
+  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
+}
+
+// Random volume: smooth blobs plus noise, empty regions, varied density (optical depths from
+// clear to opaque), anisotropic spacing.
+grid::RectVolume random_volume(std::mt19937& rng) {
+  const std::array<int, 3> dims{3 + static_cast<int>(rng() % 10), 3 + static_cast<int>(rng() % 10),
+                                3 + static_cast<int>(rng() % 10)};
+  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5));
+  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -2, 2), uniform(rng, -2, 2), 0), spacing);
+  const double density = std::pow(10.0, uniform(rng, -2, 0.5));
+  const double empty_below = uniform(rng, -0.5, 0.5);
+  // Noise from 1e-4 (nearly smooth: PCB bounds of small nodes are then tight, so a bound that is
+  // slightly too narrow is caught) to 0.3 (rough).
+  const double noise = std::pow(10.0, uniform(rng, -4, -0.5));
+  const double slope = uniform(rng, 0, 2);  // from near-constant to strongly varying
+  const Eigen::Vector3d c(uniform(rng, 0, dims[0]), uniform(rng, 0, dims[1]), uniform(rng, 0, dims[2]));
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        const double r = (Eigen::Vector3d(i, j, k) - c).norm() / dims[0];
+        const double field = std::exp(-slope * r * r) * (1 + noise * uniform(rng, -1, 1));
+        if (field < empty_below) {
+          v.set(i, j, k, 0, 0);
+        } else {
+          v.set(i, j, k, density * field * (1 + noise * uniform(rng, -1, 1)),
+                field * (1 + noise * uniform(rng, -1, 1)));
+        }
+      }
+  return v;
+}
+
+enum class RayKind { through, axis_aligned, in_plane, inside, missing };
+
+render::Ray random_ray(std::mt19937& rng, const grid::RectVolume& v, RayKind kind) {
+  const Eigen::AlignedBox3d box = v.bounds();
+  const Eigen::Vector3d size = box.sizes(), centre = box.center();
+  const auto inside_point = [&] {
+    return Eigen::Vector3d(box.min().x() + uniform(rng, 0, 1) * size.x(),
+                           box.min().y() + uniform(rng, 0, 1) * size.y(),
+                           box.min().z() + uniform(rng, 0, 1) * size.z());
+  };
+  render::Ray ray;
+  switch (kind) {
+    case RayKind::through: {
+      Eigen::Vector3d d(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      d.normalize();
+      const Eigen::Vector3d target = inside_point();
+      ray.origin = target - 2 * size.norm() * d;
+      ray.direction = d;
+      break;
+    }
+    case RayKind::axis_aligned:
+    case RayKind::in_plane: {
+      const int axis = static_cast<int>(rng() % 3);
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      d[axis] = rng() % 2 ? 1 : -1;
+      ray.origin = inside_point();
+      if (kind == RayKind::in_plane) {
+        // Exactly on grid planes of the two other axes (a cell edge).
+        for (int a = 0; a < 3; ++a) {
+          if (a == axis) continue;
+          const int m = static_cast<int>(rng() % static_cast<unsigned>(v.dims()[a]));
+          ray.origin[a] = v.origin()[a] + m * v.spacing()[a];
+        }
+      }
+      ray.origin[axis] = d[axis] > 0 ? box.min()[axis] - 1 : box.max()[axis] + 1;
+      ray.direction = d;
+      break;
+    }
+    case RayKind::inside: {
+      Eigen::Vector3d d(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      ray.origin = inside_point();
+      ray.direction = d.normalized();
+      break;
+    }
+    case RayKind::missing: {
+      Eigen::Vector3d d(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      d.normalize();
+      // From outside, pointing away from the box.
+      ray.origin = centre + (size.norm() + 1) * d;
+      ray.direction = d;
+      break;
+    }
+  }
+  return ray;
+}
+
+const char* kind_name(RayKind k) {
+  switch (k) {
+    case RayKind::through: return "through";
+    case RayKind::axis_aligned: return "axis_aligned";
+    case RayKind::in_plane: return "in_plane";
+    case RayKind::inside: return "inside";
+    case RayKind::missing: return "missing";
+  }
+  return "?";
+}
+
+struct Variant {
+  std::string name;
+  AebOptions aeb;
+  bool ftb = false;
+};
+
+std::vector<Variant> variants() {
+  std::vector<Variant> out;
+  AebOptions thesis;
+  thesis.leaf_precision = LeafPrecision::full;
+  thesis.whole_levels = 0;
+  out.push_back({"aeb_thesis", thesis});
+  AebOptions defaults;  // the kept combination
+  out.push_back({"aeb_default", defaults});
+  AebOptions adaptive;
+  adaptive.whole_levels = 0;
+  adaptive.reuse_pattern = false;
+  out.push_back({"aeb_adaptive", adaptive});
+  AebOptions cost = adaptive;
+  cost.cost_aware = true;
+  out.push_back({"aeb_cost_aware", cost});
+  AebOptions whole = adaptive;
+  whole.whole_levels = 2;
+  out.push_back({"aeb_whole2", whole});
+  AebOptions pcb_rule = adaptive;
+  pcb_rule.rule = render::Rule::trapezoid;
+  out.push_back({"aeb_trapezoid", pcb_rule});
+  out.push_back({"ftb", AebOptions{}, true});
+  return out;
+}
+
+// Every step's interval must contain the reference; the last must meet the tolerance.
+TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
+  std::mt19937 rng(kSeed);
+  const std::vector<Variant> all = variants();
+  const RayKind kinds[] = {RayKind::through, RayKind::axis_aligned, RayKind::in_plane,
+                           RayKind::inside, RayKind::missing};
+  int checked_steps = 0;
+  for (int trial = 0; trial < 60; ++trial) {
+    const grid::RectVolume v = random_volume(rng);
+    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    for (int r = 0; r < 5; ++r) {
+      const RayKind kind = kinds[r];
+      const render::Ray ray = random_ray(rng, v, kind);
+      const testing::RefIntegral ref = testing::reference_integral(v, ray);
+      const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
+      const double tolerance = std::pow(10.0, uniform(rng, -8, -1));
+      for (const Variant& variant : all) {
+        const std::string where = "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) +
+                                  " ray " + kind_name(kind) + " variant " + variant.name +
+                                  " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
+        int step = 0;
+        const BracketObserver observer = [&](const render::Composite& c) {
+          ++step;
+          ++checked_steps;
+          ASSERT_LE(c.intensity.lower, ref.intensity + slack) << where << " step " << step;
+          ASSERT_GE(c.intensity.upper, ref.intensity - slack) << where << " step " << step;
+          ASSERT_LE(c.intensity.lower, c.intensity.upper) << where;
+          if (!variant.ftb) {  // FTB bounds only the part it has integrated exactly
+            ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack) << where << " step " << step;
+            ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack) << where << " step " << step;
+          }
+        };
+        BracketResult result;
+        if (variant.ftb) {
+          result = cast_ftb(h, ray, FtbOptions{tolerance}, &observer);
+        } else {
+          AebOptions options = variant.aeb;
+          options.tolerance = tolerance;
+          result = cast_aeb(h, ray, options, &observer);
+        }
+        ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol " << tolerance;
+        ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
+        ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
+        ASSERT_LE(result.intensity.lower, result.intensity.estimate) << where;
+        ASSERT_LE(result.intensity.estimate, result.intensity.upper) << where;
+        if (kind == RayKind::missing) {
+          EXPECT_EQ(result.intensity.upper, 0) << where;
+          EXPECT_EQ(result.quadratures, 0) << where;
+        }
+      }
+    }
+  }
+  EXPECT_GT(checked_steps, 10000);  // the observer really saw many intermediate steps
+}
+
+// AEB, FTB and cp (issue 4's certified caster, a separate code path) give overlapping intervals,
+// each within its tolerance.
+TEST(Aeb, AgreesWithFtbAndCp) {
+  std::mt19937 rng(kSeed + 1);
+  for (int trial = 0; trial < 80; ++trial) {
+    const grid::RectVolume v = random_volume(rng);
+    const RectHierarchy h(v);
+    const render::Ray ray = random_ray(rng, v, trial % 4 == 0 ? RayKind::inside : RayKind::through);
+    const double tolerance = std::pow(10.0, uniform(rng, -9, -2));
+    AebOptions options;
+    options.tolerance = tolerance;
+    const BracketResult aeb = cast_aeb(h, ray, options);
+    const BracketResult ftb = cast_ftb(h, ray, FtbOptions{tolerance});
+    const CpResult cp = cast_cp(v, ray, CpOptions{tolerance});
+    const std::string where = "seed " + std::to_string(kSeed + 1) + " trial " + std::to_string(trial);
+    ASSERT_TRUE(aeb.met && ftb.met && cp.met) << where;
+    const double slack = kGeometrySlack * (1 + cp.intensity.upper);
+    for (const render::Amended& a : {aeb.intensity, ftb.intensity}) {
+      EXPECT_LE(a.lower, cp.intensity.upper + slack) << where;
+      EXPECT_GE(a.upper, cp.intensity.lower - slack) << where;
+      EXPECT_NEAR(a.estimate, cp.intensity.estimate, 2 * tolerance + slack) << where;
+    }
+  }
+}
+
+// Closed form: constant σ, ε along any chord of length L: I = ε/σ·(1 − e^{−σL}).
+TEST(Aeb, ConstantVolumeClosedForm) {
+  std::mt19937 rng(kSeed + 2);
+  for (int trial = 0; trial < 50; ++trial) {
+    const double sigma = trial % 5 == 0 ? 0 : uniform(rng, 0.01, 2), emission = uniform(rng, 0.1, 3);
+    grid::RectVolume v({9, 7, 12}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 1.5, 0.7));
+    for (double& s : v.sigma_values()) s = sigma;
+    for (double& e : v.emission_values()) e = emission;
+    const RectHierarchy h(v);
+    const render::Ray ray = random_ray(rng, v, RayKind::through);
+    const BoxClip clip = clip_to_volume(v, ray);
+    if (!clip.hit) continue;
+    const long double length = clip.t_exit - clip.t_enter;
+    const long double exact =
+        sigma == 0 ? emission * length : emission / sigma * -std::expm1(-sigma * length);
+    for (double tolerance : {1e-1, 1e-6, 1e-10}) {
+      AebOptions options;
+      options.tolerance = tolerance;
+      const BracketResult r = cast_aeb(h, ray, options);
+      EXPECT_TRUE(r.met);
+      EXPECT_LE(r.intensity.lower, exact + 1e-12 * exact) << "trial " << trial << " tol " << tolerance;
+      EXPECT_GE(r.intensity.upper, exact - 1e-12 * exact) << "trial " << trial << " tol " << tolerance;
+    }
+    // A constant field is bounded exactly by PCB at the root: no quadrature at all.
+    AebOptions loose;
+    loose.tolerance = 1e-6 * (1 + static_cast<double>(exact));
+    EXPECT_EQ(cast_aeb(h, ray, loose).quadratures, 0) << "trial " << trial;
+  }
+}
+
+// AEB spends its work where the error is: a bright grid behind a weakly varying absorber needs
+// far fewer quadratures than FTB, which has to integrate every cell in front of the grid.
+TEST(Aeb, CloudSceneNeedsFewerQuadraturesThanFtb) {
+  const grid::RectVolume v = cloud_grid_scene(32);
+  const RectHierarchy h(v);
+  const render::Camera camera = render::Camera::framing(v.bounds(), 1.0);
+  long aeb = 0, ftb = 0;
+  for (int y = 2; y < 16; y += 3)
+    for (int x = 2; x < 16; x += 3) {
+      const render::Ray ray = camera.pixel_ray(x, y, 16, 16);
+      AebOptions options;
+      options.tolerance = 0.01;
+      aeb += cast_aeb(h, ray, options).quadratures;
+      ftb += cast_ftb(h, ray, FtbOptions{0.01}).quadratures;
+    }
+  EXPECT_LT(3 * aeb, ftb) << "aeb " << aeb << " ftb " << ftb;
+}
+
+render::Camera test_camera(const grid::RectVolume& v) {
+  return render::Camera::perspective(v.bounds().center() + Eigen::Vector3d(3, 5, 30),
+                                     v.bounds().center(), Eigen::Vector3d::UnitY(), 30);
+}
+
+TEST(Aeb, ImagesDoNotDependOnThreadCount) {
+  std::mt19937 rng(kSeed + 3);
+  const grid::RectVolume v = random_volume(rng);
+  const RectHierarchy h(v);
+  const render::Camera camera = test_camera(v);
+  AebOptions options;
+  options.tolerance = 1e-3;
+  options.reuse_pattern = true;
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const render::Image one = render_aeb(h, camera, 24, 20, options);
+  const render::Image ftb_one = render_ftb(h, camera, 24, 20, FtbOptions{1e-3});
+  omp_set_num_threads(3);
+  const render::Image three = render_aeb(h, camera, 24, 20, options);
+  const render::Image ftb_three = render_ftb(h, camera, 24, 20, FtbOptions{1e-3});
+  omp_set_num_threads(saved);
+  for (const char* layer : {"estimate", "lower", "upper", "quadratures"}) {
+    EXPECT_EQ(one.layer(layer), three.layer(layer)) << layer;
+    EXPECT_EQ(ftb_one.layer(layer), ftb_three.layer(layer)) << layer;
+  }
+}
+
+// Reusing the neighbour's pattern changes the work, never the guarantee.
+TEST(Aeb, PatternReuseKeepsBounds) {
+  std::mt19937 rng(kSeed + 4);
+  for (int trial = 0; trial < 6; ++trial) {
+    const grid::RectVolume v = random_volume(rng);
+    const RectHierarchy h(v);
+    const render::Camera camera = test_camera(v);
+    AebOptions options;
+    options.tolerance = std::pow(10.0, uniform(rng, -6, -2));
+    options.reuse_pattern = true;
+    BracketStats stats;
+    const render::Image image = render_aeb(h, camera, 12, 12, options, &stats);
+    EXPECT_EQ(stats.unmet_pixels, 0);
+    for (int y = 0; y < 12; y += 3)
+      for (int x = 0; x < 12; x += 2) {
+        const testing::RefIntegral ref = testing::reference_integral(v, camera.pixel_ray(x, y, 12, 12));
+        const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
+        EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "trial " << trial;
+        EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "trial " << trial;
+      }
+  }
+}
+
+TEST(Aeb, ProgressivePassesStayCertifiedAndTighten) {
+  std::mt19937 rng(kSeed + 5);
+  const grid::RectVolume v = random_volume(rng);
+  const RectHierarchy h(v);
+  const render::Camera camera = test_camera(v);
+  ProgressiveOptions options;
+  options.relative = 0.01;
+  options.start_relative = 1.0;
+  options.factor = 4;
+  std::vector<double> tolerances;
+  const render::Image final_image = render_progressive(
+      h, camera, 10, 10, options,
+      [&](const render::Image& image, int pass, double tolerance, const BracketStats& stats) {
+        EXPECT_EQ(pass, static_cast<int>(tolerances.size()));
+        tolerances.push_back(tolerance);
+        EXPECT_EQ(stats.unmet_pixels, 0) << "pass " << pass;
+        for (int y = 0; y < 10; y += 3)
+          for (int x = 0; x < 10; x += 3) {
+            const testing::RefIntegral ref = testing::reference_integral(v, camera.pixel_ray(x, y, 10, 10));
+            const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
+            EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "pass " << pass;
+            EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "pass " << pass;
+            EXPECT_LE(image.at("error", x, y), tolerance * (1 + 1e-6)) << "pass " << pass;
+          }
+        return true;
+      });
+  ASSERT_GE(tolerances.size(), 3u);  // 1.0 → 0.25 → 0.0625 → 0.015625 → 0.01
+  for (std::size_t p = 1; p < tolerances.size(); ++p) EXPECT_LT(tolerances[p], tolerances[p - 1]);
+  // The last pass meets the relative target: δ = 1% of a certified lower bound L of the
+  // brightest pixel. Every interval is at most δ wide, so that pixel's AEB lower bound is at
+  // least L − δ = 0.99·L, hence widest <= δ <= 0.01·brightest / 0.99.
+  double brightest = 0, widest = 0;
+  for (std::size_t n = 0; n < final_image.pixel_count(); ++n) {
+    brightest = std::max(brightest, static_cast<double>(final_image.layer("lower")[n]));
+    widest = std::max(widest, static_cast<double>(final_image.layer("error")[n]));
+  }
+  EXPECT_LE(widest, 0.01 * brightest / 0.99 * (1 + 1e-6) + 1e-300);
+}
+
+}  // namespace
+}  // namespace echo4d::recon

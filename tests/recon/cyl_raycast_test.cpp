@@ -1,0 +1,295 @@
+// Certified cylindrical ray integrals (cylcp) against an independent long-double reference, and
+// the cylpc baseline converging to it as its step shrinks.
+//
+// The reference shares no code with recon/cyl_raycast: σ and ε are its own trilinear-cylindrical
+// interpolant of the raw samples in long double (point → hypotl/atan2l → index coordinates →
+// trilinear), and the emission-absorption integral is composite Gauss–Legendre in long double over
+// pieces split at the traversal's crossings and at the closest approach to the axis (where r(t)
+// has its kink or near-singularity), with the optical depth integrated by a nested Gauss–Legendre
+// rule from each piece's start. Its own error is estimated by halving the sub-intervals; the
+// certified interval must contain the reference within that estimate.
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <sstream>
+#include <vector>
+
+#include "recon/cyl_raycast.h"
+#include "recon/cyl_traversal.h"
+#include "render/util/error.h"
+
+namespace echo4d::recon {
+namespace {
+
+using Real = long double;
+constexpr Real kPi = 3.141592653589793238462643383279502884L;
+constexpr unsigned kSeed = 61213;
+
+grid::CylindricalVolume random_volume(unsigned seed, double sigma_scale, double emission_scale) {
+  grid::CylindricalGrid g;
+  g.nr = 6;
+  g.ny = 5;
+  g.nphi = 12;
+  g.dr = 1.3;
+  g.y0 = -2.0;
+  g.dy = 0.9;
+  g.phi0 = 0.3;
+  grid::CylindricalVolume v(g, {"absorption", "emission"});
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        v.at(0, i, j, k) = static_cast<float>(sigma_scale * u(rng));
+        v.at(1, i, j, k) = static_cast<float>(emission_scale * u(rng));
+      }
+  for (auto& c : v.coverage()) c = grid::kMeasured;
+  v.unify_axis();  // the axis is one point per j
+  return v;
+}
+
+// ---- the independent reference ----
+
+struct Reference {
+  const grid::CylindricalVolume& v;
+
+  void fields(const render::Ray& ray, Real t, Real& sigma, Real& emission) const {
+    const auto& g = v.grid();
+    const Real x = ray.origin.x() + t * static_cast<Real>(ray.direction.x());
+    const Real y = ray.origin.y() + t * static_cast<Real>(ray.direction.y());
+    const Real z = ray.origin.z() + t * static_cast<Real>(ray.direction.z());
+    Real ri = std::hypot(x, z) / static_cast<Real>(g.dr);
+    Real yj = (y - static_cast<Real>(g.y0)) / static_cast<Real>(g.dy);
+    Real p = (std::atan2(z, x) - static_cast<Real>(g.phi0)) / (2 * kPi / g.nphi);
+    p = std::fmod(p, static_cast<Real>(g.nphi));
+    if (p < 0) p += g.nphi;
+    ri = std::clamp<Real>(ri, 0, g.nr - 1);  // the clip's rounding: nearest point inside
+    yj = std::clamp<Real>(yj, 0, g.ny - 1);
+    const int i0 = std::min(static_cast<int>(ri), g.nr - 2);
+    const int j0 = std::min(static_cast<int>(yj), g.ny - 2);
+    const int k0 = static_cast<int>(p) % g.nphi;
+    const Real wr = ri - i0, wy = yj - j0, wp = p - std::floor(p);
+    Real out[2] = {0, 0};
+    for (int f = 0; f < 2; ++f)
+      for (int c = 0; c < 8; ++c) {
+        const int di = c & 1, dj = (c >> 1) & 1, dk = (c >> 2) & 1;
+        const Real w = (di ? wr : 1 - wr) * (dj ? wy : 1 - wy) * (dk ? wp : 1 - wp);
+        out[f] += w * v.at(f, i0 + di, j0 + dj, (k0 + dk) % g.nphi);
+      }
+    sigma = out[0];
+    emission = out[1];
+  }
+};
+
+void gauss_legendre(int n, std::vector<Real>& x, std::vector<Real>& w) {
+  x.assign(n, 0);
+  w.assign(n, 0);
+  for (int i = 0; i < n; ++i) {
+    Real r = std::cos(kPi * (i + 0.75L) / (n + 0.5L)), dp = 0;
+    for (int it = 0; it < 100; ++it) {
+      Real p0 = 1, p1 = r;
+      for (int k = 2; k <= n; ++k) {
+        const Real p2 = ((2 * k - 1) * r * p1 - (k - 1) * p0) / k;
+        p0 = p1;
+        p1 = p2;
+      }
+      dp = n * (r * p1 - p0) / (r * r - 1);
+      const Real dx = p1 / dp;
+      r -= dx;
+      if (std::fabs(dx) < 1e-19L) break;
+    }
+    x[i] = r;
+    w[i] = 2 / ((1 - r * r) * dp * dp);
+  }
+}
+
+struct RefResult {
+  Real intensity = 0, transparency = 1;
+};
+
+// I and T with `sub` equal sub-intervals per piece, 10-point Gauss–Legendre (nested for τ).
+RefResult reference_integral(const grid::CylindricalVolume& v, const render::Ray& ray, int sub) {
+  const Reference ref{v};
+  std::vector<Real> cuts;
+  CylTraversal walk(v.grid(), ray);
+  CylSegment s;
+  while (walk.next(s)) {
+    if (cuts.empty()) cuts.push_back(s.t_enter);
+    cuts.push_back(s.t_exit);
+  }
+  RefResult out;
+  if (cuts.empty()) return out;
+  const Real a = Real(ray.direction.x()) * ray.direction.x() + Real(ray.direction.z()) * ray.direction.z();
+  if (a > 0) {
+    const Real ts = -(Real(ray.origin.x()) * ray.direction.x() + Real(ray.origin.z()) * ray.direction.z()) / a;
+    if (ts > cuts.front() && ts < cuts.back()) cuts.push_back(ts);
+    std::sort(cuts.begin(), cuts.end());
+  }
+  std::vector<Real> x, w;
+  gauss_legendre(10, x, w);
+  Real tau = 0;  // optical depth from the entry
+  auto depth = [&](Real from, Real to) {
+    Real sum = 0;
+    for (std::size_t q = 0; q < x.size(); ++q) {
+      const Real t = 0.5L * (from + to) + 0.5L * (to - from) * x[q];
+      Real sg, em;
+      ref.fields(ray, t, sg, em);
+      sum += w[q] * sg;
+    }
+    return 0.5L * (to - from) * sum;
+  };
+  for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
+    for (int m = 0; m < sub; ++m) {
+      const Real u0 = cuts[c] + (cuts[c + 1] - cuts[c]) * m / sub;
+      const Real u1 = cuts[c] + (cuts[c + 1] - cuts[c]) * (m + 1) / sub;
+      Real sum = 0;
+      for (std::size_t q = 0; q < x.size(); ++q) {
+        const Real t = 0.5L * (u0 + u1) + 0.5L * (u1 - u0) * x[q];
+        Real sg, em;
+        ref.fields(ray, t, sg, em);
+        sum += w[q] * em * std::exp(-(tau + depth(u0, t)));
+      }
+      out.intensity += 0.5L * (u1 - u0) * sum;
+      tau += depth(u0, u1);
+    }
+  }
+  out.transparency = std::exp(-tau);
+  return out;
+}
+
+std::string describe(const render::Ray& ray) {
+  std::ostringstream os;
+  os.precision(17);
+  os << "origin (" << ray.origin.transpose() << ") direction (" << ray.direction.transpose() << ")";
+  return os.str();
+}
+
+void expect_contains(const grid::CylindricalVolume& v, const CylField& field,
+                     const render::Ray& ray, double tolerance, const std::string& label) {
+  SCOPED_TRACE(label + ": " + describe(ray));
+  const RefResult coarse = reference_integral(v, ray, 4), fine = reference_integral(v, ray, 8);
+  const Real ref_error = std::fabs(fine.intensity - coarse.intensity) + 1e-15L;
+  const Real t_error = std::fabs(fine.transparency - coarse.transparency) + 1e-15L;
+  const CylCpResult r = cast_cylcp(field, ray, CylCpOptions{tolerance});
+  EXPECT_TRUE(r.met) << "width " << r.intensity.upper - r.intensity.lower;
+  EXPECT_LE(r.intensity.upper - r.intensity.lower, tolerance);
+  EXPECT_LE(r.intensity.lower, fine.intensity + ref_error)
+      << "reference " << static_cast<double>(fine.intensity) << " ± " << static_cast<double>(ref_error);
+  EXPECT_GE(r.intensity.upper, fine.intensity - ref_error)
+      << "reference " << static_cast<double>(fine.intensity) << " ± " << static_cast<double>(ref_error);
+  EXPECT_LE(r.transparency.lower, fine.transparency + t_error);
+  EXPECT_GE(r.transparency.upper, fine.transparency - t_error);
+  EXPECT_LE(r.intensity.lower, r.intensity.estimate);
+  EXPECT_LE(r.intensity.estimate, r.intensity.upper);
+  // The reference must itself be far more accurate than what it checks.
+  EXPECT_LT(ref_error, 0.05L * tolerance);
+}
+
+render::Ray towards(const Eigen::Vector3d& origin, const Eigen::Vector3d& target) {
+  return render::Ray{origin, (target - origin).normalized()};
+}
+
+TEST(CylCp, RandomRaysContainTheReference) {
+  const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
+  const CylField field(v);
+  std::mt19937_64 rng(kSeed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int n = 0; n < 24; ++n) {
+    const Eigen::Vector3d origin(12 * u(rng), 6 * u(rng), 12 * u(rng));
+    const Eigen::Vector3d target(6 * u(rng), -0.2 + 1.6 * u(rng), 6 * u(rng));
+    expect_contains(v, field, towards(origin, target), 2e-3,
+                    "random ray " + std::to_string(n) + " (seed " + std::to_string(kSeed) +
+                        "; replay: --gtest_filter=CylCp.RandomRaysContainTheReference)");
+  }
+}
+
+TEST(CylCp, HardRays) {
+  const grid::CylindricalVolume v = random_volume(kSeed + 1, 1.0, 1.0);
+  const CylField field(v);
+  const double tol = 2e-3;
+  // Exactly through the axis (L = 0), grazing it at 1e-6 mm, tangent to r_2, along y, on the
+  // axis, eye inside, through the φ wrap.
+  expect_contains(v, field, render::Ray{{-9, 0.1, 0}, {1, 0, 0}}, tol, "through the axis");
+  expect_contains(v, field, towards({-9, -1, 1e-6}, {9, 1.2, 1e-6}), tol, "grazing the axis");
+  expect_contains(v, field, render::Ray{{-9, 0.3, 2.6}, {1, 0, 0}}, tol, "tangent to r_2");
+  expect_contains(v, field, render::Ray{{1.1, -5, -2.2}, {0, 1, 0}}, tol, "along y");
+  expect_contains(v, field, render::Ray{{0, 5, 0}, {0, -1, 0}}, tol, "on the axis");
+  expect_contains(v, field, towards({0.7, 0.2, -0.4}, {5, -1, 3}), tol, "eye inside");
+  expect_contains(v, field, towards({6, 0.4, -3}, {6, 0.1, 3}), tol, "across the phi wrap");
+}
+
+TEST(CylCp, ZeroAndDenseAbsorption) {
+  const grid::CylindricalVolume clear = random_volume(kSeed + 2, 0.0, 1.0);
+  const CylField clear_field(clear);
+  expect_contains(clear, clear_field, towards({-10, 0.5, -7}, {3, -1, 2}), 2e-3, "sigma = 0");
+  const grid::CylindricalVolume dense = random_volume(kSeed + 3, 40.0, 30.0);
+  const CylField dense_field(dense);
+  expect_contains(dense, dense_field, towards({-10, 0.5, -7}, {3, -1, 2}), 2e-3, "dense sigma");
+  expect_contains(dense, dense_field, towards({-9, -1, 1e-6}, {9, 1.2, 1e-6}), 2e-3,
+                  "dense sigma grazing the axis");
+}
+
+TEST(CylCp, MissesAreExactlyZero) {
+  const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
+  const CylField field(v);
+  const CylCpResult r = cast_cylcp(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, CylCpOptions{1e-3});
+  EXPECT_TRUE(r.met);
+  EXPECT_EQ(r.intensity.upper, 0.0);
+  EXPECT_EQ(r.transparency.lower, 1.0);
+  EXPECT_EQ(cast_cylpc(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, PcOptions{0.1}).intensity, 0.0);
+}
+
+TEST(CylCp, RejectsNegativeOrMissingFields) {
+  grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
+  v.at(0, 2, 1, 3) = -0.5f;
+  EXPECT_THROW(CylField{v}, InputError);
+  grid::CylindricalVolume intensity(v.grid(), {"intensity"});
+  EXPECT_THROW(CylField{intensity}, InputError);
+}
+
+TEST(CylPc, ConvergesToTheCertifiedValue) {
+  const grid::CylindricalVolume v = random_volume(kSeed + 4, 1.0, 1.0);
+  const CylField field(v);
+  const render::Ray ray = towards({-10, 0.5, -7}, {3, -0.5, 2});
+  const CylCpResult cp = cast_cylcp(field, ray, CylCpOptions{1e-5});
+  ASSERT_TRUE(cp.met);
+  ASSERT_GT(cp.intensity.lower, 0.1);  // a ray with something to get wrong
+  double previous = 1e300;
+  for (double step : {0.4, 0.1, 0.025, 0.00625}) {
+    const PcResult pc = cast_cylpc(field, ray, PcOptions{step});
+    const double error = std::max(pc.intensity - cp.intensity.upper, cp.intensity.lower - pc.intensity);
+    const double distance = std::max(error, 0.0);
+    // The midpoint rule is O(step) at the kinks of the interpolant at cell faces and O(step²)
+    // inside cells: a 4× smaller step must at least halve the error (or be inside the bounds).
+    EXPECT_TRUE(distance <= 0.5 * previous || distance == 0) << "step " << step << " error " << distance;
+    previous = std::max(distance, 1e-300);
+  }
+  const PcResult finest = cast_cylpc(field, ray, PcOptions{0.00625});
+  EXPECT_NEAR(finest.intensity, cp.intensity.estimate, 2e-4);
+}
+
+TEST(CylCp, ImagesDoNotDependOnTheThreadCount) {
+  const grid::CylindricalVolume v = random_volume(kSeed + 5, 1.0, 1.0);
+  const CylField field(v);
+  const render::Camera camera = render::Camera::framing(cylindrical_bounds(v.grid()), 1.5);
+  const int threads = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const render::Image one = render_cylcp(field, camera, 24, 16, CylCpOptions{1e-2});
+  const render::Image pc_one = render_cylpc(field, camera, 24, 16, PcOptions{0.2});
+  omp_set_num_threads(2);
+  const render::Image two = render_cylcp(field, camera, 24, 16, CylCpOptions{1e-2});
+  const render::Image pc_two = render_cylpc(field, camera, 24, 16, PcOptions{0.2});
+  omp_set_num_threads(threads);
+  for (const char* layer : {"estimate", "lower", "upper", "error"})
+    EXPECT_EQ(one.layer(layer), two.layer(layer)) << layer;
+  EXPECT_EQ(pc_one.layer("estimate"), pc_two.layer("estimate"));
+  // Something was rendered and every bound is within tolerance.
+  EXPECT_GT(*std::max_element(one.layer("lower").begin(), one.layer("lower").end()), 0.1f);
+  EXPECT_LE(*std::max_element(one.layer("error").begin(), one.layer("error").end()), 1e-2f);
+}
+
+}  // namespace
+}  // namespace echo4d::recon

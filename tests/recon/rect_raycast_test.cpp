@@ -1,0 +1,271 @@
+// cp and pc ray casting against closed forms (constant volumes; linear σ with ε = c·σ), against
+// the independent long-double reference of tests/recon/ray_reference.h on random volumes and
+// rays, the measured convergence order of pc, and thread-count independence of images.
+#include "recon/rect_raycast.h"
+
+#include <gtest/gtest.h>
+#include <omp.h>
+
+#include <cmath>
+#include <cstring>
+#include <random>
+
+#include "recon/synthetic_volumes.h"
+#include "tests/recon/ray_reference.h"
+
+namespace echo4d::recon {
+namespace {
+
+using grid::RectVolume;
+using render::Ray;
+using testing::Real;
+
+Ray make_ray(Eigen::Vector3d origin, Eigen::Vector3d direction) {
+  return Ray{origin, direction.normalized()};
+}
+
+// Length of the ray inside the box, from the independent reference, in long double.
+Real inside_length(const RectVolume& v, const Ray& ray) {
+  const auto r = testing::reference_cells(v, ray);
+  return r.hit ? r.t_exit - r.t_enter : 0;
+}
+
+// Slack for comparing a certified interval with a long-double value: the reference itself is
+// exact only to long-double rounding, and the cp path is the chain of the traversal's rounded
+// crossing points, which lie within a few ulps of the exact ray (geometric rounding is not part
+// of the certificate; see recon/rect_raycast.h). Both are ~1e-16 relative to the integral's
+// scale, so 1e-14 of the scale never hides a real containment failure of a tolerance >= 1e-12.
+Real slack(Real scale) { return 1e-14L * (1 + scale); }
+
+void expect_contains(const render::Amended& a, Real exact, Real scale, const std::string& ctx) {
+  EXPECT_LE(static_cast<Real>(a.lower), exact + slack(scale)) << ctx;
+  EXPECT_GE(static_cast<Real>(a.upper), exact - slack(scale)) << ctx;
+  EXPECT_LE(a.lower, a.estimate) << ctx;
+  EXPECT_LE(a.estimate, a.upper) << ctx;
+}
+
+std::vector<Ray> probe_rays(const RectVolume& v, unsigned seed, int count) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  const Eigen::Vector3d lo = v.bounds().min(), ext = v.bounds().diagonal();
+  std::vector<Ray> rays;
+  // Fixed special rays first: axis-aligned, in a face, origin inside.
+  const Eigen::Vector3d c = v.bounds().center();
+  rays.push_back(make_ray(c - 3 * ext.x() * Eigen::Vector3d::UnitX(), {1, 0, 0}));
+  rays.push_back(make_ray(Eigen::Vector3d(c.x(), lo.y() + v.spacing().y(), lo.z() - 1), {0, 0, 1}));
+  rays.push_back(make_ray(c, {0.3, -0.5, 0.8}));
+  while (static_cast<int>(rays.size()) < count) {
+    Eigen::Vector3d o, target;
+    for (int a = 0; a < 3; ++a) {
+      o[a] = lo[a] - ext[a] + 3 * ext[a] * u(rng);
+      target[a] = lo[a] + ext[a] * u(rng);
+    }
+    if ((target - o).norm() == 0) continue;
+    rays.push_back(make_ray(o, target - o));
+  }
+  return rays;
+}
+
+TEST(PcRaycast, ConstantVolumeIsExactForAnyStep) {
+  const RectVolume v = constant_volume({5, 4, 6}, {1, -2, 0.5}, {0.7, 1.3, 0.4}, 0.8, 1.7);
+  for (const Ray& ray : probe_rays(v, 5, 20)) {
+    const Real L = inside_length(v, ray);
+    const Real exact_i = 1.7L / 0.8L * -std::expm1(-0.8L * L);
+    const Real exact_t = std::exp(-0.8L * L);
+    for (double step : {0.05, 0.37, 1.0, 100.0}) {
+      const PcResult r = cast_pc(v, ray, PcOptions{step});
+      EXPECT_NEAR(r.intensity, static_cast<double>(exact_i), 1e-13) << "step " << step;
+      EXPECT_NEAR(r.transparency, static_cast<double>(exact_t), 1e-13) << "step " << step;
+    }
+  }
+}
+
+TEST(PcRaycast, ZeroAbsorptionUsesTheLimit) {
+  const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 0.0, 2.0);
+  const Ray ray = make_ray({-1, 0.5, 0.5}, {1, 0, 0});
+  const PcResult r = cast_pc(v, ray, PcOptions{0.3});
+  EXPECT_NEAR(r.intensity, 4.0, 1e-14);
+  EXPECT_EQ(r.transparency, 1.0);
+}
+
+TEST(PcRaycast, MissingRayIsEmpty) {
+  const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 1.0, 1.0);
+  const PcResult r = cast_pc(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), PcOptions{0.1});
+  EXPECT_EQ(r.intensity, 0.0);
+  EXPECT_EQ(r.transparency, 1.0);
+}
+
+RectVolume random_volume(unsigned seed, std::array<int, 3> dims, double sigma_scale,
+                         double emission_scale) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  RectVolume v(dims, Eigen::Vector3d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5),
+               Eigen::Vector3d(0.5 + u(rng), 0.5 + u(rng), 0.5 + u(rng)));
+  for (auto& s : v.sigma_values()) s = sigma_scale * u(rng);
+  for (auto& e : v.emission_values()) e = emission_scale * u(rng);
+  return v;
+}
+
+// The error of pc against the exact integral as the step halves. Midpoint sampling of each step
+// is a midpoint rule for both the optical depth and the emission, so the error falls as S²
+// (second order) on piecewise-smooth trilinear data: the kinks at cell faces cost O(S²) each and
+// their number is fixed. (A left-endpoint Riemann sum, as in most production ray casters, would
+// be first order; the brief's "order ≈ 1" expectation does not hold for midpoint sampling.)
+// A single ray's error oscillates in sign with where the faces fall between samples, so the
+// order is measured on the mean absolute error over many rays, over the last three halvings.
+TEST(PcRaycast, ConvergesAtSecondOrderAsTheStepHalves) {
+  const RectVolume v = random_volume(42, {6, 5, 7}, 0.8, 1.0);
+  constexpr int kHalvings = 7;
+  std::vector<double> mean_error(kHalvings, 0.0);
+  int rays = 0;
+  for (const Ray& ray : probe_rays(v, 9, 60)) {
+    const auto ref = testing::reference_integral(v, ray);
+    if (ref.intensity < 0.05L) continue;  // grazing rays add only noise
+    ++rays;
+    for (int m = 0; m < kHalvings; ++m) {
+      const double step = 0.25 * std::ldexp(1.0, -m);
+      const PcResult r = cast_pc(v, ray, PcOptions{step});
+      mean_error[m] += std::fabs(static_cast<double>(r.intensity - ref.intensity));
+    }
+  }
+  ASSERT_GE(rays, 30);
+  std::string trace;
+  for (double e : mean_error) trace += std::to_string(e / rays) + " ";
+  const double order = std::log2(mean_error[3] / mean_error[6]) / 3;
+  EXPECT_NEAR(order, 2.0, 0.25) << "mean errors " << trace;
+  std::printf("pc measured order %.3f (mean |error| per halving: %s)\n", order, trace.c_str());
+}
+
+TEST(CpRaycast, ConstantVolumeContainsTheClosedFormAndMeetsTheTolerance) {
+  for (double sigma : {0.0, 1e-3, 0.8, 5.0}) {
+    const RectVolume v = constant_volume({5, 4, 6}, {1, -2, 0.5}, {0.7, 1.3, 0.4}, sigma, 1.7);
+    for (const Ray& ray : probe_rays(v, 17, 16)) {
+      const Real L = inside_length(v, ray);
+      const Real exact = sigma == 0 ? 1.7L * L : 1.7L / sigma * -std::expm1(-sigma * L);
+      for (double tol : {1e-2, 1e-6, 1e-10, 1e-12}) {
+        const CpResult r = cast_cp(v, ray, CpOptions{tol});
+        const std::string ctx = "sigma " + std::to_string(sigma) + " tol " + std::to_string(tol);
+        expect_contains(r.intensity, exact, exact, ctx);
+        expect_contains(r.transparency, std::exp(-sigma * L), 1, ctx);
+        EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
+        EXPECT_LE(r.intensity.width(), tol) << ctx;
+      }
+    }
+  }
+}
+
+// Linear σ with ε = c·σ: I = c·(1 − T) and T = exp(−L·σ(midpoint)) exactly (σ is linear along
+// the ray, so its integral is the midpoint value times the length).
+TEST(CpRaycast, LinearAbsorptionWithProportionalEmission) {
+  const Eigen::Vector3d g(0.05, 0.1, 0.02);
+  const double c = 2.5;
+  const RectVolume v = linear_volume({7, 6, 5}, {0, 0, 0}, {1, 0.75, 1.5}, 0.1, g, c * 0.1, c * g);
+  for (const Ray& ray : probe_rays(v, 23, 24)) {
+    const auto cells = testing::reference_cells(v, ray);
+    if (!cells.hit) continue;
+    Eigen::Matrix<Real, 3, 1> mid;
+    for (int a = 0; a < 3; ++a)
+      mid[a] = ray.origin[a] + 0.5L * (cells.t_enter + cells.t_exit) * ray.direction[a];
+    const Real sigma_mid = 0.1L + g.x() * mid[0] + g.y() * mid[1] + g.z() * mid[2];
+    const Real T = std::exp(-(cells.t_exit - cells.t_enter) * sigma_mid);
+    for (double tol : {1e-3, 1e-9}) {
+      const CpResult r = cast_cp(v, ray, CpOptions{tol});
+      expect_contains(r.intensity, c * (1 - T), c, "tol " + std::to_string(tol));
+      expect_contains(r.transparency, T, 1, "tol " + std::to_string(tol));
+      EXPECT_TRUE(r.met);
+    }
+  }
+}
+
+// Random volumes and rays against the long-double Gauss–Legendre reference, every rule.
+TEST(CpRaycast, ContainsTheReferenceOnRandomVolumes) {
+  const unsigned seed = 777;
+  int cases = 0;
+  for (int trial = 0; trial < 12; ++trial) {
+    const RectVolume v = random_volume(seed + trial, {4 + trial % 3, 5, 3 + trial % 4},
+                                       trial % 2 ? 2.0 : 0.3, trial % 3 ? 1.0 : 50.0);
+    for (const Ray& ray : probe_rays(v, seed * 31 + trial, 10)) {
+      const auto ref = testing::reference_integral(v, ray);
+      for (render::Rule rule : {render::Rule::automatic, render::Rule::power,
+                                render::Rule::simpson, render::Rule::trapezoid}) {
+        for (double tol : {1e-2, 1e-6, 1e-10}) {
+          if (rule == render::Rule::trapezoid && tol < 1e-8) continue;  // work cap of R's rule
+          const CpResult r = cast_cp(v, ray, CpOptions{tol, rule});
+          const std::string ctx = "seed " + std::to_string(seed) + " trial " +
+                                  std::to_string(trial) + " rule " +
+                                  std::string(render::rule_name(rule)) + " tol " +
+                                  std::to_string(tol);
+          expect_contains(r.intensity, ref.intensity, ref.intensity, ctx);
+          expect_contains(r.transparency, ref.transparency, 1, ctx);
+          EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
+          ++cases;
+          if (HasFailure()) return;
+        }
+      }
+    }
+  }
+  EXPECT_GT(cases, 1000);
+}
+
+// A dense volume: the ray becomes opaque early; the back is bounded, not integrated, and the
+// result still contains the closed form.
+TEST(CpRaycast, OpaqueRaysTerminateEarlyWithValidBounds) {
+  const RectVolume v = constant_volume({40, 3, 3}, {0, 0, 0}, {1, 1, 1}, 3.0, 1.0);
+  const Ray ray = make_ray({-1, 1.5, 1.5}, {1, 0, 0});
+  const CpResult r = cast_cp(v, ray, CpOptions{1e-6});
+  const Real exact = 1.0L / 3 * -std::expm1(-3.0L * 39);
+  expect_contains(r.intensity, exact, 1, "opaque");
+  EXPECT_TRUE(r.met);
+  EXPECT_TRUE(r.terminated_early);
+  EXPECT_LT(r.quadratures, 10);
+  EXPECT_EQ(r.segments, 39);
+}
+
+TEST(CpRaycast, MissingRayIsExactlyEmpty) {
+  const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 1.0, 1.0);
+  const CpResult r = cast_cp(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), CpOptions{1e-9});
+  EXPECT_EQ(r.intensity.lower, 0.0);
+  EXPECT_EQ(r.intensity.upper, 0.0);
+  EXPECT_EQ(r.transparency.lower, 1.0);
+  EXPECT_EQ(r.segments, 0);
+  EXPECT_TRUE(r.met);
+}
+
+// pc converges to the certified value: the cp interval at 1e-12 serves as the exact value.
+TEST(CpRaycast, PcConvergesToTheCertifiedValue) {
+  const RectVolume v = random_volume(99, {5, 5, 5}, 1.0, 1.0);
+  const Ray ray = make_ray({-3, 0.4, 0.7}, {1, 0.2, 0.3});
+  const CpResult cp = cast_cp(v, ray, CpOptions{1e-12});
+  ASSERT_TRUE(cp.met);
+  double previous = INFINITY;
+  for (int m = 0; m < 6; ++m) {
+    const double step = 0.5 * std::ldexp(1.0, -m);
+    const double err = std::fabs(cast_pc(v, ray, PcOptions{step}).intensity - cp.intensity.estimate);
+    EXPECT_LT(err, previous) << "step " << step;
+    previous = err;
+  }
+  EXPECT_LT(previous, 1e-4);
+}
+
+TEST(CpRender, ImagesDoNotDependOnTheThreadCount) {
+  const RectVolume v = random_volume(5, {6, 6, 6}, 1.0, 1.0);
+  const auto camera = render::Camera::framing(v.bounds(), 40.0 / 30.0);
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const render::Image one = render_cp(v, camera, 40, 30, CpOptions{1e-6});
+  const render::Image pc_one = render_pc(v, camera, 40, 30, PcOptions{0.1});
+  omp_set_num_threads(2);
+  const render::Image two = render_cp(v, camera, 40, 30, CpOptions{1e-6});
+  const render::Image pc_two = render_pc(v, camera, 40, 30, PcOptions{0.1});
+  omp_set_num_threads(saved);
+  for (const char* layer : {"estimate", "lower", "upper", "error"})
+    EXPECT_EQ(0, std::memcmp(one.layer(layer).data(), two.layer(layer).data(),
+                             one.layer(layer).size() * sizeof(float)))
+        << layer;
+  EXPECT_EQ(pc_one.layer("estimate"), pc_two.layer("estimate"));
+  // The image is not trivially empty.
+  EXPECT_GT(*std::max_element(one.layer("lower").begin(), one.layer("lower").end()), 0.1f);
+}
+
+}  // namespace
+}  // namespace echo4d::recon

@@ -1,0 +1,205 @@
+// RectVolume: .vti round trips (our writer and VTK's own writer in every encoding), the reader's
+// rejection of bad files, cell corner order and trilinear sampling.
+#include "recon/grid/rect_volume.h"
+
+#include <gtest/gtest.h>
+#include <vtkDoubleArray.h>
+#include <vtkFloatArray.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkPointData.h>
+#include <vtkUnsignedCharArray.h>
+#include <vtkXMLImageDataWriter.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <random>
+#include <unistd.h>
+
+#include "render/util/error.h"
+
+namespace echo4d::grid {
+namespace {
+namespace fs = std::filesystem;
+
+class TempDir {
+ public:
+  TempDir() {
+    path_ = fs::temp_directory_path() /
+            ("echo4d_rect_volume_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++));
+    fs::create_directories(path_);
+  }
+  ~TempDir() { fs::remove_all(path_); }
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+  const fs::path& path() const { return path_; }
+
+ private:
+  static inline int counter_ = 0;
+  fs::path path_;
+};
+
+RectVolume random_volume(unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  RectVolume v({4, 3, 5}, Eigen::Vector3d(-1.5, 2.25, 10), Eigen::Vector3d(0.5, 1.75, 0.125));
+  for (auto& s : v.sigma_values()) s = u(rng);
+  for (auto& e : v.emission_values()) e = 3 * u(rng);
+  v.sigma_values()[7] = 0;  // exact zeros survive
+  v.emission_values()[3] = 1e-300;  // so do denormal-adjacent values (double storage)
+  return v;
+}
+
+void expect_same(const RectVolume& a, const RectVolume& b) {
+  EXPECT_EQ(a.dims(), b.dims());
+  EXPECT_EQ(a.origin(), b.origin());
+  EXPECT_EQ(a.spacing(), b.spacing());
+  EXPECT_EQ(a.sigma_values(), b.sigma_values());
+  EXPECT_EQ(a.emission_values(), b.emission_values());
+}
+
+TEST(RectVolume, VtiRoundTripKeepsAnisotropicSpacingOriginAndEveryBit) {
+  TempDir dir;
+  const RectVolume v = random_volume(7);
+  write_vti(dir / "v.vti", v);
+  expect_same(v, read_vti(dir / "v.vti"));
+  // Atomic: nothing else left in the directory.
+  int files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir.path())) ++files;
+  EXPECT_EQ(files, 1);
+}
+
+// Files written by VTK itself (not by write_vti), in each encoding VTK offers, with float32 and
+// uint8 arrays: our reader must give the same values (converted exactly to double).
+TEST(RectVolume, ReadsEveryEncodingVtkWrites) {
+  TempDir dir;
+  for (int mode = 0; mode < 4; ++mode) {
+    vtkNew<vtkImageData> image;
+    image->SetExtent(2, 5, 0, 2, 1, 2);  // a sub-extent: sample 0 sits at origin + 2·sx
+    image->SetOrigin(1, 2, 3);
+    image->SetSpacing(0.5, 0.25, 2);
+    vtkNew<vtkFloatArray> sigma;
+    sigma->SetName("absorption");
+    vtkNew<vtkUnsignedCharArray> emission;
+    emission->SetName("emission");
+    const vtkIdType n = image->GetNumberOfPoints();
+    for (vtkIdType i = 0; i < n; ++i) {
+      sigma->InsertNextValue(0.1f * static_cast<float>(i) + 0.3f);
+      emission->InsertNextValue(static_cast<unsigned char>(i % 256));
+    }
+    image->GetPointData()->AddArray(sigma);
+    image->GetPointData()->AddArray(emission);
+    vtkNew<vtkXMLImageDataWriter> writer;
+    const fs::path file = dir / ("mode" + std::to_string(mode) + ".vti");
+    writer->SetFileName(file.c_str());
+    writer->SetInputData(image);
+    if (mode == 0) writer->SetDataModeToAscii();
+    if (mode == 1) writer->SetDataModeToBinary();
+    if (mode == 2) writer->SetDataModeToAppended();
+    if (mode == 3) {
+      writer->SetDataModeToAppended();
+      writer->EncodeAppendedDataOff();
+      writer->SetCompressorTypeToNone();
+    }
+    ASSERT_EQ(writer->Write(), 1);
+    const RectVolume v = read_vti(file);
+    EXPECT_EQ(v.dims(), (std::array<int, 3>{4, 3, 2})) << "mode " << mode;
+    EXPECT_EQ(v.origin(), Eigen::Vector3d(1 + 2 * 0.5, 2, 3 + 1 * 2)) << "mode " << mode;
+    EXPECT_EQ(v.spacing(), Eigen::Vector3d(0.5, 0.25, 2));
+    for (vtkIdType i = 0; i < n; ++i) {
+      EXPECT_EQ(v.sigma_values()[i], static_cast<double>(0.1f * static_cast<float>(i) + 0.3f));
+      EXPECT_EQ(v.emission_values()[i], static_cast<double>(i % 256));
+    }
+  }
+}
+
+fs::path write_with_vtk(const fs::path& file, bool with_absorption, int components,
+                        double bad_value) {
+  vtkNew<vtkImageData> image;
+  image->SetDimensions(3, 3, 3);
+  vtkNew<vtkDoubleArray> sigma, emission;
+  sigma->SetName("absorption");
+  sigma->SetNumberOfComponents(components);
+  emission->SetName("emission");
+  for (int i = 0; i < 27; ++i) {
+    for (int c = 0; c < components; ++c) sigma->InsertNextValue(i == 13 ? bad_value : 1.0);
+    emission->InsertNextValue(1.0);
+  }
+  if (with_absorption) image->GetPointData()->AddArray(sigma);
+  image->GetPointData()->AddArray(emission);
+  vtkNew<vtkXMLImageDataWriter> writer;
+  writer->SetFileName(file.c_str());
+  writer->SetInputData(image);
+  writer->Write();
+  return file;
+}
+
+void expect_input_error(const fs::path& file, const std::string& fragment) {
+  try {
+    read_vti(file);
+    ADD_FAILURE() << "no error for " << file;
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(file.string()), std::string::npos) << what;
+    EXPECT_NE(what.find(fragment), std::string::npos) << what;
+  }
+}
+
+TEST(RectVolume, ReaderRejectsBadFilesNamingTheFileAndProblem) {
+  TempDir dir;
+  expect_input_error(dir / "absent.vti", "no such file");
+  {
+    std::ofstream(dir / "garbage.vti") << "this is not xml at all";
+  }
+  expect_input_error(dir / "garbage.vti", "");
+  {
+    std::ofstream(dir / "truncated.vti") << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" ";
+  }
+  expect_input_error(dir / "truncated.vti", "");
+  expect_input_error(write_with_vtk(dir / "noabs.vti", false, 1, 1.0), "absorption");
+  expect_input_error(write_with_vtk(dir / "vec.vti", true, 3, 1.0), "components");
+  expect_input_error(write_with_vtk(dir / "neg.vti", true, 1, -0.5), "(1, 1, 1)");
+  expect_input_error(write_with_vtk(dir / "nan.vti", true, 1, std::nan("")), "absorption");
+  expect_input_error(write_with_vtk(dir / "inf.vti", true, 1,
+                                    std::numeric_limits<double>::infinity()),
+                     "finite");
+}
+
+TEST(RectVolume, RejectsDegenerateGeometry) {
+  EXPECT_THROW(RectVolume({1, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), InputError);
+  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 1)), InputError);
+  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, -1, 1)), InputError);
+}
+
+TEST(RectVolume, CellCornerOrderAndTrilinearSampling) {
+  const RectVolume v = random_volume(11);
+  const auto c = v.cell(2, 1, 3);
+  for (int corner = 0; corner < 8; ++corner) {
+    const int a = corner & 1, b = (corner >> 1) & 1, d = (corner >> 2) & 1;
+    EXPECT_EQ(c.sigma[corner], v.sigma(2 + a, 1 + b, 3 + d));
+    EXPECT_EQ(c.emission[corner], v.emission(2 + a, 1 + b, 3 + d));
+  }
+  // At a sample point the trilinear value is the sample itself.
+  const Eigen::Vector3d p = v.origin() + Eigen::Vector3d(2, 1, 3).cwiseProduct(v.spacing());
+  EXPECT_NEAR(v.sample(p).sigma, v.sigma(2, 1, 3), 1e-15);
+  // A linear field is reproduced exactly by trilinear interpolation.
+  RectVolume lin({3, 4, 5}, Eigen::Vector3d(1, 1, 1), Eigen::Vector3d(0.5, 2, 1));
+  for (int k = 0; k < 5; ++k)
+    for (int j = 0; j < 4; ++j)
+      for (int i = 0; i < 3; ++i) {
+        const Eigen::Vector3d w = lin.origin() + Eigen::Vector3d(i, j, k).cwiseProduct(lin.spacing());
+        lin.set(i, j, k, 1 + w.x() + 2 * w.y() + 3 * w.z(), 0);
+      }
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(0, 1);
+  for (int n = 0; n < 100; ++n) {
+    const Eigen::Vector3d w = lin.bounds().min() + lin.bounds().diagonal().cwiseProduct(
+                                                      Eigen::Vector3d(u(rng), u(rng), u(rng)));
+    EXPECT_NEAR(lin.sample(w).sigma, 1 + w.x() + 2 * w.y() + 3 * w.z(), 1e-12);
+  }
+  EXPECT_THROW(v.cell(3, 0, 0), InternalError);
+}
+
+}  // namespace
+}  // namespace echo4d::grid

@@ -1,0 +1,421 @@
+// Every rule against independent answers: the shared 25-digit references, closed forms, our own
+// __float128 quadrature on many seeded random cells, and the hard cases of issue 4.
+#include "render/rules.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <limits>
+#include <random>
+#include <vector>
+
+#include "render/segment.h"
+#include "render/util/error.h"
+#include "tests/render/reference_cases.h"
+#include "tests/render/reference_integral.h"
+
+namespace echo4d::render {
+namespace {
+
+using test::Quad;
+using test::quad_to_string;
+
+constexpr Rule kAllRules[] = {Rule::pcb, Rule::trapezoid, Rule::simpson, Rule::power,
+                              Rule::automatic};
+
+CellValues cell_of(const test::ReferenceCell& c) {
+  CellValues v;
+  v.sigma = c.sigma;
+  v.emission = c.emission;
+  return v;
+}
+Eigen::Vector3d vec(const std::array<double, 3>& p) { return {p[0], p[1], p[2]}; }
+
+SegmentResult run(const test::ReferenceCell& c, Rule rule, double tol) {
+  return integrate_chord(cell_of(c), vec(c.from), vec(c.to), rule, tol);
+}
+
+// lower ≤ exact ≤ upper compared in quad precision (the double bounds convert exactly).
+::testing::AssertionResult contains(const Amended& a, Quad exact, const char* what) {
+  if (Quad(a.lower) <= exact && exact <= Quad(a.upper) && a.lower <= a.estimate &&
+      a.estimate <= a.upper)
+    return ::testing::AssertionSuccess();
+  char buf[256];
+  std::snprintf(buf, sizeof buf, "%s: [%.17g, %.17g, %.17g] does not contain %s", what, a.lower,
+                a.estimate, a.upper, quad_to_string(exact).c_str());
+  return ::testing::AssertionFailure() << buf;
+}
+
+// Rules whose work caps are far beyond a tolerance: met must hold there (pcb is first order).
+bool must_meet(Rule rule, int bits) {
+  switch (rule) {
+    case Rule::pcb: return bits <= 12;
+    case Rule::trapezoid: return bits <= 30;
+    default: return bits <= 44;
+  }
+}
+
+TEST(Rules, SharedReferencesEveryRuleEveryTolerance) {
+  const auto cases = test::load_reference_cases();
+  for (const auto& c : cases) {
+    const Quad i_ref = test::parse_quad(c.intensity), t_ref = test::parse_quad(c.transparency);
+    for (Rule rule : kAllRules) {
+      for (int bits : {4, 8, 12, 16, 20, 24, 30, 36, 40, 44, 48, 50}) {
+        // The low-order rules get slow at tight tolerances (pcb is first order, trapezoid second:
+        // ~10^5 pieces at 2^-16, resp. panels at 2^-32); speed belongs in bench/, not here.
+        if (rule == Rule::pcb && bits > 12) continue;
+        if (rule == Rule::trapezoid && bits > 24) continue;
+        const double tol = std::ldexp(1.0, -bits);
+        const SegmentResult r = run(c.cell, rule, tol);
+        const std::string where = "case " + std::to_string(c.id) + " (" + c.family + ") rule " +
+                                  std::string(rule_name(rule)) + " tol 2^-" + std::to_string(bits);
+        EXPECT_TRUE(contains(r.intensity, i_ref, ("I " + where).c_str()));
+        EXPECT_TRUE(contains(r.transparency, t_ref, ("T " + where).c_str()));
+        if (r.met) {
+          EXPECT_LE(r.intensity.width(), tol) << where;
+          EXPECT_LE(r.transparency.width(), tol) << where;
+        } else if (must_meet(rule, bits)) {
+          ADD_FAILURE() << where << ": not met, I width " << r.intensity.width() << " T width "
+                        << r.transparency.width();
+        }
+      }
+    }
+  }
+}
+
+// ---- closed forms ----
+
+struct ClosedCase {
+  const char* name;
+  test::ReferenceCell cell;
+  Quad intensity;
+  Quad transparency;
+};
+
+Quad chord_length(const test::ReferenceCell& c) {
+  Quad s = 0;
+  for (int i = 0; i < 3; ++i) s += (Quad(c.to[i]) - Quad(c.from[i])) * (Quad(c.to[i]) - Quad(c.from[i]));
+  return sqrtq(s);
+}
+
+// ∫_0^1 of a cubic along the chord: 2-point Gauss–Legendre is exact for cubics.
+Quad chord_mean(const std::array<double, 8>& v, const test::ReferenceCell& c) {
+  const Quad r = sqrtq(Quad(3)) / 6, nodes[2] = {Quad(0.5) - r, Quad(0.5) + r};
+  Quad sum = 0;
+  for (Quad s : nodes)
+    sum += test::trilinear(v, c.from[0] + s * (Quad(c.to[0]) - c.from[0]),
+                           c.from[1] + s * (Quad(c.to[1]) - c.from[1]),
+                           c.from[2] + s * (Quad(c.to[2]) - c.from[2])) / 2;
+  return sum;
+}
+
+std::vector<ClosedCase> closed_cases() {
+  std::vector<ClosedCase> out;
+  auto chord = [](test::ReferenceCell c) {
+    c.from = {0.1, 0.0, 0.35};
+    c.to = {0.95, 1.0, 0.6};
+    return c;
+  };
+  for (double sigma : {0.25, 1.0, 7.5, 300.0, 1e4}) {
+    for (double eps : {0.5, 1e6}) {
+      test::ReferenceCell c = chord({});
+      c.sigma.fill(sigma);
+      c.emission.fill(eps);
+      const Quad L = chord_length(c), T = expq(-Quad(sigma) * L);
+      out.push_back({"constant", c, Quad(eps) / sigma * (1 - T), T});
+    }
+  }
+  {  // σ = 0: I = ∫ε exactly, T = 1.
+    test::ReferenceCell c = chord({});
+    c.emission = {0.1, 0.9, 0.4, 0.3, 0.8, 0.05, 0.6, 0.7};
+    out.push_back({"transparent", c, chord_length(c) * chord_mean(c.emission, c), 1});
+  }
+  {  // ε = 0: I = 0.
+    test::ReferenceCell c = chord({});
+    c.sigma = {0.1, 0.9, 0.4, 0.3, 0.8, 0.05, 0.6, 0.7};
+    out.push_back({"dark", c, 0, expq(-chord_length(c) * chord_mean(c.sigma, c))});
+  }
+  for (double scale : {1.0, 30.0}) {  // σ linear in x, ε = κσ: I = κ(1 - T).
+    test::ReferenceCell c = chord({});
+    for (int i = 0; i < 8; ++i) {
+      c.sigma[i] = scale * (0.2 + 0.7 * (i & 1));
+      c.emission[i] = 0.375 * c.sigma[i];  // κ and the σ values are exact in double
+    }
+    const Quad T = expq(-chord_length(c) * chord_mean(c.sigma, c));
+    out.push_back({"linear, eps/sigma constant", c, Quad(0.375) * (1 - T), T});
+  }
+  return out;
+}
+
+TEST(Rules, ClosedFormsEveryRule) {
+  for (const ClosedCase& cc : closed_cases()) {
+    for (Rule rule : kAllRules) {
+      for (int bits : {6, 12, 24, 40}) {
+        if (rule == Rule::pcb && bits > 12) continue;
+        if (rule == Rule::trapezoid && bits > 24) continue;
+        // Absolute tolerance, so bright cells (ε = 1e6) are asked for relative 2^-bits·1e-6.
+        const double tol = std::ldexp(1.0, -bits);
+        const SegmentResult r = run(cc.cell, rule, tol);
+        const std::string where = std::string(cc.name) + " sigma " + std::to_string(cc.cell.sigma[0]) +
+                                  " eps " + std::to_string(cc.cell.emission[0]) + " rule " +
+                                  std::string(rule_name(rule)) + " 2^-" + std::to_string(bits);
+        EXPECT_TRUE(contains(r.intensity, cc.intensity, ("I " + where).c_str()));
+        EXPECT_TRUE(contains(r.transparency, cc.transparency, ("T " + where).c_str()));
+        if (r.met) {
+          EXPECT_LE(r.intensity.width(), tol) << where;
+        }
+        // Absolute tolerance on a bright cell (I ~ 1e6) asks for 20 more bits of relative
+        // precision: judge feasibility by the relative precision requested.
+        const int relative_bits = bits + std::max(0, int(std::ceil(std::log2(double(cc.intensity)))));
+        if (must_meet(rule, relative_bits)) {
+          EXPECT_TRUE(r.met) << where << " width " << r.intensity.width();
+        }
+      }
+    }
+  }
+}
+
+TEST(Rules, ExactAnswersWhereTheFieldsVanish) {
+  test::ReferenceCell c;
+  c.from = {0.2, 0.3, 0.4};
+  c.to = {0.9, 0.1, 0.8};
+  c.sigma = {1, 2, 3, 4, 5, 6, 7, 8};
+  for (Rule rule : kAllRules) {
+    const SegmentResult dark = run(c, rule, 1e-9);  // ε = 0 exactly: I = [0, 0]
+    EXPECT_EQ(dark.intensity.lower, 0.0);
+    EXPECT_EQ(dark.intensity.upper, 0.0);
+    EXPECT_TRUE(dark.met);
+    test::ReferenceCell e = c;
+    e.sigma.fill(0.0);
+    e.emission.fill(1.0);
+    const SegmentResult clear = run(e, rule, 1e-9);  // σ = 0 exactly: T = [1, 1], no 0/0
+    EXPECT_EQ(clear.transparency.lower, 1.0);
+    EXPECT_EQ(clear.transparency.upper, 1.0);
+    EXPECT_TRUE(std::isfinite(clear.intensity.estimate));
+    EXPECT_TRUE(contains(clear.intensity, chord_length(e), std::string(rule_name(rule)).c_str()));
+  }
+}
+
+// ---- hard cases ----
+
+TEST(Rules, ZeroLengthAndTinySegments) {
+  test::ReferenceCell c;
+  c.sigma = {0.5, 0.9, 0.1, 0.3, 0.7, 0.2, 0.6, 0.4};
+  c.emission = {0.3, 0.2, 0.9, 0.5, 0.1, 0.8, 0.7, 0.6};
+  c.from = c.to = {0.3, 0.6, 0.2};
+  for (Rule rule : kAllRules) {
+    const SegmentResult zero = run(c, rule, 1e-12);
+    EXPECT_EQ(zero.intensity.lower, 0.0);
+    EXPECT_EQ(zero.intensity.upper, 0.0);
+    EXPECT_EQ(zero.transparency.lower, 1.0);
+    EXPECT_TRUE(zero.met);
+    // integrate_segment with world_length exactly 0 as well.
+    const SegmentResult zero_length =
+        integrate_segment(cell_of(c), vec(c.from), vec(c.from), 0.0, rule, 1e-12);
+    EXPECT_EQ(zero_length.intensity.upper, 0.0);
+  }
+  for (double len : {1e-6, 1e-9, 1e-12}) {
+    test::ReferenceCell t = c;
+    t.to = {c.from[0] + len, c.from[1] + len / 2, c.from[2]};
+    const test::ReferenceValue ref = test::reference_integral(t);
+    for (Rule rule : kAllRules) {
+      for (double tol : {1e-3, 1e-20, 0.0}) {
+        const SegmentResult r = run(t, rule, tol);
+        const std::string where = "len " + std::to_string(len) + " rule " + std::string(rule_name(rule));
+        EXPECT_TRUE(contains(r.intensity, ref.intensity, where.c_str()));
+        EXPECT_TRUE(contains(r.transparency, ref.transparency, where.c_str()));
+        // Relative precision ~1e-13 of a ≤ 1e-9 value is reachable: an absolute 1e-20 is met
+        // by I (T ≈ 1 - 1e-9 cannot have a width below its ulp 1.1e-16, so r.met is false).
+        if (tol == 1e-20 && rule != Rule::pcb && len <= 1e-9) {
+          EXPECT_LE(r.intensity.width(), tol) << where;
+        }
+      }
+    }
+  }
+}
+
+TEST(Rules, DenormalInputs) {
+  const double dm = std::numeric_limits<double>::denorm_min();
+  test::ReferenceCell c;
+  c.sigma = {dm, 3 * dm, 0, 1e-310, dm, 0, 2e-320, 5 * dm};
+  c.emission = {1e-310, dm, 7 * dm, 0, 2e-315, dm, 0, 1e-308};
+  c.from = {0.0, 0.25, 0.5};
+  c.to = {1.0, 0.75, 0.5};
+  const test::ReferenceValue ref = test::reference_integral(c);
+  for (Rule rule : kAllRules) {
+    for (double tol : {1e-3, 0.0}) {
+      const SegmentResult r = run(c, rule, tol);
+      EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
+      EXPECT_TRUE(contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
+      EXPECT_TRUE(std::isfinite(r.intensity.upper) && std::isfinite(r.intensity.estimate));
+      if (tol > 0) {
+        EXPECT_TRUE(r.met);
+      }
+    }
+  }
+}
+
+TEST(Rules, SegmentsInAFaceAndAlongAnEdge) {
+  test::ReferenceCell c;
+  c.sigma = {2.0, 0.1, 1.5, 0.7, 0.3, 2.5, 0.9, 1.1};
+  c.emission = {0.4, 1.0, 0.2, 0.6, 0.9, 0.1, 0.5, 0.8};
+  const std::array<std::array<double, 6>, 5> chords{{
+      {0, 0, 0, 1, 0, 0},        // along an edge
+      {1, 1, 0, 1, 1, 1},        // along another edge
+      {0, 0.3, 0, 1, 0.8, 0},    // in the face z = 0
+      {0.2, 1, 0.1, 0.9, 1, 1},  // in the face y = 1
+      {1, 1, 1, 0, 0, 0},        // the long diagonal, backwards
+  }};
+  for (const auto& ch : chords) {
+    test::ReferenceCell t = c;
+    t.from = {ch[0], ch[1], ch[2]};
+    t.to = {ch[3], ch[4], ch[5]};
+    const test::ReferenceValue ref = test::reference_integral(t);
+    for (Rule rule : kAllRules) {
+      for (int bits : {8, 30}) {
+        if (rule == Rule::pcb && bits > 12) continue;
+        const double tol = std::ldexp(1.0, -bits);
+        const SegmentResult r = run(t, rule, tol);
+        EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
+        EXPECT_TRUE(contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
+        EXPECT_TRUE(r.met);
+      }
+    }
+  }
+}
+
+TEST(Rules, ToleranceZeroOrTinyTerminatesWithValidBounds) {
+  test::ReferenceCell c;
+  c.sigma = {0.8, 0.1, 0.5, 0.9, 0.3, 0.6, 0.2, 0.4};
+  c.emission = {0.1, 0.7, 0.3, 0.8, 0.9, 0.2, 0.5, 0.6};
+  c.from = {0.0, 0.1, 0.2};
+  c.to = {1.0, 0.9, 0.7};
+  const test::ReferenceValue ref = test::reference_integral(c);
+  for (Rule rule : kAllRules) {
+    for (double tol : {0.0, 1e-300}) {
+      const SegmentResult r = run(c, rule, tol);
+      EXPECT_FALSE(r.met);
+      EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
+      // Work stays bounded by the rule's cap (no runaway loop).
+      EXPECT_LE(r.evaluations, 2 * kMaxPcbPieces + 2 * kMaxTrapezoidPanels);
+    }
+  }
+  // The high-order rules end at the rounding floor, a few hundred ulps at most.
+  EXPECT_LE(run(c, Rule::power, 0.0).intensity.width(), 1e-13);
+  EXPECT_LE(run(c, Rule::simpson, 0.0).intensity.width(), 1e-13);
+}
+
+TEST(Rules, RejectsBadInput) {
+  const CellValues good = [] {
+    CellValues v;
+    v.sigma.fill(1.0);
+    v.emission.fill(1.0);
+    return v;
+  }();
+  const Eigen::Vector3d a(0.1, 0.2, 0.3), b(0.9, 0.8, 0.7);
+  auto expect_error = [&](CellValues cell, Eigen::Vector3d from, Eigen::Vector3d to, double tol,
+                          const std::string& needle) {
+    try {
+      integrate_chord(cell, from, to, Rule::automatic, tol);
+      ADD_FAILURE() << "accepted input that should fail with '" << needle << "'";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  };
+  CellValues bad = good;
+  bad.sigma[3] = std::nan("");
+  expect_error(bad, a, b, 1e-6, "sigma[3]");
+  bad = good;
+  bad.emission[5] = -0.5;
+  expect_error(bad, a, b, 1e-6, "negative");
+  bad = good;
+  bad.emission[0] = std::numeric_limits<double>::infinity();
+  expect_error(bad, a, b, 1e-6, "finite");
+  expect_error(good, Eigen::Vector3d(1.5, 0, 0), b, 1e-6, "outside the cell");
+  expect_error(good, a, Eigen::Vector3d(0, -1e-300, 0), 1e-6, "outside the cell");
+  expect_error(good, a, Eigen::Vector3d(0, std::nan(""), 0), 1e-6, "finite");
+  expect_error(good, a, b, -1.0, "tolerance");
+  expect_error(good, a, b, std::numeric_limits<double>::infinity(), "tolerance");
+  EXPECT_THROW(integrate_segment(good, a, b, -1.0, Rule::power, 1e-6), InputError);
+  EXPECT_THROW(integrate_segment(good, a, b, std::nan(""), Rule::power, 1e-6), InputError);
+  EXPECT_THROW(parse_rule("simpsons"), InputError);
+  for (Rule rule : kAllRules) EXPECT_EQ(parse_rule(rule_name(rule)), rule);
+}
+
+// integrate_segment takes the world length as given (the ray caster's cell spacing).
+TEST(Rules, WorldLengthScalesTheCell) {
+  test::ReferenceCell c;
+  c.sigma = {0.8, 0.1, 0.5, 0.9, 0.3, 0.6, 0.2, 0.4};
+  c.emission = {0.1, 0.7, 0.3, 0.8, 0.9, 0.2, 0.5, 0.6};
+  c.from = {0.0, 0.5, 0.5};
+  c.to = {1.0, 0.5, 0.5};
+  for (double world : {0.25, 3.0, 40.0}) {
+    const test::ReferenceValue ref = test::reference_integral(c, Quad(world));
+    for (Rule rule : kAllRules) {
+      const double tol = rule == Rule::pcb ? 1e-3 : 1e-7;  // pcb is first order
+      const SegmentResult r = integrate_segment(cell_of(c), vec(c.from), vec(c.to), world, rule, tol);
+      EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
+      EXPECT_TRUE(contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
+      EXPECT_TRUE(r.met);
+    }
+  }
+}
+
+// ---- many seeded random cells and chords against our own quad reference ----
+
+constexpr std::uint64_t kRandomSeed = 4102;
+
+test::ReferenceCell random_cell(std::mt19937_64& rng, double sigma_scale) {
+  std::uniform_real_distribution<double> d(0, 1);
+  test::ReferenceCell c;
+  for (double& v : c.sigma) v = sigma_scale * d(rng) * (rng() % 7 == 0 ? 0.0 : 1.0);
+  for (double& v : c.emission) v = d(rng) * (rng() % 9 == 0 ? 0.0 : 1.0);
+  // Random chord between points on two different faces (the thesis's test), or interior points.
+  auto on_face = [&](int face) {
+    std::array<double, 3> p{d(rng), d(rng), d(rng)};
+    p[face / 2] = face % 2;
+    return p;
+  };
+  const int f0 = int(rng() % 6);
+  int f1 = int(rng() % 6);
+  if (f1 == f0) f1 = (f0 + 1) % 6;
+  c.from = rng() % 4 == 0 ? std::array<double, 3>{d(rng), d(rng), d(rng)} : on_face(f0);
+  c.to = on_face(f1);
+  return c;
+}
+
+TEST(Rules, RandomCellsAgainstQuadReference) {
+  std::mt19937_64 rng(kRandomSeed);
+  int failures = 0;
+  for (int i = 0; i < 160 && failures < 5; ++i) {
+    // Mostly the thesis's cells (σ ≤ 1), some dense (40) and very dense (800) ones.
+    const double scale = i % 4 == 0 ? 40.0 : (i % 8 == 1 ? 800.0 : 1.0);
+    const test::ReferenceCell c = random_cell(rng, scale);
+    const test::ReferenceValue ref = test::reference_integral(c);
+    for (Rule rule : kAllRules) {
+      for (int bits : {5, 17, 33, 45}) {
+        if (rule == Rule::pcb && bits > 5) continue;
+        if (rule == Rule::trapezoid && bits > 17) continue;
+        const double tol = std::ldexp(1.0, -bits);
+        const SegmentResult r = run(c, rule, tol);
+        const bool ok = contains(r.intensity, ref.intensity, "I") &&
+                        contains(r.transparency, ref.transparency, "T") &&
+                        (!r.met || r.intensity.width() <= tol);
+        if (!ok) {
+          ++failures;
+          ADD_FAILURE() << "random cell " << i << " (seed " << kRandomSeed << ", sigma scale " << scale
+                        << ") rule " << rule_name(rule) << " tol 2^-" << bits << ": I ["
+                        << r.intensity.lower << ", " << r.intensity.upper << "] ref "
+                        << quad_to_string(ref.intensity)
+                        << "; replay: render_tests --gtest_filter=Rules.RandomCellsAgainstQuadReference";
+        }
+        if (bits <= 33 && rule != Rule::pcb) {
+          EXPECT_TRUE(r.met) << "random cell " << i << " " << rule_name(rule);
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+}  // namespace echo4d::render
