@@ -29,4 +29,4 @@ echo4d_test_suite(render echo4d_render OpenEXR::OpenEXR ${OpenCV_LIBS} Qt6::Core
 # read the cylindrical NRRD files with vtkNrrdReader independently of recon/grid/nrrd_io.
 echo4d_test_suite(recon echo4d_recon VTK::IOXML VTK::CommonDataModel VTK::IOImage)
 echo4d_test_suite(acquisition echo4d_acquisition ${OpenCV_LIBS})
-echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel)
+echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel OpenEXR::OpenEXR)

@@ -1,0 +1,102 @@
+// What every command-line test needs: a scratch folder removed afterwards, whole-file reads, and
+// running the real echo4d binary with stdout and stderr captured. One copy for all CLI suites.
+#pragma once
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace echo4d::testing {
+
+namespace fs = std::filesystem;
+
+// A fresh folder under the system temp dir, unique per process and instance, removed (with
+// everything in it) when the object goes out of scope.
+class ScratchDir {
+ public:
+  explicit ScratchDir(const std::string& tag = "cli") {
+    static std::atomic<int> counter{0};
+    std::string name = "echo4d_";  // appends: GCC 12 warns falsely (-Wrestrict) on a + chain
+    name += tag;
+    name += "_";
+    name += std::to_string(::getpid());
+    name += "_";
+    name += std::to_string(counter++);
+    path_ = fs::temp_directory_path() / name;
+    fs::remove_all(path_);
+    fs::create_directories(path_);
+  }
+  ~ScratchDir() {
+    std::error_code ignored;
+    fs::remove_all(path_, ignored);
+  }
+  ScratchDir(const ScratchDir&) = delete;
+  ScratchDir& operator=(const ScratchDir&) = delete;
+
+  const fs::path& path() const { return path_; }
+  fs::path operator/(const std::string& name) const { return path_ / name; }
+  // Writes `content` to a file in the folder and returns its path.
+  fs::path file(const std::string& name, const std::string& content) const {
+    const fs::path p = path_ / name;
+    std::ofstream(p, std::ios::binary) << content;
+    return p;
+  }
+
+ private:
+  fs::path path_;
+};
+
+inline std::string read_file(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+
+struct CliRun {
+  int status = -1;  // exit status, -1 if the process did not exit normally (a crash)
+  std::string out, err;
+  std::vector<std::string> lines() const {
+    std::vector<std::string> v;
+    std::istringstream in(out);
+    for (std::string l; std::getline(in, l);) v.push_back(l);
+    return v;
+  }
+};
+
+// Runs `echo4d ARGS [< stdin_file]` (ARGS is shell-quoted by the caller), capturing stdout and
+// stderr in files in `logs` (removed afterwards).
+inline CliRun run_echo4d(const std::string& args, const fs::path& logs,
+                         const std::string& stdin_file = "") {
+  static std::atomic<int> counter{0};
+  const std::string tag = std::to_string(counter++);
+  const fs::path out = logs / ("stdout" + tag + ".txt"), err = logs / ("stderr" + tag + ".txt");
+  std::string command = std::string("'") + ECHO4D_BINARY + "' " + args;
+  if (!stdin_file.empty()) command += " <'" + stdin_file + "'";
+  command += " >'" + out.string() + "' 2>'" + err.string() + "'";
+  const int raw = std::system(command.c_str());
+  CliRun r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  r.out = read_file(out);
+  r.err = read_file(err);
+  std::error_code ignored;
+  fs::remove(out, ignored);
+  fs::remove(err, ignored);
+  return r;
+}
+
+// Single-quotes a path for the shell command line.
+inline std::string quoted(const fs::path& p) {
+  std::string q = "'";
+  q += p.string();
+  q += "'";
+  return q;
+}
+
+}  // namespace echo4d::testing
