@@ -10,6 +10,8 @@
 #include <numbers>
 #include <sstream>
 
+#include "recon/rect_aeb.h"
+#include "recon/rect_hierarchy.h"
 #include "recon/rect_raycast.h"
 #include "render/image_io.h"
 #include "render/montage.h"
@@ -20,7 +22,7 @@ namespace echo4d::app {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> names = {"resample-cp", "resample-pc"};
+  static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc"};
   return names;
 }
 
@@ -115,7 +117,21 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
     if (name == "resample-cp") continue;  // added below, in its place
     MethodOutcome m;
     m.method = name;
-    if (name == "resample-pc") {
+    if (name == "resample-aeb") {
+      // Adaptive error bracketing to the same absolute tolerance as the reference; the
+      // hierarchy build is part of its time (it is built once per volume).
+      m.certified = true;
+      start = Clock::now();
+      const recon::RectHierarchy hierarchy(rect);
+      recon::AebOptions aeb;
+      aeb.tolerance = cp.tolerance;
+      recon::BracketStats bstats;
+      m.image = recon::render_aeb(hierarchy, camera, options.width, options.height, aeb, &bstats);
+      m.seconds = seconds_since(start);
+      m.memory_bytes = rect_bytes + hierarchy.memory_bytes();
+      m.unmet_pixels = bstats.unmet_pixels;
+      m.certified_width = bstats.widest_error / out.grey_level;
+    } else if (name == "resample-pc") {
       m.memory_bytes = rect_bytes;
       start = Clock::now();
       m.image = recon::render_pc(rect, camera, options.width, options.height,

@@ -27,7 +27,7 @@ struct CompareOptions {
   std::string camera;       // --camera string; empty: a side view of the heart, apex at the top
   double rel_tol = 0.002;   // reference tolerance relative to its brightest pixel (½ grey level)
   double pc_step = 0.5;     // pc step as a fraction of the rectilinear spacing
-  std::vector<std::string> methods = {"resample-cp", "resample-pc"};
+  std::vector<std::string> methods = {"resample-cp", "resample-aeb", "resample-pc"};
   recon::EchoMapping mapping;
   recon::ResampleOptions resample;
 };

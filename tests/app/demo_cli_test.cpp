@@ -97,16 +97,29 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
       EXPECT_NEAR(m["max_error_grey"].toDouble(), max_err, 1e-9 * (1 + max_err)) << method;
       EXPECT_NEAR(m["max_error_bound_grey"].toDouble(), bound, 1e-9 * (1 + bound)) << method;
       EXPECT_GE(m["seconds"].toDouble(), 0.0);
+      if (m["certified"].toBool()) {
+        // A certified method's interval holds the exact value, and so does the reference's:
+        // the two must overlap at every pixel.
+        for (std::size_t n = 0; n < img["estimate"].size(); ++n) {
+          ASSERT_LE(img["lower"][n], ref["upper"][n]) << method << " pixel " << n;
+          ASSERT_LE(ref["lower"][n], img["upper"][n]) << method << " pixel " << n;
+        }
+      }
       if (method == "resample-cp") {
         EXPECT_EQ(m["max_error_grey"].toDouble(), 0.0);
+      }
+      if (m["certified"].toBool()) {
         // Certified to half a grey level (rel-tol 0.002 of a lower bound of the brightest).
         EXPECT_LE(m["certified_width_grey"].toDouble(), 0.51);
         EXPECT_EQ(m["unmet_pixels"].toDouble(), 0.0);
       }
     }
   }
+  long rows = 1;  // header
+  for (const auto& pv : phases) rows += pv.toObject()["methods"].toArray().size();
+  EXPECT_GE(rows, 1 + 2 * 3) << "cp, aeb and pc at least, for both phases";
   const std::string csv = read_file(out / "report.csv");
-  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 1 + 2 * 2) << csv;  // header + 2×2 rows
+  EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), rows) << csv;
 }
 
 TEST(DemoCli, MissingStudyFailsWithStatusTwoAndWritesNothing) {
