@@ -109,6 +109,9 @@ struct BadArguments {
   std::string message;
 };
 
+// Keeps CTest's test names readable (gtest would otherwise print the struct's bytes).
+void PrintTo(const BadArguments& c, std::ostream* os) { *os << c.name; }
+
 class PhantomCliBadArguments : public ::testing::TestWithParam<BadArguments> {};
 
 TEST_P(PhantomCliBadArguments, ExitTwoWithAMessageAndWriteNothing) {
