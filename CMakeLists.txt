@@ -25,7 +25,8 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(OpenEXR REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(VTK REQUIRED COMPONENTS
-  CommonCore CommonDataModel CommonExecutionModel IOXML IOImage IOLegacy ImagingCore)
+  CommonCore CommonDataModel CommonExecutionModel IOXML IOImage IOLegacy ImagingCore
+  RenderingCore RenderingVolume RenderingVolumeOpenGL2 RenderingOpenGL2)
 
 add_subdirectory(render)
 add_subdirectory(recon)

@@ -5,3 +5,13 @@ foreach(src ${bench_sources})
   add_executable(${name} ${src})
   target_link_libraries(${name} PRIVATE echo4d_cli benchmark::benchmark echo4d_options)
 endforeach()
+
+# raycast_bench compares against VTK's vtkFixedPointVolumeRayCastMapper (issue 4's speed-against-
+# error table), so it alone links VTK's rendering modules; autoinit registers the OpenGL2
+# render-window and volume-mapper factories. Runs under xvfb-run (VTK renders through X11).
+if(TARGET raycast_bench)
+  target_link_libraries(raycast_bench PRIVATE VTK::RenderingCore VTK::RenderingVolume
+                        VTK::RenderingVolumeOpenGL2 VTK::RenderingOpenGL2)
+  vtk_module_autoinit(TARGETS raycast_bench MODULES VTK::RenderingOpenGL2
+                      VTK::RenderingVolumeOpenGL2)
+endif()

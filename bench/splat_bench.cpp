@@ -6,10 +6,12 @@
 //
 // Extra flags (before Google Benchmark's own):
 //   --size=N        image N×N (default 128)
-//   --figures=DIR   after the benchmarks, write DIR/splat.png, DIR/splat_hierarchical.png,
-//                   DIR/resample_pc.png (the same view by resampling + pc, for comparison; all
-//                   three scaled to the pc image's brightest pixel) and DIR/splat_montage.png with
-//                   |splat − pc| and |hierarchical − plain|.
+//   --overlap=F     the kernels' overlap fraction (default recon::SplatOptions{}.overlap)
+//   --figures=DIR   after the benchmarks, write DIR/splat.png, DIR/splat_hierarchical.png and,
+//                   for comparison, the same view by resampling + pc (resample_pc.png) and by
+//                   the native cylindrical cylpc and certified cylcp (all scaled to the pc
+//                   image's brightest pixel), DIR/splat_montage.png with the differences, and
+//                   print the differences in grey levels (against pc and against cylcp).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -25,6 +27,7 @@
 
 #include "acquisition/sorter.h"
 #include "acquisition/study.h"
+#include "recon/cyl_raycast.h"
 #include "recon/cyl_resample.h"
 #include "recon/cyl_splat.h"
 #include "recon/echo_mapping.h"
@@ -38,6 +41,7 @@ namespace fs = std::filesystem;
 using namespace echo4d;
 
 int g_size = 128;
+double g_overlap = recon::SplatOptions{}.overlap;
 std::string g_figures;
 
 fs::path bench_dir() {
@@ -91,18 +95,20 @@ void BM_SplatPhantomPhase(benchmark::State& state) {
   const grid::CylindricalVolume& volume = mapped_phase();
   const render::Camera camera = heart_camera(volume.grid());
   recon::SplatOptions options;
+  options.overlap = g_overlap;
   options.hierarchical = state.range(0) != 0;
   recon::SplatStats stats;
   for (auto _ : state) {
-    const render::Image image = recon::render_splat(volume, camera, g_size, g_size, options, &stats);
+    const render::Image image =
+        recon::render_splat(volume, camera, g_size, g_size, options, &stats);
     benchmark::DoNotOptimize(image.layer("estimate").data());
   }
   state.counters["samples"] = static_cast<double>(stats.samples);
   state.counters["splats"] = static_cast<double>(stats.splats);
   state.counters["saved_splats"] = static_cast<double>(stats.saved_splats);
   state.counters["pixel_updates"] = static_cast<double>(stats.pixel_updates);
-  state.counters["splats_per_s"] =
-      benchmark::Counter(static_cast<double>(stats.splats), benchmark::Counter::kIsIterationInvariantRate);
+  state.counters["splats_per_s"] = benchmark::Counter(
+      static_cast<double>(stats.splats), benchmark::Counter::kIsIterationInvariantRate);
   state.SetLabel(options.hierarchical ? "hierarchical" : "plain");
 }
 
@@ -117,36 +123,93 @@ void write_figures() {
   const grid::CylindricalVolume& volume = mapped_phase();
   const render::Camera camera = heart_camera(volume.grid());
   recon::SplatOptions options;
+  options.overlap = g_overlap;
   const render::Image plain = recon::render_splat(volume, camera, g_size, g_size, options);
   options.hierarchical = true;
   const render::Image merged = recon::render_splat(volume, camera, g_size, g_size, options);
   const grid::RectVolume rect = recon::resample_to_rectilinear(volume);
   const render::Image pc = recon::render_pc(rect, camera, g_size, g_size,
                                             recon::PcOptions{0.5 * rect.spacing().minCoeff()});
+  // The native cylindrical renderers of the same model (recon/cyl_raycast.h): cylpc at a quarter
+  // of the radial spacing and the certified cylcp to half a grey level of the pc image.
+  const recon::CylField field(volume);
+  const render::Image cylpc =
+      recon::render_cylpc(field, camera, g_size, g_size, recon::PcOptions{0.25 * volume.grid().dr});
   const double white = render::brightest(pc);
+  recon::CylCpOptions cp;
+  cp.tolerance = 0.5 * white / 255.0;
+  recon::RenderStats cp_stats;
+  const render::Image cylcp = recon::render_cylcp(field, camera, g_size, g_size, cp, &cp_stats);
   const fs::path dir(g_figures);
   fs::create_directories(dir);
   render::write_png(dir / "splat.png", plain, "estimate", white);
   render::write_png(dir / "splat_hierarchical.png", merged, "estimate", white);
   render::write_png(dir / "resample_pc.png", pc, "estimate", white);
+  render::write_png(dir / "cylpc.png", cylpc, "estimate", white);
+  render::write_png(dir / "cylcp.png", cylcp, "estimate", white);
   const render::Image diff = render::absolute_difference(plain, "estimate", pc, "estimate");
   const render::Image diff_h = render::absolute_difference(merged, "estimate", plain, "estimate");
-  double sum_s = 0, sum_p = 0, max_d = 0;
+  double sum_s = 0, sum_p = 0;
+  std::vector<double> grey(pc.pixel_count()), grey_h(pc.pixel_count());
   for (std::size_t n = 0; n < pc.pixel_count(); ++n) {
     sum_s += plain.layer("estimate")[n];
     sum_p += pc.layer("estimate")[n];
-    max_d = std::max(max_d, static_cast<double>(diff.layer("difference")[n]));
+    grey[n] = 255.0 * diff.layer("difference")[n] / white;
+    grey_h[n] = 255.0 * diff_h.layer("difference")[n] / white;
   }
-  std::printf("figures: brightest pc %.4g, splat %.4g; image sums splat %.6g pc %.6g; "
-              "max |splat - pc| %.4g (%.1f grey levels of the pc brightest)\n",
-              white, render::brightest(plain), sum_s, sum_p, max_d, 255.0 * max_d / white);
+  // Largest, mean and 99th percentile of a difference, in grey levels of the pc image.
+  const auto summary = [](std::vector<double> v) {
+    double mean = 0;
+    for (double x : v) mean += x;
+    mean /= static_cast<double>(v.size());
+    const auto k = static_cast<std::ptrdiff_t>(0.99 * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), v.begin() + k, v.end());
+    const double p99 = v[static_cast<std::size_t>(k)];
+    char text[128];
+    std::snprintf(text, sizeof text, "max %.2f mean %.3f p99 %.2f grey levels",
+                  *std::max_element(v.begin(), v.end()), mean, p99);
+    return std::string(text);
+  };
+  // Inside the heart's silhouette (both images at least half the pc brightest, away from the
+  // outline): the signed mean difference says whether splatting is brighter or darker there.
+  double inside_sum = 0;
+  long inside = 0;
+  for (std::size_t n = 0; n < pc.pixel_count(); ++n)
+    if (pc.layer("estimate")[n] > 0.5 * white && plain.layer("estimate")[n] > 0.5 * white) {
+      inside_sum += 255.0 * (plain.layer("estimate")[n] - pc.layer("estimate")[n]) / white;
+      ++inside;
+    }
+  std::printf("overlap %.3g\n", g_overlap);
+  std::printf(
+      "figures %dx%d: brightest pc %.4g, splat %.4g; image sums splat %.6g pc %.6g\n"
+      "  |splat - pc|: %s\n  inside the silhouette (%ld px): mean splat - pc %.3f grey\n"
+      "  |hierarchical - plain|: %s\n",
+      g_size, g_size, white, render::brightest(plain), sum_s, sum_p, summary(grey).c_str(), inside,
+      inside > 0 ? inside_sum / inside : 0.0, summary(grey_h).c_str());
+  const auto grey_against = [&](const render::Image& a, const render::Image& b) {
+    std::vector<double> g(a.pixel_count());
+    for (std::size_t n = 0; n < g.size(); ++n)
+      g[n] = 255.0 * std::fabs(a.layer("estimate")[n] - b.layer("estimate")[n]) / white;
+    return g;
+  };
+  std::printf("  cylcp: %ld pixels unmet, widest interval %.3f grey\n", cp_stats.unmet_pixels,
+              255.0 * cp_stats.widest_error / white);
+  std::printf(
+      "  against cylcp: splat %s\n                 hierarchical %s\n"
+      "                 resample+pc %s\n                 cylpc %s\n",
+      summary(grey_against(plain, cylcp)).c_str(), summary(grey_against(merged, cylcp)).c_str(),
+      summary(grey_against(pc, cylcp)).c_str(), summary(grey_against(cylpc, cylcp)).c_str());
+  const render::Image diff_cp = render::absolute_difference(plain, "estimate", cylcp, "estimate");
   std::vector<render::MontageTile> tiles = {
+      {&cylcp, "estimate", white, "cylcp", "certified"},
+      {&cylpc, "estimate", white, "cylpc", "step dr/4"},
       {&pc, "estimate", white, "resample + pc", "step 0.5 spacing"},
       {&plain, "estimate", white, "splat", "plain"},
       {&merged, "estimate", white, "splat", "hierarchical"},
       {&diff, "difference", 0, "|splat - pc|", "stretched to its max"},
+      {&diff_cp, "difference", 0, "|splat - cylcp|", "stretched to its max"},
       {&diff_h, "difference", 0, "|hier - plain|", "stretched to its max"}};
-  render::write_montage(dir / "splat_montage.png", tiles, 5, "phantom phase 0, side view");
+  render::write_montage(dir / "splat_montage.png", tiles, 4, "phantom phase 0, side view");
 }
 
 }  // namespace
@@ -156,6 +219,8 @@ int main(int argc, char** argv) {
   for (int a = 0; a < argc; ++a) {
     if (std::strncmp(argv[a], "--size=", 7) == 0) {
       g_size = std::atoi(argv[a] + 7);
+    } else if (std::strncmp(argv[a], "--overlap=", 10) == 0) {
+      g_overlap = std::atof(argv[a] + 10);
     } else if (std::strncmp(argv[a], "--figures=", 10) == 0) {
       g_figures = argv[a] + 10;
     } else {

@@ -135,12 +135,11 @@ struct Bounds {
 
 // Points along one index axis where a multilinear-per-cell function can take its extremes over
 // [lo, hi]: the ends and every grid line in between.
-int axis_points(double lo, double hi, double* out, int capacity) {
-  int n = 0;
-  out[n++] = lo;
-  for (double m = std::floor(lo) + 1; m < hi && n < capacity - 1; m += 1) out[n++] = m;
-  if (hi > lo) out[n++] = hi;
-  return n;
+void axis_points(double lo, double hi, std::vector<double>& out) {
+  out.clear();
+  out.push_back(lo);
+  for (double m = std::floor(lo) + 1; m < hi; m += 1) out.push_back(m);
+  if (hi > lo) out.push_back(hi);
 }
 
 // Certified σ, ε ranges over the exact points of the ray for t in [ta, tb].
@@ -188,25 +187,22 @@ Bounds piece_bounds(const CylField& field, const RayGeometry& ray, double ta, do
     if (p_hi - p_lo >= n) full_turn = true;
   }
 
-  double rs[8], ys[8];
-  const int nr_points = axis_points(ri_lo, ri_hi, rs, 8);
-  const int ny_points = axis_points(yj_lo, yj_hi, ys, 8);
-  thread_local std::vector<double> ps;
-  ps.clear();
+  thread_local std::vector<double> rs, ys, ps;
+  axis_points(ri_lo, ri_hi, rs);
+  axis_points(yj_lo, yj_hi, ys);
   if (full_turn) {
+    ps.clear();
     for (int k = 0; k < grid.nphi; ++k) ps.push_back(k);
   } else {
-    double buffer[64];
-    const int count = axis_points(p_lo, p_hi, buffer, 64);
-    ps.assign(buffer, buffer + count);
+    axis_points(p_lo, p_hi, ps);
   }
   double s_lo = kInf, s_hi = 0, e_lo = kInf, e_hi = 0;
   Bounds b;
   for (double p : ps) {
-    for (int jy = 0; jy < ny_points; ++jy) {
-      for (int ir = 0; ir < nr_points; ++ir) {
+    for (double y : ys) {
+      for (double r : rs) {
         double s, e;
-        field.sample(rs[ir], ys[jy], p, s, e);
+        field.sample(r, y, p, s, e);
         s_lo = std::min(s_lo, s);
         s_hi = std::max(s_hi, s);
         e_lo = std::min(e_lo, e);
@@ -251,6 +247,9 @@ Piece make_piece(const CylField& field, const RayGeometry& ray, double ta, doubl
   b.sigma.mean = std::clamp(s, b.sigma.lower, b.sigma.upper);
   b.emission.mean = std::clamp(e, b.emission.lower, b.emission.upper);
   piece.value = render::constant_bounds(b.sigma, b.emission, tb - ta);
+  // No absorption anywhere on the piece: T = e^0 = 1 exactly (the outward-rounded exp would lose
+  // a few ulps per piece, which add up over many pieces).
+  if (b.sigma.upper == 0) piece.value.transparency = {1, 1, 1};
   return piece;
 }
 
@@ -276,9 +275,14 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
   const double length_slack = 2 * clip.t_error;
   const double sigma_max = field.sigma_max(), emission_max = field.emission_max();
   if (!clip.hit) {
-    result.intensity = {0, 0, length_slack == 0 ? 0.0 : next_up(emission_max * length_slack)};
+    // (0·inf would be NaN: no emission anywhere means no intensity whatever the length.)
+    result.intensity = {0, 0,
+                        length_slack == 0 || emission_max == 0 ? 0.0
+                                                               : next_up(emission_max * length_slack)};
     const double t_lo =
-        length_slack == 0 ? 1.0 : render::exp(render::Interval(-next_up(sigma_max * length_slack))).lo();
+        length_slack == 0 || sigma_max == 0
+            ? 1.0
+            : render::exp(render::Interval(-next_up(sigma_max * length_slack))).lo();
     result.transparency = {t_lo, 1, 1};
     result.met = width(result.intensity) <= options.tolerance || result.intensity.upper == 0;
     return result;
@@ -297,8 +301,10 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
 
   // The clip margin (below) takes part of the tolerance.
   const double margin_estimate =
-      emission_max * length_slack + std::expm1(sigma_max * length_slack) * emission_max *
-                                        (clip.t_exit - clip.t_enter + length_slack);
+      emission_max == 0 ? 0.0
+                        : emission_max * length_slack +
+                              (sigma_max == 0 ? 0.0 : std::expm1(sigma_max * length_slack)) *
+                                  emission_max * (clip.t_exit - clip.t_enter + length_slack);
   const double target = options.tolerance * (1 - 1e-9) - 2 * margin_estimate;
 
   Composite total;
@@ -350,10 +356,11 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
   // e^{±σ_max·length_slack}.
   render::Amended intensity = total.intensity, transparency = total.transparency;
   if (length_slack > 0) {
-    const double depth = next_up(sigma_max * length_slack);
-    const double grow = render::exp(render::Interval(depth)).hi();  // >= e^{σ_max·slack}
-    const double shrink = render::exp(render::Interval(-depth)).lo();
-    const double extra = next_up(emission_max * length_slack);
+    const double depth = sigma_max == 0 ? 0.0 : next_up(sigma_max * length_slack);
+    // e^{±depth}, outward; exactly 1 without absorption.
+    const double grow = depth == 0 ? 1.0 : render::exp(render::Interval(depth)).hi();
+    const double shrink = depth == 0 ? 1.0 : render::exp(render::Interval(-depth)).lo();
+    const double extra = emission_max == 0 ? 0.0 : next_up(emission_max * length_slack);
     intensity.upper = next_up(next_up(intensity.upper * grow) + extra);
     intensity.lower = std::max(0.0, next_down(next_down(intensity.lower * shrink) - extra));
     transparency.upper = std::min(1.0, next_up(transparency.upper * grow));

@@ -21,7 +21,7 @@ struct Splat {
   double extent = 0;        // ℓ after the filter's renormalisation
   double sigma = 0, emission = 0;
   double depth = 0;
-  long order = 0;           // tie-break: position in the kernel list
+  long order = 0;                        // tie-break: position in the kernel list
   int x0 = 0, x1 = -1, y0 = 0, y1 = -1;  // inclusive pixel box
 };
 
@@ -33,7 +33,8 @@ class FootprintTable {
     const double c2 = kFootprintCutoff * kFootprintCutoff;
     const double norm = 1.0 / (1.0 - std::exp(-0.5 * c2));
     step_ = c2 / (size - 1);
-    for (int q = 0; q < size; ++q) values_[static_cast<std::size_t>(q)] = norm * std::exp(-0.5 * q * step_);
+    for (int q = 0; q < size; ++q)
+      values_[static_cast<std::size_t>(q)] = norm * std::exp(-0.5 * q * step_);
   }
   // m2 in [0, c²): linear interpolation between entries.
   double operator()(double m2) const {
@@ -79,20 +80,25 @@ SplatKernel merge(const std::vector<SplatKernel>& parts) {
 }
 
 double largest_sd_px(const Footprint& f) {
-  const double largest = Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(
-                             f.covariance, Eigen::EigenvaluesOnly)
-                             .eigenvalues()
-                             .maxCoeff();
+  const double largest =
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(f.covariance, Eigen::EigenvaluesOnly)
+          .eigenvalues()
+          .maxCoeff();
   return std::sqrt(std::max(largest, 0.0));
 }
 
 // The kernels of ring (i >= 1, j): one per non-empty data sample, or (hierarchical) merged groups
 // of G adjacent φ samples with G the largest power of two dividing nφ whose merged footprints all
-// have projected standard deviations <= merge_sd_px. `merged` counts samples that went into merged kernels.
+// have projected standard deviations <= merge_sd_px. `merged` counts samples that went into merged
+// kernels.
 std::vector<SplatKernel> ring_kernels(const grid::CylindricalVolume& v, int fs, int fe, int i,
                                       int j, const render::Camera& camera, int width, int height,
                                       const SplatOptions& options, long& merged) {
   const grid::CylindricalGrid& g = v.grid();
+  int first_present = -1;
+  for (int k = 0; k < g.nphi && first_present < 0; ++k)
+    if (is_data_sample(v, fs, fe, i, j, k)) first_present = k;
+  if (first_present < 0) return {};  // most rings of a mapped echo volume are empty
   std::vector<SplatKernel> samples(static_cast<std::size_t>(g.nphi));
   std::vector<char> present(static_cast<std::size_t>(g.nphi), 0);
   for (int k = 0; k < g.nphi; ++k) {
@@ -106,7 +112,15 @@ std::vector<SplatKernel> ring_kernels(const grid::CylindricalVolume& v, int fs, 
   }
   std::vector<SplatKernel> best;
   int best_group = 1;
-  if (options.hierarchical) {
+  // A cheap prune of the trial merges in the periphery: a merge's covariance holds its members'
+  // mean covariance, and the members of a ring differ only by a rotation about the axis, so when
+  // one member's footprint is already too large the merges are (almost surely) too. Where the
+  // prune errs it only keeps the plain, more accurate splats.
+  const bool may_merge =
+      options.hierarchical &&
+      largest_sd_px(project_kernel(samples[static_cast<std::size_t>(first_present)], camera, width,
+                                   height)) <= options.merge_sd_px;
+  if (may_merge) {
     for (int group = 2; group <= g.nphi && g.nphi % group == 0; group *= 2) {
       std::vector<SplatKernel> candidate;
       bool fits = true;
@@ -175,8 +189,8 @@ long composite_band(const std::vector<Splat>& splats, const FootprintTable& tabl
       const double dy = y + 0.5 - s.centre.y();
       for (int x = s.x0; x <= s.x1; ++x) {
         const double dx = x + 0.5 - s.centre.x();
-        const double m2 = s.inverse(0, 0) * dx * dx + 2 * s.inverse(0, 1) * dx * dy +
-                          s.inverse(1, 1) * dy * dy;
+        const double m2 =
+            s.inverse(0, 0) * dx * dx + 2 * s.inverse(0, 1) * dx * dy + s.inverse(1, 1) * dy * dy;
         if (!(m2 < c2)) continue;
         const double path = s.extent * table(m2);  // ℓ·w: this kernel's share of the ray (mm)
         const double tau = s.sigma * path;
@@ -193,12 +207,32 @@ long composite_band(const std::vector<Splat>& splats, const FootprintTable& tabl
   return updates;
 }
 
+// σ and ε of every data sample must be finite and >= 0 (the model's premise); not-data samples
+// are never read, so they may hold anything.
+void check_fields(const grid::CylindricalVolume& v, int fs, int fe) {
+  const grid::CylindricalGrid& g = v.grid();
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        if (v.coverage_at(i, j, k) == grid::kNotData) continue;
+        for (int f : {fs, fe}) {
+          const float x = v.at(f, i, j, k);
+          if (!std::isfinite(x) || x < 0)
+            throw InputError("splat: field '" + v.field_names()[static_cast<std::size_t>(f)] +
+                             "' at sample (i, j, k) = (" + std::to_string(i) + ", " +
+                             std::to_string(j) + ", " + std::to_string(k) + ") is " +
+                             std::to_string(x) + "; σ and ε must be finite and >= 0");
+        }
+      }
+}
+
 // Every kernel of the volume, in a fixed order (axis points, then rings by j, i).
 std::vector<SplatKernel> volume_kernels(const grid::CylindricalVolume& volume,
                                         const render::Camera& camera, int width, int height,
                                         const SplatOptions& options, long& merged) {
   const grid::CylindricalGrid& g = volume.grid();
   const int fs = volume.field_index("absorption"), fe = volume.field_index("emission");
+  check_fields(volume, fs, fe);
   std::vector<SplatKernel> kernels;
   for (int j = 0; j < g.ny; ++j) {
     if (!is_data_sample(volume, fs, fe, 0, j, 0)) continue;
@@ -267,8 +301,7 @@ SplatKernel sample_kernel(const grid::CylindricalGrid& g, int i, int j, int k, d
   const double sr = scale * g.dr, sy = scale * g.dy, st = scale * arc;
   SplatKernel kernel;
   kernel.centre = g.cartesian(i, j, k);
-  kernel.covariance = sr * sr * radial * radial.transpose() +
-                      sy * sy * axial * axial.transpose() +
+  kernel.covariance = sr * sr * radial * radial.transpose() + sy * sy * axial * axial.transpose() +
                       st * st * tangent * tangent.transpose();
   kernel.volume = (i == 0 && g.wrap_k(k) != 0) ? 0.0 : sample_volume(g, i, j);
   return kernel;

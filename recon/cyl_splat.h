@@ -70,7 +70,7 @@ struct SplatOptions {
   // of a constant field ~1.4%).
   double overlap = 0.6;
   bool hierarchical = false;
-  double merge_sd_px = 0.5;  // hierarchical: largest projected standard deviation of a merge
+  double merge_sd_px = 0.5;         // hierarchical: largest projected standard deviation of a merge
   int footprint_table_size = 1024;  // entries over m² in [0, kFootprintCutoff²], >= 2
   double pixel_filter_variance = 0.3;  // px², >= 0 (0: no anti-aliasing low-pass)
 
@@ -80,30 +80,30 @@ struct SplatOptions {
 };
 
 struct SplatStats {
-  long samples = 0;          // non-empty data samples (the splats of a plain render)
-  long splats = 0;           // kernels projected and composited (after merging)
-  long merged_samples = 0;   // samples that went into merged kernels
-  long saved_splats = 0;     // samples − splats (the hierarchy's saving)
-  long culled = 0;           // kernels behind the eye or entirely outside the image
-  long pixel_updates = 0;    // footprint pixels composited
+  long samples = 0;         // non-empty data samples (the splats of a plain render)
+  long splats = 0;          // kernels projected and composited (after merging)
+  long merged_samples = 0;  // samples that went into merged kernels
+  long saved_splats = 0;    // samples − splats (the hierarchy's saving)
+  long culled = 0;          // kernels behind the eye or entirely outside the image
+  long pixel_updates = 0;   // footprint pixels composited
 };
 
 // One kernel: centre, 3D covariance (mm²), volume weight and the weighted σ·V, ε·V.
 struct SplatKernel {
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();
-  double volume = 0;          // V (mm³)
-  double sigma = 0;           // σ of the kernel (σ·V summed / V when merged)
-  double emission = 0;        // ε likewise
+  double volume = 0;    // V (mm³)
+  double sigma = 0;     // σ of the kernel (σ·V summed / V when merged)
+  double emission = 0;  // ε likewise
 };
 
 // A kernel projected by the camera. Pixel coordinates as render::Camera: x right, y down, pixel
 // (x, y) centred at (x + 0.5, y + 0.5).
 struct Footprint {
-  Eigen::Vector2d centre = Eigen::Vector2d::Zero();       // px
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();          // px
   Eigen::Matrix2d covariance = Eigen::Matrix2d::Identity();  // J Σ Jᵀ, px², before the filter
-  double extent = 0;  // ℓ: line integral of V·N along the central ray (mm), before the filter
-  double depth = 0;   // visibility key: distance from the eye (perspective) or along forward
+  double extent = 0;     // ℓ: line integral of V·N along the central ray (mm), before the filter
+  double depth = 0;      // visibility key: distance from the eye (perspective) or along forward
   bool visible = false;  // in front of the eye (plane)
 };
 
@@ -119,7 +119,8 @@ Footprint project_kernel(const SplatKernel& kernel, const render::Camera& camera
                          int height);
 
 // Layer "estimate" (and "transparency", the composited T). Throws InputError if the volume lacks
-// fields "absorption" and "emission" or the options are bad.
+// fields "absorption" and "emission", a data sample's σ or ε is negative or not finite, or the
+// options are bad.
 render::Image render_splat(const grid::CylindricalVolume& volume, const render::Camera& camera,
                            int width, int height, const SplatOptions& options = {},
                            SplatStats* stats = nullptr);

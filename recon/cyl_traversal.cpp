@@ -68,7 +68,10 @@ Span solid_cylinder(double radius, double ox, double oz, double dx, double dz) {
   s.lo = std::min(t1, t2);
   s.hi = std::max(t1, t2);
   const double cancellation = q == 0 ? kInf : 4 * kUlp * (c + r2) / std::fabs(q);
-  s.error = 2 * ((std::sqrt(disc_error) + 4 * kUlp * (big_b + sq)) / a + cancellation +
+  // |sqrt(D̂) − sqrt(D)| = |D̂ − D| / (sqrt(D̂) + sqrt(D)) <= min(sqrt(e), e / sqrt(D̂)).
+  const double root_error = sq > 0 ? std::min(std::sqrt(disc_error), disc_error / sq)
+                                   : std::sqrt(disc_error);
+  s.error = 2 * ((root_error + 4 * kUlp * (big_b + sq)) / a + cancellation +
                  4 * kUlp * (std::fabs(t1) + std::fabs(t2)));
   // A discriminant within rounding of 0 may be exactly negative: no sure interior.
   if (disc <= disc_error) s.empty = true;

@@ -1,6 +1,8 @@
 // echo4d ray: the emission-absorption integral along rays through a .vti volume, machine-
 // readable (issue 4's contract). Each JSONL input line {"id", "origin": [3], "direction": [3]}
 // gets one output line, in input order; a bad line gets {"id", "error"} and the exit status 2.
+// Cylindrical volumes (issue 6): an echo4d NRRD fields file with `absorption,emission` and its
+// coverage file, rendered natively by --method cylpc | cylcp with the same output contract.
 #include <QByteArray>
 #include <QFile>
 #include <QJsonArray>
@@ -20,6 +22,8 @@
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
 #include "app/commands/bracket_methods.h"
+#include "recon/cyl_raycast.h"
+#include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
 #include "recon/rect_raycast.h"
 #include "render/camera.h"
@@ -131,18 +135,58 @@ std::string answer(const RayRequest& request, const grid::RectVolume& volume, Me
          ", \"segments\": " + std::to_string(r.segments) + "}";
 }
 
+// The coverage file paired with a fields file by the study's naming (phase_03.nrrd ->
+// phase_03_coverage.nrrd).
+std::string default_coverage_path(const std::string& volume_path) {
+  const std::string suffix = ".nrrd";
+  if (volume_path.size() > suffix.size() &&
+      volume_path.compare(volume_path.size() - suffix.size(), suffix.size(), suffix) == 0)
+    return volume_path.substr(0, volume_path.size() - suffix.size()) + "_coverage.nrrd";
+  return volume_path + "_coverage.nrrd";
+}
+
+std::string answer_cylindrical(const RayRequest& request, const recon::CylField& field,
+                               bool piecewise_constant, const recon::CylCpOptions& cp,
+                               const recon::PcOptions& pc) {
+  const std::string id = "{\"id\": " + json_text(request.id);
+  if (!request.error.empty()) return id + ", \"error\": " + json_string(request.error) + "}";
+  if (piecewise_constant) {
+    const recon::PcResult r = recon::cast_cylpc(field, *request.ray, pc);
+    return id + ", \"estimate\": " + number(r.intensity) +
+           ", \"transparency\": " + number(r.transparency) + "}";
+  }
+  const recon::CylCpResult r = recon::cast_cylcp(field, *request.ray, cp);
+  return id + ", \"estimate\": " + number(r.intensity.estimate) +
+         ", \"lower\": " + number(r.intensity.lower) + ", \"upper\": " + number(r.intensity.upper) +
+         ", \"transparency\": " + number(r.transparency.estimate) +
+         ", \"transparency_lower\": " + number(r.transparency.lower) +
+         ", \"transparency_upper\": " + number(r.transparency.upper) +
+         ", \"met\": " + (r.met ? "true" : "false") +
+         ", \"quadratures\": " + std::to_string(r.pieces) +
+         ", \"segments\": " + std::to_string(r.segments) + "}";
+}
+
 }  // namespace
 
 int run_ray(const QStringList& args) {
-  CommandLine cl("ray", "integrate along rays through a .vti volume (certified cp, or pc)");
+  CommandLine cl("ray",
+                 "integrate along rays through a .vti volume (certified cp, or pc) or a "
+                 "cylindrical .nrrd volume (certified cylcp, or cylpc)");
   cl.option("volume",
-            "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear)", "V.vti");
+            "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear); for "
+            "cylpc/cylcp an echo4d cylindrical NRRD file with echo4d_fields:=absorption,emission "
+            "(trilinear in r, y, phi)", "V.vti|CYL.nrrd");
+  cl.option("coverage",
+            "cylpc/cylcp: the volume's coverage NRRD (default: the volume's name with "
+            "'_coverage' before '.nrrd', as in a study)", "COV.nrrd");
   cl.option("method",
             "cp: controlled precision, certified [lower, upper] with upper - lower <= --tol; "
             "pc: uncertified piecewise-constant marching at --step (estimate and transparency); "
             "aeb, ftb: certified like cp, by adaptive error bracketing or front-to-back over a "
-            "hierarchy of the volume (segments = refinements)",
-            "cp|pc|aeb|ftb");
+            "hierarchy of the volume (segments = refinements); cylpc, cylcp: the pc and cp "
+            "contracts natively on a cylindrical volume (cylcp: piecewise-constant bounds over "
+            "each piece's (r, y, phi) box, bisected until --tol; quadratures = final pieces)",
+            "cp|pc|aeb|ftb|cylpc|cylcp");
   cl.option("tol", "cp: absolute tolerance of each ray's intensity interval (> 0)", "T");
   cl.option("step", "pc: world step length (> 0; default half the smallest grid spacing)", "S");
   cl.option("rule", "cp: the rule for each cell segment", "pcb|trapezoid|simpson|power|auto",
@@ -156,10 +200,11 @@ int run_ray(const QStringList& args) {
   cl.option("direction", "one ray without --batch: its direction", "x,y,z");
   if (!cl.parse(args)) return 0;
 
-  const std::string method_name = cl.choice("method", {"cp", "pc", "aeb", "ftb"});
+  const std::string method_name = cl.choice("method", {"cp", "pc", "aeb", "ftb", "cylpc", "cylcp"});
+  const bool cylindrical = method_name == "cylpc" || method_name == "cylcp";
   // aeb and ftb take cp's options (certified, --tol).
   const std::optional<BracketMethod> bracket_method = parse_bracket_method(method_name);
-  const Method method = method_name == "pc" ? Method::pc : Method::cp;
+  const Method method = (method_name == "pc" || method_name == "cylpc") ? Method::pc : Method::cp;
   const auto usage = [&](const std::string& message) {
     throw UsageError(message + "\n(see 'echo4d ray --help')");
   };
@@ -169,6 +214,8 @@ int run_ray(const QStringList& args) {
     if (cl.has("step")) usage("--step applies to --method pc; cp chooses its own steps");
     cp.tolerance = cl.number("tol");
     if (!(cp.tolerance > 0)) usage("--tol must be > 0");
+    if (cylindrical && cl.has("rule"))
+      usage("--rule does not apply to cylcp (it bisects piecewise-constant bounds)");
     cp.rule = render::parse_rule(cl.text("rule"));
   } else {
     if (cl.has("tol")) usage("--tol applies to --method cp; pc is uncertified (use --step)");
@@ -195,6 +242,38 @@ int run_ray(const QStringList& args) {
     RayRequest r = parse_line(QJsonDocument(object).toJson(QJsonDocument::Compact), 1);
     if (!r.error.empty()) usage(r.error.substr(r.error.find(": ") + 2));
     requests.push_back(r);
+  }
+  if (cl.has("coverage") && !cylindrical) usage("--coverage applies to --method cylpc|cylcp");
+  if (cylindrical) {
+    const std::string volume_path = cl.required_text("volume");
+    const std::string coverage_path =
+        cl.has("coverage") ? cl.text("coverage") : default_coverage_path(volume_path);
+    const grid::CylindricalNrrd cyl = grid::read_cylindrical_nrrd(volume_path, coverage_path);
+    const recon::CylField field(cyl.volume);  // InputError unless absorption, emission >= 0
+    const grid::CylindricalGrid& g = cyl.volume.grid();
+    pc.step = cl.has("step") ? cl.number("step") : 0.5 * std::min(g.dr, g.dy);
+    if (!(pc.step > 0)) usage("--step must be > 0");
+    const recon::CylCpOptions cyl_cp{cp.tolerance};
+    std::vector<std::string> answers(requests.size());
+    std::exception_ptr failure;
+#pragma omp parallel for schedule(dynamic, 1)
+    for (std::size_t n = 0; n < requests.size(); ++n) {
+      try {
+        answers[n] = answer_cylindrical(requests[n], field, method == Method::pc, cyl_cp, pc);
+      } catch (...) {
+#pragma omp critical(echo4d_ray_failure)
+        if (!failure) failure = std::current_exception();
+      }
+    }
+    if (failure) std::rethrow_exception(failure);
+    bool any_bad = false;
+    for (std::size_t n = 0; n < requests.size(); ++n) {
+      std::fputs(answers[n].c_str(), stdout);
+      std::fputc('\n', stdout);
+      any_bad = any_bad || !requests[n].error.empty();
+    }
+    std::fflush(stdout);
+    return any_bad ? 2 : 0;
   }
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
   if (method == Method::pc) pc.step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();

@@ -8,7 +8,6 @@
 
 #include <cmath>
 #include <map>
-#include <regex>
 #include <opencv2/videoio.hpp>
 
 #include "acquisition/frame_source.h"
@@ -231,8 +230,13 @@ TEST(Sorter, AnglesTooIrregularFailNamingTheLine) {
   const std::string msg = sort_error(request_for(dir.path()));
   expect_contains(msg, (dir.path() / "manifest.csv").string() + " line 11:");  // angle 3, phase 0
   // φ0 is fitted to all angles, so the outlier's deviation is a little under its 0.35.
-  EXPECT_TRUE(std::regex_search(msg, std::regex("angle_deg 75.375 is 0\\.3[0-5]\\d* of the angle spacing")))
-      << msg;
+  const std::string lead = "angle_deg 75.375 is ";
+  const auto at = msg.find(lead);
+  ASSERT_NE(at, std::string::npos) << msg;
+  const double deviation = std::stod(msg.substr(at + lead.size()));
+  EXPECT_GE(deviation, 0.30) << msg;
+  EXPECT_LE(deviation, 0.35) << msg;
+  expect_contains(msg, " of the angle spacing");
   expect_contains(msg, "not uniformly spaced");
 }
 

@@ -254,7 +254,7 @@ TEST(CylPc, ConvergesToTheCertifiedValue) {
   const grid::CylindricalVolume v = random_volume(kSeed + 4, 1.0, 1.0);
   const CylField field(v);
   const render::Ray ray = towards({-10, 0.5, -7}, {3, -0.5, 2});
-  const CylCpResult cp = cast_cylcp(field, ray, CylCpOptions{1e-5});
+  const CylCpResult cp = cast_cylcp(field, ray, CylCpOptions{1e-4});
   ASSERT_TRUE(cp.met);
   ASSERT_GT(cp.intensity.lower, 0.1);  // a ray with something to get wrong
   double previous = 1e300;

@@ -1,0 +1,177 @@
+// Native cylindrical ray casting (issue 6, method 3): cylpc (the thesis's even-step baseline) at
+// several steps against cylcp (certified) at half a grey level of the brightest pixel, on a
+// synthetic mapped phase: an ellipsoidal "ventricle" shell of echo intensity sampled on a
+// cylindrical grid around the probe axis, then map_echo (Levoy opacity, Phong emission).
+// Counters: cylcp pixels not met, pieces per pixel, widest interval (grey levels); for cylpc the
+// largest and mean distance of its estimate from the certified interval (grey levels, 255 =
+// brightest certified lower bound), computed against the cylcp image rendered once.
+//
+// Extra flags (before Google Benchmark's own): --size=N (image N×N, default 128);
+// --figures=DIR writes DIR/cyl_cp_estimate.png, cyl_cp_error.png (scaled to the widest interval)
+// and cyl_pc_dr.png (cylpc at one radial spacing) after the benchmarks.
+// Time: run with OMP_NUM_THREADS=1 for CPU time per image, or leave it for wall time on all cores.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <memory>
+#include <string>
+
+#include "recon/cyl_raycast.h"
+#include "recon/echo_mapping.h"
+#include "render/camera.h"
+#include "render/image_io.h"
+
+namespace {
+
+using namespace echo4d;
+
+int g_size = 128;
+std::string g_figures;
+
+// Echo intensity of a thick ellipsoidal shell (semi-axes 14, 22, 12 mm, wall ~4 mm) with a little
+// smooth texture, at Cartesian point p; background 0.05.
+double shell_intensity(const Eigen::Vector3d& p) {
+  const Eigen::Vector3d c(1.5, 30, -1.0);
+  const Eigen::Vector3d q((p.x() - c.x()) / 14, (p.y() - c.y()) / 22, (p.z() - c.z()) / 12);
+  const double distance_mm = (q.norm() - 1) * 14;
+  const double wall = std::exp(-0.5 * (distance_mm / 2.0) * (distance_mm / 2.0));
+  const double texture = 0.1 * std::sin(0.7 * p.x()) * std::cos(0.5 * p.z() + 0.3 * p.y());
+  return std::clamp(0.05 + 0.6 * wall + texture * wall, 0.0, 1.0);
+}
+
+struct Scene {
+  grid::CylindricalVolume mapped;
+  std::unique_ptr<recon::CylField> field;
+  render::Camera camera = render::Camera::perspective({0, 0, 10}, {0, 0, 0}, {0, 1, 0}, 30);
+};
+
+Scene& scene() {
+  static Scene* s = [] {
+    auto* sc = new Scene;
+    grid::CylindricalGrid g;
+    g.nr = 64;
+    g.ny = 128;
+    g.nphi = 124;  // the thesis's 62 slices × 2 half-planes
+    g.dr = 0.5;
+    g.y0 = 0;
+    g.dy = 0.5;
+    g.phi0 = 0;
+    grid::CylindricalVolume echo(g, {"intensity"});
+    for (int k = 0; k < g.nphi; ++k)
+      for (int j = 0; j < g.ny; ++j)
+        for (int i = 0; i < g.nr; ++i) echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
+    for (auto& c : echo.coverage()) c = grid::kMeasured;
+    echo.unify_axis();
+    sc->mapped = recon::map_echo(echo, recon::EchoMapping{});
+    sc->field = std::make_unique<recon::CylField>(sc->mapped);
+    const Eigen::AlignedBox3d box = recon::cylindrical_bounds(g);
+    sc->camera = render::Camera::parse("eye=60,70,80", box, 1.0);
+    return sc;
+  }();
+  return *s;
+}
+
+// The certified reference image (kept from BM_CylCp's last run, or rendered on demand) and its
+// grey-level scale: 255 grey levels = the brightest pixel of a fine cylpc pass (step dr/10).
+struct Reference {
+  render::Image image;
+  double tolerance = 0;
+  double grey = 1;  // intensity of one grey level
+};
+
+Reference& reference_scale() {
+  static Reference* r = [] {
+    auto* ref = new Reference;
+    Scene& s = scene();
+    const render::Image fine =
+        recon::render_cylpc(*s.field, s.camera, g_size, g_size, recon::PcOptions{0.05});
+    const auto& e = fine.layer("estimate");
+    ref->grey = *std::max_element(e.begin(), e.end()) / 255;
+    ref->tolerance = 0.5 * ref->grey;
+    return ref;
+  }();
+  return *r;
+}
+
+const Reference& reference() {
+  Reference& ref = reference_scale();
+  if (ref.image.pixel_count() == 0) {
+    Scene& s = scene();
+    ref.image = recon::render_cylcp(*s.field, s.camera, g_size, g_size,
+                                    recon::CylCpOptions{ref.tolerance});
+  }
+  return ref;
+}
+
+void BM_CylCp(benchmark::State& state) {
+  Scene& s = scene();
+  Reference& ref = reference_scale();
+  recon::RenderStats stats;
+  for (auto _ : state) {
+    ref.image = recon::render_cylcp(*s.field, s.camera, g_size, g_size,
+                                    recon::CylCpOptions{ref.tolerance}, &stats);
+    benchmark::DoNotOptimize(ref.image);
+  }
+  state.counters["unmet_pixels"] = static_cast<double>(stats.unmet_pixels);
+  state.counters["pieces_per_pixel"] = static_cast<double>(stats.quadratures) / (g_size * g_size);
+  state.counters["widest_error_grey"] = stats.widest_error / ref.grey;
+}
+
+void BM_CylPc(benchmark::State& state) {
+  Scene& s = scene();
+  const Reference& ref = reference();
+  // Step in units of dr / 100.
+  const double step = s.mapped.grid().dr * static_cast<double>(state.range(0)) / 100.0;
+  render::Image image;
+  for (auto _ : state) {
+    image = recon::render_cylpc(*s.field, s.camera, g_size, g_size, recon::PcOptions{step});
+    benchmark::DoNotOptimize(image);
+  }
+  const auto& e = image.layer("estimate");
+  const auto& lo = ref.image.layer("lower");
+  const auto& hi = ref.image.layer("upper");
+  double worst = 0, sum = 0;
+  for (std::size_t n = 0; n < e.size(); ++n) {
+    const double d = std::max({0.0, double(lo[n]) - e[n], double(e[n]) - hi[n]});
+    worst = std::max(worst, d);
+    sum += d;
+  }
+  state.counters["step_mm"] = step;
+  state.counters["max_error_grey"] = worst / ref.grey;
+  state.counters["mean_error_grey"] = sum / static_cast<double>(e.size()) / ref.grey;
+}
+
+}  // namespace
+
+BENCHMARK(BM_CylCp)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_CylPc)->Arg(100)->Arg(50)->Arg(10)->Unit(benchmark::kMillisecond)->Iterations(1);
+
+int main(int argc, char** argv) {
+  int kept = 1;
+  for (int i = 1; i < argc; ++i) {
+    if (std::strncmp(argv[i], "--size=", 7) == 0) {
+      g_size = std::max(1, std::atoi(argv[i] + 7));
+    } else if (std::strncmp(argv[i], "--figures=", 10) == 0) {
+      g_figures = argv[i] + 10;
+    } else {
+      argv[kept++] = argv[i];
+    }
+  }
+  argc = kept;
+  benchmark::Initialize(&argc, argv);
+  benchmark::RunSpecifiedBenchmarks();
+  if (!g_figures.empty()) {
+    const Reference& ref = reference();
+    const std::string dir = g_figures + "/";
+    render::write_png(dir + "cyl_cp_estimate.png", ref.image, "estimate");
+    render::write_png(dir + "cyl_cp_error.png", ref.image, "error");
+    Scene& s = scene();
+    const render::Image pc = recon::render_cylpc(*s.field, s.camera, g_size, g_size,
+                                                 recon::PcOptions{s.mapped.grid().dr});
+    render::write_png(dir + "cyl_pc_dr.png", pc, "estimate", render::brightest(ref.image));
+  }
+  benchmark::Shutdown();
+  return 0;
+}

@@ -1,0 +1,489 @@
+// Issue 4's ray-casting evidence, a plain measuring program (not a test; wall-clock times on a
+// shared machine). Three modes, each writing one JSON file (and PNGs) into OUTDIR:
+//
+//   raycast_bench fig4_13 OUTDIR [W H]
+//     Thesis Fig. 4.13 on the CT-like phantom (192×112×73): cp certified to half a grey level
+//     (relative tolerance 0.002 of the brightest pixel) against pc at 0.5 and 0.1 of the grid
+//     spacing; difference montage and the largest differences in grey levels.
+//   raycast_bench convergence OUTDIR
+//     Convergence orders on a fixed set of rays through the same phantom, against a certified
+//     value: pc as its step halves, and the composite trapezoid and Simpson rules WITHOUT their
+//     bounds (fixed number of sub-intervals per cell segment) as that number doubles.
+//   raycast_bench speed OUTDIR [N W [shaded|albedo]]
+//     Speed against error on the CT-like phantom generated at N³ (default 256) rendered at W×W
+//     (default 512): pc at several steps, cp at several relative tolerances, and VTK's
+//     vtkFixedPointVolumeRayCastMapper at several sample distances, all against a certified
+//     reference. Needs an X display (run under xvfb-run -a).
+//   raycast_bench vtk_check OUTDIR
+//     VTK's set-up against the closed form on constant volumes (X display needed).
+//
+// Grey levels: an image is displayed with the brightest pixel of the certified reference (B)
+// as white, so one grey level is B/255 of intensity.
+#include <omp.h>
+#include <vtkCamera.h>
+#include <vtkColorTransferFunction.h>
+#include <vtkFixedPointVolumeRayCastMapper.h>
+#include <vtkFloatArray.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkPiecewiseFunction.h>
+#include <vtkPointData.h>
+#include <vtkRenderWindow.h>
+#include <vtkRenderer.h>
+#include <vtkUnsignedCharArray.h>
+#include <vtkVolume.h>
+#include <vtkVolumeProperty.h>
+#include <vtkWindowToImageFilter.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "recon/rect_raycast.h"
+#include "recon/rect_traversal.h"
+#include "recon/synthetic_volumes.h"
+#include "render/image_io.h"
+#include "render/montage.h"
+#include "render/util/atomic_file.h"
+
+namespace {
+
+using echo4d::grid::RectVolume;
+using echo4d::recon::CpOptions;
+using echo4d::recon::PcOptions;
+using echo4d::render::Camera;
+using echo4d::render::Image;
+using echo4d::render::Ray;
+namespace fs = std::filesystem;
+
+double seconds(const std::function<void()>& work) {
+  const auto start = std::chrono::steady_clock::now();
+  work();
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+std::string num(double v) {
+  char buffer[40];
+  std::snprintf(buffer, sizeof buffer, "%.9g", v);
+  return buffer;
+}
+
+// Per-pixel |a − b| in grey levels (one grey level = brightest / 255).
+struct GreyError {
+  double max = 0;
+  double p99 = 0;
+  long above_one = 0;  // pixels differing by more than 1 grey level
+};
+
+GreyError grey_error(const std::vector<float>& a, const std::vector<float>& b, double brightest) {
+  std::vector<double> d(a.size());
+  GreyError e;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    d[i] = 255.0 * std::abs(double(a[i]) - double(b[i])) / brightest;
+    e.max = std::max(e.max, d[i]);
+    if (d[i] > 1) ++e.above_one;
+  }
+  const std::size_t k = std::min(d.size() - 1, std::size_t(0.99 * double(d.size())));
+  std::nth_element(d.begin(), d.begin() + long(k), d.end());
+  e.p99 = d[k];
+  return e;
+}
+
+std::string error_json(const GreyError& e) {
+  return "\"max_grey\": " + num(e.max) + ", \"p99_grey\": " + num(e.p99) +
+         ", \"pixels_above_1_grey\": " + std::to_string(e.above_one);
+}
+
+// cp with a relative tolerance, as `echo4d render --rel-tol` does it: the certified brightest-
+// pixel pass first (its time counts), then the image.
+struct CpRun {
+  Image image;
+  double tolerance = 0;
+  double seconds = 0;
+  echo4d::recon::RenderStats stats;
+};
+
+CpRun render_cp_relative(const RectVolume& volume, const Camera& camera, int w, int h,
+                         double relative) {
+  CpRun run;
+  run.seconds = seconds([&] {
+    run.tolerance = echo4d::recon::relative_tolerance(volume, camera, w, h, relative,
+                                                      echo4d::render::Rule::automatic);
+    run.image = echo4d::recon::render_cp(volume, camera, w, h,
+                                         CpOptions{run.tolerance, echo4d::render::Rule::automatic},
+                                         &run.stats);
+  });
+  return run;
+}
+
+// ---------------------------------------------------------------------------------------------
+int fig4_13(const fs::path& out, int w, int h) {
+  const RectVolume volume = echo4d::recon::ct_phantom();
+  const Camera camera = Camera::framing(volume.bounds(), double(w) / h);
+  const CpRun cp = render_cp_relative(volume, camera, w, h, 0.002);
+  const double brightest = echo4d::render::brightest(cp.image);
+  std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"width\": " +
+                     std::to_string(w) + ", \"height\": " + std::to_string(h) +
+                     ",\n  \"camera\": \"" + camera.to_string() + "\", \"brightest\": " +
+                     num(brightest) + ",\n  \"cp\": {\"rel_tol\": 0.002, \"tolerance\": " +
+                     num(cp.tolerance) + ", \"seconds\": " + num(cp.seconds) +
+                     ", \"widest_error_grey\": " + num(255 * cp.stats.widest_error / brightest) +
+                     ", \"unmet_pixels\": " + std::to_string(cp.stats.unmet_pixels) + "}";
+  std::vector<Image> pcs, diffs;
+  std::vector<double> max_grey;
+  const std::vector<double> steps = {0.5, 0.1};
+  for (double step : steps) {
+    double t = 0;
+    Image pc;
+    t = seconds([&] { pc = echo4d::recon::render_pc(volume, camera, w, h, PcOptions{step}); });
+    const GreyError e = grey_error(pc.layer("estimate"), cp.image.layer("estimate"), brightest);
+    json += ",\n  \"pc_" + num(step) + "\": {\"step\": " + num(step) + ", \"seconds\": " +
+            num(t) + ", " + error_json(e) + "}";
+    std::printf("fig4_13: pc step %g: max %.2f grey levels, %ld pixels > 1 grey (%.1f s)\n",
+                step, e.max, e.above_one, t);
+    max_grey.push_back(e.max);
+    diffs.push_back(echo4d::render::absolute_difference(pc, "estimate", cp.image, "estimate"));
+    pcs.push_back(std::move(pc));
+  }
+  json += "\n}\n";
+  echo4d::write_text_atomically(out / "fig4_13.json", json);
+
+  // Each difference tile is scaled to its own largest difference (white = that many grey
+  // levels, in the caption) so both are visible; cp's interval width has white = 1 grey level.
+  const double grey = brightest / 255;
+  char white[2][64];
+  for (int i = 0; i < 2; ++i)
+    std::snprintf(white[i], sizeof white[i], "white = %.2f grey levels", max_grey[i]);
+  std::vector<echo4d::render::MontageTile> tiles = {
+      {&cp.image, "estimate", brightest, "cp rel-tol 0.002", "certified +-0.5 grey"},
+      {&pcs[0], "estimate", brightest, "pc step 0.5", ""},
+      {&pcs[1], "estimate", brightest, "pc step 0.1", ""},
+      {&cp.image, "error", 1 * grey, "cp upper-lower", "white = 1 grey level"},
+      {&diffs[0], "difference", max_grey[0] * grey, "|pc 0.5 - cp|", white[0]},
+      {&diffs[1], "difference", max_grey[1] * grey, "|pc 0.1 - cp|", white[1]},
+  };
+  echo4d::render::write_montage(out / "fig4_13.png", tiles, 3,
+                                "Fig 4.13: CT-like phantom 192x112x73, cp vs pc");
+  std::printf("fig4_13: cp tolerance %.3g, %.1f s\n", cp.tolerance, cp.seconds);
+  return 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Composite Newton–Cotes along one ray WITHOUT bounds: each cell segment (where σ and ε are
+// cubic polynomials of t, being trilinear along a line) gets m equal sub-intervals; the optical
+// depth between nodes is Simpson's rule on σ, exact for a cubic (up to rounding), so the only
+// error left is the rule's error on f(t) = ε(t)·exp(−∫σ), whose order we measure.
+struct Trilinear {
+  const echo4d::render::CellValues& cell;
+  Eigen::Vector3d from, to;
+  std::pair<double, double> at(double s) const {  // (σ, ε) at fraction s of the segment
+    const Eigen::Vector3d p = from + s * (to - from);
+    double sigma = 0, emission = 0;
+    for (int c = 0; c < 8; ++c) {
+      const double wx = (c & 1) ? p.x() : 1 - p.x();
+      const double wy = (c & 2) ? p.y() : 1 - p.y();
+      const double wz = (c & 4) ? p.z() : 1 - p.z();
+      sigma += wx * wy * wz * cell.sigma[c];
+      emission += wx * wy * wz * cell.emission[c];
+    }
+    return {sigma, emission};
+  }
+};
+
+double composite_ray(const RectVolume& volume, const Ray& ray, int m, bool simpson) {
+  double intensity = 0, transparency = 1;
+  echo4d::recon::traverse(volume, ray, [&](const echo4d::recon::CellSegment& s) {
+    const echo4d::render::CellValues cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
+    const Trilinear line{cell, s.from, s.to};
+    const double length = s.length(), h = length / m;
+    double depth = 0, sum = 0;
+    auto [sigma_prev, emission_prev] = line.at(0);
+    sum += emission_prev * (simpson ? 1.0 : 0.5);
+    for (int i = 1; i <= m; ++i) {
+      const auto [sigma_mid, unused] = line.at((i - 0.5) / m);
+      (void)unused;
+      const auto [sigma, emission] = line.at(double(i) / m);
+      depth += h / 6 * (sigma_prev + 4 * sigma_mid + sigma);
+      const double f = emission * std::exp(-depth);
+      const double weight = simpson ? (i == m ? 1.0 : (i % 2 ? 4.0 : 2.0)) : (i == m ? 0.5 : 1.0);
+      sum += weight * f;
+      sigma_prev = sigma;
+    }
+    intensity += transparency * sum * (simpson ? h / 3 : h);
+    transparency *= std::exp(-depth);
+  });
+  return intensity;
+}
+
+int convergence(const fs::path& out) {
+  const RectVolume volume = echo4d::recon::ct_phantom();
+  const int w = 192, h = 112;
+  const Camera camera = Camera::framing(volume.bounds(), double(w) / h);
+  std::vector<Ray> rays;
+  for (int y = 2; y < h; y += 8)
+    for (int x = 2; x < w; x += 8) rays.push_back(camera.pixel_ray(x, y, w, h));
+  // Reference: certified to 1e-11 absolute per ray, far below every error measured here.
+  std::vector<double> reference(rays.size());
+  double brightest = 0;
+  long hits = 0;
+#pragma omp parallel for schedule(dynamic) reduction(max : brightest) reduction(+ : hits)
+  for (std::size_t r = 0; r < rays.size(); ++r) {
+    const auto cp = echo4d::recon::cast_cp(volume, rays[r], CpOptions{1e-11});
+    reference[r] = cp.intensity.estimate;
+    brightest = std::max(brightest, cp.intensity.lower);
+    if (cp.segments > 0) ++hits;
+  }
+  const auto max_error = [&](const std::function<double(const Ray&)>& method) {
+    double worst = 0;
+#pragma omp parallel for schedule(dynamic) reduction(max : worst)
+    for (std::size_t r = 0; r < rays.size(); ++r)
+      worst = std::max(worst, std::abs(method(rays[r]) - reference[r]));
+    return worst;
+  };
+  std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"rays\": " +
+                     std::to_string(rays.size()) + ", \"rays_hitting\": " + std::to_string(hits) +
+                     ", \"reference_tolerance\": 1e-11, \"brightest\": " + num(brightest);
+  json += ",\n  \"pc\": [";
+  for (int k = 0; k <= 8; ++k) {
+    const double step = std::ldexp(1.0, -k);
+    const double e = max_error([&](const Ray& ray) {
+      return echo4d::recon::cast_pc(volume, ray, PcOptions{step}).intensity;
+    });
+    json += std::string(k ? ", " : "") + "{\"h\": " + num(step) + ", \"max_error\": " + num(e) + "}";
+    std::printf("convergence: pc h %g: %.3g\n", step, e);
+  }
+  for (bool simpson : {false, true}) {
+    json += std::string("],\n  \"") + (simpson ? "simpson" : "trapezoid") + "\": [";
+    for (int k = simpson ? 1 : 0; k <= (simpson ? 7 : 8); ++k) {
+      const int m = 1 << k;
+      const double e =
+          max_error([&](const Ray& ray) { return composite_ray(volume, ray, m, simpson); });
+      // h = the sub-interval length of a segment crossing a whole cell edge (spacing 1 / m).
+      json += std::string(k == (simpson ? 1 : 0) ? "" : ", ") + "{\"h\": " + num(1.0 / m) +
+              ", \"subintervals\": " + std::to_string(m) + ", \"max_error\": " + num(e) + "}";
+      std::printf("convergence: %s m %d: %.3g\n", simpson ? "simpson" : "trapezoid", m, e);
+    }
+  }
+  json += "]\n}\n";
+  echo4d::write_text_atomically(out / "convergence.json", json);
+  return 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// VTK's fixed-point ray caster on the same σ, ε model. Two dependent components (VTK's rule for
+// IndependentComponents off with 2 components: the first is looked up in the colour function,
+// the second in the scalar opacity function):
+//   component 0 = ε/σ (the emitted radiance of an opaque layer; 0 where σ = 0), colour = grey
+//                 ramp 0 → 1 (identity; ε/σ ≤ 1 in this phantom),
+//   component 1 = σ, scalar opacity α(σ) = 1 − exp(−σ·u) with u = ScalarOpacityUnitDistance = 1:
+//                 VTK corrects it to the sample distance d as 1 − (1 − α)^(d/u) = 1 − exp(−σ d),
+//                 so each VTK sample composites (ε/σ)(1 − e^{−σd}), exactly pc's per-step term.
+// What still differs: ε/σ is interpolated (VTK interpolates components, then looks up) where
+// pc and cp interpolate ε and σ separately; α(σ) is a piecewise-linear function (512 nodes) and
+// both functions are tabulated by the mapper (scalars quantised to 16 bits, 15-bit fixed-point
+// colour and opacity); its early ray termination near full opacity; its 8-bit frame buffer
+// (the image read back is 8 bits per channel, so its error floor is ±0.5 grey level).
+struct VtkScene {
+  vtkNew<vtkImageData> data;
+  vtkNew<vtkFixedPointVolumeRayCastMapper> mapper;
+  vtkNew<vtkVolume> actor;
+  vtkNew<vtkRenderer> renderer;
+  vtkNew<vtkRenderWindow> window;
+
+  VtkScene(const RectVolume& volume, const Camera& camera, int w, int h) {
+    const auto& dims = volume.dims();
+    data->SetDimensions(dims[0], dims[1], dims[2]);
+    data->SetOrigin(volume.origin().data());
+    data->SetSpacing(volume.spacing().data());
+    vtkNew<vtkFloatArray> values;
+    values->SetNumberOfComponents(2);
+    values->SetNumberOfTuples(vtkIdType(volume.sample_count()));
+    double sigma_max = 0;
+    for (std::size_t i = 0; i < volume.sample_count(); ++i) {
+      const double s = volume.sigma_values()[i], e = volume.emission_values()[i];
+      values->SetTypedComponent(vtkIdType(i), 0, float(s > 0 ? e / s : 0.0));
+      values->SetTypedComponent(vtkIdType(i), 1, float(s));
+      sigma_max = std::max(sigma_max, s);
+    }
+    values->SetName("ratio_sigma");
+    data->GetPointData()->SetScalars(values);
+
+    vtkNew<vtkColorTransferFunction> colour;
+    colour->AddRGBPoint(0, 0, 0, 0);
+    colour->AddRGBPoint(1, 1, 1, 1);
+    vtkNew<vtkPiecewiseFunction> opacity;
+    constexpr int kNodes = 512;
+    for (int i = 0; i <= kNodes; ++i) {
+      const double s = sigma_max * i / kNodes;
+      opacity->AddPoint(s, 1 - std::exp(-s));
+    }
+    vtkNew<vtkVolumeProperty> property;
+    property->IndependentComponentsOff();
+    property->SetColor(colour);
+    property->SetScalarOpacity(opacity);
+    property->SetScalarOpacityUnitDistance(1.0);
+    property->SetInterpolationTypeToLinear();
+    property->ShadeOff();
+
+    mapper->SetInputData(data);
+    mapper->SetAutoAdjustSampleDistances(0);
+    mapper->SetLockSampleDistanceToInputSpacing(0);
+    mapper->SetImageSampleDistance(1.0);
+    mapper->SetNumberOfThreads(omp_get_max_threads());
+    actor->SetMapper(mapper);
+    actor->SetProperty(property);
+    renderer->AddVolume(actor);
+    renderer->SetBackground(0, 0, 0);
+    vtkCamera* c = renderer->GetActiveCamera();
+    const Eigen::Vector3d at = camera.eye() + camera.forward();
+    c->SetPosition(camera.eye().data());
+    c->SetFocalPoint(at.data());
+    c->SetViewUp(camera.up().data());
+    c->SetViewAngle(camera.fov_degrees());
+    renderer->ResetCameraClippingRange();
+    window->SetOffScreenRendering(1);
+    window->SetSize(w, h);
+    window->AddRenderer(renderer);
+  }
+
+  // Renders at sample distance d; returns the grey value in [0, 1] per pixel, row 0 at the top.
+  std::vector<float> render(double d, double* seconds_taken) {
+    mapper->SetSampleDistance(d);
+    window->Render();  // warm-up: table building for the new distance is not counted
+    *seconds_taken = seconds([&] { window->Render(); });
+    vtkNew<vtkWindowToImageFilter> grab;
+    grab->SetInput(window);
+    grab->SetInputBufferTypeToRGB();
+    grab->ReadFrontBufferOff();
+    grab->ShouldRerenderOff();
+    grab->Update();
+    vtkImageData* image = grab->GetOutput();
+    int size[3];
+    image->GetDimensions(size);
+    auto* rgb = vtkUnsignedCharArray::SafeDownCast(image->GetPointData()->GetScalars());
+    std::vector<float> grey(std::size_t(size[0]) * std::size_t(size[1]));
+    for (int y = 0; y < size[1]; ++y)
+      for (int x = 0; x < size[0]; ++x)
+        grey[std::size_t(size[1] - 1 - y) * std::size_t(size[0]) + std::size_t(x)] =
+            float(rgb->GetTypedComponent(vtkIdType(y) * size[0] + x, 0) / 255.0);
+    return grey;
+  }
+};
+
+// variant "shaded": the phantom as it is (ε/σ varies: bone shading, tissue 0.2), where VTK's
+// interpolation of ε/σ differs from the model at the steep bone edges; "albedo": the same σ
+// with ε = σ (constant ε/σ = 1), where VTK's classification reproduces the model exactly (up
+// to its tables and 8 bits), so the comparison is about sampling alone.
+int speed(const fs::path& out, int n, int w, const std::string& variant) {
+  RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
+  if (variant == "albedo") volume.emission_values() = volume.sigma_values();
+  const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  std::printf("speed %s: %d^3 at %dx%d, %d threads\n", variant.c_str(), n, w, w,
+              omp_get_max_threads());
+  // Reference certified to 0.05 grey level (relative 0.0002).
+  const CpRun reference = render_cp_relative(volume, camera, w, w, 0.0002);
+  const auto& ref = reference.image.layer("estimate");
+  const double brightest = echo4d::render::brightest(reference.image);
+  std::printf("speed: reference %.1f s, widest %.3g grey\n", reference.seconds,
+              255 * reference.stats.widest_error / brightest);
+  std::string json = "{\n  \"variant\": \"" + variant + "\", \"volume\": \"ct_phantom " +
+                     std::to_string(n) + "^3\", \"width\": " +
+                     std::to_string(w) + ", \"height\": " + std::to_string(w) + ", \"threads\": " +
+                     std::to_string(omp_get_max_threads()) + ", \"brightest\": " + num(brightest) +
+                     ",\n  \"reference\": {\"rel_tol\": 0.0002, \"seconds\": " +
+                     num(reference.seconds) + ", \"widest_error_grey\": " +
+                     num(255 * reference.stats.widest_error / brightest) + "},\n  \"runs\": [";
+  bool first = true;
+  const auto add = [&](const std::string& method, const std::string& parameter, double value,
+                       double t, const std::vector<float>& image, const std::string& extra) {
+    const GreyError e = grey_error(image, ref, brightest);
+    json += std::string(first ? "\n    " : ",\n    ") + "{\"method\": \"" + method + "\", \"" +
+            parameter + "\": " + num(value) + ", \"seconds\": " + num(t) + ", " + error_json(e) +
+            extra + "}";
+    first = false;
+    std::printf("speed: %s %s %g: %.2f s, max %.2f p99 %.2f grey\n", method.c_str(),
+                parameter.c_str(), value, t, e.max, e.p99);
+    std::fflush(stdout);
+  };
+  for (double step : {1.0, 0.5, 0.25, 0.1}) {
+    Image pc;
+    const double t =
+        seconds([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}); });
+    add("pc", "step", step, t, pc.layer("estimate"), "");
+    if (step == 0.5)
+      echo4d::render::write_png(out / ("speed_" + variant + "_pc_0.5.png"), pc, "estimate",
+                                brightest);
+  }
+  for (double relative : {0.02, 0.004, 0.002}) {
+    const CpRun cp = render_cp_relative(volume, camera, w, w, relative);
+    add("cp", "rel_tol", relative, cp.seconds, cp.image.layer("estimate"),
+        ", \"certified_half_width_grey\": " + num(127.5 * cp.stats.widest_error / brightest));
+    if (relative == 0.002)
+      echo4d::render::write_png(out / ("speed_" + variant + "_cp_0.002.png"), cp.image,
+                                "estimate", brightest);
+  }
+  VtkScene vtk(volume, camera, w, w);
+  for (double d : {1.0, 0.5, 0.25, 0.1}) {
+    double t = 0;
+    const std::vector<float> grey = vtk.render(d, &t);
+    // VTK's value v ∈ [0, 1] is the intensity itself (colour = ε/σ unscaled).
+    add("vtk", "sample_distance", d, t, grey, "");
+    if (d == 0.5) {
+      Image image(w, w);
+      image.add_layer("estimate") = grey;
+      echo4d::render::write_png(out / ("speed_" + variant + "_vtk_0.5.png"), image, "estimate",
+                                brightest);
+    }
+  }
+  json += "\n  ]\n}\n";
+  echo4d::write_text_atomically(out / ("speed_" + variant + ".json"), json);
+  return 0;
+}
+
+// Checks the VTK set-up against the closed form: a constant σ, ε = σ/2 cube (64³), the centre
+// pixel's ray crosses 63 units along −z, so I = (ε/σ)(1 − e^{−63σ}) exactly.
+int vtk_check(const fs::path& out) {
+  std::string json = "{\"volume\": \"constant 64^3, emission = sigma/2\", \"sample_distance\": "
+                     "0.5, \"cases\": [";
+  for (double sigma : {0.001, 0.01, 0.05, 0.2}) {
+    RectVolume volume = echo4d::recon::constant_volume(
+        {64, 64, 64}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), sigma, 0.5 * sigma);
+    if (std::getenv("VTKDBG")) { volume.set(0, 0, 0, 6.0, 0.0); volume.set(1, 0, 0, 0.0, 0.0); }
+    const Camera camera = Camera::framing(volume.bounds(), 1.0);
+    VtkScene vtk(volume, camera, 64, 64);
+    double t = 0;
+    const double value = vtk.render(0.5, &t)[32 * 64 + 32];
+    const double exact = 0.5 * (1 - std::exp(-sigma * 63));
+    json += std::string(sigma == 0.001 ? "" : ", ") + "{\"sigma\": " + num(sigma) +
+            ", \"vtk\": " + num(value) + ", \"exact\": " + num(exact) + "}";
+    std::printf("vtk_check: sigma %g: vtk %.6f exact %.6f\n", sigma, value, exact);
+  }
+  echo4d::write_text_atomically(out / "vtk_check.json", json + "]}\n");
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 3) {
+    std::fprintf(stderr, "usage: raycast_bench fig4_13|convergence|speed OUTDIR [args]\n");
+    return 2;
+  }
+  const std::string mode = argv[1];
+  const fs::path out = argv[2];
+  fs::create_directories(out);
+  const auto arg = [&](int i, int fallback) { return argc > i ? std::atoi(argv[i]) : fallback; };
+  if (mode == "fig4_13") return fig4_13(out, arg(3, 384), arg(4, 224));
+  if (mode == "convergence") return convergence(out);
+  if (mode == "speed") return speed(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "shaded");
+  if (mode == "vtk_check") return vtk_check(out);
+  std::fprintf(stderr, "raycast_bench: unknown mode %s\n", mode.c_str());
+  return 2;
+}

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Regenerates docs/results/raycast.md and docs/results/raycast/*.png|json (issue 4's ray-casting
+# evidence: thesis Fig. 4.13, convergence orders, speed against error incl. VTK's
+# vtkFixedPointVolumeRayCastMapper): builds bench/raycast_bench, runs its three modes (the VTK
+# one under xvfb-run, VTK renders through X11), records the machine, and writes the report and
+# plots with matplotlib.
+#   scripts/results/raycast.sh                       build dir build/, 256³ at 512×512
+#   BUILD_DIR=build-x SPEED_N=128 SPEED_W=256 scripts/results/raycast.sh
+set -euo pipefail
+cd "$(dirname "$0")/../.."
+build_dir="${BUILD_DIR:-build}"
+speed_n="${SPEED_N:-256}"
+speed_w="${SPEED_W:-512}"
+out=docs/results
+data="$out/raycast"
+mkdir -p "$data"
+
+if ! /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
+  echo "raycast.sh: installing python3-matplotlib" >&2
+  sudo_cmd=()
+  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
+  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends \
+    python3-matplotlib >/dev/null
+fi
+
+if [ ! -d "$build_dir" ]; then
+  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
+fi
+cmake --build "$build_dir" -j "$(nproc)" --target raycast_bench >/dev/null
+bench="$build_dir/bin/raycast_bench"
+
+load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
+"$bench" fig4_13 "$data"
+"$bench" convergence "$data"
+xvfb-run -a "$bench" vtk_check "$data"
+xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" shaded
+xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" albedo
+load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
+
+cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
+mhz="$(grep -m1 'cpu MHz' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"
+/usr/bin/python3 - "$data/machine.json" "$(nproc)" "$cpu" "$mhz" "$load_before" "$load_after" <<'PY'
+import json, os, sys
+path, nproc, cpu, mhz, before, after = sys.argv[1:]
+tmp = path + ".tmp"
+with open(tmp, "w") as f:
+    json.dump({"nproc": int(nproc), "cpu": cpu, "mhz": mhz, "load_before": before,
+               "load_after": after}, f, indent=2)
+os.replace(tmp, path)
+PY
+/usr/bin/python3 scripts/results/raycast_report.py "$data" "$out/raycast.md"
+echo "wrote $out/raycast.md and $data/"

@@ -1,0 +1,292 @@
+#!/usr/bin/env python3
+"""Turns bench/raycast_bench's JSON (fig4_13.json, convergence.json, speed_shaded.json,
+speed_albedo.json, vtk_check.json, machine.json in DATA_DIR) into the report REPORT.md and the
+plots DATA_DIR/convergence.png and DATA_DIR/speed_{shaded,albedo}.png.
+
+usage: raycast_report.py DATA_DIR REPORT.md
+"""
+import json
+import math
+import os
+import sys
+import tempfile
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def write_atomically(path, data):
+    folder = os.path.dirname(path) or "."
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_")
+    with os.fdopen(fd, "w") as f:
+        f.write(data)
+    os.replace(tmp, path)
+
+
+def save_figure(fig, path):
+    folder = os.path.dirname(path) or "."
+    fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_", suffix=".png")
+    os.close(fd)
+    fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def fit_order(points):
+    """Least-squares slope of log(error) against log(h)."""
+    xs = [math.log(p["h"]) for p in points]
+    ys = [math.log(p["max_error"]) for p in points]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+
+def load(data, name):
+    with open(os.path.join(data, name)) as f:
+        return json.load(f)
+
+PARAMETERS = {"pc": "step", "cp": "rel_tol", "vtk": "sample_distance"}
+
+
+def speed_table(data, rel, speed):
+    runs = speed["runs"]
+    variant = speed["variant"]
+    L = [
+        "| method | parameter | time (s) | max error (grey) | 99th pct (grey) | pixels > 1 grey |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for r in runs:
+        param = PARAMETERS[r["method"]]
+        extra = ""
+        if "certified_half_width_grey" in r:
+            extra = f" (certified ±{r['certified_half_width_grey']:.2f})"
+        L.append(f"| {r['method']} | {param} {r[param]:g}{extra} | {r['seconds']:.2f} | "
+                 f"{r['max_grey']:.2f} | {r['p99_grey']:.3f} | {r['pixels_above_1_grey']} |")
+    pc_half = next(r for r in runs if r["method"] == "pc" and r["step"] == 0.5)
+    cp_half = next(r for r in runs if r["method"] == "cp" and r["rel_tol"] == 0.002)
+    ratio = cp_half["seconds"] / pc_half["seconds"]
+    L += [
+        "",
+        f"Targets ({variant}):",
+        "",
+        f"- Certified to half a grey level in at most twice the time of pc at half-voxel steps: "
+        f"cp `--rel-tol 0.002` {cp_half['seconds']:.2f} s vs pc step 0.5 "
+        f"{pc_half['seconds']:.2f} s, ratio {ratio:.2f} — "
+        f"{'**met**' if ratio <= 2 else '**NOT met**'}.",
+    ]
+    ours = [r for r in runs if r["method"] in ("pc", "cp")]
+    verdicts = []
+    for v in (r for r in runs if r["method"] == "vtk"):
+        head = (f"VTK d={v['sample_distance']:g} (max {v['max_grey']:.2f} grey, "
+                f"{v['seconds']:.2f} s)")
+        as_good = [r for r in ours if r["max_grey"] <= v["max_grey"]]
+        if not as_good:
+            verdicts.append(head + ": no echo4d run is that accurate")
+            continue
+        best = min(as_good, key=lambda r: r["seconds"])
+        param = PARAMETERS[best["method"]]
+        verdicts.append(
+            head + f" vs the fastest echo4d run at least as accurate, {best['method']} {param} "
+            f"{best[param]:g} (max {best['max_grey']:.2f} grey, {best['seconds']:.2f} s): "
+            + ("**echo4d faster**" if best["seconds"] < v["seconds"] else "**VTK faster**"))
+    L += ["- Faster than VTK at equal measured (max) error:", ""]
+    L += [f"  - {v}" for v in verdicts]
+    L += [
+        "",
+        f"![speed against error, {variant}]({rel}/speed_{variant}.png)",
+        "",
+        f"Images (display scale = the reference's brightest pixel): "
+        f"[pc step 0.5]({rel}/speed_{variant}_pc_0.5.png), "
+        f"[cp rel-tol 0.002]({rel}/speed_{variant}_cp_0.002.png), "
+        f"[VTK sample distance 0.5]({rel}/speed_{variant}_vtk_0.5.png).",
+        "",
+    ]
+    f, ax = plt.subplots(figsize=(6.4, 4.8))
+    for method, marker in (("pc", "o-"), ("cp", "s-"), ("vtk", "^-")):
+        key = PARAMETERS[method]
+        rs = [r for r in runs if r["method"] == method]
+        ax.loglog([max(r["max_grey"], 1e-3) for r in rs], [r["seconds"] for r in rs], marker,
+                  label=f"{method} ({key})")
+        for r in rs:
+            ax.annotate(f"{r[key]:g}", (max(r["max_grey"], 1e-3), r["seconds"]), fontsize=7,
+                        textcoords="offset points", xytext=(4, 4))
+    ax.axvline(0.5, color="grey", ls=":", lw=1)
+    ax.set_xlabel("max error vs certified reference (grey levels)")
+    ax.set_ylabel("time (s, wall, %d threads)" % speed["threads"])
+    ax.set_title(f"{speed['volume']} ({variant}) at {speed['width']}x{speed['height']}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    f.tight_layout()
+    save_figure(f, os.path.join(data, f"speed_{variant}.png"))
+    return L
+
+
+def speed_section(data, rel, shaded, albedo, checks):
+    L = [
+        "## Speed against error",
+        "",
+        f"Volume: the CT-like phantom generated directly at {shaded['volume'].split()[-1]} "
+        "(`ct_phantom({N,N,N})`: the same shapes scaled to the grid, bone edges still one voxel "
+        f"steep; not upsampled), default camera, {shaded['width']}×{shaded['height']} pixels, "
+        "in two variants: **shaded** (the phantom as it is: ε/σ varies with the bone's "
+        "shading, 0.2 in tissue) and **albedo** (the same σ with ε = σ, i.e. ε/σ = 1 "
+        "everywhere: the image is 1 − transparency). Reference: cp at `--rel-tol 0.0002` "
+        f"(certified to {shaded['reference']['widest_error_grey']:.3f} resp. "
+        f"{albedo['reference']['widest_error_grey']:.3f} grey levels wide, "
+        f"{shaded['reference']['seconds']:.1f} resp. {albedo['reference']['seconds']:.1f} s). "
+        "Error = |pixel − reference estimate| in grey levels, largest and 99th percentile over "
+        "all pixels. cp times include the certified brightest-pixel pass of `--rel-tol`. VTK "
+        "times: the second `Render()` at that sample distance (the first, which builds VTK's "
+        "tables, is not counted), 8-bit read-back through vtkWindowToImageFilter.",
+        "",
+        "### How VTK is made to evaluate the same σ, ε model",
+        "",
+        "`vtkFixedPointVolumeRayCastMapper` gets one two-component float field with "
+        "`IndependentComponentsOff` (VTK's rule for two dependent components: the first is "
+        "looked up in the colour function, the second in the scalar opacity function):",
+        "",
+        "- component 0 = ε/σ (the radiance of an opaque layer; 0 where σ = 0, which in this "
+        "phantom only happens where ε = 0 too), colour function a grey ramp 0 → 1 (identity; "
+        "ε/σ ≤ 1 here, so nothing is clamped and VTK's pixel value is the intensity itself);",
+        "- component 1 = σ, scalar opacity α(σ) = 1 − exp(−σ·u) on 512 piecewise-linear nodes, "
+        "with `ScalarOpacityUnitDistance` u = 1. VTK corrects opacity to its sample distance d "
+        "as 1 − (1 − α)^(d/u) = 1 − exp(−σ·d), so each sample composites "
+        "(ε/σ)·(1 − e^{−σd}) front to back with pre-multiplied alpha: exactly pc's step term;",
+        "- linear interpolation, no shading, no gradient opacity, `AutoAdjustSampleDistances` "
+        "off, image sample distance 1, the same perspective camera (eye, focal point, up, "
+        "vertical view angle), black background.",
+        "",
+        "Check against the closed form (constant cube 64³, ε = σ/2, centre ray through 63 "
+        f"units, sample distance {checks['sample_distance']:g}): "
+        + ", ".join(f"σ = {c['sigma']:g}: VTK {c['vtk']:.4f} vs exact {c['exact']:.4f}"
+                    for c in checks["cases"])
+        + " — each within one step of VTK's 8-bit output (1/255 = 0.0039).",
+        "",
+        "What still differs: VTK interpolates ε/σ trilinearly instead of ε and σ separately. "
+        "In the shaded variant this is a different model at the bone surface: σ rises from "
+        "0.01 to 6 within one voxel and the surface becomes opaque early in that voxel, where "
+        "the interpolated ε/σ is still close to tissue's 0.2 while the model's ε/σ is already "
+        "the bone's shade — so VTK's bone is darker by tens of grey levels at every sample "
+        "distance (the classic pre-/post-classification colour problem; VTK offers no way to "
+        "divide interpolated ε by interpolated σ). In the albedo variant ε/σ is constant, so "
+        "this difference vanishes and VTK evaluates the same model. Left in both: α(σ) is "
+        "piecewise linear between 512 nodes and both functions are tabulated by the mapper "
+        "(scalars quantised into its lookup tables, 15-bit fixed-point colour and opacity); it "
+        "stops a ray near full opacity; and its frame buffer is read back at 8 bits per "
+        "channel, so its error cannot go below about 0.5 grey level at any sample distance.",
+        "",
+        "### Shaded variant",
+        "",
+    ]
+    L += speed_table(data, rel, shaded)
+    L += ["### Albedo variant (ε = σ)", ""]
+    L += speed_table(data, rel, albedo)
+    return L
+
+
+def main():
+    data, report = sys.argv[1], sys.argv[2]
+    rel = os.path.relpath(data, os.path.dirname(report) or ".")
+    machine = load(data, "machine.json")
+    fig = load(data, "fig4_13.json")
+    conv = load(data, "convergence.json")
+    speed = load(data, "speed_shaded.json")
+    L = [
+        "# Controlled-precision ray casting: Fig. 4.13, convergence orders, speed against error",
+        "",
+        "Generated by `scripts/results/raycast.sh` from `bench/raycast_bench.cpp` (a plain "
+        f"measuring program; its JSON is in `{rel}/`, the plots are made by "
+        "`scripts/results/raycast_report.py`). Grey levels: the brightest pixel of the certified "
+        "image is white, one grey level = brightest/255.",
+        "",
+        f"Machine: {machine['nproc']} cores ({machine['cpu']}, {machine['mhz']} MHz), shared with "
+        f"other jobs: load average {machine['load_before']} before the run, "
+        f"{machine['load_after']} after. Times are wall-clock seconds with "
+        f"{speed['threads']} threads (OpenMP for echo4d, VTK's own threads for VTK), so on this "
+        "loaded machine they carry perhaps ±30 % noise.",
+        "",
+        "## Thesis Fig. 4.13 on the CT-like phantom",
+        "",
+        f"`ct_phantom()` ({fig['volume']}: faint soft-tissue ellipsoid around steep opaque "
+        "\"bone\", σ rising to 6 per voxel over one voxel), default camera, "
+        f"{fig['width']}×{fig['height']} pixels. cp certified to half a grey level "
+        f"(`--rel-tol 0.002`, absolute tolerance {fig['cp']['tolerance']:.4g}; widest interval "
+        f"{fig['cp']['widest_error_grey']:.3f} grey levels, {fig['cp']['unmet_pixels']} pixels "
+        f"unmet, {fig['cp']['seconds']:.2f} s) against pc (midpoint samples) at half and one "
+        "tenth of the grid spacing:",
+        "",
+        "| method | time (s) | largest difference (grey levels) | 99th percentile | pixels > 1 grey level |",
+        "|---|---:|---:|---:|---:|",
+    ]
+    for key in ("pc_0.5", "pc_0.1"):
+        r = fig[key]
+        L.append(f"| pc step {r['step']} | {r['seconds']:.2f} | {r['max_grey']:.2f} | "
+                 f"{r['p99_grey']:.3f} | {r['pixels_above_1_grey']} |")
+    L += [
+        "",
+        f"![Fig 4.13]({rel}/fig4_13.png)",
+        "",
+        "The differences sit on the bone's silhouettes and on the steep tissue–bone transition. "
+        "The thesis saw up to 20 grey levels at half spacing on its CT pelvis; this phantom's "
+        "bone, although opaque within a voxel, is smooth (a distance-field surface) and shaded "
+        "smoothly, so pc at half spacing stays within a few grey levels; at one tenth it agrees "
+        "with the certified image to far below a grey level, as in the thesis.",
+        "",
+        "## Convergence orders (Etiene et al. style verification)",
+        "",
+        f"{conv['rays']} fixed rays ({conv['rays_hitting']} hit the volume) of the default camera "
+        "through the same phantom; error = largest |value − certified value| over the rays, "
+        f"the certified value to {conv['reference_tolerance']:g} absolute. pc: world step h. "
+        "Trapezoid and Simpson: the composite rules WITHOUT their bounds, m equal sub-intervals "
+        "in every cell segment (h = 1/m of a cell edge); the optical depth between nodes is "
+        "Simpson's rule on σ, exact for σ cubic along the segment, so only the rule's error on "
+        "the integrand remains.",
+        "",
+    ]
+    methods = [("pc", conv["pc"]), ("trapezoid", conv["trapezoid"]), ("simpson", conv["simpson"])]
+    L += ["| method | h | max error | observed order log2(e(2h)/e(h)) |", "|---|---:|---:|---:|"]
+    orders = {}
+    for name, pts in methods:
+        for i, p in enumerate(pts):
+            o = "" if i == 0 else f"{math.log2(pts[i - 1]['max_error'] / p['max_error']):.2f}"
+            L.append(f"| {name} | {p['h']:g} | {p['max_error']:.3g} | {o} |")
+        orders[name] = fit_order(pts)
+    pc_pts = conv["pc"]
+    pc_orders = [math.log2(a["max_error"] / b["max_error"]) for a, b in zip(pc_pts, pc_pts[1:])]
+    L += ["", "Fitted orders (least-squares slope over all steps): " +
+          ", ".join(f"{n} {orders[n]:.2f}" for n, _ in methods) + ".", ""]
+    L += [
+        f"pc shows order ≈ {orders['pc']:.1f}, not the first order the issue expected: pc samples "
+        "σ and ε at each step's midpoint and integrates the step exactly for those constants, "
+        "which is a midpoint rule (second order) for smooth data; the kinks of the trilinear "
+        "data at cell faces (not aligned with pc's steps) do not lower it, since each kink costs "
+        "O(h²) locally. The step-to-step orders wobble (between "
+        f"{min(pc_orders):.1f} and {max(pc_orders):.1f}) because pc's steps and the cell faces "
+        "realign differently as h halves. Trapezoid and Simpson, applied within "
+        f"cells, show their textbook orders 2 and 4 ({orders['trapezoid']:.2f}, "
+        f"{orders['simpson']:.2f}).",
+        "",
+        f"![convergence]({rel}/convergence.png)",
+        "",
+    ]
+    f, ax = plt.subplots(figsize=(6.4, 4.8))
+    for name, pts in methods:
+        ax.loglog([p["h"] for p in pts], [p["max_error"] for p in pts], "o-",
+                  label=f"{name} (fitted order {orders[name]:.2f})")
+    ax.set_xlabel("h (grid spacings)")
+    ax.set_ylabel("max |error| over rays")
+    ax.set_title("Convergence against the certified value, CT-like phantom")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    f.tight_layout()
+    save_figure(f, os.path.join(data, "convergence.png"))
+
+    checks = load(data, "vtk_check.json")
+    L += speed_section(data, rel, load(data, "speed_shaded.json"),
+                       load(data, "speed_albedo.json"), checks)
+    write_atomically(report, "\n".join(L))
+
+
+if __name__ == "__main__":
+    main()

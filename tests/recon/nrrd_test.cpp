@@ -1,0 +1,260 @@
+// The echo4d NRRD dialect: exact round trips (raw, gzip; one and two fields), an independent
+// reader (VTK's vtkNrrdReader) seeing the same arrays and spacings, and clear errors for every
+// kind of damaged or mismatched file.
+#include <gtest/gtest.h>
+#include <vtkDataArray.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkNrrdReader.h>
+#include <vtkPointData.h>
+
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <random>
+#include <sstream>
+
+#include "recon/grid/nrrd_io.h"
+#include "render/util/error.h"
+
+namespace echo4d::grid {
+namespace {
+namespace fs = std::filesystem;
+
+class NrrdTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("echo4d_nrrd_test_" + std::to_string(::getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // nr > 9 on purpose: vtkNrrdReader takes a fastest axis of at most 9 samples for vector
+  // components (its documented guess), which is not what an r axis is.
+  static CylindricalVolume volume(std::vector<std::string> fields, unsigned seed) {
+    CylindricalGrid g;
+    g.nr = 13;
+    g.ny = 6;
+    g.nphi = 8;
+    g.dr = 0.45;
+    g.y0 = 1.8;
+    g.dy = 0.9;
+    g.phi0 = 7.5 * std::numbers::pi / 180.0;
+    CylindricalVolume v(g, std::move(fields));
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<float> u(-2.0f, 5.0f);
+    for (int f = 0; f < v.field_count(); ++f)
+      for (float& x : v.field(f)) x = u(rng);
+    for (std::size_t s = 0; s < v.coverage().size(); ++s) v.coverage()[s] = s % 3;
+    return v;
+  }
+
+  static void expect_equal(const CylindricalVolume& a, const CylindricalVolume& b) {
+    ASSERT_EQ(a.grid(), b.grid()) << a.grid().to_string() << " vs " << b.grid().to_string();
+    ASSERT_EQ(a.field_names(), b.field_names());
+    for (int f = 0; f < a.field_count(); ++f)
+      for (std::size_t s = 0; s < a.grid().sample_count(); ++s)
+        ASSERT_EQ(a.field(f)[s], b.field(f)[s]) << "field " << f << " sample " << s;
+    for (std::size_t s = 0; s < a.grid().sample_count(); ++s)
+      ASSERT_EQ(a.coverage()[s], b.coverage()[s]) << "coverage sample " << s;
+  }
+
+  std::string expect_read_error(const fs::path& fields, const fs::path& coverage) {
+    try {
+      read_cylindrical_nrrd(fields, coverage);
+    } catch (const InputError& e) {
+      return e.what();
+    }
+    ADD_FAILURE() << "no InputError for " << fields << ", " << coverage;
+    return "";
+  }
+
+  static std::string slurp(const fs::path& p) {
+    std::ifstream in(p, std::ios::binary);
+    return std::string(std::istreambuf_iterator<char>(in), {});
+  }
+  static void spit(const fs::path& p, const std::string& s) {
+    std::ofstream(p, std::ios::binary) << s;
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(NrrdTest, RoundTripIsExactForEveryEncodingAndFieldCount) {
+  for (const auto encoding : {NrrdEncoding::raw, NrrdEncoding::gzip}) {
+    for (const auto& fields : {std::vector<std::string>{"intensity"},
+                               std::vector<std::string>{"absorption", "emission"}}) {
+      const CylindricalVolume v = volume(fields, 42);
+      const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd";
+      write_nrrd_fields(vf, v, 3, encoding);
+      write_nrrd_coverage(cf, v, 3, encoding);
+      const CylindricalNrrd back = read_cylindrical_nrrd(vf, cf);
+      EXPECT_EQ(back.phase, 3);
+      expect_equal(v, back.volume);
+    }
+  }
+  // Nothing but the two outputs is left in the folder (the temporaries were renamed).
+  int files = 0;
+  for ([[maybe_unused]] const auto& e : fs::directory_iterator(dir_)) ++files;
+  EXPECT_EQ(files, 2);
+}
+
+TEST_F(NrrdTest, HeaderCarriesTheCylindricalGeometry) {
+  const CylindricalVolume v = volume({"intensity"}, 1);
+  write_nrrd_fields(dir_ / "v.nrrd", v, 4, NrrdEncoding::raw);
+  const NrrdHeader h = read_nrrd_header(dir_ / "v.nrrd");
+  EXPECT_EQ(h.magic, "NRRD0004");
+  EXPECT_EQ(h.keys.at("echo4d_grid"), "cylindrical");
+  EXPECT_EQ(std::stod(h.keys.at("echo4d_dr_mm")), 0.45);
+  EXPECT_EQ(std::stod(h.keys.at("echo4d_y0_mm")), 1.8);
+  EXPECT_EQ(std::stod(h.keys.at("echo4d_dy_mm")), 0.9);
+  EXPECT_NEAR(std::stod(h.keys.at("echo4d_phi0_deg")), 7.5, 1e-12);
+  EXPECT_EQ(h.keys.at("echo4d_nphi"), "8");
+  EXPECT_EQ(h.keys.at("echo4d_fields"), "intensity");
+  EXPECT_EQ(h.keys.at("echo4d_phase"), "4");
+  EXPECT_EQ(h.fields.at("sizes"), "13 6 8");
+  EXPECT_EQ(h.fields.at("type"), "float");
+  EXPECT_EQ(h.fields.at("encoding"), "raw");
+  // Raw data starts right after the header: the file is exactly header + 4 bytes per sample.
+  EXPECT_EQ(fs::file_size(dir_ / "v.nrrd"), h.data_offset + 13 * 6 * 8 * sizeof(float));
+}
+
+// vtkNrrdReader is an independent NRRD implementation: it must see our dimensions, spacings and
+// every value, in r-fastest order, for both encodings and for the uchar coverage file.
+TEST_F(NrrdTest, VtkNrrdReaderReadsTheArrays) {
+  for (const auto encoding : {NrrdEncoding::raw, NrrdEncoding::gzip}) {
+    const CylindricalVolume v = volume({"intensity"}, 7);
+    const CylindricalGrid& g = v.grid();
+    write_nrrd_fields(dir_ / "v.nrrd", v, 0, encoding);
+    write_nrrd_coverage(dir_ / "c.nrrd", v, 0, encoding);
+
+    vtkNew<vtkNrrdReader> reader;
+    ASSERT_EQ(reader->CanReadFile((dir_ / "v.nrrd").c_str()), 2);
+    reader->SetFileName((dir_ / "v.nrrd").c_str());
+    reader->Update();
+    vtkImageData* image = reader->GetOutput();
+    int dims[3];
+    image->GetDimensions(dims);
+    ASSERT_EQ(dims[0], g.nr);
+    ASSERT_EQ(dims[1], g.ny);
+    ASSERT_EQ(dims[2], g.nphi);
+    double spacing[3];
+    image->GetSpacing(spacing);
+    EXPECT_DOUBLE_EQ(spacing[0], g.dr);
+    EXPECT_DOUBLE_EQ(spacing[1], g.dy);
+    EXPECT_NEAR(spacing[2], 360.0 / g.nphi, 1e-12);
+    vtkDataArray* values = image->GetPointData()->GetScalars();
+    ASSERT_NE(values, nullptr);
+    ASSERT_EQ(values->GetNumberOfComponents(), 1);
+    for (int k = 0; k < g.nphi; ++k)
+      for (int j = 0; j < g.ny; ++j)
+        for (int i = 0; i < g.nr; ++i) {
+          const int ijk[3] = {i, j, k};
+          ASSERT_EQ(values->GetTuple1(image->ComputePointId(const_cast<int*>(ijk))),
+                    v.at(0, i, j, k))
+              << "sample (" << i << ", " << j << ", " << k << ")";
+        }
+
+    vtkNew<vtkNrrdReader> cov_reader;
+    cov_reader->SetFileName((dir_ / "c.nrrd").c_str());
+    cov_reader->Update();
+    vtkDataArray* cov = cov_reader->GetOutput()->GetPointData()->GetScalars();
+    ASSERT_NE(cov, nullptr);
+    ASSERT_EQ(cov->GetNumberOfTuples(), static_cast<vtkIdType>(g.sample_count()));
+    for (std::size_t s = 0; s < g.sample_count(); ++s)
+      ASSERT_EQ(cov->GetTuple1(static_cast<vtkIdType>(s)), v.coverage()[s]) << "sample " << s;
+  }
+}
+
+// Raw only: VTK 9.1's vtkNrrdReader misreads gzip data when a leading field axis is present
+// (our own reader round-trips those files exactly, see above; docs/formats-acquisition.md).
+TEST_F(NrrdTest, VtkNrrdReaderSeesTwoFieldsAsComponents) {
+  const CylindricalVolume v = volume({"absorption", "emission"}, 9);
+  write_nrrd_fields(dir_ / "v.nrrd", v, 0, NrrdEncoding::raw);
+  vtkNew<vtkNrrdReader> reader;
+  reader->SetFileName((dir_ / "v.nrrd").c_str());
+  reader->Update();
+  vtkDataArray* values = reader->GetOutput()->GetPointData()->GetScalars();
+  ASSERT_NE(values, nullptr);
+  ASSERT_EQ(values->GetNumberOfComponents(), 2);
+  ASSERT_EQ(values->GetNumberOfTuples(), static_cast<vtkIdType>(v.grid().sample_count()));
+  for (std::size_t s = 0; s < v.grid().sample_count(); ++s) {
+    ASSERT_EQ(values->GetComponent(static_cast<vtkIdType>(s), 0), v.field(0)[s]);
+    ASSERT_EQ(values->GetComponent(static_cast<vtkIdType>(s), 1), v.field(1)[s]);
+  }
+}
+
+TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd", bad = dir_ / "bad.nrrd";
+  write_nrrd_fields(vf, v, 2, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 2, NrrdEncoding::raw);
+  const std::string good = slurp(vf);
+  auto expect_message = [&](const std::string& content, const std::string& needle) {
+    spit(bad, content);
+    const std::string msg = expect_read_error(bad, cf);
+    EXPECT_NE(msg.find(bad.string()), std::string::npos) << msg;
+    EXPECT_NE(msg.find(needle), std::string::npos) << "wanted '" << needle << "' in: " << msg;
+  };
+  expect_message(good.substr(0, good.size() - 10), "truncated");
+  expect_message(good + "xx", "longer");
+  expect_message("P6\n1 1\n255\n", "not a NRRD file");
+  std::string s = good;
+  s.replace(s.find("echo4d_nphi:=8"), 14, "echo4d_nphi:=9");
+  expect_message(s, "echo4d_nphi is 9");
+  s = good;
+  s.replace(s.find("echo4d_grid:=cylindrical"), 24, "echo4d_grud:=cylindrical");
+  expect_message(s, "missing key 'echo4d_grid:='");
+  s = good;
+  s.replace(s.find("type: float"), 11, "type: short");
+  expect_message(s, "NRRD type is 'short'");
+  s = good;
+  s.replace(s.find("encoding: raw"), 13, "encoding: hex");
+  expect_message(s, "encoding 'hex'");
+  s = good;
+  s.replace(s.find("encoding: raw"), 13, "data file: x.raw");
+  expect_message(s, "detached data");
+  s = good;
+  s.replace(s.find("echo4d_dr_mm:=0.45"), 18, "echo4d_dr_mm:=abc");
+  expect_message(s, "echo4d_dr_mm 'abc' is not a finite number");
+
+  // A corrupt gzip stream.
+  write_nrrd_fields(dir_ / "g.nrrd", v, 2, NrrdEncoding::gzip);
+  std::string gz = slurp(dir_ / "g.nrrd");
+  const std::size_t data = read_nrrd_header(dir_ / "g.nrrd").data_offset;
+  for (std::size_t i = data + 20; i < gz.size() - 8; i += 7) gz[i] = static_cast<char>(gz[i] ^ 0x5a);
+  expect_message(gz, "gzip data");
+  expect_message(slurp(dir_ / "g.nrrd").substr(0, data + 30), "gzip data is truncated");
+
+  // The two files swapped, and a coverage file of another phase or grid.
+  EXPECT_NE(expect_read_error(cf, vf).find("expected 'float'"), std::string::npos);
+  write_nrrd_coverage(dir_ / "c5.nrrd", v, 5, NrrdEncoding::raw);
+  EXPECT_NE(expect_read_error(vf, dir_ / "c5.nrrd").find("echo4d_phase 5 differs"),
+            std::string::npos);
+  CylindricalGrid other = v.grid();
+  other.dy = 1.0;
+  write_nrrd_coverage(dir_ / "cg.nrrd", CylindricalVolume(other, {"intensity"}), 2,
+                      NrrdEncoding::raw);
+  EXPECT_NE(expect_read_error(vf, dir_ / "cg.nrrd").find("differs from the volume's"),
+            std::string::npos);
+  EXPECT_NE(expect_read_error(dir_ / "absent.nrrd", cf).find("cannot open"), std::string::npos);
+}
+
+TEST_F(NrrdTest, FailedWriteLeavesNothingAndKeepsTheOldFile) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  EXPECT_THROW(write_nrrd_fields(dir_ / "no_such_dir" / "v.nrrd", v, 0, NrrdEncoding::raw),
+               InputError);
+  EXPECT_FALSE(fs::exists(dir_ / "no_such_dir"));
+  // Overwriting replaces the whole file (the new phase is what reads back).
+  write_nrrd_fields(dir_ / "v.nrrd", v, 0, NrrdEncoding::gzip);
+  write_nrrd_fields(dir_ / "v.nrrd", v, 1, NrrdEncoding::raw);
+  EXPECT_EQ(read_nrrd_header(dir_ / "v.nrrd").keys.at("echo4d_phase"), "1");
+  EXPECT_EQ(fs::file_size(dir_ / "v.nrrd"),
+            read_nrrd_header(dir_ / "v.nrrd").data_offset + v.grid().sample_count() * 4);
+}
+
+}  // namespace
+}  // namespace echo4d::grid
