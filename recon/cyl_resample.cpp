@@ -28,7 +28,7 @@ grid::RectVolume resample_to_rectilinear(const grid::CylindricalVolume& cyl,
         const Eigen::Vector3d p = rect.origin() + Eigen::Vector3d(i * h, j * h, k * h);
         const Eigen::Vector3d ryp = grid::cylindrical_from_cartesian(p);
         const Eigen::Vector3d idx = g.to_index(ryp.x(), ryp.y(), ryp.z());
-        if (!cyl.covered(idx.x(), idx.y(), idx.z())) continue;  // stays empty
+        if (!g.contains_index(idx.x(), idx.y())) continue;  // outside the cylinder: empty
         rect.set(i, j, k, cyl.sample(fs, idx.x(), idx.y(), idx.z()),
                  cyl.sample(fe, idx.x(), idx.y(), idx.z()));
       }

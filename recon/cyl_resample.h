@@ -1,7 +1,8 @@
 // Method 1 of the cylindrical comparison (thesis §6): resample a cylindrical σ, ε volume onto a
 // rectilinear grid, then render it with any rectilinear renderer. Each rectilinear sample takes
-// the trilinear (r, y, φ) value at its position; samples outside the sampled cylinder, or whose
-// cylindrical neighbourhood is not data, are empty (σ = ε = 0).
+// the trilinear (r, y, φ) value at its position; samples outside the sampled cylinder are empty
+// (σ = ε = 0). Not-data samples of the input already carry σ = ε = 0 (map_echo), so every method
+// of the comparison renders one and the same continuous model.
 #pragma once
 
 #include <cstddef>

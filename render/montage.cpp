@@ -51,7 +51,7 @@ void write_montage(const fs::path& path, const std::vector<MontageTile>& tiles, 
     cell_w = std::max(cell_w, t.image->width());
     cell_h = std::max(cell_h, t.image->height());
   }
-  cell_w = std::max(cell_w, 120);  // room for captions under small tiles
+  cell_w = std::max(cell_w, 190);  // room for captions above small tiles
   const int cols = std::min<int>(columns, static_cast<int>(tiles.size()));
   const int rows = (static_cast<int>(tiles.size()) + cols - 1) / cols;
   const int title_h = title.empty() ? 0 : kTitleHeight;

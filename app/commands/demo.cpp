@@ -5,7 +5,9 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <algorithm>
 #include <set>
+#include <sstream>
 
 #include "acquisition/sorter.h"
 #include "acquisition/study.h"
@@ -56,6 +58,13 @@ int run_demo(const QStringList& args) {
             "certified reference tolerance relative to its brightest pixel (0.002 = half a grey "
             "level)",
             "R", "0.002");
+  cl.option("reference",
+            "certified reference every method is measured against: resample-cp (fast; certified "
+            "for the resampled model) or cylcp (certified on the cylindrical grid itself; slow)",
+            "METHOD", "resample-cp");
+  cl.option("methods", "methods besides the reference, comma-separated, from: "
+            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp", "LIST",
+            "resample-aeb,resample-pc,splat,cylpc");
   cl.option("camera", "camera (see 'echo4d render --help'); default: side view, apex on top",
             "SPEC", "");
   if (!cl.parse(args)) return 0;
@@ -70,6 +79,17 @@ int run_demo(const QStringList& args) {
   if (!(options.rel_tol > 0 && options.rel_tol < 1))
     throw UsageError("--rel-tol must be in (0, 1), got " + cl.text("rel-tol"));
   options.camera = cl.text("camera");
+  options.reference = cl.choice("reference", {"resample-cp", "cylcp"});
+  options.methods.clear();
+  {
+    std::stringstream list(cl.required_text("methods"));
+    for (std::string m; std::getline(list, m, ',');) {
+      const auto& known = app::known_methods();
+      if (std::find(known.begin(), known.end(), m) == known.end())
+        throw UsageError("--methods: unknown method '" + m + "' (see 'echo4d demo --help')");
+      options.methods.push_back(m);
+    }
+  }
   if (!fs::exists(raw / "manifest.csv"))
     throw InputError(raw.string() + ": not a raw study (no manifest.csv); pass --study DIR");
   if (fs::exists(out) && !fs::is_directory(out))

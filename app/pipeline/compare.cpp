@@ -10,6 +10,8 @@
 #include <numbers>
 #include <sstream>
 
+#include "recon/cyl_raycast.h"
+#include "recon/cyl_splat.h"
 #include "recon/rect_aeb.h"
 #include "recon/rect_hierarchy.h"
 #include "recon/rect_raycast.h"
@@ -22,7 +24,8 @@ namespace echo4d::app {
 namespace fs = std::filesystem;
 
 const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc"};
+  static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc",
+                                                 "splat",       "cylpc",        "cylcp"};
   return names;
 }
 
@@ -69,80 +72,180 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
   m.max_error_bound = bound;
 }
 
+// The absolute tolerance for a relative request on the cylindrical reference: δ = relative ·
+// (a certified lower bound of the brightest pixel). A cylpc pass picks candidate pixels, cylcp at
+// a coarse tolerance certifies a lower bound for each, the largest is used; δ is therefore never
+// looser than asked (the true brightest pixel is at least that bright).
+double cyl_relative_tolerance(const recon::CylField& field, const render::Camera& camera,
+                              int width, int height, double relative, double step) {
+  const render::Image coarse =
+      recon::render_cylpc(field, camera, width, height, recon::PcOptions{step});
+  const std::vector<float>& est = coarse.layer("estimate");
+  std::vector<std::size_t> order(est.size());
+  for (std::size_t n = 0; n < order.size(); ++n) order[n] = n;
+  const std::size_t candidates = std::min<std::size_t>(16, order.size());
+  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(candidates),
+                    order.end(), [&](std::size_t a, std::size_t b) { return est[a] > est[b]; });
+  double lower = 0;
+  for (std::size_t c = 0; c < candidates; ++c) {
+    const std::size_t n = order[c];
+    if (!(est[n] > 0)) break;
+    const int x = static_cast<int>(n % static_cast<std::size_t>(width));
+    const int y = static_cast<int>(n / static_cast<std::size_t>(width));
+    recon::CylCpOptions o;
+    o.tolerance = 0.01 * est[n];
+    const auto r = recon::cast_cylcp(field, camera.pixel_ray(x, y, width, height), o);
+    lower = std::max(lower, r.intensity.lower);
+  }
+  return relative * lower;
+}
+
+}  // namespace
+
+namespace {
+
+// Everything the methods of one phase share.
+struct PhaseScene {
+  const grid::CylindricalVolume* mapped = nullptr;
+  const recon::CylField* field = nullptr;
+  const grid::RectVolume* rect = nullptr;  // null when no resample-* method runs
+  const render::Camera* camera = nullptr;
+  int width = 0, height = 0;
+  double tolerance = 0;  // absolute, for every certified method
+  double pc_step = 0.5;
+};
+
+MethodOutcome render_method(const std::string& name, const PhaseScene& scene) {
+  const grid::CylindricalGrid& g = scene.mapped->grid();
+  const std::size_t cyl_bytes = g.sample_count() * 2 * sizeof(float);
+  const std::size_t rect_bytes = scene.rect ? scene.rect->sample_count() * 2 * sizeof(double) : 0;
+  const int w = scene.width, h = scene.height;
+  MethodOutcome m;
+  m.method = name;
+  const auto start = Clock::now();
+  if (name == "cylcp") {
+    m.certified = true;
+    m.certified_for = "cylindrical";
+    m.memory_bytes = cyl_bytes;
+    recon::CylCpOptions o;
+    o.tolerance = scene.tolerance;
+    recon::RenderStats s;
+    m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
+  } else if (name == "resample-cp") {
+    m.certified = true;
+    m.certified_for = "resampled";
+    m.memory_bytes = rect_bytes;
+    recon::CpOptions o;
+    o.tolerance = scene.tolerance;
+    recon::RenderStats s;
+    m.image = recon::render_cp(*scene.rect, *scene.camera, w, h, o, &s);
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
+  } else if (name == "resample-aeb") {
+    // The hierarchy build (once per volume) is part of the time.
+    m.certified = true;
+    m.certified_for = "resampled";
+    const recon::RectHierarchy hierarchy(*scene.rect);
+    recon::AebOptions o;
+    o.tolerance = scene.tolerance;
+    recon::BracketStats s;
+    m.image = recon::render_aeb(hierarchy, *scene.camera, w, h, o, &s);
+    m.memory_bytes = rect_bytes + hierarchy.memory_bytes();
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
+  } else if (name == "resample-pc") {
+    m.memory_bytes = rect_bytes;
+    m.image = recon::render_pc(*scene.rect, *scene.camera, w, h,
+                               recon::PcOptions{scene.pc_step * scene.rect->spacing().minCoeff()});
+  } else if (name == "splat") {
+    m.memory_bytes = cyl_bytes;
+    m.image = recon::render_splat(*scene.mapped, *scene.camera, w, h);
+  } else if (name == "cylpc") {
+    m.memory_bytes = cyl_bytes;
+    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h,
+                                  recon::PcOptions{scene.pc_step * std::min(g.dr, g.dy)});
+  } else {
+    throw InternalError("render_method: no method " + name);
+  }
+  m.seconds = seconds_since(start);
+  return m;
+}
+
 }  // namespace
 
 PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
                            const CompareOptions& options) {
+  auto known = [](const std::string& m) {
+    return std::find(known_methods().begin(), known_methods().end(), m) != known_methods().end();
+  };
   for (const std::string& m : options.methods)
-    if (std::find(known_methods().begin(), known_methods().end(), m) == known_methods().end())
-      throw InputError("unknown method '" + m + "'");
+    if (!known(m)) throw InputError("unknown method '" + m + "'");
+  if (options.reference != "cylcp" && options.reference != "resample-cp")
+    throw InputError("the reference must be certified: cylcp or resample-cp, not '" +
+                     options.reference + "'");
+  // The reference first, then the other methods in the order asked.
+  std::vector<std::string> methods = {options.reference};
+  for (const std::string& m : options.methods)
+    if (m != options.reference) methods.push_back(m);
+  auto uses_rect = [&] {
+    for (const std::string& m : methods)
+      if (m.rfind("resample-", 0) == 0) return true;
+    return false;
+  };
+
   PhaseOutcome out;
   out.phase = phase;
-  out.reference = "resample-cp";
-
+  out.reference = options.reference;
   auto start = Clock::now();
   const grid::CylindricalVolume mapped = recon::map_echo(echo, options.mapping);
   out.mapping_seconds = seconds_since(start);
-  start = Clock::now();
-  const grid::RectVolume rect = recon::resample_to_rectilinear(mapped, options.resample);
-  out.resample_seconds = seconds_since(start);
-  out.rect_samples = rect.sample_count();
-  const std::size_t rect_bytes = rect.sample_count() * 2 * sizeof(double);
+  const recon::CylField field(mapped);
+  grid::RectVolume rect;
+  if (uses_rect()) {
+    start = Clock::now();
+    rect = recon::resample_to_rectilinear(mapped, options.resample);
+    out.resample_seconds = seconds_since(start);
+    out.rect_samples = rect.sample_count();
+  }
 
+  // One camera for every method, framed on the sampled cylinder.
+  PhaseScene scene;
+  scene.mapped = &mapped;
+  scene.field = &field;
+  scene.rect = uses_rect() ? &rect : nullptr;
+  scene.width = options.width;
+  scene.height = options.height;
+  scene.pc_step = options.pc_step;
   const double aspect = static_cast<double>(options.width) / options.height;
+  const Eigen::AlignedBox3d box = recon::cylindrical_bounds(mapped.grid());
   const render::Camera camera = options.camera.empty()
-                                    ? default_heart_camera(rect.bounds(), aspect)
-                                    : render::Camera::parse(options.camera, rect.bounds(), aspect);
+                                    ? default_heart_camera(box, aspect)
+                                    : render::Camera::parse(options.camera, box, aspect);
+  scene.camera = &camera;
   out.camera = camera.to_string();
 
-  // The certified reference always runs: every other method is measured against it.
-  MethodOutcome reference;
-  reference.method = "resample-cp";
-  reference.certified = true;
-  reference.memory_bytes = rect_bytes;
-  start = Clock::now();
-  recon::CpOptions cp;
-  cp.tolerance = recon::relative_tolerance(rect, camera, options.width, options.height,
-                                           options.rel_tol, cp.rule);
-  if (!(cp.tolerance > 0)) cp.tolerance = 1e-9;  // an empty image: any tolerance certifies it
-  recon::RenderStats stats;
-  reference.image = recon::render_cp(rect, camera, options.width, options.height, cp, &stats);
-  reference.seconds = seconds_since(start);
-  reference.unmet_pixels = stats.unmet_pixels;
-  const double brightest = render::brightest(reference.image, "estimate");
-  out.grey_level = brightest > 0 ? brightest / 255.0 : 1.0;
-  reference.certified_width = stats.widest_error / out.grey_level;
+  // One absolute tolerance for every certified method: the relative request anchored on a
+  // certified lower bound of the reference's brightest pixel.
+  const grid::CylindricalGrid& g = mapped.grid();
+  scene.tolerance =
+      options.reference == "cylcp"
+          ? cyl_relative_tolerance(field, camera, options.width, options.height,
+                                   options.rel_tol, std::min(g.dr, g.dy))
+          : recon::relative_tolerance(rect, camera, options.width, options.height,
+                                      options.rel_tol, render::Rule::automatic);
+  if (!(scene.tolerance > 0)) scene.tolerance = 1e-9;  // an empty image: anything certifies it
 
-  for (const std::string& name : options.methods) {
-    if (name == "resample-cp") continue;  // added below, in its place
-    MethodOutcome m;
-    m.method = name;
-    if (name == "resample-aeb") {
-      // Adaptive error bracketing to the same absolute tolerance as the reference; the
-      // hierarchy build is part of its time (it is built once per volume).
-      m.certified = true;
-      start = Clock::now();
-      const recon::RectHierarchy hierarchy(rect);
-      recon::AebOptions aeb;
-      aeb.tolerance = cp.tolerance;
-      recon::BracketStats bstats;
-      m.image = recon::render_aeb(hierarchy, camera, options.width, options.height, aeb, &bstats);
-      m.seconds = seconds_since(start);
-      m.memory_bytes = rect_bytes + hierarchy.memory_bytes();
-      m.unmet_pixels = bstats.unmet_pixels;
-      m.certified_width = bstats.widest_error / out.grey_level;
-    } else if (name == "resample-pc") {
-      m.memory_bytes = rect_bytes;
-      start = Clock::now();
-      m.image = recon::render_pc(rect, camera, options.width, options.height,
-                                 recon::PcOptions{options.pc_step * rect.spacing().minCoeff()});
-      m.seconds = seconds_since(start);
-    }
-    measure_errors(m, reference.image, out.grey_level);
-    out.methods.push_back(std::move(m));
+  for (const std::string& name : methods) out.methods.push_back(render_method(name, scene));
+  const render::Image& reference = out.methods.front().image;
+  const double brightest = render::brightest(reference, "estimate");
+  out.grey_level = brightest > 0 ? brightest / 255.0 : 1.0;
+  out.tolerance = scene.tolerance;
+  for (MethodOutcome& m : out.methods) {
+    m.certified_width /= out.grey_level;
+    measure_errors(m, reference, out.grey_level);
   }
-  measure_errors(reference, reference.image, out.grey_level);
-  out.methods.insert(out.methods.begin(), std::move(reference));
   return out;
 }
 
@@ -202,6 +305,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
       QJsonObject o;
       o["method"] = QString::fromStdString(m.method);
       o["certified"] = m.certified;
+      if (m.certified) o["certified_for"] = QString::fromStdString(m.certified_for);
       o["seconds"] = m.seconds;
       o["memory_bytes"] = static_cast<double>(m.memory_bytes);
       o["max_error_grey"] = m.max_error;
@@ -225,6 +329,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
     phase["camera"] = QString::fromStdString(p.camera);
     phase["reference"] = QString::fromStdString(p.reference);
     phase["grey_level"] = p.grey_level;
+    phase["tolerance"] = p.tolerance;
     phase["mapping_seconds"] = p.mapping_seconds;
     phase["resample_seconds"] = p.resample_seconds;
     phase["rect_samples"] = static_cast<double>(p.rect_samples);
@@ -235,6 +340,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
   root["format"] = "echo4d-comparison-report";
   root["version"] = 1;
   root["image_size"] = QJsonArray{options.width, options.height};
+  root["reference"] = QString::fromStdString(options.reference);
   root["reference_rel_tol"] = options.rel_tol;
   root["pc_step_fraction"] = options.pc_step;
   root["mapping"] = QString::fromStdString(options.mapping.to_string());

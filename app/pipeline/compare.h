@@ -3,10 +3,13 @@
 // `echo4d compare` and the workstation's side-by-side view.
 //
 // Every method renders the same continuous model: σ and ε from the echo mapping, trilinear in
-// (r, y, φ). The methods that exist so far resample that model onto a rectilinear grid first
-// ("resample-*"), so their common reference, resample-cp, is certified for the resampled model;
-// native cylindrical methods (issue 6) will replace it by a reference certified on the
-// cylindrical grid itself.
+// (r, y, φ). `resample-*` first resample it onto a rectilinear grid (cp and aeb are then
+// certified for the resampled model), `splat` is elliptical Gaussian splatting of the
+// cylindrical samples, `cylpc` even steps along the ray with trilinear (r, y, φ) interpolation,
+// and `cylcp` is certified directly on the cylindrical grid: the truth of the model itself.
+// The reference is one of the certified methods: `cylcp` measures every method against the
+// continuous cylindrical model, `resample-cp` (the default, as cylcp is still slow: its bounds
+// converge at first order) against the resampled model.
 #pragma once
 
 #include <filesystem>
@@ -26,8 +29,9 @@ struct CompareOptions {
   int height = 192;
   std::string camera;       // --camera string; empty: a side view of the heart, apex at the top
   double rel_tol = 0.002;   // reference tolerance relative to its brightest pixel (½ grey level)
-  double pc_step = 0.5;     // pc step as a fraction of the rectilinear spacing
-  std::vector<std::string> methods = {"resample-cp", "resample-aeb", "resample-pc"};
+  double pc_step = 0.5;     // pc and cylpc step as a fraction of the smallest grid spacing
+  std::string reference = "resample-cp";  // cylcp or resample-cp; always rendered first
+  std::vector<std::string> methods = {"resample-aeb", "resample-pc", "splat", "cylpc"};
   recon::EchoMapping mapping;
   recon::ResampleOptions resample;
 };
@@ -38,6 +42,7 @@ const std::vector<std::string>& known_methods();
 struct MethodOutcome {
   std::string method;
   bool certified = false;
+  std::string certified_for;  // the model its bounds hold for ("cylindrical", "resampled")
   render::Image image;        // layer "estimate"; certified methods also lower, upper, error
   double seconds = 0;         // wall time of the render (mapping and resampling reported apart)
   std::size_t memory_bytes = 0;  // the data structures the method renders from
@@ -55,6 +60,7 @@ struct PhaseOutcome {
   std::string camera;            // the camera used, as a --camera string
   std::string reference;         // the method the errors are measured against
   double grey_level = 0;         // intensity of one grey level (reference brightest / 255)
+  double tolerance = 0;          // absolute tolerance of every certified method
   double mapping_seconds = 0;    // echo → σ, ε
   double resample_seconds = 0;   // cylindrical → rectilinear
   std::size_t rect_samples = 0;  // resampled grid size

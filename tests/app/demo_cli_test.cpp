@@ -97,9 +97,10 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
       EXPECT_NEAR(m["max_error_grey"].toDouble(), max_err, 1e-9 * (1 + max_err)) << method;
       EXPECT_NEAR(m["max_error_bound_grey"].toDouble(), bound, 1e-9 * (1 + bound)) << method;
       EXPECT_GE(m["seconds"].toDouble(), 0.0);
-      if (m["certified"].toBool()) {
-        // A certified method's interval holds the exact value, and so does the reference's:
-        // the two must overlap at every pixel.
+      if (m["certified"].toBool() &&
+          m["certified_for"] == phases[0].toObject()["methods"].toArray()[0].toObject()["certified_for"]) {
+        // Certified for the same model as the reference: both intervals hold the exact value,
+        // so they must overlap at every pixel.
         for (std::size_t n = 0; n < img["estimate"].size(); ++n) {
           ASSERT_LE(img["lower"][n], ref["upper"][n]) << method << " pixel " << n;
           ASSERT_LE(ref["lower"][n], img["upper"][n]) << method << " pixel " << n;
@@ -120,6 +121,29 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
   EXPECT_GE(rows, 1 + 2 * 3) << "cp, aeb and pc at least, for both phases";
   const std::string csv = read_file(out / "report.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), rows) << csv;
+}
+
+TEST(DemoCli, CylindricalReferenceCertifiesEveryPixelAndBoundsTheOtherMethods) {
+  ScratchDir dir("demo");
+  const fs::path out = dir / "demo";
+  const CliRun r = run_echo4d("demo --study " + quoted(kSample) + " --out " + quoted(out) +
+                                  " --phases 2 --size 24x20 --reference cylcp --methods cylpc",
+                              dir.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report = read_json(out / "report.json");
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 2);
+  const QJsonObject ref = methods[0].toObject();
+  EXPECT_EQ(ref["method"].toString(), "cylcp");
+  EXPECT_EQ(ref["certified_for"].toString(), "cylindrical");
+  EXPECT_EQ(ref["unmet_pixels"].toDouble(), 0.0);
+  EXPECT_LE(ref["certified_width_grey"].toDouble(), 0.51);
+  // cylpc renders the same model: its error bound covers its measured error plus at most the
+  // reference's interval width.
+  const QJsonObject pc = methods[1].toObject();
+  EXPECT_GE(pc["max_error_bound_grey"].toDouble(), pc["max_error_grey"].toDouble());
+  EXPECT_LE(pc["max_error_bound_grey"].toDouble(),
+            pc["max_error_grey"].toDouble() + ref["certified_width_grey"].toDouble() + 1e-9);
 }
 
 TEST(DemoCli, MissingStudyFailsWithStatusTwoAndWritesNothing) {
