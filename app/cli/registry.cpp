@@ -12,13 +12,16 @@ std::span<const Command> commands() {
               run_sort},
       Command{"export", "write a sorted study as a ParaView time series (.pvd + .vts)",
               run_export},
+      Command{"compare",
+              "render phases of a sorted study by several methods against a certified reference",
+              run_compare},
       Command{"demo", "sort the bundled sample study and compare every rendering method",
               run_demo},
       Command{"integrate", "certified bounds of one-cell volume rendering integrals (JSON lines)",
               run_integrate},
-      Command{"ray", "certified (cp) or plain (pc) integrals along rays through a .vti volume",
+      Command{"ray", "integrals along rays through a .vti or cylindrical .nrrd volume, JSON lines",
               run_ray},
-      Command{"render", "render a .vti volume to EXR/PNG, certified per pixel (cp) or plain (pc)",
+      Command{"render", "render a .vti volume to EXR/PNG: certified per pixel (cp, aeb, ftb) or pc",
               run_render},
   };
   return table;

@@ -10,6 +10,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "acquisition/study.h"
 #include "recon/cyl_raycast.h"
 #include "recon/cyl_splat.h"
 #include "recon/rect_aeb.h"
@@ -19,6 +20,7 @@
 #include "render/montage.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
+#include "render/util/progress.h"
 
 namespace echo4d::app {
 namespace fs = std::filesystem;
@@ -291,6 +293,24 @@ void write_comparison_montage(const fs::path& path, const std::vector<PhaseOutco
     columns = std::max(columns, row);
   }
   write_montage(path, tiles, columns, "reference: " + phases.front().reference + " (certified)");
+}
+
+std::vector<PhaseOutcome> compare_study(const fs::path& study_dir, const std::vector<int>& phases,
+                                        const CompareOptions& options, const fs::path& dir,
+                                        const std::string& progress_label) {
+  const acquisition::Study study = acquisition::read_study(study_dir);
+  std::vector<PhaseOutcome> outcomes;
+  Progress progress(progress_label, phases.size());
+  for (int k : phases) {
+    const grid::CylindricalNrrd phase = acquisition::load_phase(study, k);
+    outcomes.push_back(compare_phase(phase.volume, k, options));
+    write_phase_images(dir, outcomes.back());
+    progress.advance();
+  }
+  progress.finish();
+  write_comparison_montage(dir / "montage.png", outcomes);
+  write_report(dir, outcomes, options);
+  return outcomes;
 }
 
 void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,

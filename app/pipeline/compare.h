@@ -79,6 +79,14 @@ void write_phase_images(const std::filesystem::path& dir, const PhaseOutcome& ou
 void write_comparison_montage(const std::filesystem::path& path,
                               const std::vector<PhaseOutcome>& phases);
 
+// Renders `phases` of a sorted study (compare_phase), writing each phase's images as it goes,
+// then the montage and the report, into `dir`. A progress bar counts phases.
+std::vector<PhaseOutcome> compare_study(const std::filesystem::path& study_dir,
+                                        const std::vector<int>& phases,
+                                        const CompareOptions& options,
+                                        const std::filesystem::path& dir,
+                                        const std::string& progress_label);
+
 // report.json and report.csv (one row per phase and method).
 void write_report(const std::filesystem::path& dir, const std::vector<PhaseOutcome>& phases,
                   const CompareOptions& options);

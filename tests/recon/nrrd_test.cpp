@@ -170,7 +170,7 @@ TEST_F(NrrdTest, VtkNrrdReaderReadsTheArrays) {
 }
 
 // Raw only: VTK 9.1's vtkNrrdReader misreads gzip data when a leading field axis is present
-// (our own reader round-trips those files exactly, see above; docs/formats-acquisition.md).
+// (our own reader round-trips those files exactly, see above; docs/formats.md).
 TEST_F(NrrdTest, VtkNrrdReaderSeesTwoFieldsAsComponents) {
   const CylindricalVolume v = volume({"absorption", "emission"}, 9);
   write_nrrd_fields(dir_ / "v.nrrd", v, 0, NrrdEncoding::raw);

@@ -1,0 +1,90 @@
+#include "app/commands/comparison_cli.h"
+
+#include <algorithm>
+#include <cstdio>
+#include <set>
+#include <sstream>
+
+namespace echo4d::cli {
+
+void add_comparison_options(CommandLine& cl, const std::string& default_size,
+                            const std::string& default_phases) {
+  cl.option("size", "image size of every rendering", "WxH", default_size);
+  cl.option("phases", "which phases to render: all, or a list like 0,3", "LIST", default_phases);
+  cl.option("rel-tol",
+            "certified tolerance relative to the reference's brightest pixel (0.002 = half a grey "
+            "level)",
+            "R", "0.002");
+  cl.option("reference",
+            "certified reference every method is measured against: resample-cp (fast; certified "
+            "for the resampled model) or cylcp (certified on the cylindrical grid itself; slow)",
+            "METHOD", "resample-cp");
+  cl.option("methods",
+            "methods besides the reference, comma-separated, from: "
+            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp",
+            "LIST", "resample-aeb,resample-pc,splat,cylpc");
+  cl.option("camera",
+            "camera 'eye=x,y,z;at=x,y,z;up=x,y,z;fov=DEG' or ortho=HEIGHT (see 'echo4d render "
+            "--help'); default: a side view of the whole cylinder, apex on top",
+            "SPEC", "");
+}
+
+app::CompareOptions comparison_options(const CommandLine& cl) {
+  app::CompareOptions options;
+  const auto size = cl.size2("size");
+  options.width = size[0];
+  options.height = size[1];
+  options.rel_tol = cl.number("rel-tol");
+  if (!(options.rel_tol > 0 && options.rel_tol < 1))
+    throw UsageError("--rel-tol must be in (0, 1), got " + cl.text("rel-tol"));
+  options.camera = cl.text("camera");
+  options.reference = cl.choice("reference", {"resample-cp", "cylcp"});
+  options.methods.clear();
+  std::stringstream list(cl.required_text("methods"));
+  for (std::string m; std::getline(list, m, ',');) {
+    const auto& known = app::known_methods();
+    if (std::find(known.begin(), known.end(), m) == known.end())
+      throw UsageError("--methods: unknown method '" + m + "' (see 'echo4d " + cl.name() +
+                       " --help')");
+    options.methods.push_back(m);
+  }
+  return options;
+}
+
+void print_comparison_table(const std::vector<app::PhaseOutcome>& outcomes) {
+  std::printf("%-6s %-14s %9s %12s %12s %12s %12s\n", "phase", "method", "seconds", "max_err_grey",
+              "p99_err_grey", "bound_grey", "width_grey");
+  for (const auto& p : outcomes)
+    for (const auto& m : p.methods) {
+      char width[32] = "-";
+      if (m.certified) std::snprintf(width, sizeof width, "%.3f", m.certified_width);
+      std::printf("%-6d %-14s %9.3f %12.3f %12.3f %12.3f %12s\n", p.phase, m.method.c_str(),
+                  m.seconds, m.max_error, m.p99_error, m.max_error_bound, width);
+    }
+}
+
+std::vector<int> parse_phase_list(const std::string& text, int count) {
+  std::vector<int> phases;
+  if (text == "all") {
+    for (int k = 0; k < count; ++k) phases.push_back(k);
+    return phases;
+  }
+  std::set<int> seen;
+  std::stringstream list(text);
+  for (std::string item; std::getline(list, item, ',');) {
+    long k = 0;
+    try {
+      k = parse_integer(item, "--phases");
+    } catch (const InputError& e) {
+      throw UsageError(e.what());
+    }
+    if (k < 0 || k >= count)
+      throw UsageError("--phases: phase " + item + " does not exist (the study has " +
+                       std::to_string(count) + " phases, 0.." + std::to_string(count - 1) + ")");
+    if (seen.insert(static_cast<int>(k)).second) phases.push_back(static_cast<int>(k));
+  }
+  if (phases.empty()) throw UsageError("--phases: no phase given");
+  return phases;
+}
+
+}  // namespace echo4d::cli
