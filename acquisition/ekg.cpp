@@ -47,8 +47,9 @@ EkgTrace read_ekg_csv(const std::filesystem::path& path) {
                        std::to_string(columns) + " columns");
     const double t = parse_csv_number(f[column], at, "r_peak_s");
     if (!trace.r_peaks_s.empty() && !(t > trace.r_peaks_s.back()))
-      throw InputError(at + ": R wave at " + seconds(t) + " does not come after the previous one (" +
-                       seconds(trace.r_peaks_s.back()) + ")");
+      throw InputError(at + ": R wave at " + seconds(t) +
+                       " does not come after the previous one (" + seconds(trace.r_peaks_s.back()) +
+                       ")");
     trace.r_peaks_s.push_back(t);
   }
   if (column < 0) throw InputError(path.string() + ": empty EKG file (no header row)");
@@ -69,8 +70,10 @@ void GatingOptions::validate() const {
 
 std::string GateResult::reason() const {
   switch (status) {
-    case Status::accepted: return "";
-    case Status::before_first_r_wave: return "frame time is before the first R wave";
+    case Status::accepted:
+      return "";
+    case Status::before_first_r_wave:
+      return "frame time is before the first R wave";
     case Status::after_last_r_wave:
       return "frame time is after the last R wave (the beat's length is unknown)";
     case Status::arrhythmic_beat:

@@ -39,12 +39,17 @@ struct Beat {
 };
 
 struct GateResult {
-  enum class Status { accepted, before_first_r_wave, after_last_r_wave, arrhythmic_beat,
-                      beyond_last_phase };
+  enum class Status {
+    accepted,
+    before_first_r_wave,
+    after_last_r_wave,
+    arrhythmic_beat,
+    beyond_last_phase
+  };
   Status status = Status::accepted;
-  int phase = -1;          // when accepted
-  int beat = -1;           // the beat the time falls in (-1 outside every beat)
-  double after_r_s = 0.0;  // time after the preceding R wave
+  int phase = -1;              // when accepted
+  int beat = -1;               // the beat the time falls in (-1 outside every beat)
+  double after_r_s = 0.0;      // time after the preceding R wave
   std::string reason() const;  // why not accepted, for the QC report ("" when accepted)
 };
 

@@ -11,17 +11,27 @@ namespace fs = std::filesystem;
 cv::Mat unit_grey(const cv::Mat& decoded) {
   double scale = 0;
   switch (decoded.depth()) {
-    case CV_8U: scale = 1.0 / 255.0; break;
-    case CV_16U: scale = 1.0 / 65535.0; break;
+    case CV_8U:
+      scale = 1.0 / 255.0;
+      break;
+    case CV_16U:
+      scale = 1.0 / 65535.0;
+      break;
     default:
       throw FrameError("pixel depth is not 8- or 16-bit unsigned (OpenCV depth " +
                        std::to_string(decoded.depth()) + ")");
   }
   cv::Mat grey;
   switch (decoded.channels()) {
-    case 1: grey = decoded; break;
-    case 3: cv::cvtColor(decoded, grey, cv::COLOR_BGR2GRAY); break;
-    case 4: cv::cvtColor(decoded, grey, cv::COLOR_BGRA2GRAY); break;
+    case 1:
+      grey = decoded;
+      break;
+    case 3:
+      cv::cvtColor(decoded, grey, cv::COLOR_BGR2GRAY);
+      break;
+    case 4:
+      cv::cvtColor(decoded, grey, cv::COLOR_BGRA2GRAY);
+      break;
     default:
       throw FrameError("image has " + std::to_string(decoded.channels()) +
                        " channels (expected grey, RGB or RGBA)");
@@ -56,8 +66,9 @@ cv::Mat decode_still_image(const std::vector<std::uint8_t>& bytes) {
     throw FrameError(std::string("cannot decode the image (") + e.what() + ")");
   }
   if (decoded.empty())
-    throw FrameError("cannot decode the image (unreadable, truncated or not an image format "
-                     "OpenCV reads)");
+    throw FrameError(
+        "cannot decode the image (unreadable, truncated or not an image format "
+        "OpenCV reads)");
   return unit_grey(decoded);
 }
 

@@ -4,10 +4,10 @@
 // the largest value of its bit depth), so 8- and 16-bit studies sort to the same scale.
 #pragma once
 
-#include <opencv2/core.hpp>
 #include <cstdint>
 #include <filesystem>
 #include <memory>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <vector>

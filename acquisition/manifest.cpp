@@ -66,7 +66,8 @@ std::vector<std::string> split_csv_line(const std::string& line, const std::stri
   return fields;
 }
 
-double parse_csv_number(const std::string& text, const std::string& where, const std::string& what) {
+double parse_csv_number(const std::string& text, const std::string& where,
+                        const std::string& what) {
   double v = 0;
   const char* b = text.data();
   const char* e = b + text.size();
@@ -112,7 +113,8 @@ Manifest read_manifest(const fs::path& path, PhaseColumn need) {
   std::map<std::string, int> col;
   for (std::size_t c = 0; c < m.columns.size(); ++c) {
     const std::string& name = m.columns[c];
-    if (name.empty()) throw InputError(where() + ": column " + std::to_string(c + 1) + " has no name");
+    if (name.empty())
+      throw InputError(where() + ": column " + std::to_string(c + 1) + " has no name");
     if (!col.emplace(name, static_cast<int>(c)).second)
       throw InputError(where() + ": column '" + name + "' appears twice");
   }
@@ -123,8 +125,8 @@ Manifest read_manifest(const fs::path& path, PhaseColumn need) {
     if (required == "phase" && col.count("time_s"))
       hint = "; it has time_s: give --ekg, --phases and --interval-s to gate the times";
     if (required == "time_s") hint = "; --ekg gates frame times, so the manifest needs time_s";
-    throw InputError(where() + ": missing column '" + required + "' (the header has: " +
-                     joined(m.columns) + ")" + hint);
+    throw InputError(where() + ": missing column '" + required +
+                     "' (the header has: " + joined(m.columns) + ")" + hint);
   }
   static const char* kKnown[] = {"file", "frame", "angle_deg", "phase", "time_s"};
   for (const auto& name : m.columns) {

@@ -29,9 +29,12 @@ DuplicatePolicy parse_duplicate_policy(const std::string& name) {
 
 std::string duplicate_policy_name(DuplicatePolicy p) {
   switch (p) {
-    case DuplicatePolicy::error: return "error";
-    case DuplicatePolicy::first: return "first";
-    case DuplicatePolicy::mean: return "mean";
+    case DuplicatePolicy::error:
+      return "error";
+    case DuplicatePolicy::first:
+      return "first";
+    case DuplicatePolicy::mean:
+      return "mean";
   }
   return "";
 }
@@ -94,11 +97,11 @@ AngleLattice lattice_for(int count, const std::vector<double>& planes, double to
     c += std::cos(2 * std::numbers::pi * frac);
     s += std::sin(2 * std::numbers::pi * frac);
   }
-  const double offset = reduce_deg(std::atan2(s, c) / (2 * std::numbers::pi) * L.spacing_deg,
-                                   L.spacing_deg);
+  const double offset =
+      reduce_deg(std::atan2(s, c) / (2 * std::numbers::pi) * L.spacing_deg, L.spacing_deg);
   const double lowest = planes.front();
-  L.phi0_deg = reduce_deg(offset + L.spacing_deg * std::round((lowest - offset) / L.spacing_deg),
-                          360.0);
+  L.phi0_deg =
+      reduce_deg(offset + L.spacing_deg * std::round((lowest - offset) / L.spacing_deg), 360.0);
   AngleLattice exact = L;
   exact.phi0_deg = lowest;
   double worst = 0;
@@ -130,7 +133,8 @@ AngleLattice fit_angle_lattice(const std::vector<double>& thetas, double toleran
   std::vector<double> distinct;
   for (double p : planes)
     if (distinct.empty() || p - distinct.back() > 1e-9) distinct.push_back(p);
-  if (distinct.size() > 1 && distinct.front() + 180.0 - distinct.back() <= 1e-9) distinct.pop_back();
+  if (distinct.size() > 1 && distinct.front() + 180.0 - distinct.back() <= 1e-9)
+    distinct.pop_back();
 
   // Candidate angle counts: one per distinct angle (uniform, possibly jittered angles), the
   // median spacing (whole angles missing), and what probe.json says. The smallest count whose
@@ -138,7 +142,8 @@ AngleLattice fit_angle_lattice(const std::vector<double>& thetas, double toleran
   std::set<int> candidates{static_cast<int>(distinct.size())};
   if (distinct.size() > 1) {
     std::vector<double> gaps;
-    for (std::size_t i = 0; i + 1 < distinct.size(); ++i) gaps.push_back(distinct[i + 1] - distinct[i]);
+    for (std::size_t i = 0; i + 1 < distinct.size(); ++i)
+      gaps.push_back(distinct[i + 1] - distinct[i]);
     gaps.push_back(distinct.front() + 180.0 - distinct.back());
     std::nth_element(gaps.begin(), gaps.begin() + gaps.size() / 2, gaps.end());
     candidates.insert(std::max(1, static_cast<int>(std::lround(180.0 / gaps[gaps.size() / 2]))));
@@ -200,7 +205,9 @@ class SliceSampler {
         cols_[side].push_back(tap_at(probe.column_of_radius(sign * g.r(i)), probe.columns));
     }
     for (int j = 0; j < g.ny; ++j) rows_.push_back(tap_at(probe.row_of_depth(g.y(j)), probe.rows));
-    auto data = [&](int c, int v) { return mask[static_cast<std::size_t>(v) * probe.columns + c] != 0; };
+    auto data = [&](int c, int v) {
+      return mask[static_cast<std::size_t>(v) * probe.columns + c] != 0;
+    };
     for (int side = 0; side < 2; ++side) {
       data_[side].assign(static_cast<std::size_t>(g.nr) * g.ny, 0);
       for (int j = 0; j < g.ny; ++j) {
@@ -273,8 +280,9 @@ CylindricalGrid choose_grid(const ProbeGeometry& probe, const AngleLattice& latt
           last_j = std::max(last_j, j);
         }
   if (last_i < 0)
-    throw InputError("probe.json: the sector covers no grid sample (check image_size, apex_row, "
-                     "sector.depth_range_mm and pixel_spacing_mm)");
+    throw InputError(
+        "probe.json: the sector covers no grid sample (check image_size, apex_row, "
+        "sector.depth_range_mm and pixel_spacing_mm)");
   g.nr = last_i + 1;
   g.y0 += first_j * g.dy;
   g.ny = last_j - first_j + 1;
@@ -285,9 +293,9 @@ CylindricalGrid choose_grid(const ProbeGeometry& probe, const AngleLattice& latt
 // The plan: every manifest row gated and placed, before any frame is decoded.
 
 struct PlacedFrame {
-  int row = 0;         // index into manifest.rows
+  int row = 0;  // index into manifest.rows
   int phase = 0;
-  int half_plane = 0;  // k filled by the slice's s >= 0 side
+  int half_plane = 0;    // k filled by the slice's s >= 0 side
   double deviation = 0;  // from the uniform angle, in spacings
 };
 
@@ -370,9 +378,10 @@ void assign_phases(Plan& plan, const SortRequest& req, std::vector<int>& phase_o
   qc.median_rr_s = gate.median_rr_s();
   qc.notes.push_back(
       "EKG gating assumes a cyclic heart: every beat is taken to repeat the same motion, so beats "
-      "whose R-R interval differs from the median (" + fmt(gate.median_rr_s()) + " s) by more than " +
-      fmt(100 * req.gating.arrhythmia_tolerance) + "% are rejected with all their frames (" +
-      std::to_string(qc.rejected_beats.size()) + " rejected)");
+      "whose R-R interval differs from the median (" +
+      fmt(gate.median_rr_s()) + " s) by more than " + fmt(100 * req.gating.arrhythmia_tolerance) +
+      "% are rejected with all their frames (" + std::to_string(qc.rejected_beats.size()) +
+      " rejected)");
   if (disagree > 0)
     qc.warnings.push_back(std::to_string(disagree) +
                           " frames have a manifest 'phase' that differs from their EKG-gated phase "
@@ -397,7 +406,8 @@ void check_angles(const Plan& plan, const SortRequest& req) {
                    ": angle_deg " + fmt(r.angle_deg) + " is " + fmt(worst_dev, 3) +
                    " of the angle spacing (" + fmt(plan.lattice.spacing_deg) +
                    "°) away from the nearest uniform angle: the angles are not uniformly spaced "
-                   "over 180° (at most " + fmt(req.max_angle_irregularity) +
+                   "over 180° (at most " +
+                   fmt(req.max_angle_irregularity) +
                    " of a spacing is resampled; see --max-angle-irregularity)");
 }
 
@@ -441,7 +451,8 @@ Plan make_plan(const SortRequest& req) {
     plan.gate.emplace(read_ekg_csv(*req.ekg), req.gating);
   }
   plan.manifest = read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase);
-  if (!(req.max_angle_irregularity >= req.exact_angle_tolerance && req.max_angle_irregularity <= 0.5))
+  if (!(req.max_angle_irregularity >= req.exact_angle_tolerance &&
+        req.max_angle_irregularity <= 0.5))
     throw InputError("--max-angle-irregularity must be between " + fmt(req.exact_angle_tolerance) +
                      " and 0.5 (a fraction of the angle spacing)");
   const auto& rows = plan.manifest.rows;
@@ -455,8 +466,8 @@ Plan make_plan(const SortRequest& req) {
     if (phase_of_row[r] >= 0) thetas.push_back(rows[r].angle_deg);
   if (thetas.empty())
     throw InputError(req.manifest.string() + ": no frame is left after EKG gating (all " +
-                     std::to_string(rows.size()) + " were rejected; first reason: " +
-                     plan.record.frames.front().reason + ")");
+                     std::to_string(rows.size()) +
+                     " were rejected; first reason: " + plan.record.frames.front().reason + ")");
   plan.lattice = fit_angle_lattice(thetas, req.exact_angle_tolerance, req.max_angle_irregularity,
                                    plan.record.qc.warnings, plan.probe);
   plan.grid = choose_grid(plan.probe, plan.lattice, req.dr_mm, req.dy_mm);
@@ -486,7 +497,8 @@ Plan make_plan(const SortRequest& req) {
   if (ar.resampled)
     plan.record.qc.warnings.push_back(
         "the angles are not exactly uniform (largest deviation " + fmt(ar.max_irregularity, 3) +
-        " of the " + fmt(ar.spacing_deg) + "° spacing): slices were resampled in φ onto the "
+        " of the " + fmt(ar.spacing_deg) +
+        "° spacing): slices were resampled in φ onto the "
         "uniform grid by linear interpolation between neighbouring angles");
   return plan;
 }
@@ -495,7 +507,7 @@ Plan make_plan(const SortRequest& req) {
 // One phase: decode its frames in parallel, place them, then fill gaps / resample in φ.
 
 struct CellOutcome {
-  std::vector<int> used;  // indices into plan.placed
+  std::vector<int> used;                            // indices into plan.placed
   std::vector<std::pair<int, std::string>> failed;  // (placed index, reason)
   std::vector<int> skipped;  // duplicates not decoded under --duplicates first
   double deviation = 0;      // mean deviation of the used frames, in spacings
@@ -579,7 +591,8 @@ void resample_in_phi(CylindricalVolume& volume, const std::vector<char>& measure
     }
     ECHO4D_CHECK_MSG(lo >= 0 && hi >= 0, "half-plane " << k << " has no measured neighbours");
     const double w = -d_lo / (d_hi - d_lo);  // weight of hi
-    const std::uint8_t filled = measured[k] ? std::uint8_t{grid::kMeasured} : std::uint8_t{grid::kGapFilled};
+    const std::uint8_t filled =
+        measured[k] ? std::uint8_t{grid::kMeasured} : std::uint8_t{grid::kGapFilled};
     for (int j = 0; j < g.ny; ++j)
       for (int i = 1; i < g.nr; ++i) {
         const std::size_t a = g.index(i, j, lo), b = g.index(i, j, hi), t = g.index(i, j, k);
@@ -643,8 +656,8 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
     qc.frames_used += static_cast<int>(o.used.size());
     if (o.used.empty()) {
       if (cause.empty()) cause = "no frame listed";
-      result.gaps.push_back({a, reduce_deg(plan.slot_angle_deg(a), 360.0), phase, cause,
-                             req.allow_gaps});
+      result.gaps.push_back(
+          {a, reduce_deg(plan.slot_angle_deg(a), 360.0), phase, cause, req.allow_gaps});
       continue;
     }
     // Which half-planes the cell's frames filled (a slice at θ + 180° fills them mirrored).
@@ -797,7 +810,8 @@ void check_output_folder(const SortRequest& req, const fs::path& dir) {
   std::error_code ec;
   if (!fs::exists(dir, ec)) return;
   if (!fs::is_directory(dir, ec) || !fs::exists(dir / "study.json", ec))
-    throw InputError(dir.string() + ": exists and is not an echo4d study; refusing to replace it "
+    throw InputError(dir.string() +
+                     ": exists and is not an echo4d study; refusing to replace it "
                      "(choose a new --out, or remove it yourself)");
 }
 
@@ -807,7 +821,8 @@ StudyRecord sort_study(const SortRequest& req, const fs::path& study_dir_given) 
   // "out/study/" names the same folder as "out/study"; the atomic writer needs the latter (a
   // trailing separator would put its temporary folder inside the target).
   fs::path study_dir = study_dir_given.lexically_normal();
-  if (study_dir.filename().empty() && study_dir.has_parent_path()) study_dir = study_dir.parent_path();
+  if (study_dir.filename().empty() && study_dir.has_parent_path())
+    study_dir = study_dir.parent_path();
   check_output_folder(req, study_dir);
   StudyRecord record;
   write_directory_atomically(study_dir, [&](const fs::path& tmp) {
@@ -819,11 +834,12 @@ StudyRecord sort_study(const SortRequest& req, const fs::path& study_dir_given) 
     record = sort_frames(req, [&](int phase, CylindricalVolume&& volume) {
       std::optional<CylindricalVolume> done;
       if (writing.valid()) done = writing.get();  // rethrows a failed write
-      writing = std::async(std::launch::async, [&tmp, &req, phase, v = std::move(volume)]() mutable {
-        grid::write_nrrd_fields(tmp / phase_volume_name(phase), v, phase, req.encoding);
-        grid::write_nrrd_coverage(tmp / phase_coverage_name(phase), v, phase, req.encoding);
-        return std::move(v);
-      });
+      writing =
+          std::async(std::launch::async, [&tmp, &req, phase, v = std::move(volume)]() mutable {
+            grid::write_nrrd_fields(tmp / phase_volume_name(phase), v, phase, req.encoding);
+            grid::write_nrrd_coverage(tmp / phase_coverage_name(phase), v, phase, req.encoding);
+            return std::move(v);
+          });
       return done;
     });
     if (writing.valid()) writing.get();

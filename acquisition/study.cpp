@@ -24,7 +24,9 @@ namespace {
 
 constexpr double kDegPerRad = 180.0 / std::numbers::pi;
 
-QString q(const std::string& s) { return QString::fromStdString(s); }
+QString q(const std::string& s) {
+  return QString::fromStdString(s);
+}
 
 QJsonArray string_array(const std::vector<std::string>& v) {
   QJsonArray a;
@@ -136,7 +138,8 @@ class JsonFields {
   }
   double number(const QJsonObject& o, const std::string& prefix, const char* key) const {
     const QJsonValue v = member(o, prefix, key);
-    if (!v.isDouble() || !std::isfinite(v.toDouble())) fail(prefix + key, "must be a finite number");
+    if (!v.isDouble() || !std::isfinite(v.toDouble()))
+      fail(prefix + key, "must be a finite number");
     return v.toDouble();
   }
   int integer(const QJsonObject& o, const std::string& prefix, const char* key) const {
@@ -194,7 +197,8 @@ std::string sha256_hex(const void* data, std::size_t size) {
 
 std::string sha256_file(const fs::path& path) {
   QFile file(q(path.string()));
-  if (!file.open(QIODevice::ReadOnly)) throw InputError(path.string() + ": cannot open to checksum");
+  if (!file.open(QIODevice::ReadOnly))
+    throw InputError(path.string() + ": cannot open to checksum");
   QCryptographicHash hash(QCryptographicHash::Sha256);
   if (!hash.addData(&file)) throw InputError(path.string() + ": read failed while checksumming");
   return hash.result().toHex().toStdString();
@@ -222,7 +226,8 @@ void write_study_json(const fs::path& path, const StudyRecord& s) {
   QJsonObject gating;
   gating["source"] = q(s.gating.source);
   if (s.gating.interval_s) gating["interval_s"] = *s.gating.interval_s;
-  if (s.gating.arrhythmia_tolerance) gating["arrhythmia_tolerance"] = *s.gating.arrhythmia_tolerance;
+  if (s.gating.arrhythmia_tolerance)
+    gating["arrhythmia_tolerance"] = *s.gating.arrhythmia_tolerance;
   root["gating"] = gating;
   root["probe"] = "probe.json";  // the geometry used, copied beside study.json
 
@@ -254,9 +259,10 @@ Study read_study(const fs::path& dir) {
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     std::error_code ec;
-    throw InputError(source + (fs::is_directory(dir, ec)
-                                   ? ": cannot open (is this folder a study written by echo4d sort?)"
-                                   : ": the study folder does not exist"));
+    throw InputError(source +
+                     (fs::is_directory(dir, ec)
+                          ? ": cannot open (is this folder a study written by echo4d sort?)"
+                          : ": the study folder does not exist"));
   }
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   QJsonParseError err;
@@ -270,7 +276,8 @@ Study read_study(const fs::path& dir) {
   if (j.text(root, "", "format") != kStudyFormat)
     j.fail("format", std::string("must be \"") + kStudyFormat + "\"");
   if (j.integer(root, "", "version") != kStudyVersion)
-    j.fail("version", "is not " + std::to_string(kStudyVersion) + " (the version this echo4d reads)");
+    j.fail("version",
+           "is not " + std::to_string(kStudyVersion) + " (the version this echo4d reads)");
 
   Study study;
   study.dir = dir;
@@ -316,7 +323,8 @@ Study read_study(const fs::path& dir) {
   }
   const QJsonObject gating = j.object(root, "", "gating");
   r.gating.source = gating.value("source").toString().toStdString();
-  if (gating.contains("interval_s")) r.gating.interval_s = j.number(gating, "gating.", "interval_s");
+  if (gating.contains("interval_s"))
+    r.gating.interval_s = j.number(gating, "gating.", "interval_s");
   if (gating.contains("arrhythmia_tolerance"))
     r.gating.arrhythmia_tolerance = j.number(gating, "gating.", "arrhythmia_tolerance");
   const std::string probe_name = j.text(root, "", "probe");
@@ -337,8 +345,10 @@ Study read_study(const fs::path& dir) {
     gap.filled = o.value("filled").toBool();
     r.qc.gaps.push_back(gap);
   }
-  for (const auto& v : j.array(qc, "qc.", "warnings")) r.qc.warnings.push_back(v.toString().toStdString());
-  for (const auto& v : j.array(qc, "qc.", "notes")) r.qc.notes.push_back(v.toString().toStdString());
+  for (const auto& v : j.array(qc, "qc.", "warnings"))
+    r.qc.warnings.push_back(v.toString().toStdString());
+  for (const auto& v : j.array(qc, "qc.", "notes"))
+    r.qc.notes.push_back(v.toString().toStdString());
   const QJsonObject angles = j.object(qc, "qc.", "angles");
   r.qc.angles.angle_count = j.integer(angles, "qc.angles.", "angle_count");
   r.qc.angles.spacing_deg = j.number(angles, "qc.angles.", "spacing_deg");
@@ -351,8 +361,8 @@ Study read_study(const fs::path& dir) {
 grid::CylindricalNrrd load_phase(const Study& study, int index) {
   const auto& phases = study.record.phases;
   if (index < 0 || index >= static_cast<int>(phases.size()))
-    throw InputError(study.dir.string() + ": no phase " + std::to_string(index) + " (the study has " +
-                     std::to_string(phases.size()) + ")");
+    throw InputError(study.dir.string() + ": no phase " + std::to_string(index) +
+                     " (the study has " + std::to_string(phases.size()) + ")");
   const StudyPhase& p = phases[index];
   grid::CylindricalNrrd v =
       grid::read_cylindrical_nrrd(study.dir / p.volume, study.dir / p.coverage);

@@ -20,8 +20,8 @@ inline constexpr int kStudyVersion = 1;
 
 struct StudyPhase {
   int index = 0;
-  std::string volume;    // file name inside the study folder
-  std::string coverage;  // likewise
+  std::string volume;                    // file name inside the study folder
+  std::string coverage;                  // likewise
   std::optional<double> time_after_r_s;  // k·D when the phases were gated with an EKG
 };
 
@@ -58,7 +58,7 @@ struct GapCell {
   int angle_slot = 0;
   double angle_deg = 0.0;
   int phase = 0;
-  std::string cause;   // "no frame listed" or the rejected frames
+  std::string cause;    // "no frame listed" or the rejected frames
   bool filled = false;  // interpolated from neighbouring angles (--allow-gaps)
 };
 
@@ -70,17 +70,17 @@ struct RejectedBeat {
 };
 
 struct AngleReport {
-  int angle_count = 0;         // A: angles per half turn; nphi = 2A
-  double spacing_deg = 0.0;    // 180°/A
+  int angle_count = 0;       // A: angles per half turn; nphi = 2A
+  double spacing_deg = 0.0;  // 180°/A
   double phi0_deg = 0.0;
   double max_irregularity = 0.0;  // largest |angle − nearest uniform angle| / spacing
-  bool resampled = false;      // some slices were resampled in φ
+  bool resampled = false;         // some slices were resampled in φ
 };
 
 struct QcReport {
   int frames_listed = 0;
-  int frames_read = 0;  // decoded successfully
-  int frames_used = 0;  // placed into a volume
+  int frames_read = 0;                    // decoded successfully
+  int frames_used = 0;                    // placed into a volume
   std::vector<FrameProvenance> rejected;  // copies of the rejected rows, with reasons
   std::vector<DuplicateCell> duplicates;
   std::string duplicate_policy;

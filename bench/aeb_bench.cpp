@@ -44,7 +44,8 @@ struct Scene {
   std::string name;
   grid::RectVolume volume;
   std::unique_ptr<recon::RectHierarchy> hierarchy;
-  render::Camera camera = render::Camera::framing(Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
+  render::Camera camera = render::Camera::framing(
+      Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
   render::Image reference;  // cp at 100× the tightest tolerance
   double brightest = 0;     // brightest pixel of the reference (its estimate)
   double reference_tolerance = 0;
@@ -75,11 +76,12 @@ Scene& scene(const std::string& name) {
   s.camera = camera_for(name, s.volume);
   // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
   // the tightest tolerance benchmarked (with a 10% margin on the estimate).
-  const render::Image pc = recon::render_pc(s.volume, s.camera, g_size, g_size, recon::PcOptions{0.5});
+  const render::Image pc =
+      recon::render_pc(s.volume, s.camera, g_size, g_size, recon::PcOptions{0.5});
   const double pc_brightest = render::brightest(pc);
   s.reference_tolerance = 0.9 * pc_brightest * kRelative.back() / 100;
-  s.reference = recon::render_cp(s.volume, s.camera, g_size, g_size,
-                                 recon::CpOptions{s.reference_tolerance});
+  s.reference =
+      recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{s.reference_tolerance});
   s.brightest = render::brightest(s.reference);
   std::fprintf(stderr, "scene %s: %dx%dx%d, brightest %.6g, reference tolerance %.3g\n",
                name.c_str(), s.volume.dims()[0], s.volume.dims()[1], s.volume.dims()[2],
@@ -91,14 +93,22 @@ enum class Method { ftb, aeb_thesis, aeb_adaptive, aeb_cost, aeb_whole, aeb_reus
 
 const char* method_name(Method m) {
   switch (m) {
-    case Method::ftb: return "ftb";
-    case Method::aeb_thesis: return "aeb_thesis";
-    case Method::aeb_adaptive: return "aeb_adaptive";
-    case Method::aeb_cost: return "aeb_cost";
-    case Method::aeb_whole: return "aeb_whole";
-    case Method::aeb_reuse: return "aeb_reuse";
-    case Method::aeb_best: return "aeb_best";
-    case Method::cp: return "cp";
+    case Method::ftb:
+      return "ftb";
+    case Method::aeb_thesis:
+      return "aeb_thesis";
+    case Method::aeb_adaptive:
+      return "aeb_adaptive";
+    case Method::aeb_cost:
+      return "aeb_cost";
+    case Method::aeb_whole:
+      return "aeb_whole";
+    case Method::aeb_reuse:
+      return "aeb_reuse";
+    case Method::aeb_best:
+      return "aeb_best";
+    case Method::cp:
+      return "cp";
   }
   return "?";
 }
@@ -113,11 +123,20 @@ recon::AebOptions aeb_options(Method m) {
   o.whole_levels = 0;
   o.reuse_pattern = false;
   switch (m) {
-    case Method::aeb_thesis: o.leaf_precision = recon::LeafPrecision::full; break;
-    case Method::aeb_cost: o.cost_aware = true; break;
-    case Method::aeb_whole: o.whole_levels = 2; break;
-    case Method::aeb_reuse: o.reuse_pattern = true; break;
-    default: break;
+    case Method::aeb_thesis:
+      o.leaf_precision = recon::LeafPrecision::full;
+      break;
+    case Method::aeb_cost:
+      o.cost_aware = true;
+      break;
+    case Method::aeb_whole:
+      o.whole_levels = 2;
+      break;
+    case Method::aeb_reuse:
+      o.reuse_pattern = true;
+      break;
+    default:
+      break;
   }
   return o;
 }
@@ -133,7 +152,8 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
   Rendered r;
   if (m == Method::cp) {
     recon::RenderStats stats;
-    r.image = recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{tolerance}, &stats);
+    r.image =
+        recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{tolerance}, &stats);
     r.quadratures = stats.quadratures;
     r.refinements = stats.quadratures;
     r.unmet = stats.unmet_pixels;
@@ -141,7 +161,8 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
   }
   recon::BracketStats stats;
   if (m == Method::ftb) {
-    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size, recon::FtbOptions{tolerance}, &stats);
+    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size,
+                                recon::FtbOptions{tolerance}, &stats);
   } else {
     recon::AebOptions o = aeb_options(m);
     o.tolerance = tolerance;
@@ -182,7 +203,8 @@ void BM_Render(benchmark::State& state, std::string scene_name, Method method, i
   state.counters["unmet"] = static_cast<double>(r.unmet);
   state.counters["violations"] = static_cast<double>(violations(r.image, s.reference));
   state.counters["pixels"] = static_cast<double>(g_size) * g_size;
-  g_images[scene_name + "/" + method_name(method) + "/" + std::to_string(index)] = std::move(r.image);
+  g_images[scene_name + "/" + method_name(method) + "/" + std::to_string(index)] =
+      std::move(r.image);
 }
 
 void BM_Hierarchy(benchmark::State& state, std::string scene_name) {
@@ -202,16 +224,18 @@ void BM_Hierarchy(benchmark::State& state, std::string scene_name) {
 void register_all() {
   const char* scenes[] = {"cloud", "bone", "density"};
   for (const char* sc : scenes)
-    benchmark::RegisterBenchmark((std::string("BM_Hierarchy/") + sc).c_str(), BM_Hierarchy, std::string(sc))
+    benchmark::RegisterBenchmark((std::string("BM_Hierarchy/") + sc).c_str(), BM_Hierarchy,
+                                 std::string(sc))
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
-  const Method methods[] = {Method::ftb,       Method::aeb_thesis, Method::aeb_adaptive,
-                            Method::aeb_cost,  Method::aeb_whole,  Method::aeb_reuse,
-                            Method::aeb_best,  Method::cp};
+  const Method methods[] = {Method::ftb,      Method::aeb_thesis, Method::aeb_adaptive,
+                            Method::aeb_cost, Method::aeb_whole,  Method::aeb_reuse,
+                            Method::aeb_best, Method::cp};
   for (const char* sc : scenes)
     for (Method m : methods)
       for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
-        const std::string name = std::string("BM_Render/") + sc + "/" + method_name(m) + "/" + std::to_string(i);
+        const std::string name =
+            std::string("BM_Render/") + sc + "/" + method_name(m) + "/" + std::to_string(i);
         benchmark::RegisterBenchmark(name.c_str(), BM_Render, std::string(sc), m, i)
             ->Unit(benchmark::kMillisecond)
             ->UseRealTime()
@@ -235,15 +259,18 @@ void write_figures() {
             break;
           }
           char caption[64];
-          std::snprintf(caption, sizeof caption, "%s, %.3g%%", row_names[r], 100 * kRelative[static_cast<std::size_t>(i)]);
+          std::snprintf(caption, sizeof caption, "%s, %.3g%%", row_names[r],
+                        100 * kRelative[static_cast<std::size_t>(i)]);
           // One scale for every tile (the reference's brightest pixel), as in the thesis, so
           // the width row shrinks visibly with the tolerance.
           tiles.push_back({&it->second, rows[r], scene(sc).brightest, caption, ""});
         }
       if (!complete) continue;
-      const std::string file = g_figures + "/aeb_" + sc + (std::string(method) == "ftb" ? "_ftb" : "") + ".png";
-      render::write_montage(file, tiles, static_cast<int>(kRelative.size()),
-                            std::string(sc) + ": " + method + ", rows min / estimate / max / width");
+      const std::string file =
+          g_figures + "/aeb_" + sc + (std::string(method) == "ftb" ? "_ftb" : "") + ".png";
+      render::write_montage(
+          file, tiles, static_cast<int>(kRelative.size()),
+          std::string(sc) + ": " + method + ", rows min / estimate / max / width");
       std::fprintf(stderr, "wrote %s\n", file.c_str());
     }
   }

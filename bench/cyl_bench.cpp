@@ -61,7 +61,8 @@ Scene& scene() {
     grid::CylindricalVolume echo(g, {"intensity"});
     for (int k = 0; k < g.nphi; ++k)
       for (int j = 0; j < g.ny; ++j)
-        for (int i = 0; i < g.nr; ++i) echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
+        for (int i = 0; i < g.nr; ++i)
+          echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
     for (auto& c : echo.coverage()) c = grid::kMeasured;
     echo.unify_axis();
     sc->mapped = recon::map_echo(echo, recon::EchoMapping{});
@@ -99,8 +100,8 @@ const Reference& reference() {
   Reference& ref = reference_scale();
   if (ref.image.pixel_count() == 0) {
     Scene& s = scene();
-    ref.image = recon::render_cylcp(*s.field, s.camera, g_size, g_size,
-                                    recon::CylCpOptions{ref.tolerance});
+    ref.image =
+        recon::render_cylcp(*s.field, s.camera, g_size, g_size, recon::CylCpOptions{ref.tolerance});
   }
   return ref;
 }

@@ -40,9 +40,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <functional>
-#include <sstream>
 #include <string>
 #include <vector>
 
@@ -67,6 +65,12 @@ double seconds(const std::function<void()>& work) {
   const auto start = std::chrono::steady_clock::now();
   work();
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The faster of two runs: the machine is shared, and the minimum is the least disturbed.
+double best_of_two(const std::function<void()>& work) {
+  const double first = seconds(work);
+  return std::min(first, seconds(work));
 }
 
 std::string num(double v) {
@@ -113,7 +117,7 @@ struct CpRun {
 CpRun render_cp_relative(const RectVolume& volume, const Camera& camera, int w, int h,
                          double relative) {
   CpRun run;
-  run.seconds = seconds([&] {
+  run.seconds = best_of_two([&] {
     run.tolerance = echo4d::recon::relative_tolerance(volume, camera, w, h, relative,
                                                       echo4d::render::Rule::automatic);
     run.image = echo4d::recon::render_cp(volume, camera, w, h,
@@ -129,11 +133,11 @@ int fig4_13(const fs::path& out, int w, int h) {
   const Camera camera = Camera::framing(volume.bounds(), double(w) / h);
   const CpRun cp = render_cp_relative(volume, camera, w, h, 0.002);
   const double brightest = echo4d::render::brightest(cp.image);
-  std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"width\": " +
-                     std::to_string(w) + ", \"height\": " + std::to_string(h) +
-                     ",\n  \"camera\": \"" + camera.to_string() + "\", \"brightest\": " +
-                     num(brightest) + ",\n  \"cp\": {\"rel_tol\": 0.002, \"tolerance\": " +
-                     num(cp.tolerance) + ", \"seconds\": " + num(cp.seconds) +
+  std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"width\": " + std::to_string(w) +
+                     ", \"height\": " + std::to_string(h) + ",\n  \"camera\": \"" +
+                     camera.to_string() + "\", \"brightest\": " + num(brightest) +
+                     ",\n  \"cp\": {\"rel_tol\": 0.002, \"tolerance\": " + num(cp.tolerance) +
+                     ", \"seconds\": " + num(cp.seconds) +
                      ", \"widest_error_grey\": " + num(255 * cp.stats.widest_error / brightest) +
                      ", \"unmet_pixels\": " + std::to_string(cp.stats.unmet_pixels) + "}";
   std::vector<Image> pcs, diffs;
@@ -142,12 +146,12 @@ int fig4_13(const fs::path& out, int w, int h) {
   for (double step : steps) {
     double t = 0;
     Image pc;
-    t = seconds([&] { pc = echo4d::recon::render_pc(volume, camera, w, h, PcOptions{step}); });
+    t = best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, h, PcOptions{step}); });
     const GreyError e = grey_error(pc.layer("estimate"), cp.image.layer("estimate"), brightest);
-    json += ",\n  \"pc_" + num(step) + "\": {\"step\": " + num(step) + ", \"seconds\": " +
-            num(t) + ", " + error_json(e) + "}";
-    std::printf("fig4_13: pc step %g: max %.2f grey levels, %ld pixels > 1 grey (%.1f s)\n",
-                step, e.max, e.above_one, t);
+    json += ",\n  \"pc_" + num(step) + "\": {\"step\": " + num(step) + ", \"seconds\": " + num(t) +
+            ", " + error_json(e) + "}";
+    std::printf("fig4_13: pc step %g: max %.2f grey levels, %ld pixels > 1 grey (%.1f s)\n", step,
+                e.max, e.above_one, t);
     max_grey.push_back(e.max);
     diffs.push_back(echo4d::render::absolute_difference(pc, "estimate", cp.image, "estimate"));
     pcs.push_back(std::move(pc));
@@ -247,16 +251,18 @@ int convergence(const fs::path& out) {
       worst = std::max(worst, std::abs(method(rays[r]) - reference[r]));
     return worst;
   };
-  std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"rays\": " +
-                     std::to_string(rays.size()) + ", \"rays_hitting\": " + std::to_string(hits) +
-                     ", \"reference_tolerance\": 1e-11, \"brightest\": " + num(brightest);
+  std::string json =
+      "{\n  \"volume\": \"ct_phantom 192x112x73\", \"rays\": " + std::to_string(rays.size()) +
+      ", \"rays_hitting\": " + std::to_string(hits) +
+      ", \"reference_tolerance\": 1e-11, \"brightest\": " + num(brightest);
   json += ",\n  \"pc\": [";
   for (int k = 0; k <= 8; ++k) {
     const double step = std::ldexp(1.0, -k);
     const double e = max_error([&](const Ray& ray) {
       return echo4d::recon::cast_pc(volume, ray, PcOptions{step}).intensity;
     });
-    json += std::string(k ? ", " : "") + "{\"h\": " + num(step) + ", \"max_error\": " + num(e) + "}";
+    json +=
+        std::string(k ? ", " : "") + "{\"h\": " + num(step) + ", \"max_error\": " + num(e) + "}";
     std::printf("convergence: pc h %g: %.3g\n", step, e);
   }
   for (bool simpson : {false, true}) {
@@ -280,7 +286,8 @@ int convergence(const fs::path& out) {
 // VTK's fixed-point ray caster on the same σ, ε model. Two dependent components (VTK's rule for
 // IndependentComponents off with 2 components: the first is looked up in the colour function,
 // the second in the scalar opacity function):
-//   component 0 = ε/σ (the emitted radiance of an opaque layer; 0 where σ = 0), colour = grey
+//   component 0 = ε/σ (the emitted radiance of an opaque layer; see emission_over_absorption
+//                 for samples with σ = 0), colour = grey
 //                 ramp 0 → 1 (identity; ε/σ ≤ 1 in this phantom),
 //   component 1 = σ, scalar opacity α(σ) = 1 − exp(−σ·u) with u = ScalarOpacityUnitDistance = 1:
 //                 VTK corrects it to the sample distance d as 1 − (1 − α)^(d/u) = 1 − exp(−σ d),
@@ -290,6 +297,42 @@ int convergence(const fs::path& out) {
 // both functions are tabulated by the mapper (scalars quantised to 16 bits, 15-bit fixed-point
 // colour and opacity); its early ray termination near full opacity; its 8-bit frame buffer
 // (the image read back is 8 bits per channel, so its error floor is ±0.5 grey level).
+// ε/σ per sample for VTK's colour component. Where σ = 0 (and so ε = 0 in the volumes used
+// here) the ratio is undefined and does not enter the model; taking 0 there would make VTK's
+// interpolated ratio fall towards 0 across every cell at the edge of absorbing matter, so
+// emission there would scale like (fraction)² instead of linearly — grazing rays along the
+// body's surface then lose tens of grey levels. Instead such a sample takes the mean ratio of
+// its absorbing 6-neighbours (0 if none): a constant ratio (ε = κσ) then stays exactly constant.
+std::vector<float> emission_over_absorption(const RectVolume& volume) {
+  const auto& dims = volume.dims();
+  std::vector<float> ratio(volume.sample_count(), 0.0f);
+  for (std::size_t i = 0; i < ratio.size(); ++i) {
+    const double s = volume.sigma_values()[i];
+    if (s > 0) ratio[i] = float(volume.emission_values()[i] / s);
+  }
+  std::vector<float> filled = ratio;
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        if (volume.sigma(i, j, k) > 0) continue;
+        double sum = 0;
+        int count = 0;
+        const int offsets[6][3] = {{-1, 0, 0}, {1, 0, 0},  {0, -1, 0},
+                                   {0, 1, 0},  {0, 0, -1}, {0, 0, 1}};
+        for (const auto& o : offsets) {
+          const int a = i + o[0], b = j + o[1], c = k + o[2];
+          if (a < 0 || b < 0 || c < 0 || a >= dims[0] || b >= dims[1] || c >= dims[2]) continue;
+          if (volume.sigma(a, b, c) > 0) {
+            sum += ratio[volume.index(a, b, c)];
+            ++count;
+          }
+        }
+        if (count > 0) filled[volume.index(i, j, k)] = float(sum / count);
+      }
+  return filled;
+}
+
 struct VtkScene {
   vtkNew<vtkImageData> data;
   vtkNew<vtkFixedPointVolumeRayCastMapper> mapper;
@@ -305,10 +348,11 @@ struct VtkScene {
     vtkNew<vtkFloatArray> values;
     values->SetNumberOfComponents(2);
     values->SetNumberOfTuples(vtkIdType(volume.sample_count()));
+    const std::vector<float> ratio = emission_over_absorption(volume);
     double sigma_max = 0;
     for (std::size_t i = 0; i < volume.sample_count(); ++i) {
-      const double s = volume.sigma_values()[i], e = volume.emission_values()[i];
-      values->SetTypedComponent(vtkIdType(i), 0, float(s > 0 ? e / s : 0.0));
+      const double s = volume.sigma_values()[i];
+      values->SetTypedComponent(vtkIdType(i), 0, ratio[i]);
       values->SetTypedComponent(vtkIdType(i), 1, float(s));
       sigma_max = std::max(sigma_max, s);
     }
@@ -357,7 +401,7 @@ struct VtkScene {
   std::vector<float> render(double d, double* seconds_taken) {
     mapper->SetSampleDistance(d);
     window->Render();  // warm-up: table building for the new distance is not counted
-    *seconds_taken = seconds([&] { window->Render(); });
+    *seconds_taken = best_of_two([&] { window->Render(); });
     vtkNew<vtkWindowToImageFilter> grab;
     grab->SetInput(window);
     grab->SetInputBufferTypeToRGB();
@@ -393,13 +437,14 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   const double brightest = echo4d::render::brightest(reference.image);
   std::printf("speed: reference %.1f s, widest %.3g grey\n", reference.seconds,
               255 * reference.stats.widest_error / brightest);
-  std::string json = "{\n  \"variant\": \"" + variant + "\", \"volume\": \"ct_phantom " +
-                     std::to_string(n) + "^3\", \"width\": " +
-                     std::to_string(w) + ", \"height\": " + std::to_string(w) + ", \"threads\": " +
-                     std::to_string(omp_get_max_threads()) + ", \"brightest\": " + num(brightest) +
-                     ",\n  \"reference\": {\"rel_tol\": 0.0002, \"seconds\": " +
-                     num(reference.seconds) + ", \"widest_error_grey\": " +
-                     num(255 * reference.stats.widest_error / brightest) + "},\n  \"runs\": [";
+  std::string json =
+      "{\n  \"variant\": \"" + variant + "\", \"volume\": \"ct_phantom " + std::to_string(n) +
+      "^3\", \"width\": " + std::to_string(w) + ", \"height\": " + std::to_string(w) +
+      ", \"threads\": " + std::to_string(omp_get_max_threads()) +
+      ", \"brightest\": " + num(brightest) +
+      ",\n  \"reference\": {\"rel_tol\": 0.0002, \"seconds\": " + num(reference.seconds) +
+      ", \"widest_error_grey\": " + num(255 * reference.stats.widest_error / brightest) +
+      "},\n  \"runs\": [";
   bool first = true;
   const auto add = [&](const std::string& method, const std::string& parameter, double value,
                        double t, const std::vector<float>& image, const std::string& extra) {
@@ -415,7 +460,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   for (double step : {1.0, 0.5, 0.25, 0.1}) {
     Image pc;
     const double t =
-        seconds([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}); });
+        best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}); });
     add("pc", "step", step, t, pc.layer("estimate"), "");
     if (step == 0.5)
       echo4d::render::write_png(out / ("speed_" + variant + "_pc_0.5.png"), pc, "estimate",
@@ -426,8 +471,8 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
     add("cp", "rel_tol", relative, cp.seconds, cp.image.layer("estimate"),
         ", \"certified_half_width_grey\": " + num(127.5 * cp.stats.widest_error / brightest));
     if (relative == 0.002)
-      echo4d::render::write_png(out / ("speed_" + variant + "_cp_0.002.png"), cp.image,
-                                "estimate", brightest);
+      echo4d::render::write_png(out / ("speed_" + variant + "_cp_0.002.png"), cp.image, "estimate",
+                                brightest);
   }
   VtkScene vtk(volume, camera, w, w);
   for (double d : {1.0, 0.5, 0.25, 0.1}) {
@@ -450,12 +495,12 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
 // Checks the VTK set-up against the closed form: a constant σ, ε = σ/2 cube (64³), the centre
 // pixel's ray crosses 63 units along −z, so I = (ε/σ)(1 − e^{−63σ}) exactly.
 int vtk_check(const fs::path& out) {
-  std::string json = "{\"volume\": \"constant 64^3, emission = sigma/2\", \"sample_distance\": "
-                     "0.5, \"cases\": [";
+  std::string json =
+      "{\"volume\": \"constant 64^3, emission = sigma/2\", \"sample_distance\": "
+      "0.5, \"cases\": [";
   for (double sigma : {0.001, 0.01, 0.05, 0.2}) {
-    RectVolume volume = echo4d::recon::constant_volume(
+    const RectVolume volume = echo4d::recon::constant_volume(
         {64, 64, 64}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones(), sigma, 0.5 * sigma);
-    if (std::getenv("VTKDBG")) { volume.set(0, 0, 0, 6.0, 0.0); volume.set(1, 0, 0, 0.0, 0.0); }
     const Camera camera = Camera::framing(volume.bounds(), 1.0);
     VtkScene vtk(volume, camera, 64, 64);
     double t = 0;

@@ -52,7 +52,9 @@ long status_kib(const char* key) {
   return -1;
 }
 
-void reset_peak_rss() { std::ofstream("/proc/self/clear_refs") << "5"; }
+void reset_peak_rss() {
+  std::ofstream("/proc/self/clear_refs") << "5";
+}
 
 void BM_SortThesisStudy(benchmark::State& state) {
   const fs::path raw = thesis_study();

@@ -98,8 +98,8 @@ namespace {
 // The ray's fixed quantities for bounding pieces.
 struct RayGeometry {
   Eigen::Vector3d o, d;
-  double a = 0;        // d_x² + d_z²
-  double t_star = 0;   // closest approach to the axis (when a > 0)
+  double a = 0;       // d_x² + d_z²
+  double t_star = 0;  // closest approach to the axis (when a > 0)
   double t_star_error = 0;
   double origin_scale = 0;  // max |o_c|
 };
@@ -147,8 +147,9 @@ Bounds piece_bounds(const CylField& field, const RayGeometry& ray, double ta, do
   const grid::CylindricalGrid& grid = field.grid();
   const Point pa = point_at(grid, ray, ta), pb = point_at(grid, ray, tb);
   // Rounding of a computed point o + t·d: at most ~2u per coordinate of |o| + |t|; 4× margin.
-  const double position_error = 8 * kU * (ray.origin_scale + std::max(std::fabs(ta), std::fabs(tb))) +
-                                std::numeric_limits<double>::denorm_min();
+  const double position_error =
+      8 * kU * (ray.origin_scale + std::max(std::fabs(ta), std::fabs(tb))) +
+      std::numeric_limits<double>::denorm_min();
   double r_lo = std::min(pa.rho, pb.rho), r_hi = std::max(pa.rho, pb.rho);
   if (ray.a > 0 && ray.t_star >= ta - ray.t_star_error && ray.t_star <= tb + ray.t_star_error) {
     const double ts = std::clamp(ray.t_star, ta, tb);
@@ -159,7 +160,8 @@ Bounds piece_bounds(const CylField& field, const RayGeometry& ray, double ta, do
   const double radial_error = position_error + 4 * kU * r_hi;
   r_lo = std::max(0.0, r_lo - radial_error);
   r_hi = r_hi + radial_error;
-  const double y_lo = std::min(pa.y, pb.y) - position_error, y_hi = std::max(pa.y, pb.y) + position_error;
+  const double y_lo = std::min(pa.y, pb.y) - position_error,
+               y_hi = std::max(pa.y, pb.y) + position_error;
 
   // Index box (each division adds a relative rounding; 4u of margin each side).
   const double ri_lo = std::clamp(r_lo / grid.dr * (1 - 4 * kU), 0.0, grid.nr - 1.0);
@@ -179,8 +181,10 @@ Bounds piece_bounds(const CylField& field, const RayGeometry& ray, double ta, do
     if (sweep > 0.5 * n) sweep -= n;
     if (sweep < -0.5 * n) sweep += n;
     // A sweep within rounding of half a turn has an ambiguous direction: take the whole turn.
-    const double angle_error = (radial_error / r_lo + 8 * kU * (2 * std::numbers::pi + std::fabs(grid.phi0))) /
-                                   grid.dphi() + 8 * kU * n;
+    const double angle_error =
+        (radial_error / r_lo + 8 * kU * (2 * std::numbers::pi + std::fabs(grid.phi0))) /
+            grid.dphi() +
+        8 * kU * n;
     full_turn = std::fabs(sweep) >= 0.5 * n - 2 * angle_error;
     p_lo = std::min(pa.p, pa.p + sweep) - angle_error;
     p_hi = std::max(pa.p, pa.p + sweep) + angle_error;
@@ -253,7 +257,9 @@ Piece make_piece(const CylField& field, const RayGeometry& ray, double ta, doubl
   return piece;
 }
 
-double width(const render::Amended& a) { return next_up(a.upper - a.lower); }
+double width(const render::Amended& a) {
+  return next_up(a.upper - a.lower);
+}
 
 }  // namespace
 
@@ -276,9 +282,8 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
   const double sigma_max = field.sigma_max(), emission_max = field.emission_max();
   if (!clip.hit) {
     // (0·inf would be NaN: no emission anywhere means no intensity whatever the length.)
-    result.intensity = {0, 0,
-                        length_slack == 0 || emission_max == 0 ? 0.0
-                                                               : next_up(emission_max * length_slack)};
+    result.intensity = {
+        0, 0, length_slack == 0 || emission_max == 0 ? 0.0 : next_up(emission_max * length_slack)};
     const double t_lo =
         length_slack == 0 || sigma_max == 0
             ? 1.0
@@ -295,8 +300,8 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
   CylSegment segment;
   while (walk.next(segment)) {
     ++result.segments;
-    pieces.push_back(make_piece(field, geometry, segment.t_enter, segment.t_exit,
-                                result.box_evaluations));
+    pieces.push_back(
+        make_piece(field, geometry, segment.t_enter, segment.t_exit, result.box_evaluations));
   }
 
   // The clip margin (below) takes part of the tolerance.
@@ -322,9 +327,10 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
     back_upper[count] = 0;
     for (std::size_t p = count; p-- > 0;) {
       const Composite& v = pieces[p].value;
-      back_upper[p] = pieces[p].empty ? back_upper[p + 1]
-                                      : next_up(v.intensity.upper +
-                                                next_up(v.transparency.upper * back_upper[p + 1]));
+      back_upper[p] =
+          pieces[p].empty
+              ? back_upper[p + 1]
+              : next_up(v.intensity.upper + next_up(v.transparency.upper * back_upper[p + 1]));
     }
     const double threshold = target / static_cast<double>(count);
     next.clear();

@@ -49,7 +49,7 @@ class CylField {
 };
 
 struct CylCpOptions {
-  double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
+  double tolerance = 1e-3;     // absolute: width of the ray's intensity interval
   long max_pieces = 1L << 18;  // refinement budget per ray; beyond it the result is unmet
 };
 

@@ -47,7 +47,8 @@ std::vector<std::size_t> samples_per_cell_histogram(const grid::CylindricalGrid&
       for (int i = 0; i < g.nr; ++i) {
         if (i == 0 && k > 0) continue;  // the axis sample is one point per j
         const Eigen::Vector3d c = rect.to_grid(g.cartesian(i, j, k));
-        const int ci = static_cast<int>(std::floor(c.x())), cj = static_cast<int>(std::floor(c.y())),
+        const int ci = static_cast<int>(std::floor(c.x())),
+                  cj = static_cast<int>(std::floor(c.y())),
                   ck = static_cast<int>(std::floor(c.z()));
         if (ci < 0 || cj < 0 || ck < 0 || ci >= cells[0] || cj >= cells[1] || ck >= cells[2])
           continue;

@@ -30,8 +30,9 @@ Span y_slab(double y_lo, double y_hi, double oy, double dy) {
   s.hi = std::max(t1, t2);
   // Each t is one subtraction and one division: relative rounding of the numerator's operands
   // and of the quotient, with a factor 2 of margin.
-  s.error = 4 * kUlp * ((std::fabs(y_lo) + std::fabs(y_hi) + std::fabs(oy)) / std::fabs(dy) +
-                        std::max(std::fabs(t1), std::fabs(t2)));
+  s.error = 4 * kUlp *
+            ((std::fabs(y_lo) + std::fabs(y_hi) + std::fabs(oy)) / std::fabs(dy) +
+             std::max(std::fabs(t1), std::fabs(t2)));
   return s;
 }
 
@@ -69,8 +70,8 @@ Span solid_cylinder(double radius, double ox, double oz, double dx, double dz) {
   s.hi = std::max(t1, t2);
   const double cancellation = q == 0 ? kInf : 4 * kUlp * (c + r2) / std::fabs(q);
   // |sqrt(D̂) − sqrt(D)| = |D̂ − D| / (sqrt(D̂) + sqrt(D)) <= min(sqrt(e), e / sqrt(D̂)).
-  const double root_error = sq > 0 ? std::min(std::sqrt(disc_error), disc_error / sq)
-                                   : std::sqrt(disc_error);
+  const double root_error =
+      sq > 0 ? std::min(std::sqrt(disc_error), disc_error / sq) : std::sqrt(disc_error);
   s.error = 2 * ((root_error + 4 * kUlp * (big_b + sq)) / a + cancellation +
                  4 * kUlp * (std::fabs(t1) + std::fabs(t2)));
   // A discriminant within rounding of 0 may be exactly negative: no sure interior.
@@ -101,8 +102,7 @@ CylClip clip_to_cylinder(const grid::CylindricalGrid& grid, const render::Ray& r
   if (y.empty || c.empty || !(t_exit > t_enter)) {
     // A miss within rounding of a hit could still pass through a sliver of length at most
     // about 2·error; say so through t_error (0 when the miss is certain).
-    const bool certain = (y.empty && y.error == 0) ||
-                         (c.empty && c.error == 0 && c.lo == -kInf) ||
+    const bool certain = (y.empty && y.error == 0) || (c.empty && c.error == 0 && c.lo == -kInf) ||
                          (std::isfinite(t_exit) && t_exit + 2 * error < t_enter);
     clip.t_error = certain ? 0 : (std::isfinite(error) ? error : kInf);
     return clip;
@@ -143,8 +143,8 @@ CylTraversal::CylTraversal(const grid::CylindricalGrid& grid, const render::Ray&
   if (d.y() != 0) {
     const double yj = (start.y() - grid.y0) / grid.dy;
     y_step_ = d.y() > 0 ? 1 : -1;
-    y_plane_ = y_step_ > 0 ? static_cast<int>(std::floor(yj)) + 1
-                           : static_cast<int>(std::ceil(yj)) - 1;
+    y_plane_ =
+        y_step_ > 0 ? static_cast<int>(std::floor(yj)) + 1 : static_cast<int>(std::ceil(yj)) - 1;
     t_y_ = next_y_crossing();
   }
 
@@ -240,7 +240,10 @@ bool CylTraversal::next(CylSegment& segment) {
       t_y_ = next_y_crossing();
     }
     while (t_r_ <= t_next) {
-      if (inward_) --r_next_; else ++r_next_;
+      if (inward_)
+        --r_next_;
+      else
+        ++r_next_;
       t_r_ = next_r_crossing();
     }
     while (t_phi_ <= t_next) {

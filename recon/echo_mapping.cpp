@@ -26,8 +26,8 @@ void EchoMapping::validate() const {
 
 std::string EchoMapping::to_string() const {
   std::ostringstream os;
-  os << "level=" << level << " shell=" << shell_width_mm << "mm T=" << transparency
-     << " through " << thickness_mm << "mm, smoothing=" << smoothing_passes;
+  os << "level=" << level << " shell=" << shell_width_mm << "mm T=" << transparency << " through "
+     << thickness_mm << "mm, smoothing=" << smoothing_passes;
   return os.str();
 }
 
@@ -74,8 +74,7 @@ double levoy_opacity(double f, double gradient_norm, double level, double shell_
 
 }  // namespace
 
-Eigen::Vector3d cylindrical_gradient(const CylindricalVolume& volume, int f, int i, int j,
-                                     int k) {
+Eigen::Vector3d cylindrical_gradient(const CylindricalVolume& volume, int f, int i, int j, int k) {
   const grid::CylindricalGrid& g = volume.grid();
   auto v = [&](int ii, int jj, int kk) { return static_cast<double>(volume.at(f, ii, jj, kk)); };
   const int j0 = std::max(j - 1, 0), j1 = std::min(j + 1, g.ny - 1);

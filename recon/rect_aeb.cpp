@@ -121,8 +121,7 @@ class Geometry {
     const std::array<int, 3>& c = s.box.lo;
     const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
     const Eigen::Vector3d corner(c[0], c[1], c[2]);
-    const Eigen::Vector3d from =
-        (line_.g0 + s.t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+    const Eigen::Vector3d from = (line_.g0 + s.t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
     const Eigen::Vector3d to = (line_.g0 + s.t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
     return render::integrate_segment(values, from, to, s.t1 - s.t0, rule, tolerance);
   }
@@ -190,7 +189,9 @@ Quadrature integrate_bottom(const Geometry& geo, const Segment& s, render::Rule 
   return q;
 }
 
-Composite miss() { return Composite{}; }
+Composite miss() {
+  return Composite{};
+}
 
 void finish(BracketResult& r, const Composite& c, double tolerance) {
   r.intensity = c.intensity;
@@ -235,8 +236,7 @@ class AebRay {
       const Segment& s = segments_[tree_.node(leaf).payload];
       if (s.bottom || !tree_.node(leaf).open) continue;
       const std::uint64_t id = geo_.hierarchy().node_id(s.node);
-      if (!std::binary_search(pattern.split_nodes.begin(), pattern.split_nodes.end(), id))
-        continue;
+      if (!std::binary_search(pattern.split_nodes.begin(), pattern.split_nodes.end(), id)) continue;
       const auto [f, b] = split_leaf(leaf, false);
       todo.push_back(b);
       todo.push_back(f);
@@ -302,7 +302,8 @@ class AebRay {
           next_up(sel.front_transparency_upper *
                   next_up(1 + sel.back_intensity_upper + current.intensity.upper));
       tolerance = share_ / weight;
-      if (s.last_tolerance < kInf) tolerance = std::min(tolerance, s.last_tolerance / kRevisitFactor);
+      if (s.last_tolerance < kInf)
+        tolerance = std::min(tolerance, s.last_tolerance / kRevisitFactor);
       if (tolerance < kMachineFloor * std::max(1.0, current.intensity.upper)) tolerance = 0;
     }
     if (tolerance == 0) rule = render::Rule::power;
@@ -508,15 +509,14 @@ render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& c
 render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
                                  int width, int height, const ProgressiveOptions& options,
                                  const PassCallback& on_pass) {
-  ECHO4D_CHECK_MSG(options.relative > 0 && options.start_relative >= options.relative &&
-                       options.factor > 1,
-                   "progressive relative " << options.relative << " start "
-                                           << options.start_relative << " factor "
-                                           << options.factor);
+  ECHO4D_CHECK_MSG(
+      options.relative > 0 && options.start_relative >= options.relative && options.factor > 1,
+      "progressive relative " << options.relative << " start " << options.start_relative
+                              << " factor " << options.factor);
   // δ anchored on a certified lower bound of the brightest pixel; 0 means no pixel is
   // certifiably bright, and then the absolute tolerance of options.aeb is used throughout.
-  const double unit = relative_tolerance(hierarchy.volume(), camera, width, height, 1.0,
-                                         options.aeb.rule);
+  const double unit =
+      relative_tolerance(hierarchy.volume(), camera, width, height, 1.0, options.aeb.rule);
   const double target = unit > 0 ? options.relative * unit : options.aeb.tolerance;
   double tolerance = unit > 0 ? options.start_relative * unit : target;
   std::vector<BracketResult> results(static_cast<std::size_t>(width) *
@@ -532,8 +532,8 @@ render::Image render_progressive(const RectHierarchy& hierarchy, const render::C
     for (int y = 0; y < height; ++y) {
       RefinementPattern pattern;
       for (int x = 0; x < width; ++x) {
-        const std::size_t n =
-            static_cast<std::size_t>(y) * static_cast<std::size_t>(width) + static_cast<std::size_t>(x);
+        const std::size_t n = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                              static_cast<std::size_t>(x);
         const BracketResult& old = results[n];
         if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) continue;
         results[n] = cast_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,

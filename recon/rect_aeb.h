@@ -53,7 +53,7 @@ enum class LeafPrecision {
 // adaptive leaves, nodes of up to 2 cells integrated whole, the neighbour's pattern reused;
 // cost-aware selection did not pay and is off.
 struct AebOptions {
-  double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
+  double tolerance = 1e-3;                      // absolute: width of the ray's intensity interval
   render::Rule rule = render::Rule::automatic;  // adaptive leaves
   LeafPrecision leaf_precision = LeafPrecision::adaptive;
   bool cost_aware = false;

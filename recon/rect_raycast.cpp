@@ -27,10 +27,10 @@ using render::next_up;
 struct SegmentRecord {
   CellSegment segment;
   render::CellValues cell;
-  bool empty = false;       // every corner σ = ε = 0: I = 0 and T = 1 exactly
-  double rest_upper = 0;    // certified upper bound of the intensity of this and all later
-                            // segments composited (absorption lower bound, emission upper)
-  double rest_estimate = 0; // midpoint piecewise-constant estimate of the same
+  bool empty = false;        // every corner σ = ε = 0: I = 0 and T = 1 exactly
+  double rest_upper = 0;     // certified upper bound of the intensity of this and all later
+                             // segments composited (absorption lower bound, emission upper)
+  double rest_estimate = 0;  // midpoint piecewise-constant estimate of the same
 };
 
 // Trilinear value at cell coordinates p from 8 corners (index a + 2b + 4c).
@@ -58,8 +58,7 @@ void piece_upper_bounds(const render::CellValues& cell, double length, double& i
   double reach = length;  // the largest ∫ e^{−∫σ} can be
   if (sigma_min > 0) reach = std::min(reach, next_up(1 / sigma_min));
   intensity_upper = next_up(emission_max * reach);
-  transparency_upper =
-      std::min(1.0, render::exp(Interval(-next_down(sigma_min * length))).hi());
+  transparency_upper = std::min(1.0, render::exp(Interval(-next_down(sigma_min * length))).hi());
 }
 
 // Collects the segments and fills rest_upper / rest_estimate back to front.
@@ -70,9 +69,10 @@ void collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
     SegmentRecord& r = records.emplace_back();
     r.segment = s;
     r.cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
-    r.empty = std::all_of(r.cell.sigma.begin(), r.cell.sigma.end(), [](double v) { return v == 0; }) &&
-              std::all_of(r.cell.emission.begin(), r.cell.emission.end(),
-                          [](double v) { return v == 0; });
+    r.empty =
+        std::all_of(r.cell.sigma.begin(), r.cell.sigma.end(), [](double v) { return v == 0; }) &&
+        std::all_of(r.cell.emission.begin(), r.cell.emission.end(),
+                    [](double v) { return v == 0; });
   });
   double rest_upper = 0, rest_estimate = 0;
   for (auto it = records.rbegin(); it != records.rend(); ++it) {
@@ -139,9 +139,8 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     const double behind = k + 1 < records.size() ? records[k + 1].rest_upper : 0.0;
     double tolerance = budget / next_up(t_front_upper * next_up(1 + behind));
     if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
-    const render::SegmentResult s =
-        render::integrate_segment(r.cell, r.segment.from, r.segment.to, r.segment.length(),
-                                  options.rule, tolerance);
+    const render::SegmentResult s = render::integrate_segment(
+        r.cell, r.segment.from, r.segment.to, r.segment.length(), options.rule, tolerance);
     ++result.quadratures;
     result.evaluations += s.evaluations;
     render::composite_behind(front, as_composite(s));
@@ -151,8 +150,8 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
   // The estimate is reported inside its certified interval.
   result.intensity.estimate =
       std::clamp(result.intensity.estimate, result.intensity.lower, result.intensity.upper);
-  result.transparency.estimate = std::clamp(result.transparency.estimate,
-                                            result.transparency.lower, result.transparency.upper);
+  result.transparency.estimate = std::clamp(result.transparency.estimate, result.transparency.lower,
+                                            result.transparency.upper);
   result.met = result.intensity.upper - result.intensity.lower <= options.tolerance;
   return result;
 }
@@ -261,7 +260,8 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
   const std::vector<float>& values = coarse.layer("estimate");
   std::vector<std::size_t> order(values.size());
   std::iota(order.begin(), order.end(), 0);
-  const std::size_t keep = std::min<std::size_t>(static_cast<std::size_t>(candidates), order.size());
+  const std::size_t keep =
+      std::min<std::size_t>(static_cast<std::size_t>(candidates), order.size());
   std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(keep), order.end(),
                     [&](std::size_t a, std::size_t b) { return values[a] > values[b]; });
   // 2. Certified: a lower bound for each candidate, at 1% of its pc value (the lower bound is
@@ -273,8 +273,8 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
     if (!(values[n] > 0)) break;
     const int x = static_cast<int>(n % static_cast<std::size_t>(width));
     const int y = static_cast<int>(n / static_cast<std::size_t>(width));
-    const CpResult r = cast_cp(volume, camera.pixel_ray(x, y, width, height),
-                               CpOptions{0.01 * values[n], rule});
+    const CpResult r =
+        cast_cp(volume, camera.pixel_ray(x, y, width, height), CpOptions{0.01 * values[n], rule});
     best_lower = std::max(best_lower, r.intensity.lower);
   }
   return relative * best_lower;

@@ -23,13 +23,13 @@ struct CpOptions {
 };
 
 struct CpResult {
-  render::Amended intensity;     // lower <= exact <= upper; estimate inside
-  render::Amended transparency;  // of the whole ray through the box
-  bool met = false;              // intensity.upper - intensity.lower <= tolerance
-  long quadratures = 0;          // integrate_segment calls
-  long segments = 0;             // cell segments of the ray inside the box
-  long evaluations = 0;          // summed SegmentResult::evaluations
-  bool terminated_early = false; // the back part was bounded instead of integrated
+  render::Amended intensity;      // lower <= exact <= upper; estimate inside
+  render::Amended transparency;   // of the whole ray through the box
+  bool met = false;               // intensity.upper - intensity.lower <= tolerance
+  long quadratures = 0;           // integrate_segment calls
+  long segments = 0;              // cell segments of the ray inside the box
+  long evaluations = 0;           // summed SegmentResult::evaluations
+  bool terminated_early = false;  // the back part was bounded instead of integrated
 };
 
 // Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
@@ -55,8 +55,8 @@ PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const P
 struct RenderStats {
   long quadratures = 0;
   long segments = 0;
-  long unmet_pixels = 0;     // cp: pixels whose interval is wider than the tolerance
-  double widest_error = 0;   // cp: max (upper - lower) over pixels
+  long unmet_pixels = 0;       // cp: pixels whose interval is wider than the tolerance
+  double widest_error = 0;     // cp: max (upper - lower) over pixels
   double brightest_lower = 0;  // cp: max lower bound over pixels
 };
 

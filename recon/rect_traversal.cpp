@@ -17,10 +17,9 @@ Eigen::Vector3d grid_direction(const grid::RectVolume& volume, const render::Ray
 }  // namespace
 
 BoxClip clip_to_volume(const grid::RectVolume& volume, const render::Ray& ray) {
-  ECHO4D_CHECK_MSG(ray.origin.allFinite() && ray.direction.allFinite() &&
-                       ray.direction.squaredNorm() > 0,
-                   "ray origin " << ray.origin.transpose() << " direction "
-                                 << ray.direction.transpose());
+  ECHO4D_CHECK_MSG(
+      ray.origin.allFinite() && ray.direction.allFinite() && ray.direction.squaredNorm() > 0,
+      "ray origin " << ray.origin.transpose() << " direction " << ray.direction.transpose());
   // In grid coordinates the box is [0, n-1] per axis: the slab test, divisions allowed here
   // (once per ray), never by a zero component.
   const Eigen::Vector3d g0 = volume.to_grid(ray.origin);

@@ -67,15 +67,15 @@ class RectTraversal {
  private:
   BoxClip clip_;
   bool done_ = true;
-  double t_ = 0;                      // where the next segment starts
-  std::array<int, 3> cell_{};         // current cell
-  std::array<int, 3> step_{};         // +1, -1 or 0 per axis
-  std::array<int, 3> last_cell_{};    // cells()-1 per axis
-  Eigen::Vector3d t_next_;            // t of the next plane crossing per axis (+inf if none)
-  Eigen::Vector3d t_delta_;           // t between successive crossings per axis (+inf if none)
-  Eigen::Vector3d grid_origin_;       // ray origin in grid coordinates
-  Eigen::Vector3d grid_direction_;    // d(grid coordinates)/dt
-  Eigen::Vector3d from_;              // entry point of the current cell (cell coordinates)
+  double t_ = 0;                    // where the next segment starts
+  std::array<int, 3> cell_{};       // current cell
+  std::array<int, 3> step_{};       // +1, -1 or 0 per axis
+  std::array<int, 3> last_cell_{};  // cells()-1 per axis
+  Eigen::Vector3d t_next_;          // t of the next plane crossing per axis (+inf if none)
+  Eigen::Vector3d t_delta_;         // t between successive crossings per axis (+inf if none)
+  Eigen::Vector3d grid_origin_;     // ray origin in grid coordinates
+  Eigen::Vector3d grid_direction_;  // d(grid coordinates)/dt
+  Eigen::Vector3d from_;            // entry point of the current cell (cell coordinates)
 };
 
 // Callback form: consume(const CellSegment&) for each segment, front to back. If the consumer

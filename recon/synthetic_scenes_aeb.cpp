@@ -18,7 +18,9 @@ struct Atom {
 
 // A uniform double in [0, 1) from mt19937's specified output (std::uniform_real_distribution
 // is implementation-defined, so it would make the scene differ between standard libraries).
-double unit(std::mt19937& rng) { return static_cast<double>(rng()) / 4294967296.0; }
+double unit(std::mt19937& rng) {
+  return static_cast<double>(rng()) / 4294967296.0;
+}
 
 std::vector<Atom> make_atoms(const Eigen::Vector3d& size) {
   std::mt19937 rng(19930501u);  // any fixed seed; the thesis's year

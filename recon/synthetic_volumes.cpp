@@ -68,8 +68,10 @@ grid::RectVolume ct_phantom(const std::array<int, 3>& dims) {
     const double ring = std::hypot(ring_radial, q.z()) - 0.07 * size.y();
     // Two heads (femoral heads) low and to the sides.
     const double head_r = 0.085 * size.y();
-    const Eigen::Vector3d h1 = q - Eigen::Vector3d(0.22 * size.x(), -0.2 * size.y(), 0.1 * size.z());
-    const Eigen::Vector3d h2 = q - Eigen::Vector3d(-0.22 * size.x(), -0.2 * size.y(), 0.1 * size.z());
+    const Eigen::Vector3d h1 =
+        q - Eigen::Vector3d(0.22 * size.x(), -0.2 * size.y(), 0.1 * size.z());
+    const Eigen::Vector3d h2 =
+        q - Eigen::Vector3d(-0.22 * size.x(), -0.2 * size.y(), 0.1 * size.z());
     const double heads = std::min(h1.norm(), h2.norm()) - head_r;
     // A column (the spine) along z at the back of the ring.
     const double column = std::hypot(q.x(), q.y() - 0.34 * size.y()) - 0.06 * size.y();

@@ -24,7 +24,9 @@ inline constexpr double kUnitRoundoff = 0x1p-53;
 // underflow error of any operation and far below any tolerance anyone can request of a double.
 inline constexpr double kRadiusUp = 1 + 0x1p-48;
 inline constexpr double kUnderflow = 0x1p-1040;
-inline double up(double radius) { return radius * kRadiusUp + kUnderflow; }
+inline double up(double radius) {
+  return radius * kRadiusUp + kUnderflow;
+}
 }  // namespace ball_detail
 
 struct Ball {
@@ -55,8 +57,12 @@ inline Ball operator+(Ball a, Ball b) {
   const double m = a.mid + b.mid;
   return {m, up(a.rad + b.rad + kUnitRoundoff * std::fabs(m))};
 }
-inline Ball operator-(Ball a) { return {-a.mid, a.rad}; }
-inline Ball operator-(Ball a, Ball b) { return a + (-b); }
+inline Ball operator-(Ball a) {
+  return {-a.mid, a.rad};
+}
+inline Ball operator-(Ball a, Ball b) {
+  return a + (-b);
+}
 
 inline Ball operator*(Ball a, Ball b) {
   using namespace ball_detail;
@@ -72,7 +78,9 @@ inline Ball operator*(Ball a, double c) {
   const double m = a.mid * c;
   return {m, up(a.rad * std::fabs(c) + kUnitRoundoff * std::fabs(m))};
 }
-inline Ball operator*(double c, Ball a) { return a * c; }
+inline Ball operator*(double c, Ball a) {
+  return a * c;
+}
 
 // Division by an exact non-zero double (1/n in series recurrences).
 inline Ball operator/(Ball a, double c) {
@@ -81,7 +89,9 @@ inline Ball operator/(Ball a, double c) {
   return {m, up(a.rad / std::fabs(c) + kUnitRoundoff * std::fabs(m))};
 }
 
-inline Ball& operator+=(Ball& a, Ball b) { return a = a + b; }
+inline Ball& operator+=(Ball& a, Ball b) {
+  return a = a + b;
+}
 
 // acc + a*b with one radius computation (the hot operation of Horner and series recurrences).
 inline Ball fused_add_mul(Ball acc, Ball a, Ball b) {

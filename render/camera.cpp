@@ -13,7 +13,9 @@
 namespace echo4d::render {
 namespace {
 
-bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
+bool finite(const Eigen::Vector3d& v) {
+  return v.allFinite();
+}
 
 double parse_number(const std::string& text, const std::string& what) {
   double v = 0;
@@ -96,8 +98,8 @@ Camera Camera::framing(const Eigen::AlignedBox3d& box, double aspect) {
   const double tan_half = aspect < 1 ? tan_half_v * aspect : tan_half_v;
   const double half_angle = std::atan(tan_half);
   const double distance = radius / std::sin(half_angle);
-  return perspective(center + distance * Eigen::Vector3d::UnitZ(), center,
-                     Eigen::Vector3d::UnitY(), kFov);
+  return perspective(center + distance * Eigen::Vector3d::UnitZ(), center, Eigen::Vector3d::UnitY(),
+                     kFov);
 }
 
 Camera Camera::parse(const std::string& spec, const Eigen::AlignedBox3d& box, double aspect) {

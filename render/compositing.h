@@ -19,7 +19,9 @@ struct Composite {
   Amended transparency{1, 1, 1};
 };
 
-inline Interval interval_of(const Amended& a) { return Interval(a.lower, a.upper); }
+inline Interval interval_of(const Amended& a) {
+  return Interval(a.lower, a.upper);
+}
 
 // `front` over `back`: the composite of two adjacent pieces, front one nearer the eye.
 inline Composite over(const Composite& front, const Composite& back) {
@@ -28,8 +30,7 @@ inline Composite over(const Composite& front, const Composite& back) {
   const Interval transparency = front_t * interval_of(back.transparency);
   Composite out;
   out.intensity = {std::max(0.0, intensity.lo()),
-                   front.intensity.estimate +
-                       front.transparency.estimate * back.intensity.estimate,
+                   front.intensity.estimate + front.transparency.estimate * back.intensity.estimate,
                    intensity.hi()};
   out.transparency = {std::max(0.0, transparency.lo()),
                       front.transparency.estimate * back.transparency.estimate,

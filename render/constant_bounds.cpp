@@ -29,7 +29,8 @@ double phi_lower(double x_hi) {
 
 double phi_upper(double x_lo) {
   // φ(x) <= 1 − x/2 + x²/6 (alternating series with decreasing terms for x < 1).
-  if (x_lo < 0x1p-30) return std::min(1.0, next_up(next_up(1 - next_down(0.5 * x_lo)) + x_lo * x_lo));
+  if (x_lo < 0x1p-30)
+    return std::min(1.0, next_up(next_up(1 - next_down(0.5 * x_lo)) + x_lo * x_lo));
   if (std::isinf(x_lo)) return 0;
   return std::min(1.0, next_up(phi_estimate(x_lo) * (1 + kPhiMargin)));
 }
@@ -60,7 +61,8 @@ Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emiss
 
   const double i_lo = product_down(emission.lower, attenuated_length(sigma.upper, length_lo).lo());
   const double g_hi = attenuated_length(sigma.lower, length_hi).hi();
-  const double i_hi = std::isinf(emission.upper) ? emission.upper : product_up(emission.upper, g_hi);
+  const double i_hi =
+      std::isinf(emission.upper) ? emission.upper : product_up(emission.upper, g_hi);
 
   const double t_lo = exp(Interval(-product_up(sigma.upper, length_hi))).lo();
   const double t_hi = std::min(1.0, exp(Interval(-product_down(sigma.lower, length_lo))).hi());

@@ -103,7 +103,8 @@ void write_png(const fs::path& path, const Image& image, const std::string& laye
 
 void write_image(const fs::path& path, const Image& image, std::optional<double> png_scale) {
   std::string ext = path.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
   if (ext == ".exr") return write_exr(path, image);
   if (ext == ".png") return write_png(path, image, "estimate", png_scale);
   throw InputError(path.string() + ": unknown image type '" + ext + "' (use .exr or .png)");

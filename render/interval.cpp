@@ -11,6 +11,8 @@ std::string Interval::to_string() const {
   return buf;
 }
 
-std::ostream& operator<<(std::ostream& os, Interval a) { return os << a.to_string(); }
+std::ostream& operator<<(std::ostream& os, Interval a) {
+  return os << a.to_string();
+}
 
 }  // namespace echo4d::render

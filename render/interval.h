@@ -53,7 +53,9 @@ inline Interval operator+(Interval a, Interval b) {
 inline Interval operator-(Interval a, Interval b) {
   return Interval(next_down(a.lo() - b.hi()), next_up(a.hi() - b.lo()));
 }
-inline Interval operator-(Interval a) { return Interval(-a.hi(), -a.lo()); }
+inline Interval operator-(Interval a) {
+  return Interval(-a.hi(), -a.lo());
+}
 
 inline Interval operator*(Interval a, Interval b) {
   const double p0 = a.lo() * b.lo(), p1 = a.lo() * b.hi(), p2 = a.hi() * b.lo(),
@@ -71,17 +73,37 @@ inline Interval operator/(Interval a, Interval b) {
   return Interval(next_down(std::min({q0, q1, q2, q3})), next_up(std::max({q0, q1, q2, q3})));
 }
 
-inline Interval& operator+=(Interval& a, Interval b) { return a = a + b; }
-inline Interval& operator-=(Interval& a, Interval b) { return a = a - b; }
-inline Interval& operator*=(Interval& a, Interval b) { return a = a * b; }
+inline Interval& operator+=(Interval& a, Interval b) {
+  return a = a + b;
+}
+inline Interval& operator-=(Interval& a, Interval b) {
+  return a = a - b;
+}
+inline Interval& operator*=(Interval& a, Interval b) {
+  return a = a * b;
+}
 
-inline Interval operator+(Interval a, double b) { return a + Interval(b); }
-inline Interval operator+(double a, Interval b) { return Interval(a) + b; }
-inline Interval operator-(Interval a, double b) { return a - Interval(b); }
-inline Interval operator-(double a, Interval b) { return Interval(a) - b; }
-inline Interval operator*(Interval a, double b) { return a * Interval(b); }
-inline Interval operator*(double a, Interval b) { return Interval(a) * b; }
-inline Interval operator/(Interval a, double b) { return a / Interval(b); }
+inline Interval operator+(Interval a, double b) {
+  return a + Interval(b);
+}
+inline Interval operator+(double a, Interval b) {
+  return Interval(a) + b;
+}
+inline Interval operator-(Interval a, double b) {
+  return a - Interval(b);
+}
+inline Interval operator-(double a, Interval b) {
+  return Interval(a) - b;
+}
+inline Interval operator*(Interval a, double b) {
+  return a * Interval(b);
+}
+inline Interval operator*(double a, Interval b) {
+  return Interval(a) * b;
+}
+inline Interval operator/(Interval a, double b) {
+  return a / Interval(b);
+}
 
 // x² for every x in a (tighter than a * a when a straddles 0).
 inline Interval square(Interval a) {

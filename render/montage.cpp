@@ -56,8 +56,7 @@ void write_montage(const fs::path& path, const std::vector<MontageTile>& tiles, 
   const int rows = (static_cast<int>(tiles.size()) + cols - 1) / cols;
   const int title_h = title.empty() ? 0 : kTitleHeight;
   const int tile_h = cell_h + kCaptionHeight;
-  cv::Mat canvas(title_h + rows * (tile_h + kGap), cols * (cell_w + kGap), CV_8UC1,
-                 cv::Scalar(25));
+  cv::Mat canvas(title_h + rows * (tile_h + kGap), cols * (cell_w + kGap), CV_8UC1, cv::Scalar(25));
   if (!title.empty()) put_caption(canvas, title, {6, 21}, 0.55);
   for (std::size_t n = 0; n < tiles.size(); ++n) {
     const MontageTile& t = tiles[n];
@@ -66,7 +65,8 @@ void write_montage(const fs::path& path, const std::vector<MontageTile>& tiles, 
     put_caption(canvas, t.caption, {x0 + 4, y0 + 14}, 0.42);
     if (!t.subcaption.empty()) put_caption(canvas, t.subcaption, {x0 + 4, y0 + 29}, 0.36);
     cv::Mat grey = to_grey(*t.image, t.layer, t.scale);
-    const int ox = x0 + (cell_w - grey.cols) / 2, oy = y0 + kCaptionHeight + (cell_h - grey.rows) / 2;
+    const int ox = x0 + (cell_w - grey.cols) / 2,
+              oy = y0 + kCaptionHeight + (cell_h - grey.rows) / 2;
     grey.copyTo(canvas(cv::Rect(ox, oy, grey.cols, grey.rows)));
   }
   write_file_atomically(path, [&](const fs::path& tmp) {

@@ -44,8 +44,7 @@ Interval range_bernstein(std::span<const double> c) {
 }
 
 double integrand_derivative_bound(const std::array<double, 4>& sigma_bound,
-                                  const std::array<double, 4>& emission_bound, double a0,
-                                  int n) {
+                                  const std::array<double, 4>& emission_bound, double a0, int n) {
   IntegrandDerivativeBounds bounds(sigma_bound, emission_bound, a0);
   double b = 0;
   for (int i = 0; i <= n; ++i) b = bounds.next();

@@ -38,7 +38,9 @@ constexpr std::array<std::array<double, kMaxDegree + 1>, kMaxDegree + 1> make_bi
   return t;
 }
 inline constexpr auto kBinomials = make_binomials();
-inline constexpr double binomial(std::size_t n, std::size_t k) { return kBinomials[n][k]; }
+inline constexpr double binomial(std::size_t n, std::size_t k) {
+  return kBinomials[n][k];
+}
 }  // namespace poly_detail
 
 // p(x) by Horner's rule with x exact.
@@ -129,15 +131,17 @@ std::array<double, N> taylor_coefficient_bounds(const std::array<S, N>& c) {
   // Each derivative is converted at its own degree N-1-K (degree elevation would stay valid but
   // is looser); N is tiny and the fold is unrolled at compile time.
   [&]<std::size_t... K>(std::index_sequence<K...>) {
-    ((out[K] = [&] {
-       std::array<S, N - K> d{};
-       for (std::size_t i = K; i < N; ++i) d[i - K] = c[i] * poly_detail::binomial(i, K);
-       double m = 0;
-       for (const S& v : bernstein_from_monomial(d)) m = std::max(m, v.magnitude());
-       return m;
-     }()),
+    ((out[K] =
+          [&] {
+            std::array<S, N - K> d{};
+            for (std::size_t i = K; i < N; ++i) d[i - K] = c[i] * poly_detail::binomial(i, K);
+            double m = 0;
+            for (const S& v : bernstein_from_monomial(d)) m = std::max(m, v.magnitude());
+            return m;
+          }()),
      ...);
-  }(std::make_index_sequence<N>{});
+  }
+  (std::make_index_sequence<N>{});
   return out;
 }
 
@@ -159,9 +163,13 @@ inline std::array<double, 4> taylor_coefficient_bounds(const std::array<Ball, 4>
   std::array<double, 4> out;
   // p: Bernstein [m0, m0 + m1/3, m0 + 2m1/3 + m2/3, m0 + m1 + m2 + m3].
   out[0] = (std::max(max_abs(m0, m0 + m1 / 3), max_abs(m0 + (2 * m1 + m2) / 3, m0 + m1 + m2 + m3)) +
-            slack(1, 1, 1, 1)) * kUp + kTiny;
+            slack(1, 1, 1, 1)) *
+               kUp +
+           kTiny;
   // p'/1! = m1 + 2 m2 u + 3 m3 u²: Bernstein [m1, m1 + m2, m1 + 2m2 + 3m3].
-  out[1] = (std::max(max_abs(m1, m1 + m2), std::fabs(m1 + 2 * m2 + 3 * m3)) + slack(0, 1, 2, 3)) * kUp + kTiny;
+  out[1] =
+      (std::max(max_abs(m1, m1 + m2), std::fabs(m1 + 2 * m2 + 3 * m3)) + slack(0, 1, 2, 3)) * kUp +
+      kTiny;
   // p''/2! = m2 + 3 m3 u: Bernstein [m2, m2 + 3m3].
   out[2] = (max_abs(m2, m2 + 3 * m3) + slack(0, 0, 1, 3)) * kUp + kTiny;
   out[3] = (std::fabs(m3) + slack(0, 0, 0, 1)) * kUp + kTiny;

@@ -33,8 +33,12 @@ constexpr int kMaxSeriesTerms = 90;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
-double round_up_positive(double x) { return next_up(x); }
-double round_down_positive(double x) { return std::max(0.0, next_down(x)); }
+double round_up_positive(double x) {
+  return next_up(x);
+}
+double round_down_positive(double x) {
+  return std::max(0.0, next_down(x));
+}
 
 Amended amended_from_ball(Ball b, double floor, double ceiling) {
   Amended a;
@@ -62,7 +66,9 @@ double exact_upper(double x, double relative_error) {
                            SegmentPolynomials::kAbsoluteError);
 }
 
-Cubic as_balls(const std::array<double, 4>& c) { return {Ball(c[0]), Ball(c[1]), Ball(c[2]), Ball(c[3])}; }
+Cubic as_balls(const std::array<double, 4>& c) {
+  return {Ball(c[0]), Ball(c[1]), Ball(c[2]), Ball(c[3])};
+}
 
 // ∫_0^1 of a Bernstein cubic is the mean of its coefficients.
 Ball bernstein_integral(const std::array<double, 4>& b) {
@@ -78,8 +84,8 @@ Setup make_setup(const SegmentPolynomials& segment) {
   s.emission_relative_error = segment.emission_relative_error;
   s.emission_max = exact_upper(*std::max_element(segment.emission.begin(), segment.emission.end()),
                                s.emission_relative_error);
-  s.emission_integral = exact_upper(bernstein_integral(segment.emission).hi(),
-                                    s.emission_relative_error);
+  s.emission_integral =
+      exact_upper(bernstein_integral(segment.emission).hi(), s.emission_relative_error);
   return s;
 }
 
@@ -99,8 +105,8 @@ Ball depth_uncertainty_factor(double x) {
 // T = exp(-τ(1)), τ(1) = ∫σ̂ exactly (the Bernstein mean), widened by the coefficients' error.
 Amended transparency_of(const SegmentPolynomials& segment) {
   if (segment.absorption_zero) return {1.0, 1.0, 1.0};
-  const Ball depth = exact_depth(bernstein_integral(segment.absorption),
-                                 segment.absorption_relative_error);
+  const Ball depth =
+      exact_depth(bernstein_integral(segment.absorption), segment.absorption_relative_error);
   return amended_from_ball(exp(-depth), 0.0, 1.0);
 }
 
@@ -244,7 +250,8 @@ Ball power_piece(const Cubic& sigma, const Cubic& emission, double budget, long&
       a_exp[n & 3] = -(acc * kReciprocals.of[n]);
     }
     Ball term(0.0);
-    for (int j = 0; j <= std::min(n, 3); ++j) term = fused_add_mul(term, emission[j], a_exp[(n - j) & 3]);
+    for (int j = 0; j <= std::min(n, 3); ++j)
+      term = fused_add_mul(term, emission[j], a_exp[(n - j) & 3]);
     sum = fused_add_mul(sum, term, kReciprocals.of[n + 1]);
     ++evaluations;
     remainder = round_up_positive(bounds.next() / double(n + 2));
@@ -258,8 +265,7 @@ Ball power_piece(const Cubic& sigma, const Cubic& emission, double budget, long&
 
 // ---- trapezoid and Simpson (step from the derivative bound and the budget) ----
 
-Ball trapezoid_piece(const Cubic& sigma, const Cubic& emission, double budget,
-                     long& evaluations) {
+Ball trapezoid_piece(const Cubic& sigma, const Cubic& emission, double budget, long& evaluations) {
   // |E| ≤ (b-a)/12 · h² · sup|f''|, and B_2 bounds |f''|/2.
   const double f2 = 2 * integrand_derivative_bound(taylor_coefficient_bounds(sigma),
                                                    taylor_coefficient_bounds(emission), 1.0, 2);
@@ -280,7 +286,8 @@ Ball trapezoid_piece(const Cubic& sigma, const Cubic& emission, double budget,
   }
   evaluations += n + 1;
   Ball total = sum.result();
-  total.rad = round_up_positive(total.rad + round_up_positive(c * round_up_positive(h_max * h_max)));
+  total.rad =
+      round_up_positive(total.rad + round_up_positive(c * round_up_positive(h_max * h_max)));
   return total;
 }
 
@@ -308,7 +315,8 @@ Ball simpson_piece(const Cubic& sigma, const Cubic& emission, double budget, lon
     k_prev = k;
   }
   evaluations += 2 * n + 1;
-  const double w4 = round_up_positive(round_up_positive(w_max * w_max) * round_up_positive(w_max * w_max));
+  const double w4 =
+      round_up_positive(round_up_positive(w_max * w_max) * round_up_positive(w_max * w_max));
   Ball total = sum.result();
   total.rad = round_up_positive(total.rad + round_up_positive(c * w4));
   return total;
@@ -330,7 +338,9 @@ PhiBounds phi_bounds(double x) {
   const double v = -std::expm1(-x) / x;  // expm1 ≤ 1 ulp, division 0.5 ulp: within 4u
   return {round_down_positive(v * (1 - 8 * u)), round_up_positive(v * (1 + 8 * u))};
 }
-double phi_estimate(double x) { return x <= 0x1p-26 ? 1.0 - 0.5 * x : -std::expm1(-x) / x; }
+double phi_estimate(double x) {
+  return x <= 0x1p-26 ? 1.0 - 0.5 * x : -std::expm1(-x) / x;
+}
 
 struct ExpBounds {
   double lo, hi;
@@ -380,12 +390,13 @@ PcbPass pcb_pass(const Setup& setup, long n, double tail_budget) {
     s_hi = exact_upper(s_hi, setup.sigma_relative_error);
     e_lo = exact_lower(e_lo, setup.emission_relative_error);
     e_hi = exact_upper(e_hi, setup.emission_relative_error);
-    // I_k ∈ [ε⁻ φ(σ⁺), ε⁺ φ(σ⁻)] (rates already include the piece length), T_k ∈ [e^{-σ⁺}, e^{-σ⁻}].
+    // I_k ∈ [ε⁻ φ(σ⁺), ε⁺ φ(σ⁻)] (rates already include the piece length), T_k ∈ [e^{-σ⁺},
+    // e^{-σ⁻}].
     const PhiBounds phi_at_hi = phi_bounds(s_hi), phi_at_lo = phi_bounds(s_lo);
     i_lo = round_down_positive(
         i_lo + round_down_positive(t_lo * round_down_positive(e_lo * phi_at_hi.lo)));
-    i_hi = round_up_positive(
-        i_hi + round_up_positive(t_hi * round_up_positive(e_hi * phi_at_lo.hi)));
+    i_hi =
+        round_up_positive(i_hi + round_up_positive(t_hi * round_up_positive(e_hi * phi_at_lo.hi)));
     const ExpBounds t_at_hi = exp_minus_bounds(s_hi), t_at_lo = exp_minus_bounds(s_lo);
     t_lo = round_down_positive(t_lo * t_at_hi.lo);
     t_hi = std::min(1.0, round_up_positive(t_hi * t_at_lo.hi));
@@ -453,11 +464,16 @@ Rule automatic_rule(double tolerance) {
 SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule,
                                     double tolerance) {
   switch (rule) {
-    case Rule::pcb: return integrate_pcb(segment, tolerance);
-    case Rule::trapezoid: return integrate_trapezoid(segment, tolerance);
-    case Rule::simpson: return integrate_simpson(segment, tolerance);
-    case Rule::power: return integrate_power(segment, tolerance);
-    case Rule::automatic: return integrate_polynomials(segment, automatic_rule(tolerance), tolerance);
+    case Rule::pcb:
+      return integrate_pcb(segment, tolerance);
+    case Rule::trapezoid:
+      return integrate_trapezoid(segment, tolerance);
+    case Rule::simpson:
+      return integrate_simpson(segment, tolerance);
+    case Rule::power:
+      return integrate_power(segment, tolerance);
+    case Rule::automatic:
+      return integrate_polynomials(segment, automatic_rule(tolerance), tolerance);
   }
   throw InternalError("integrate_polynomials: unknown rule");
 }

@@ -38,7 +38,6 @@ SegmentResult integrate_power(const SegmentPolynomials& segment, double toleranc
 Rule automatic_rule(double tolerance);
 
 // Dispatch (Rule::automatic resolved by automatic_rule).
-SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule,
-                                    double tolerance);
+SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule, double tolerance);
 
 }  // namespace echo4d::render

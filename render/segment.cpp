@@ -73,11 +73,16 @@ Rule parse_rule(std::string_view name) {
 
 std::string_view rule_name(Rule rule) {
   switch (rule) {
-    case Rule::pcb: return "pcb";
-    case Rule::trapezoid: return "trapezoid";
-    case Rule::simpson: return "simpson";
-    case Rule::power: return "power";
-    case Rule::automatic: return "auto";
+    case Rule::pcb:
+      return "pcb";
+    case Rule::trapezoid:
+      return "trapezoid";
+    case Rule::simpson:
+      return "simpson";
+    case Rule::power:
+      return "power";
+    case Rule::automatic:
+      return "auto";
   }
   return "?";
 }

@@ -22,8 +22,8 @@ SpanTree::Selection SpanTree::select(bool weighted) const {
   Selection s;
   if (!nodes_[0].open) return s;
   int n = 0;
-  double t_front = 1, i_back = 0;          // estimates (the thesis's descent)
-  double t_front_hi = 1, i_back_hi = 0;    // certified upper bounds, rounded up
+  double t_front = 1, i_back = 0;        // estimates (the thesis's descent)
+  double t_front_hi = 1, i_back_hi = 0;  // certified upper bounds, rounded up
   double error = 0;
   while (!is_leaf(n)) {
     const Node& f = node(node(n).front);
@@ -43,7 +43,8 @@ SpanTree::Selection SpanTree::select(bool weighted) const {
       go_front = e_f > e_b;
     }
     if (go_front) {
-      i_back_hi = next_up(b.value.intensity.upper + next_up(b.value.transparency.upper * i_back_hi));
+      i_back_hi =
+          next_up(b.value.intensity.upper + next_up(b.value.transparency.upper * i_back_hi));
       i_back = i_mid;
       error = e_f;
       n = node(n).front;
@@ -102,7 +103,8 @@ std::pair<int, int> SpanTree::split(int leaf, const Part& front, const Part& bac
 }
 
 void SpanTree::update(int leaf, const Composite& value, bool open, float weight) {
-  ECHO4D_CHECK_MSG(leaf >= 0 && leaf < size() && is_leaf(leaf), "span tree update of node " << leaf);
+  ECHO4D_CHECK_MSG(leaf >= 0 && leaf < size() && is_leaf(leaf),
+                   "span tree update of node " << leaf);
   Node& n = nodes_[static_cast<std::size_t>(leaf)];
   n.value = value;
   n.open = open;

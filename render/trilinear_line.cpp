@@ -13,7 +13,9 @@ namespace {
 // |computed - exact| <= γ_9 exact <= 10u computed (Higham, Thm 3.1). `up` adds the underflow slack.
 constexpr double kTrilinearRelativeError = 10 * ball_detail::kUnitRoundoff;
 
-inline double lerp_nonnegative(double a, double b, double w) { return (1.0 - w) * a + w * b; }
+inline double lerp_nonnegative(double a, double b, double w) {
+  return (1.0 - w) * a + w * b;
+}
 
 }  // namespace
 

@@ -41,8 +41,8 @@ struct SegmentPolynomials {
 };
 
 // Values of the trilinear interpolant of `corner` at the 8 corners of the box spanned by p0 and
-// p1; box corner a + 2b + 4c takes x from (a ? p1 : p0), y from (b ? p1 : p0), z from (c ? p1 : p0).
-// Inputs must be validated (non-negative, finite, points in [0,1]^3).
+// p1; box corner a + 2b + 4c takes x from (a ? p1 : p0), y from (b ? p1 : p0), z from (c ? p1 :
+// p0). Inputs must be validated (non-negative, finite, points in [0,1]^3).
 std::array<Ball, 8> box_corner_values(const std::array<double, 8>& corner,
                                       const Eigen::Vector3d& p0, const Eigen::Vector3d& p1);
 

@@ -17,8 +17,7 @@ CommandLine::CommandLine(std::string name, std::string summary)
 void CommandLine::option(const std::string& name, const std::string& description,
                          const std::string& value_name, const std::string& default_value) {
   QCommandLineOption opt(QString::fromStdString(name), QString::fromStdString(description),
-                         QString::fromStdString(value_name),
-                         QString::fromStdString(default_value));
+                         QString::fromStdString(value_name), QString::fromStdString(default_value));
   parser_.addOption(opt);
 }
 
@@ -68,7 +67,8 @@ long parse_integer(const std::string& text, const std::string& what) {
   const char* begin = text.data();
   const char* end = begin + text.size();
   auto [ptr, ec] = std::from_chars(begin, end, v);
-  if (ec != std::errc() || ptr != end) throw InputError(what + ": '" + text + "' is not an integer");
+  if (ec != std::errc() || ptr != end)
+    throw InputError(what + ": '" + text + "' is not an integer");
   return v;
 }
 

@@ -34,10 +34,10 @@ class CommandLine {
   // unknown options, missing values and positional arguments.
   bool parse(const QStringList& args);
 
-  bool has(const std::string& name) const;  // flag given, or option given explicitly
+  bool has(const std::string& name) const;          // flag given, or option given explicitly
   std::string text(const std::string& name) const;  // value (or its default)
   std::string required_text(const std::string& name) const;  // throws if absent
-  double number(const std::string& name) const;  // finite double
+  double number(const std::string& name) const;              // finite double
   long integer(const std::string& name) const;
   std::vector<double> numbers(const std::string& name) const;  // "a,b,c"
   std::array<double, 3> vec3(const std::string& name) const;   // "x,y,z"

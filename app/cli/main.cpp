@@ -18,7 +18,8 @@ void print_help(std::FILE* out) {
                "usage: echo4d SUBCOMMAND [OPTIONS]   (echo4d SUBCOMMAND --help for its options)\n\n"
                "subcommands:\n",
                ECHO4D_VERSION);
-  for (const auto& c : echo4d::cli::commands()) std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
+  for (const auto& c : echo4d::cli::commands())
+    std::fprintf(out, "  %-10s %s\n", c.name, c.summary);
   std::fprintf(out,
                "\nexit status: 0 success, 2 bad input or arguments, 1 internal failure\n"
                "options: --help, --version\n");

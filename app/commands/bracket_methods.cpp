@@ -15,7 +15,9 @@ std::string number(double v) {
   return buf;
 }
 
-const char* method_name(BracketMethod m) { return m == BracketMethod::aeb ? "aeb" : "ftb"; }
+const char* method_name(BracketMethod m) {
+  return m == BracketMethod::aeb ? "aeb" : "ftb";
+}
 
 }  // namespace
 
@@ -25,8 +27,7 @@ std::optional<BracketMethod> parse_bracket_method(const std::string& name) {
   return std::nullopt;
 }
 
-BracketCaster::BracketCaster(const grid::RectVolume& volume, BracketMethod method,
-                             double tolerance)
+BracketCaster::BracketCaster(const grid::RectVolume& volume, BracketMethod method, double tolerance)
     : hierarchy_(std::make_unique<recon::RectHierarchy>(volume)),
       method_(method),
       tolerance_(tolerance) {
@@ -62,15 +63,17 @@ render::Image render_bracketed(const grid::RectVolume& volume, const render::Cam
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   };
   const recon::RectHierarchy hierarchy(volume);
-  std::fprintf(stderr, "render: %s hierarchy %.1f MB (%.2f bytes per voxel) built in %.2f s\n",
-               method_name(method), static_cast<double>(hierarchy.memory_bytes()) / 1e6,
-               static_cast<double>(hierarchy.memory_bytes()) / static_cast<double>(volume.sample_count()),
-               seconds());
+  std::fprintf(
+      stderr, "render: %s hierarchy %.1f MB (%.2f bytes per voxel) built in %.2f s\n",
+      method_name(method), static_cast<double>(hierarchy.memory_bytes()) / 1e6,
+      static_cast<double>(hierarchy.memory_bytes()) / static_cast<double>(volume.sample_count()),
+      seconds());
   if (relative > 0) {
     tolerance = recon::relative_tolerance(volume, camera, width, height, relative, rule);
     if (!(tolerance > 0))
-      throw InputError("--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
-                       "use --tol for an absolute tolerance");
+      throw InputError(
+          "--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
+          "use --tol for an absolute tolerance");
     std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%.2f s)\n", relative,
                  tolerance, seconds());
   }

@@ -1,5 +1,7 @@
 // echo4d compare: render phases of a sorted study by several methods and measure each against a
 // certified reference (app/pipeline/compare.h). The demo is sort + this.
+#include "app/pipeline/compare.h"
+
 #include <cstdio>
 #include <filesystem>
 
@@ -7,7 +9,6 @@
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
 #include "app/commands/comparison_cli.h"
-#include "app/pipeline/compare.h"
 #include "render/util/atomic_file.h"
 
 namespace echo4d::cli {
@@ -40,8 +41,8 @@ int run_compare(const QStringList& args) {
     which = cl.text("phases");
   }
   const std::vector<int> phases = parse_phase_list(which, count);
-  if (fs::exists(out) && (!fs::is_directory(out) ||
-                          (!fs::is_empty(out) && !fs::exists(out / "report.json"))))
+  if (fs::exists(out) &&
+      (!fs::is_directory(out) || (!fs::is_empty(out) && !fs::exists(out / "report.json"))))
     throw InputError(out.string() + ": exists and is not an earlier comparison output");
 
   std::vector<app::PhaseOutcome> outcomes;

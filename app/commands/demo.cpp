@@ -54,9 +54,10 @@ int run_demo(const QStringList& args) {
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   print_comparison_table(outcomes);
-  std::printf("demo: %zu phases in %.1f s; wrote %s/ (montage.png, report.json, report.csv, "
-              "phase_*/ images, study/)\n",
-              outcomes.size(), seconds, out.string().c_str());
+  std::printf(
+      "demo: %zu phases in %.1f s; wrote %s/ (montage.png, report.json, report.csv, "
+      "phase_*/ images, study/)\n",
+      outcomes.size(), seconds, out.string().c_str());
   return 0;
 }
 

@@ -53,7 +53,9 @@ std::string json_text(const QJsonValue& v) {
   return a.mid(1, a.size() - 2).toStdString();
 }
 
-std::string json_string(const std::string& s) { return json_text(QJsonValue(QString::fromStdString(s))); }
+std::string json_string(const std::string& s) {
+  return json_text(QJsonValue(QString::fromStdString(s)));
+}
 
 // Round-trip precision: 17 significant digits.
 std::string number(double v) {
@@ -183,8 +185,9 @@ template <std::size_t N>
 std::array<double, N> fixed_numbers(const CommandLine& cl, const std::string& name) {
   const std::vector<double> v = cl.numbers(name);
   if (v.size() != N)
-    throw UsageError("--" + name + " needs " + std::to_string(N) + " comma-separated numbers, got " +
-                     std::to_string(v.size()) + "\n(see 'echo4d integrate --help')");
+    throw UsageError("--" + name + " needs " + std::to_string(N) +
+                     " comma-separated numbers, got " + std::to_string(v.size()) +
+                     "\n(see 'echo4d integrate --help')");
   std::array<double, N> out{};
   std::copy(v.begin(), v.end(), out.begin());
   return out;
@@ -199,18 +202,21 @@ int run_integrate(const QStringList& args) {
   cl.option("rule", "pcb, trapezoid, simpson, power or auto", "RULE");
   cl.option("tol", "absolute tolerance: met means upper - lower <= T", "T");
   cl.option("batch", "JSON-lines file of cases ('-' reads stdin)", "CASES");
-  cl.option("sigma", "single case: the 8 absorption corner values, corner (i,j,k) at i+2j+4k", "a,b,...");
+  cl.option("sigma", "single case: the 8 absorption corner values, corner (i,j,k) at i+2j+4k",
+            "a,b,...");
   cl.option("emission", "single case: the 8 emission corner values", "a,b,...");
   cl.option("from", "single case: segment start in cell coordinates", "x,y,z");
   cl.option("to", "single case: segment end in cell coordinates", "x,y,z");
   if (!cl.parse(args)) return 0;
-  const Rule rule = render::parse_rule(cl.choice("rule", {"pcb", "trapezoid", "simpson", "power", "auto"}));
+  const Rule rule =
+      render::parse_rule(cl.choice("rule", {"pcb", "trapezoid", "simpson", "power", "auto"}));
   const double tolerance = cl.number("tol");
   if (tolerance < 0) throw UsageError("--tol " + number(tolerance) + " must be >= 0");
   if (cl.has("batch")) {
     for (const char* single : {"sigma", "emission", "from", "to"})
       if (cl.has(single))
-        throw UsageError(std::string("--") + single + " is for a single case; it cannot be combined with --batch");
+        throw UsageError(std::string("--") + single +
+                         " is for a single case; it cannot be combined with --batch");
     return run_batch(cl.required_text("batch"), rule, tolerance);
   }
   Case c;

@@ -44,7 +44,9 @@ std::string json_text(const QJsonValue& value) {
   return wrapped.mid(1, wrapped.size() - 2).toStdString();  // strip "[" and "]"
 }
 
-std::string json_string(const std::string& s) { return json_text(QString::fromStdString(s)); }
+std::string json_string(const std::string& s) {
+  return json_text(QString::fromStdString(s));
+}
 
 struct RayRequest {
   QJsonValue id;  // null when the line could not be parsed
@@ -175,10 +177,12 @@ int run_ray(const QStringList& args) {
   cl.option("volume",
             "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear); for "
             "cylpc/cylcp an echo4d cylindrical NRRD file with echo4d_fields:=absorption,emission "
-            "(trilinear in r, y, phi)", "V.vti|CYL.nrrd");
+            "(trilinear in r, y, phi)",
+            "V.vti|CYL.nrrd");
   cl.option("coverage",
             "cylpc/cylcp: the volume's coverage NRRD (default: the volume's name with "
-            "'_coverage' before '.nrrd', as in a study)", "COV.nrrd");
+            "'_coverage' before '.nrrd', as in a study)",
+            "COV.nrrd");
   cl.option("method",
             "cp: controlled precision, certified [lower, upper] with upper - lower <= --tol; "
             "pc: uncertified piecewise-constant marching at --step (estimate and transparency); "
@@ -276,11 +280,13 @@ int run_ray(const QStringList& args) {
     return any_bad ? 2 : 0;
   }
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
-  if (method == Method::pc) pc.step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
+  if (method == Method::pc)
+    pc.step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
   if (!(pc.step > 0)) usage("--step must be > 0");
 
   std::unique_ptr<BracketCaster> bracket;
-  if (bracket_method) bracket = std::make_unique<BracketCaster>(volume, *bracket_method, cp.tolerance);
+  if (bracket_method)
+    bracket = std::make_unique<BracketCaster>(volume, *bracket_method, cp.tolerance);
 
   std::vector<std::string> answers(requests.size());
   // An exception must not leave an OpenMP region: keep the first, rethrow after.

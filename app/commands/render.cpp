@@ -46,8 +46,8 @@ std::string seconds_since(std::chrono::steady_clock::time_point start) {
 
 int run_render(const QStringList& args) {
   CommandLine cl("render", "render an image of a .vti volume (certified cp, or pc)");
-  cl.option("volume",
-            "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear)", "V.vti");
+  cl.option("volume", "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear)",
+            "V.vti");
   cl.option("method",
             "cp: controlled precision, every pixel certified to --tol or --rel-tol; pc: "
             "uncertified piecewise-constant marching at --step; aeb, ftb: certified like cp, by "
@@ -107,8 +107,8 @@ int run_render(const QStringList& args) {
   }
 
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
-  const render::Camera camera = render::Camera::parse(
-      cl.text("camera"), volume.bounds(), static_cast<double>(size[0]) / size[1]);
+  const render::Camera camera = render::Camera::parse(cl.text("camera"), volume.bounds(),
+                                                      static_cast<double>(size[0]) / size[1]);
   const auto start = std::chrono::steady_clock::now();
   render::Image image;
   if (bracket) {
@@ -119,8 +119,9 @@ int run_render(const QStringList& args) {
       // never looser than the relative one asked for (see --help).
       tolerance = recon::relative_tolerance(volume, camera, size[0], size[1], relative, rule);
       if (!(tolerance > 0))
-        throw InputError("--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
-                         "use --tol for an absolute tolerance");
+        throw InputError(
+            "--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
+            "use --tol for an absolute tolerance");
       std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%s)\n", relative,
                    tolerance, seconds_since(start).c_str());
     }

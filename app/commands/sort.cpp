@@ -43,7 +43,8 @@ int run_sort(const QStringList& args) {
   cl.option("interval-s", "time between EKG phases in seconds (with --ekg)", "D");
   cl.option("arrhythmia-tolerance",
             "with --ekg: reject beats whose R-R interval is off the median by more than this "
-            "fraction, e.g. 0.2 or 20% (default)", "F", "0.2");
+            "fraction, e.g. 0.2 or 20% (default)",
+            "F", "0.2");
   cl.option("max-angle-irregularity",
             "largest deviation of an angle from the uniform grid, as a fraction of the angle "
             "spacing, that is resampled in phi (with a warning) rather than refused; default 0.25",
@@ -56,17 +57,18 @@ int run_sort(const QStringList& args) {
   req.probe = cl.required_text("probe");
   const std::string out = cl.required_text("out");
   req.allow_gaps = cl.has("allow-gaps");
-  req.duplicates = acquisition::parse_duplicate_policy(
-      cl.choice("duplicates", {"error", "first", "mean"}));
+  req.duplicates =
+      acquisition::parse_duplicate_policy(cl.choice("duplicates", {"error", "first", "mean"}));
   if (cl.has("ekg")) {
     req.ekg = cl.required_text("ekg");
     req.gating.phases = static_cast<int>(cl.integer("phases"));
     req.gating.interval_s = cl.number("interval-s");
     req.gating.arrhythmia_tolerance = fraction(cl, "arrhythmia-tolerance");
   } else if (cl.has("phases") || cl.has("interval-s") || cl.has("arrhythmia-tolerance")) {
-    throw UsageError("--phases, --interval-s and --arrhythmia-tolerance gate frame times with an "
-                     "EKG: give --ekg too (without it, phases come from the manifest's phase "
-                     "column)\n(see 'echo4d sort --help')");
+    throw UsageError(
+        "--phases, --interval-s and --arrhythmia-tolerance gate frame times with an "
+        "EKG: give --ekg too (without it, phases come from the manifest's phase "
+        "column)\n(see 'echo4d sort --help')");
   }
   req.max_angle_irregularity = fraction(cl, "max-angle-irregularity");
   req.encoding = grid::parse_nrrd_encoding(cl.choice("encoding", {"raw", "gzip"}));

@@ -67,8 +67,8 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
   }
   m.max_error = *std::max_element(errors.begin(), errors.end());
   m.mean_error = sum / static_cast<double>(errors.size());
-  const std::size_t k = std::min(errors.size() - 1, static_cast<std::size_t>(
-                                                        0.99 * static_cast<double>(errors.size())));
+  const std::size_t k = std::min(
+      errors.size() - 1, static_cast<std::size_t>(0.99 * static_cast<double>(errors.size())));
   std::nth_element(errors.begin(), errors.begin() + static_cast<std::ptrdiff_t>(k), errors.end());
   m.p99_error = errors[k];
   m.max_error_bound = bound;
@@ -78,8 +78,8 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
 // (a certified lower bound of the brightest pixel). A cylpc pass picks candidate pixels, cylcp at
 // a coarse tolerance certifies a lower bound for each, the largest is used; δ is therefore never
 // looser than asked (the true brightest pixel is at least that bright).
-double cyl_relative_tolerance(const recon::CylField& field, const render::Camera& camera,
-                              int width, int height, double relative, double step) {
+double cyl_relative_tolerance(const recon::CylField& field, const render::Camera& camera, int width,
+                              int height, double relative, double step) {
   const render::Image coarse =
       recon::render_cylpc(field, camera, width, height, recon::PcOptions{step});
   const std::vector<float>& est = coarse.layer("estimate");
@@ -231,12 +231,11 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   // One absolute tolerance for every certified method: the relative request anchored on a
   // certified lower bound of the reference's brightest pixel.
   const grid::CylindricalGrid& g = mapped.grid();
-  scene.tolerance =
-      options.reference == "cylcp"
-          ? cyl_relative_tolerance(field, camera, options.width, options.height,
-                                   options.rel_tol, std::min(g.dr, g.dy))
-          : recon::relative_tolerance(rect, camera, options.width, options.height,
-                                      options.rel_tol, render::Rule::automatic);
+  scene.tolerance = options.reference == "cylcp"
+                        ? cyl_relative_tolerance(field, camera, options.width, options.height,
+                                                 options.rel_tol, std::min(g.dr, g.dy))
+                        : recon::relative_tolerance(rect, camera, options.width, options.height,
+                                                    options.rel_tol, render::Rule::automatic);
   if (!(scene.tolerance > 0)) scene.tolerance = 1e-9;  // an empty image: anything certifies it
 
   for (const std::string& name : methods) out.methods.push_back(render_method(name, scene));
@@ -280,8 +279,8 @@ void write_comparison_montage(const fs::path& path, const std::vector<PhaseOutco
       ++row;
     }
     for (std::size_t n = 1; n < p.methods.size(); ++n) {
-      differences.push_back(render::absolute_difference(p.methods[n].image, "estimate", ref,
-                                                        "estimate"));
+      differences.push_back(
+          render::absolute_difference(p.methods[n].image, "estimate", ref, "estimate"));
       // Each difference is stretched so its largest value is white, and says what white is.
       const double white_grey = std::max(p.methods[n].max_error, 1.0 / 255.0);
       char sub[96];

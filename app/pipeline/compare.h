@@ -27,9 +27,9 @@ namespace echo4d::app {
 struct CompareOptions {
   int width = 192;
   int height = 192;
-  std::string camera;       // --camera string; empty: a side view of the heart, apex at the top
-  double rel_tol = 0.002;   // reference tolerance relative to its brightest pixel (½ grey level)
-  double pc_step = 0.5;     // pc and cylpc step as a fraction of the smallest grid spacing
+  std::string camera;      // --camera string; empty: a side view of the heart, apex at the top
+  double rel_tol = 0.002;  // reference tolerance relative to its brightest pixel (½ grey level)
+  double pc_step = 0.5;    // pc and cylpc step as a fraction of the smallest grid spacing
   std::string reference = "resample-cp";  // cylcp or resample-cp; always rendered first
   std::vector<std::string> methods = {"resample-aeb", "resample-pc", "splat", "cylpc"};
   recon::EchoMapping mapping;
@@ -42,9 +42,9 @@ const std::vector<std::string>& known_methods();
 struct MethodOutcome {
   std::string method;
   bool certified = false;
-  std::string certified_for;  // the model its bounds hold for ("cylindrical", "resampled")
-  render::Image image;        // layer "estimate"; certified methods also lower, upper, error
-  double seconds = 0;         // wall time of the render (mapping and resampling reported apart)
+  std::string certified_for;     // the model its bounds hold for ("cylindrical", "resampled")
+  render::Image image;           // layer "estimate"; certified methods also lower, upper, error
+  double seconds = 0;            // wall time of the render (mapping and resampling reported apart)
   std::size_t memory_bytes = 0;  // the data structures the method renders from
   // Against the reference estimate, in grey levels of the reference's brightest pixel.
   double max_error = 0, mean_error = 0, p99_error = 0;

@@ -8,9 +8,13 @@
 
 namespace echo4d::grid {
 
-double CylindricalGrid::dphi() const { return 2.0 * std::numbers::pi / nphi; }
+double CylindricalGrid::dphi() const {
+  return 2.0 * std::numbers::pi / nphi;
+}
 
-double CylindricalGrid::phi(int k) const { return phi0 + k * dphi(); }
+double CylindricalGrid::phi(int k) const {
+  return phi0 + k * dphi();
+}
 
 std::size_t CylindricalGrid::sample_count() const {
   return static_cast<std::size_t>(nr) * static_cast<std::size_t>(ny) *
@@ -52,8 +56,7 @@ bool CylindricalGrid::contains_index(double ri, double yj) const {
 
 void CylindricalGrid::validate(const std::string& what) const {
   auto fail = [&](const std::string& problem) { throw InputError(what + ": " + problem); };
-  if (nr < 1 || ny < 1 || nphi < 1)
-    fail("grid sizes must be positive, got " + to_string());
+  if (nr < 1 || ny < 1 || nphi < 1) fail("grid sizes must be positive, got " + to_string());
   if (!(std::isfinite(dr) && dr > 0) || !(std::isfinite(dy) && dy > 0))
     fail("grid spacings dr and dy must be finite and positive, got " + to_string());
   if (!std::isfinite(y0) || !std::isfinite(phi0)) fail("y0 and phi0 must be finite");
@@ -62,8 +65,7 @@ void CylindricalGrid::validate(const std::string& what) const {
 std::string CylindricalGrid::to_string() const {
   std::ostringstream os;
   os << "CylindricalGrid{nr=" << nr << " ny=" << ny << " nphi=" << nphi << " dr=" << dr
-     << "mm y0=" << y0 << "mm dy=" << dy << "mm phi0=" << phi0 * 180.0 / std::numbers::pi
-     << "deg}";
+     << "mm y0=" << y0 << "mm dy=" << dy << "mm phi0=" << phi0 * 180.0 / std::numbers::pi << "deg}";
   return os.str();
 }
 
@@ -128,9 +130,9 @@ Bracket bracket_periodic(double x) {
 }  // namespace
 
 double CylindricalVolume::sample(int f, double ri, double yj, double pk) const {
-  ECHO4D_CHECK_MSG(grid_.contains_index(ri, yj),
-                   "sample outside the grid at index (" << ri << ", " << yj << ") of "
-                                                        << grid_.to_string());
+  ECHO4D_CHECK_MSG(grid_.contains_index(ri, yj), "sample outside the grid at index ("
+                                                     << ri << ", " << yj << ") of "
+                                                     << grid_.to_string());
   const std::vector<float>& v = fields_[f];
   const Bracket a = bracket(ri, grid_.nr), b = bracket(yj, grid_.ny);
   const Bracket c = bracket_periodic(pk);

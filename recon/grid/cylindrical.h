@@ -81,7 +81,8 @@ class CylindricalVolume {
   std::uint8_t coverage_at(int i, int j, int k) const { return coverage_[grid_.index(i, j, k)]; }
 
   // Trilinear value of field f at continuous index coordinates (ri, yj, pk), φ wrapping.
-  // Requires contains_index(ri, yj) (an InternalError otherwise: callers decide what outside means).
+  // Requires contains_index(ri, yj) (an InternalError otherwise: callers decide what outside
+  // means).
   double sample(int f, double ri, double yj, double pk) const;
   // Whether every sample with a nonzero trilinear weight at (ri, yj, pk) is data.
   bool covered(double ri, double yj, double pk) const;

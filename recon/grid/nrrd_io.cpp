@@ -48,8 +48,8 @@ std::string header_text(const CylindricalGrid& g, const std::string& type,
     << "dimension: " << (lead ? 4 : 3) << "\n"
     << "sizes: " << (lead ? std::to_string(field_axis) + " " : "") << g.nr << " " << g.ny << " "
     << g.nphi << "\n"
-    << "spacings: " << (lead ? "nan " : "") << number_text(g.dr) << " " << number_text(g.dy)
-    << " " << number_text(dphi_deg) << "\n"
+    << "spacings: " << (lead ? "nan " : "") << number_text(g.dr) << " " << number_text(g.dy) << " "
+    << number_text(dphi_deg) << "\n"
     << "axis mins: " << (lead ? "nan " : "") << "0 " << number_text(g.y0) << " "
     << number_text(phi0_deg) << "\n"
     << "kinds: " << (lead ? "vector " : "") << "domain domain domain\n"
@@ -124,7 +124,9 @@ class DataSink {
   z_stream z_{};
 };
 
-void check_phase(int phase) { ECHO4D_CHECK_MSG(phase >= 0, "phase " << phase); }
+void check_phase(int phase) {
+  ECHO4D_CHECK_MSG(phase >= 0, "phase " << phase);
+}
 
 }  // namespace
 
@@ -217,8 +219,7 @@ double number_of(const fs::path& path, const std::string& what, const std::strin
   return v;
 }
 
-const std::string& required_key(const NrrdHeader& h, const fs::path& path,
-                                const std::string& key) {
+const std::string& required_key(const NrrdHeader& h, const fs::path& path, const std::string& key) {
   auto it = h.keys.find(key);
   if (it == h.keys.end())
     fail(path, "missing key '" + key + ":=' (not an echo4d cylindrical NRRD?)");
@@ -243,8 +244,8 @@ struct Layout {
 Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& want_type) {
   Layout L;
   const std::string type = required_field(h, path, "type");
-  const bool is_uchar = type == "uchar" || type == "unsigned char" || type == "uint8" ||
-                        type == "uint8_t";
+  const bool is_uchar =
+      type == "uchar" || type == "unsigned char" || type == "uint8" || type == "uint8_t";
   const bool ok_type = want_type == "uchar" ? is_uchar : type == want_type;
   if (!ok_type) fail(path, "NRRD type is '" + type + "', expected '" + want_type + "'");
   if (required_key(h, path, "echo4d_grid") != "cylindrical")
@@ -261,8 +262,8 @@ Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& w
   g.dr = number_of(path, "echo4d_dr_mm", required_key(h, path, "echo4d_dr_mm"));
   g.y0 = number_of(path, "echo4d_y0_mm", required_key(h, path, "echo4d_y0_mm"));
   g.dy = number_of(path, "echo4d_dy_mm", required_key(h, path, "echo4d_dy_mm"));
-  g.phi0 = number_of(path, "echo4d_phi0_deg", required_key(h, path, "echo4d_phi0_deg")) /
-           kDegPerRad;
+  g.phi0 =
+      number_of(path, "echo4d_phi0_deg", required_key(h, path, "echo4d_phi0_deg")) / kDegPerRad;
   const long nphi = integer_of(path, "echo4d_nphi", required_key(h, path, "echo4d_nphi"));
   const long phase = integer_of(path, "echo4d_phase", required_key(h, path, "echo4d_phase"));
   if (phase < 0) fail(path, "echo4d_phase " + std::to_string(phase) + " is negative");

@@ -48,9 +48,9 @@ Eigen::AlignedBox3d RectVolume::bounds() const {
 
 render::CellValues RectVolume::cell(int i, int j, int k) const {
   const auto c = cells();
-  ECHO4D_CHECK_MSG(i >= 0 && j >= 0 && k >= 0 && i < c[0] && j < c[1] && k < c[2],
-                   "cell (" << i << "," << j << "," << k << ") outside " << c[0] << "x" << c[1]
-                            << "x" << c[2]);
+  ECHO4D_CHECK_MSG(
+      i >= 0 && j >= 0 && k >= 0 && i < c[0] && j < c[1] && k < c[2],
+      "cell (" << i << "," << j << "," << k << ") outside " << c[0] << "x" << c[1] << "x" << c[2]);
   return cell_unchecked(i, j, k);
 }
 

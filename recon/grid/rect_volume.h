@@ -41,8 +41,8 @@ class RectVolume {
   std::size_t index(int i, int j, int k) const {
     return static_cast<std::size_t>(i) +
            static_cast<std::size_t>(dims_[0]) *
-               (static_cast<std::size_t>(j) + static_cast<std::size_t>(dims_[1]) *
-                                                  static_cast<std::size_t>(k));
+               (static_cast<std::size_t>(j) +
+                static_cast<std::size_t>(dims_[1]) * static_cast<std::size_t>(k));
   }
   double sigma(int i, int j, int k) const { return sigma_[index(i, j, k)]; }
   double emission(int i, int j, int k) const { return emission_[index(i, j, k)]; }

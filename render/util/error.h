@@ -32,16 +32,16 @@ namespace detail {
 }  // namespace echo4d
 
 // ECHO4D_CHECK(x) and ECHO4D_CHECK_MSG(x, stream-expression) throw InternalError on failure.
-#define ECHO4D_CHECK(cond)                                                 \
-  do {                                                                     \
+#define ECHO4D_CHECK(cond)                                                      \
+  do {                                                                          \
     if (!(cond)) ::echo4d::detail::check_failed(__FILE__, __LINE__, #cond, ""); \
   } while (0)
 
-#define ECHO4D_CHECK_MSG(cond, msg)                                          \
-  do {                                                                       \
-    if (!(cond)) {                                                           \
-      std::ostringstream echo4d_check_os_;                                   \
-      echo4d_check_os_ << msg;                                               \
+#define ECHO4D_CHECK_MSG(cond, msg)                                                      \
+  do {                                                                                   \
+    if (!(cond)) {                                                                       \
+      std::ostringstream echo4d_check_os_;                                               \
+      echo4d_check_os_ << msg;                                                           \
       ::echo4d::detail::check_failed(__FILE__, __LINE__, #cond, echo4d_check_os_.str()); \
-    }                                                                        \
+    }                                                                                    \
   } while (0)

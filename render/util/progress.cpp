@@ -7,13 +7,20 @@
 
 namespace echo4d {
 
-bool Progress::enabled() { return ::isatty(STDERR_FILENO) && std::getenv("ECHO4D_NO_PROGRESS") == nullptr; }
+bool Progress::enabled() {
+  return ::isatty(STDERR_FILENO) && std::getenv("ECHO4D_NO_PROGRESS") == nullptr;
+}
 
 Progress::Progress(std::string label, std::size_t total)
-    : label_(std::move(label)), total_(total), start_(std::chrono::steady_clock::now()),
-      last_draw_(start_), enabled_(enabled()) {}
+    : label_(std::move(label)),
+      total_(total),
+      start_(std::chrono::steady_clock::now()),
+      last_draw_(start_),
+      enabled_(enabled()) {}
 
-Progress::~Progress() { finish(); }
+Progress::~Progress() {
+  finish();
+}
 
 void Progress::advance(std::size_t n) {
   const std::size_t done = done_.fetch_add(n) + n;

@@ -22,6 +22,7 @@ def write_atomically(path, data):
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=".tmp_")
     with os.fdopen(fd, "w") as f:
         f.write(data)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; a report is for everyone to read
     os.replace(tmp, path)
 
 
@@ -31,6 +32,7 @@ def save_figure(fig, path):
     os.close(fd)
     fig.savefig(tmp, dpi=100)
     plt.close(fig)
+    os.chmod(tmp, 0o644)
     os.replace(tmp, path)
 
 
@@ -75,6 +77,11 @@ def speed_table(data, rel, speed):
         f"{pc_half['seconds']:.2f} s, ratio {ratio:.2f} — "
         f"{'**met**' if ratio <= 2 else '**NOT met**'}.",
     ]
+    cp_times = [r["seconds"] for r in runs if r["method"] == "cp"]
+    L += [f"  cp's time hardly depends on the tolerance here ({min(cp_times):.2f}–"
+          f"{max(cp_times):.2f} s over a 10× range), and wall times on this shared machine "
+          "moved by up to 2× between otherwise identical runs of this script, so this ratio is "
+          "uncertain by about that much."]
     ours = [r for r in runs if r["method"] in ("pc", "cp")]
     verdicts = []
     for v in (r for r in runs if r["method"] == "vtk"):
@@ -90,8 +97,16 @@ def speed_table(data, rel, speed):
             head + f" vs the fastest echo4d run at least as accurate, {best['method']} {param} "
             f"{best[param]:g} (max {best['max_grey']:.2f} grey, {best['seconds']:.2f} s): "
             + ("**echo4d faster**" if best["seconds"] < v["seconds"] else "**VTK faster**"))
+    vtk_best = min(r["max_grey"] for r in runs if r["method"] == "vtk")
+    ours_worst = max(r["max_grey"] for r in ours)
     L += ["- Faster than VTK at equal measured (max) error:", ""]
     L += [f"  - {v}" for v in verdicts]
+    if vtk_best > ours_worst:
+        L += ["", f"  Equal error is not reachable here: VTK's smallest max error "
+              f"({vtk_best:.1f} grey levels) is above the largest of every echo4d run "
+              f"({ours_worst:.1f}) and barely changes with the sample distance, so the target "
+              "can be judged only as \"echo4d's cheapest run against VTK's\" (above): "
+              "**not met** in that sense, VTK is faster but far less accurate."]
     L += [
         "",
         f"![speed against error, {variant}]({rel}/speed_{variant}.png)",
@@ -136,9 +151,9 @@ def speed_section(data, rel, shaded, albedo, checks):
         f"{albedo['reference']['widest_error_grey']:.3f} grey levels wide, "
         f"{shaded['reference']['seconds']:.1f} resp. {albedo['reference']['seconds']:.1f} s). "
         "Error = |pixel − reference estimate| in grey levels, largest and 99th percentile over "
-        "all pixels. cp times include the certified brightest-pixel pass of `--rel-tol`. VTK "
-        "times: the second `Render()` at that sample distance (the first, which builds VTK's "
-        "tables, is not counted), 8-bit read-back through vtkWindowToImageFilter.",
+        "all pixels. Every time is the faster of two runs. cp times include the certified brightest-pixel pass of `--rel-tol`. VTK "
+        "times: the faster of the second and third `Render()` at that sample distance (the "
+        "first, which builds VTK's tables, is not counted), 8-bit read-back through vtkWindowToImageFilter.",
         "",
         "### How VTK is made to evaluate the same σ, ε model",
         "",
@@ -146,9 +161,13 @@ def speed_section(data, rel, shaded, albedo, checks):
         "`IndependentComponentsOff` (VTK's rule for two dependent components: the first is "
         "looked up in the colour function, the second in the scalar opacity function):",
         "",
-        "- component 0 = ε/σ (the radiance of an opaque layer; 0 where σ = 0, which in this "
-        "phantom only happens where ε = 0 too), colour function a grey ramp 0 → 1 (identity; "
-        "ε/σ ≤ 1 here, so nothing is clamped and VTK's pixel value is the intensity itself);",
+        "- component 0 = ε/σ (the radiance of an opaque layer), colour function a grey ramp "
+        "0 → 1 (identity; ε/σ ≤ 1 here, so nothing is clamped and VTK's pixel value is the "
+        "intensity itself). Where σ = 0 (in this phantom only where ε = 0 too) the ratio does "
+        "not enter the model; such samples take the mean ratio of their absorbing "
+        "6-neighbours, because 0 there would make VTK's interpolated ratio fall to 0 across "
+        "every cell at the edge of matter (emission ∝ fraction² instead of ∝ fraction), which "
+        "cost grazing rays along the body's surface 20–40 grey levels in a first run;",
         "- component 1 = σ, scalar opacity α(σ) = 1 − exp(−σ·u) on 512 piecewise-linear nodes, "
         "with `ScalarOpacityUnitDistance` u = 1. VTK corrects opacity to its sample distance d "
         "as 1 − (1 − α)^(d/u) = 1 − exp(−σ·d), so each sample composites "
@@ -170,7 +189,14 @@ def speed_section(data, rel, shaded, albedo, checks):
         "the bone's shade — so VTK's bone is darker by tens of grey levels at every sample "
         "distance (the classic pre-/post-classification colour problem; VTK offers no way to "
         "divide interpolated ε by interpolated σ). In the albedo variant ε/σ is constant, so "
-        "this difference vanishes and VTK evaluates the same model. Left in both: α(σ) is "
+        "this difference vanishes and VTK evaluates the same model — yet a residual error of "
+        "tens of grey levels (99th percentile in the table below) remains that does not shrink "
+        "with the sample distance: VTK's soft-tissue halo between the bone ring and the body's "
+        "edge comes out darker (less opacity or emission along long, grazing tissue paths) "
+        "and the bone silhouettes differ; I have not "
+        "identified its cause (candidates: where VTK places each pixel's ray, its fixed-point "
+        "opacity accumulation, its early ray termination; the constant-cube check above rules "
+        "out the transfer-function mapping itself). Left in both: α(σ) is "
         "piecewise linear between 512 nodes and both functions are tabulated by the mapper "
         "(scalars quantised into its lookup tables, 15-bit fixed-point colour and opacity); it "
         "stops a ray near full opacity; and its frame buffer is read back at 8 bits per "
@@ -231,7 +257,8 @@ def main():
         "The thesis saw up to 20 grey levels at half spacing on its CT pelvis; this phantom's "
         "bone, although opaque within a voxel, is smooth (a distance-field surface) and shaded "
         "smoothly, so pc at half spacing stays within a few grey levels; at one tenth it agrees "
-        "with the certified image to far below a grey level, as in the thesis.",
+        "with the certified image to far below a grey level, as in the thesis (its remaining "
+        "0.1 grey level is spread over the soft tissue as well as the edges).",
         "",
         "## Convergence orders (Etiene et al. style verification)",
         "",

@@ -31,8 +31,9 @@ TEST(CsvLine, QuotedFieldsCommasAndEscapedQuotes) {
             (std::vector<std::string>{"a,b", "say \"hi\"", "c"}));
   EXPECT_EQ(split_csv_line("", "x"), (std::vector<std::string>{""}));
   EXPECT_EQ(split_csv_line("a,", "x"), (std::vector<std::string>{"a", ""}));
-  EXPECT_NE(error_of([] { split_csv_line("a,\"b", "m.csv line 4"); }).find("m.csv line 4: unterminated"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of([] { split_csv_line("a,\"b", "m.csv line 4"); }).find("m.csv line 4: unterminated"),
+      std::string::npos);
   EXPECT_NE(error_of([] { split_csv_line("\"b\"x,c", "w"); }).find("text after a closing"),
             std::string::npos);
 }
@@ -40,10 +41,11 @@ TEST(CsvLine, QuotedFieldsCommasAndEscapedQuotes) {
 TEST(Manifest, ReadsColumnsInAnyOrderAndKeepsUnknownOnes) {
   ScratchDir dir("manifest");
   const fs::path m = dir / "manifest.csv";
-  spit(m, "\xEF\xBB\xBFphase,operator,angle_deg,file,frame,time_s\r\n"
-          "2,\"Dr. A, MD\",7.5,frames/x.png,,0.25\r\n"
-          "\r\n"
-          "0,B,+15,clip.avi,12,\r\n");
+  spit(m,
+       "\xEF\xBB\xBFphase,operator,angle_deg,file,frame,time_s\r\n"
+       "2,\"Dr. A, MD\",7.5,frames/x.png,,0.25\r\n"
+       "\r\n"
+       "0,B,+15,clip.avi,12,\r\n");
   const Manifest man = read_manifest(m, PhaseColumn::phase);
   ASSERT_EQ(man.rows.size(), 2u);
   EXPECT_EQ(man.extra_columns, std::vector<std::string>{"operator"});
@@ -63,8 +65,9 @@ TEST(Manifest, ReadsColumnsInAnyOrderAndKeepsUnknownOnes) {
   EXPECT_EQ(b.angle_deg, 15.0);
   EXPECT_FALSE(b.time_s.has_value());
   // The time column is required only for EKG gating, and then must be filled.
-  EXPECT_NE(error_of([&] { read_manifest(m, PhaseColumn::time_s); })
-                .find(m.string() + " line 4: the 'time_s' field is empty"),
+  EXPECT_NE(error_of([&] {
+              read_manifest(m, PhaseColumn::time_s);
+            }).find(m.string() + " line 4: the 'time_s' field is empty"),
             std::string::npos);
 }
 
@@ -77,21 +80,25 @@ TEST(Manifest, EveryProblemNamesTheLine) {
   };
   EXPECT_NE(problem("").find("empty manifest"), std::string::npos);
   EXPECT_NE(problem("file,angle_deg,phase\n").find("lists no frames"), std::string::npos);
-  EXPECT_NE(problem("file,angle_deg,angle_deg,phase\n").find("line 1: column 'angle_deg' appears twice"),
-            std::string::npos);
+  EXPECT_NE(
+      problem("file,angle_deg,angle_deg,phase\n").find("line 1: column 'angle_deg' appears twice"),
+      std::string::npos);
   EXPECT_NE(problem("file,angle_deg,phase\n,10,0\n").find("line 2: the 'file' field is empty"),
             std::string::npos);
-  EXPECT_NE(problem("file,angle_deg,phase\na.png,10,1.5\n").find("line 2: phase '1.5' is not an integer"),
-            std::string::npos);
+  EXPECT_NE(
+      problem("file,angle_deg,phase\na.png,10,1.5\n").find("line 2: phase '1.5' is not an integer"),
+      std::string::npos);
   EXPECT_NE(problem("file,angle_deg,phase\na.png,10,\n").find("line 2: the 'phase' field is empty"),
             std::string::npos);
   EXPECT_NE(problem("file,angle_deg,phase\na.png,nan,0\n").find("angle_deg 'nan' is not a finite"),
             std::string::npos);
-  EXPECT_NE(problem("file,frame,angle_deg,phase\na.avi,-3,1,0\n").find("line 2: frame -3 is negative"),
-            std::string::npos);
+  EXPECT_NE(
+      problem("file,frame,angle_deg,phase\na.avi,-3,1,0\n").find("line 2: frame -3 is negative"),
+      std::string::npos);
   EXPECT_NE(problem("file,time_s,angle_deg\na.png,1,0\n").find("give --ekg"), std::string::npos);
-  EXPECT_NE(error_of([&] { read_manifest(dir / "absent.csv", PhaseColumn::phase); }).find("cannot open"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of([&] { read_manifest(dir / "absent.csv", PhaseColumn::phase); }).find("cannot open"),
+      std::string::npos);
 }
 
 EkgTrace trace_of(std::vector<double> r) {

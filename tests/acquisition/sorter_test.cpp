@@ -214,7 +214,8 @@ TEST(Sorter, SlightlyIrregularAnglesAreResampledInPhiWithAWarning) {
       for (int j = 0; j < g.ny; ++j)
         for (int i = 0; i < g.nr; ++i) {
           if (v.coverage_at(i, j, k) == grid::kNotData) continue;
-          const double bound = in_slice + gap * gap / 8 * SmoothField{}.max_second_along_phi(g.r(i));
+          const double bound =
+              in_slice + gap * gap / 8 * SmoothField{}.max_second_along_phi(g.r(i));
           ASSERT_NEAR(v.at(0, i, j, k), spec.field(g.cartesian(i, j, k), p), bound)
               << "phase " << p << " sample (" << i << ", " << j << ", " << k << ")";
         }
@@ -225,7 +226,8 @@ TEST(Sorter, AnglesTooIrregularFailNamingTheLine) {
   ScratchDir dir;
   StudySpec spec;
   spec.shuffle = false;
-  for (int a = 0; a < spec.angles; ++a) spec.angle_deg.push_back((a + (a == 3 ? 0.35 : 0.0)) * 22.5);
+  for (int a = 0; a < spec.angles; ++a)
+    spec.angle_deg.push_back((a + (a == 3 ? 0.35 : 0.0)) * 22.5);
   write_study(dir.path(), spec);
   const std::string msg = sort_error(request_for(dir.path()));
   expect_contains(msg, (dir.path() / "manifest.csv").string() + " line 11:");  // angle 3, phase 0
@@ -427,7 +429,8 @@ TEST(Sorter, EkgGatingRejectsArrhythmicBeatsWithTheirFrames) {
   ekg.close();
   std::ofstream m(dir.path() / "manifest.csv");
   m << "file,angle_deg,time_s\n";
-  for (const Frame& f : frames) m << f.file << "," << f.angle_deg << "," << r[2 * f.angle] + f.phase * D << "\n";
+  for (const Frame& f : frames)
+    m << f.file << "," << f.angle_deg << "," << r[2 * f.angle] + f.phase * D << "\n";
   m.close();
   SortRequest req = request_for(dir.path());
   req.ekg = dir.path() / "ekg.csv";
@@ -470,10 +473,11 @@ TEST(Sorter, VideoFramesSortLikeTheSameStillImages) {
   spec.shuffle = false;
   const std::vector<Frame> frames = write_study(dir.path(), spec);
   // FFV1 is lossless, so the video holds exactly the PNGs' pixels.
-  cv::VideoWriter video((dir.path() / "study.avi").string(), cv::VideoWriter::fourcc('F', 'F', 'V', '1'),
-                        25, cv::Size(64, 48), false);
+  cv::VideoWriter video((dir.path() / "study.avi").string(),
+                        cv::VideoWriter::fourcc('F', 'F', 'V', '1'), 25, cv::Size(64, 48), false);
   ASSERT_TRUE(video.isOpened()) << "OpenCV (FFmpeg backend) cannot write FFV1 AVI";
-  for (const Frame& f : frames) video.write(cv::imread((dir.path() / f.file).string(), cv::IMREAD_GRAYSCALE));
+  for (const Frame& f : frames)
+    video.write(cv::imread((dir.path() / f.file).string(), cv::IMREAD_GRAYSCALE));
   video.release();
   const Sorted stills = sort_in_memory(request_for(dir.path()));
   // The manifest lists the video frames in reverse, so reading seeks backwards every time.

@@ -48,9 +48,11 @@ TEST(Study, DamagedStudyJsonNamesTheField) {
     spit(json, text);
     return read_error(study);
   };
-  EXPECT_NE(damaged("\"echo4d-study\"", "\"echo4d-stud\"").find("field 'format'"), std::string::npos);
-  EXPECT_NE(damaged("\"nphi\": 16", "\"nphi\": \"16\"").find("field 'grid.nphi' must be a finite number"),
+  EXPECT_NE(damaged("\"echo4d-study\"", "\"echo4d-stud\"").find("field 'format'"),
             std::string::npos);
+  EXPECT_NE(
+      damaged("\"nphi\": 16", "\"nphi\": \"16\"").find("field 'grid.nphi' must be a finite number"),
+      std::string::npos);
   EXPECT_NE(damaged("\"phase_01.nrrd\"", "\"../phase_01.nrrd\"").find("plain file name"),
             std::string::npos);
   EXPECT_NE(damaged("\"phase_count\": 2", "\"phase_count\": 3").find("phase_count (3)"),

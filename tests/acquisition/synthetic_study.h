@@ -5,6 +5,7 @@
 // ignored the sector would be caught.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <Eigen/Core>
@@ -21,8 +22,6 @@
 #include <string>
 #include <utility>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 #include "acquisition/probe.h"
 
@@ -100,7 +99,7 @@ struct StudySpec {
   double outside_value = 1.0;  // shown outside the sector
   bool shuffle = true;
   unsigned seed = 11;
-  std::set<std::pair<int, int>> skip;                   // (angle, phase) cells not acquired
+  std::set<std::pair<int, int>> skip;                    // (angle, phase) cells not acquired
   std::vector<std::tuple<int, int, double>> duplicates;  // extra frames (angle, phase, offset)
   std::string extension = ".png";
 };
@@ -139,7 +138,8 @@ inline std::vector<Frame> write_study(const fs::path& dir, const StudySpec& spec
   for (int a = 0; a < spec.angles; ++a)
     for (int k = 0; k < spec.phases; ++k)
       if (!spec.skip.count({a, k})) frames.push_back({a, k, default_angle(spec, a), 0.0, ""});
-  for (const auto& [a, k, off] : spec.duplicates) frames.push_back({a, k, default_angle(spec, a), off, ""});
+  for (const auto& [a, k, off] : spec.duplicates)
+    frames.push_back({a, k, default_angle(spec, a), off, ""});
   for (std::size_t n = 0; n < frames.size(); ++n) {
     Frame& f = frames[n];
     f.file = "frames/f" + std::to_string(n) + "_a" + std::to_string(f.angle) + "_p" +

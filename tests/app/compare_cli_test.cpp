@@ -16,10 +16,10 @@ const fs::path kSample = fs::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
 class CompareCli : public ::testing::Test {
  protected:
   void SetUp() override {
-    const CliRun r = run_echo4d("sort --manifest " + quoted(kSample / "manifest.csv") +
-                                    " --probe " + quoted(kSample / "probe.json") + " --out " +
-                                    quoted(dir_ / "study"),
-                                dir_.path());
+    const CliRun r =
+        run_echo4d("sort --manifest " + quoted(kSample / "manifest.csv") + " --probe " +
+                       quoted(kSample / "probe.json") + " --out " + quoted(dir_ / "study"),
+                   dir_.path());
     ASSERT_EQ(r.status, 0) << r.err;
   }
   ScratchDir dir_{"compare"};
@@ -60,9 +60,9 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
     EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;
     EXPECT_FALSE(fs::exists(dir_ / "cmp")) << args;
   }
-  const CliRun r = run_echo4d("compare --study " + quoted(dir_ / "missing") + " --out " +
-                                  quoted(dir_ / "cmp"),
-                              dir_.path());
+  const CliRun r =
+      run_echo4d("compare --study " + quoted(dir_ / "missing") + " --out " + quoted(dir_ / "cmp"),
+                 dir_.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("missing"), std::string::npos) << r.err;
 }

@@ -1,12 +1,11 @@
 // `echo4d demo` on the bundled sample study: it writes every promised output, its report's
 // numbers are recomputed here from its own EXR files (read with OpenEXR directly, not through
 // echo4d's reader), the certified reference's layers are consistent, and bad input loses nothing.
-#include <gtest/gtest.h>
-
 #include <OpenEXR/ImfChannelList.h>
 #include <OpenEXR/ImfFrameBuffer.h>
 #include <OpenEXR/ImfHeader.h>
 #include <OpenEXR/ImfInputFile.h>
+#include <gtest/gtest.h>
 
 #include <QByteArray>
 #include <QJsonArray>
@@ -48,14 +47,14 @@ QJsonObject read_json(const fs::path& p) {
 TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
   ScratchDir dir("demo");
   const fs::path out = dir / "demo";
-  const CliRun r = run_echo4d("demo --study " + quoted(kSample) + " --out " + quoted(out) +
-                                  " --phases 0,5 --size 40x32",
-                              dir.path());
+  const CliRun r = run_echo4d(
+      "demo --study " + quoted(kSample) + " --out " + quoted(out) + " --phases 0,5 --size 40x32",
+      dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find(out.string()), std::string::npos) << "says where it wrote: " << r.out;
-  for (const char* f : {"montage.png", "report.json", "report.csv", "study/study.json",
-                        "phase_00/resample-cp.exr", "phase_00/resample-pc.png",
-                        "phase_05/resample-pc.exr"})
+  for (const char* f :
+       {"montage.png", "report.json", "report.csv", "study/study.json", "phase_00/resample-cp.exr",
+        "phase_00/resample-pc.png", "phase_05/resample-pc.exr"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
 
   const QJsonObject report = read_json(out / "report.json");
@@ -90,15 +89,16 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
       for (std::size_t n = 0; n < img["estimate"].size(); ++n) {
         const double e = img["estimate"][n];
         max_err = std::max(max_err, std::fabs(e - ref["estimate"][n]) / grey);
-        bound = std::max({bound, std::fabs(e - ref["lower"][n]) / grey,
-                          std::fabs(e - ref["upper"][n]) / grey});
+        bound = std::max(
+            {bound, std::fabs(e - ref["lower"][n]) / grey, std::fabs(e - ref["upper"][n]) / grey});
       }
       // The EXR holds the very floats the report was computed from: agreement to rounding.
       EXPECT_NEAR(m["max_error_grey"].toDouble(), max_err, 1e-9 * (1 + max_err)) << method;
       EXPECT_NEAR(m["max_error_bound_grey"].toDouble(), bound, 1e-9 * (1 + bound)) << method;
       EXPECT_GE(m["seconds"].toDouble(), 0.0);
       if (m["certified"].toBool() &&
-          m["certified_for"] == phases[0].toObject()["methods"].toArray()[0].toObject()["certified_for"]) {
+          m["certified_for"] ==
+              phases[0].toObject()["methods"].toArray()[0].toObject()["certified_for"]) {
         // Certified for the same model as the reference: both intervals hold the exact value,
         // so they must overlap at every pixel.
         for (std::size_t n = 0; n < img["estimate"].size(); ++n) {
@@ -159,9 +159,9 @@ TEST(DemoCli, MissingStudyFailsWithStatusTwoAndWritesNothing) {
 TEST(DemoCli, RefusesToReplaceAFolderThatIsNotADemoOutput) {
   ScratchDir dir("demo");
   const fs::path keep = dir.file("precious.txt", "keep me");
-  const CliRun r = run_echo4d(
-      "demo --study " + quoted(kSample) + " --out " + quoted(dir.path()) + " --size 8x8",
-      dir.path());
+  const CliRun r =
+      run_echo4d("demo --study " + quoted(kSample) + " --out " + quoted(dir.path()) + " --size 8x8",
+                 dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("not an earlier demo output"), std::string::npos) << r.err;
   EXPECT_EQ(read_file(keep), "keep me");

@@ -29,8 +29,8 @@ class Scratch {
  public:
   Scratch() {
     static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() /
-            ("echo4d_integrate_cli_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+    path_ = fs::temp_directory_path() / ("echo4d_integrate_cli_" + std::to_string(::getpid()) +
+                                         "_" + std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -113,8 +113,9 @@ TEST(IntegrateCli, BatchBoundsContainTheSharedReferences) {
   for (const char* rule : {"pcb", "trapezoid", "simpson", "power", "auto"}) {
     const bool pcb = std::string(rule) == "pcb";  // first order: a loose tolerance keeps it quick
     const double tol = pcb ? 1e-3 : 1e-9;
-    const CliRun r = integrate(s, std::string("--rule ") + rule + " --tol " + (pcb ? "1e-3" : "1e-9") +
-                                   " --batch '" + cases.string() + "'");
+    const CliRun r =
+        integrate(s, std::string("--rule ") + rule + " --tol " + (pcb ? "1e-3" : "1e-9") +
+                         " --batch '" + cases.string() + "'");
     ASSERT_EQ(r.status, 0) << r.err;
     const auto lines = r.lines();
     ASSERT_EQ(lines.size(), refs.size());
@@ -211,8 +212,9 @@ TEST(IntegrateCli, StdinAndSingleCase) {
     }
     return t;
   };
-  const CliRun single = integrate(s, "--rule power --tol 1e-12 --sigma " + csv("sigma") + " --emission " +
-                                      csv("emission") + " --from " + csv("from") + " --to " + csv("to"));
+  const CliRun single =
+      integrate(s, "--rule power --tol 1e-12 --sigma " + csv("sigma") + " --emission " +
+                       csv("emission") + " --from " + csv("from") + " --to " + csv("to"));
   ASSERT_EQ(single.status, 0) << single.err;
   ASSERT_EQ(single.lines().size(), 1u);
   const QJsonObject o = parse(single.lines()[0]);
@@ -224,17 +226,21 @@ TEST(IntegrateCli, StdinAndSingleCase) {
 
 TEST(IntegrateCli, BadArgumentsExitTwoWithAMessage) {
   Scratch s;
-  const std::string cell = " --sigma 1,1,1,1,1,1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1";
+  const std::string cell =
+      " --sigma 1,1,1,1,1,1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1";
   const struct {
     std::string args, needle;
   } cases[] = {
       {"--rule simpsons --tol 1e-6" + cell, "rule"},
       {"--rule auto --tol -1" + cell, "--tol"},
       {"--rule auto --tol nan" + cell, "--tol"},
-      {"--rule auto --tol 1e-6 --sigma 1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1", "8"},
-      {"--rule auto --tol 1e-6 --sigma 1,1,1,1,1,1,1,-1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1",
+      {"--rule auto --tol 1e-6 --sigma 1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1",
+       "8"},
+      {"--rule auto --tol 1e-6 --sigma 1,1,1,1,1,1,1,-1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 "
+       "--to 1,1,1",
        "negative"},
-      {"--rule auto --tol 1e-6 --sigma 1,1,1,1,1,1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 2,1,1",
+      {"--rule auto --tol 1e-6 --sigma 1,1,1,1,1,1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 "
+       "--to 2,1,1",
        "outside"},
       {"--rule auto --tol 1e-6 --batch /nonexistent/cases.jsonl", "cannot open"},
   };

@@ -14,7 +14,8 @@ TEST(MainCli, HelpListsEverySubcommandAndExitsZero) {
   EXPECT_EQ(r.status, 0) << r.err;
   for (const auto& c : cli::commands())
     EXPECT_NE(r.out.find(std::string("  ") + c.name + " "), std::string::npos)
-        << c.name << " missing from:\n" << r.out;
+        << c.name << " missing from:\n"
+        << r.out;
 }
 
 TEST(MainCli, EverySubcommandAnswersHelp) {
@@ -51,8 +52,7 @@ TEST(MainCli, UnknownOptionOfASubcommandExitsTwoPointingToHelp) {
     const CliRun r = run_echo4d(std::string(c.name) + " --no-such-option 1", dir.path());
     EXPECT_EQ(r.status, 2) << c.name;
     EXPECT_NE(r.err.find("no-such-option"), std::string::npos) << c.name << ": " << r.err;
-    EXPECT_NE(r.err.find(std::string("echo4d ") + c.name + " --help"), std::string::npos)
-        << r.err;
+    EXPECT_NE(r.err.find(std::string("echo4d ") + c.name + " --help"), std::string::npos) << r.err;
   }
 }
 

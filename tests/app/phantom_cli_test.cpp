@@ -110,7 +110,9 @@ struct BadArguments {
 };
 
 // Keeps CTest's test names readable (gtest would otherwise print the struct's bytes).
-void PrintTo(const BadArguments& c, std::ostream* os) { *os << c.name; }
+void PrintTo(const BadArguments& c, std::ostream* os) {
+  *os << c.name;
+}
 
 class PhantomCliBadArguments : public ::testing::TestWithParam<BadArguments> {};
 

@@ -72,7 +72,9 @@ CliRun run(const std::string& args, const Scratch& dir) {
   return r;
 }
 
-void write_text(const fs::path& p, const std::string& text) { std::ofstream(p) << text; }
+void write_text(const fs::path& p, const std::string& text) {
+  std::ofstream(p) << text;
+}
 
 // Constant σ = 0.5, ε = 2 in a 6×5×4 box with anisotropic spacing: along a ray of length L inside,
 // I = ε/σ·(1 − e^{−σL}) = 4·(1 − e^{−L/2}).
@@ -90,12 +92,12 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
   write_text(dir / "rays.jsonl",
              "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [2, 0, 0]}\n"       // L = 2.5
              "{\"id\": \"s\", \"origin\": [2, 4, 0], \"direction\": [0, 0, 1]}\n"   // L = 6
-             "\n"                                                                    // skipped
+             "\n"                                                                   // skipped
              "{\"id\": [1,2], \"origin\": [2, 4, 5], \"direction\": [0, -1, 0]}\n"  // inside: L = 2
              "{\"id\": 4, \"origin\": [0, 0, 0], \"direction\": [-1, 0, 0]}\n");    // misses
   const CliRun r = run("ray --volume '" + volume.string() + "' --method cp --tol 1e-9 --batch '" +
-                        (dir / "rays.jsonl").string() + "'",
-                    dir);
+                           (dir / "rays.jsonl").string() + "'",
+                       dir);
   ASSERT_EQ(r.status, 0) << r.err;
   ASSERT_EQ(r.lines.size(), 4u) << r.out;
   const double lengths[] = {2.5, 6, 2, 0};
@@ -110,7 +112,8 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
     EXPECT_LE(o["upper"].toDouble() - o["lower"].toDouble(), 1e-9) << n;
     EXPECT_TRUE(o["met"].toBool()) << n;
     EXPECT_NEAR(o["transparency"].toDouble(), std::exp(-0.5 * lengths[n]), 1e-9) << n;
-    for (const char* key : {"estimate", "lower", "upper", "transparency", "quadratures", "segments"})
+    for (const char* key :
+         {"estimate", "lower", "upper", "transparency", "quadratures", "segments"})
       EXPECT_TRUE(o[key].isDouble()) << n << " " << key;
   }
   EXPECT_EQ(r.lines[0]["segments"].toInt(), 5);  // five cells along x
@@ -127,8 +130,8 @@ TEST(RayCli, PcGivesEstimateAndTransparencyOnly) {
   const fs::path volume = constant_volume(dir);
   write_text(dir / "rays.jsonl", "{\"id\": 7, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
   const CliRun r = run("ray --volume '" + volume.string() + "' --method pc --step 0.1 --batch '" +
-                        (dir / "rays.jsonl").string() + "'",
-                    dir);
+                           (dir / "rays.jsonl").string() + "'",
+                       dir);
   ASSERT_EQ(r.status, 0) << r.err;
   ASSERT_EQ(r.lines.size(), 1u);
   EXPECT_EQ(r.lines[0]["id"].toInt(), 7);
@@ -152,15 +155,15 @@ TEST(RayCli, BadLinesGetErrorsTheOthersAreAnsweredExitTwo) {
              "[1, 2, 3]\n"
              "{\"id\": 8, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
   const CliRun r = run("ray --volume '" + volume.string() + "' --method cp --tol 1e-6 --batch '" +
-                        (dir / "rays.jsonl").string() + "'",
-                    dir);
+                           (dir / "rays.jsonl").string() + "'",
+                       dir);
   EXPECT_EQ(r.status, 2);
   ASSERT_EQ(r.lines.size(), 8u) << r.out;
   EXPECT_TRUE(r.lines[0].contains("lower"));
   EXPECT_TRUE(r.lines[7].contains("lower"));
   EXPECT_EQ(r.lines[7]["id"].toInt(), 8);
-  const char* fragments[] = {"line 2", "origin", "non-zero", "missing \"origin\"", "origin",
-                             "object"};
+  const char* fragments[] = {"line 2", "origin", "non-zero", "missing \"origin\"",
+                             "origin", "object"};
   for (int n = 1; n <= 6; ++n) {
     ASSERT_TRUE(r.lines[n].contains("error")) << n;
     EXPECT_NE(r.lines[n]["error"].toString().toStdString().find(fragments[n - 1]),
@@ -176,7 +179,8 @@ TEST(RayCli, MissingOrInvalidVolumeAndBadArgumentsExitTwo) {
   Scratch dir;
   write_text(dir / "rays.jsonl", "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
   const std::string batch = " --batch '" + (dir / "rays.jsonl").string() + "'";
-  CliRun r = run("ray --volume '" + (dir / "absent.vti").string() + "' --method cp --tol 1e-3" + batch, dir);
+  CliRun r = run(
+      "ray --volume '" + (dir / "absent.vti").string() + "' --method cp --tol 1e-3" + batch, dir);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("absent.vti"), std::string::npos) << r.err;
   EXPECT_TRUE(r.out.empty());
@@ -230,8 +234,9 @@ TEST(RenderCli, WritesExrLayersAndPngCertifiedToTheTolerance) {
   EXPECT_EQ(r.status, 2);
   r = run(base + "--method cp --tol 1e-3 --out '" + (dir / "b.tiff").string() + "'", dir);
   EXPECT_EQ(r.status, 2);
-  r = run(base + "--method cp --tol 1e-3 --camera 'zoom=3' --out '" + (dir / "b.png").string() + "'",
-          dir);
+  r = run(
+      base + "--method cp --tol 1e-3 --camera 'zoom=3' --out '" + (dir / "b.png").string() + "'",
+      dir);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("zoom"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "b.png"));

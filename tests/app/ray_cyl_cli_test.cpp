@@ -80,7 +80,7 @@ CylindricalGrid test_grid() {
   g.nphi = 16;
   g.dr = 1.5;  // R = 6
   g.y0 = -3;
-  g.dy = 2;    // y in [-3, 3]
+  g.dy = 2;  // y in [-3, 3]
   g.phi0 = 0.1;
   return g;
 }
@@ -109,8 +109,9 @@ fs::path write_volume(const Scratch& dir, const std::string& name, bool linear) 
 // Chord [t0, t1] of the ray origin + t·unit(direction) through the cylinder r <= 6, assuming it
 // stays inside the y range (the test rays do).
 void chord(const double o[3], const double d_raw[3], double& t0, double& t1) {
-  const long double n = std::sqrt((long double)d_raw[0] * d_raw[0] + (long double)d_raw[1] * d_raw[1] +
-                                  (long double)d_raw[2] * d_raw[2]);
+  const long double n =
+      std::sqrt((long double)d_raw[0] * d_raw[0] + (long double)d_raw[1] * d_raw[1] +
+                (long double)d_raw[2] * d_raw[2]);
   const long double dx = d_raw[0] / n, dz = d_raw[2] / n;
   const long double a = dx * dx + dz * dz, b = o[0] * dx + o[2] * dz,
                     c = (long double)o[0] * o[0] + (long double)o[2] * o[2] - 36;
@@ -132,22 +133,24 @@ struct TestRay {
 };
 
 const std::vector<TestRay> kRays = {
-    {{-20, 0.2, 0.5}, {1, 0, 0}},         // across, off the axis
-    {{-15, -1, -9}, {1, 0.05, 0.6}},      // oblique, rising in y
-    {{0, 0.5, 0}, {0.3, -0.02, -1}},      // eye on the axis, inside
-    {{-10, 1, 0}, {1, 0, 0}},             // exactly through the axis
+    {{-20, 0.2, 0.5}, {1, 0, 0}},     // across, off the axis
+    {{-15, -1, -9}, {1, 0.05, 0.6}},  // oblique, rising in y
+    {{0, 0.5, 0}, {0.3, -0.02, -1}},  // eye on the axis, inside
+    {{-10, 1, 0}, {1, 0, 0}},         // exactly through the axis
 };
 
 TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
   Scratch dir;
   const fs::path volume = write_volume(dir, "phase_00", false);
   std::string batch;
-  for (std::size_t n = 0; n < kRays.size(); ++n) batch += ray_line(static_cast<int>(n), kRays[n].o, kRays[n].d);
+  for (std::size_t n = 0; n < kRays.size(); ++n)
+    batch += ray_line(static_cast<int>(n), kRays[n].o, kRays[n].d);
   std::ofstream(dir / "rays.jsonl") << batch;
   const double tol = 1e-6;
-  const CliRun r = run("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-6 --batch '" +
-                           (dir / "rays.jsonl").string() + "'",
-                       dir);
+  const CliRun r =
+      run("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-6 --batch '" +
+              (dir / "rays.jsonl").string() + "'",
+          dir);
   ASSERT_EQ(r.status, 0) << r.err;
   ASSERT_EQ(r.lines.size(), kRays.size());
   for (std::size_t n = 0; n < kRays.size(); ++n) {
@@ -213,13 +216,15 @@ TEST(RayCylCli, BadInvocationsAreExitStatusTwo) {
   const std::string one_ray = " --origin -20,0,0.5 --direction 1,0,0";
   // No coverage file under the default name.
   fs::copy_file(volume, dir / "lonely.nrrd");
-  CliRun r = run("ray --volume '" + (dir / "lonely.nrrd").string() + "' --method cylcp --tol 1e-3" +
-                     one_ray,
-                 dir);
+  CliRun r = run(
+      "ray --volume '" + (dir / "lonely.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray,
+      dir);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("lonely_coverage.nrrd"), std::string::npos) << r.err;
   // Options of other methods.
-  r = run("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-3 --rule simpson" + one_ray, dir);
+  r = run(
+      "ray --volume '" + volume.string() + "' --method cylcp --tol 1e-3 --rule simpson" + one_ray,
+      dir);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--rule"), std::string::npos) << r.err;
   r = run("ray --volume '" + volume.string() + "' --method cylpc --tol 1e-3" + one_ray, dir);
@@ -240,7 +245,8 @@ TEST(RayCylCli, BadInvocationsAreExitStatusTwo) {
   echo4d::grid::write_nrrd_fields(dir / "echo.nrrd", echo, 0, echo4d::grid::NrrdEncoding::raw);
   echo4d::grid::write_nrrd_coverage(dir / "echo_coverage.nrrd", echo, 0,
                                     echo4d::grid::NrrdEncoding::raw);
-  r = run("ray --volume '" + (dir / "echo.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray, dir);
+  r = run("ray --volume '" + (dir / "echo.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray,
+          dir);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("absorption"), std::string::npos) << r.err;
 }

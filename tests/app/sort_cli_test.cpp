@@ -18,8 +18,8 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
-#include <numbers>
 #include <initializer_list>
+#include <numbers>
 #include <set>
 #include <string>
 
@@ -34,9 +34,9 @@ class ScratchDir {
   ScratchDir() {
     static std::atomic<int> counter{0};
     const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() / ("echo4d_sort_cli_" + std::string(info->name()) + "_" +
-                                         std::to_string(::getpid()) + "_" +
-                                         std::to_string(counter++));
+    path_ =
+        fs::temp_directory_path() / ("echo4d_sort_cli_" + std::string(info->name()) + "_" +
+                                     std::to_string(::getpid()) + "_" + std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -139,7 +139,8 @@ TEST(SortCli, SortsAndExportsTheSampleStudy) {
       for (int j = 0; j < g.ny; ++j)
         for (int i = 0; i < g.nr; ++i, ++id) {
           // The geometry definition, written out here: x = r cos φ, y, z = r sin φ.
-          const double r = i * g.dr, y = g.y0 + j * g.dy, phi = g.phi0 + k * 2 * std::numbers::pi / g.nphi;
+          const double r = i * g.dr, y = g.y0 + j * g.dy,
+                       phi = g.phi0 + k * 2 * std::numbers::pi / g.nphi;
           double pt[3];
           sg->GetPoint(id, pt);
           ASSERT_NEAR(pt[0], r * std::cos(phi), 1e-9) << id;
@@ -179,10 +180,12 @@ TEST(SortCli, BadInputFailsWithAMessageAndWritesNothing) {
     const RunResult r = run(args, dir.path());
     EXPECT_EQ(r.status, 2) << args << "\n" << r.err;
     for (const auto& needle : needles)
-      EXPECT_NE(r.err.find(needle), std::string::npos) << "wanted '" << needle << "' in:\n" << r.err;
+      EXPECT_NE(r.err.find(needle), std::string::npos) << "wanted '" << needle << "' in:\n"
+                                                       << r.err;
     EXPECT_EQ(listing(dir.path()), before) << args;
   };
-  expect_failure("sort --probe x --out '" + out.string() + "'", {"missing required option --manifest"});
+  expect_failure("sort --probe x --out '" + out.string() + "'",
+                 {"missing required option --manifest"});
   expect_failure(sort_args(raw, out) + " --duplicates last", {"--duplicates 'last' is not one of"});
   expect_failure(sort_args(raw, out) + " --phases 8", {"give --ekg too"});
   expect_failure(sort_args(raw, out) + " --ekg '" + (raw / "ekg.csv").string() + "' --phases 8",
@@ -203,12 +206,13 @@ TEST(SortCli, BadInputFailsWithAMessageAndWritesNothing) {
     gappy.erase(at, gappy.find('\n', at) - at + 1);
   }
   with_manifest(gappy, {"2 (angle, phase) cells have no usable frame",
-                       "(angle 22.5°, phase 2): no frame listed",
-                       "(angle 75°, phase 5): no frame listed", "--allow-gaps"});
+                        "(angle 22.5°, phase 2): no frame listed",
+                        "(angle 75°, phase 5): no frame listed", "--allow-gaps"});
   std::ofstream(raw / "manifest.csv", std::ios::binary) << manifest;
 
-  expect_failure("export --study '" + raw.string() + "' --pvd '" + (dir.path() / "pvd").string() + "'",
-                 {"study.json: cannot open"});
+  expect_failure(
+      "export --study '" + raw.string() + "' --pvd '" + (dir.path() / "pvd").string() + "'",
+      {"study.json: cannot open"});
 }
 
 }  // namespace

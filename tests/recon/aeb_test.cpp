@@ -10,8 +10,6 @@
 // reference integrates the exact line. The two differ by position rounding, O(1e-16) relative
 // per cell; kGeometrySlack (1e-12 relative) covers that with room and is far below every
 // tolerance tested here (>= 1e-8).
-#include "recon/rect_aeb.h"
-
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -20,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "recon/rect_aeb.h"
 #include "recon/rect_raycast.h"
 #include "recon/rect_traversal.h"
 #include "recon/synthetic_volumes.h"
@@ -40,7 +39,8 @@ double uniform(std::mt19937& rng, double lo, double hi) {
 grid::RectVolume random_volume(std::mt19937& rng) {
   const std::array<int, 3> dims{3 + static_cast<int>(rng() % 10), 3 + static_cast<int>(rng() % 10),
                                 3 + static_cast<int>(rng() % 10)};
-  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5));
+  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5),
+                                uniform(rng, 0.5, 1.5));
   grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -2, 2), uniform(rng, -2, 2), 0), spacing);
   const double density = std::pow(10.0, uniform(rng, -2, 0.5));
   const double empty_below = uniform(rng, -0.5, 0.5);
@@ -48,7 +48,8 @@ grid::RectVolume random_volume(std::mt19937& rng) {
   // slightly too narrow is caught) to 0.3 (rough).
   const double noise = std::pow(10.0, uniform(rng, -4, -0.5));
   const double slope = uniform(rng, 0, 2);  // from near-constant to strongly varying
-  const Eigen::Vector3d c(uniform(rng, 0, dims[0]), uniform(rng, 0, dims[1]), uniform(rng, 0, dims[2]));
+  const Eigen::Vector3d c(uniform(rng, 0, dims[0]), uniform(rng, 0, dims[1]),
+                          uniform(rng, 0, dims[2]));
   for (int k = 0; k < dims[2]; ++k)
     for (int j = 0; j < dims[1]; ++j)
       for (int i = 0; i < dims[0]; ++i) {
@@ -122,11 +123,16 @@ render::Ray random_ray(std::mt19937& rng, const grid::RectVolume& v, RayKind kin
 
 const char* kind_name(RayKind k) {
   switch (k) {
-    case RayKind::through: return "through";
-    case RayKind::axis_aligned: return "axis_aligned";
-    case RayKind::in_plane: return "in_plane";
-    case RayKind::inside: return "inside";
-    case RayKind::missing: return "missing";
+    case RayKind::through:
+      return "through";
+    case RayKind::axis_aligned:
+      return "axis_aligned";
+    case RayKind::in_plane:
+      return "in_plane";
+    case RayKind::inside:
+      return "inside";
+    case RayKind::missing:
+      return "missing";
   }
   return "?";
 }
@@ -179,9 +185,10 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
       const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
       const double tolerance = std::pow(10.0, uniform(rng, -8, -1));
       for (const Variant& variant : all) {
-        const std::string where = "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) +
-                                  " ray " + kind_name(kind) + " variant " + variant.name +
-                                  " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
+        const std::string where =
+            "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) + " ray " +
+            kind_name(kind) + " variant " + variant.name +
+            " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
         int step = 0;
         const BracketObserver observer = [&](const render::Composite& c) {
           ++step;
@@ -190,8 +197,10 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
           ASSERT_GE(c.intensity.upper, ref.intensity - slack) << where << " step " << step;
           ASSERT_LE(c.intensity.lower, c.intensity.upper) << where;
           if (!variant.ftb) {  // FTB bounds only the part it has integrated exactly
-            ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack) << where << " step " << step;
-            ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack) << where << " step " << step;
+            ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack)
+                << where << " step " << step;
+            ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack)
+                << where << " step " << step;
           }
         };
         BracketResult result;
@@ -202,7 +211,8 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
           options.tolerance = tolerance;
           result = cast_aeb(h, ray, options, &observer);
         }
-        ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol " << tolerance;
+        ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol "
+                                << tolerance;
         ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
         ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
         ASSERT_LE(result.intensity.lower, result.intensity.estimate) << where;
@@ -231,7 +241,8 @@ TEST(Aeb, AgreesWithFtbAndCp) {
     const BracketResult aeb = cast_aeb(h, ray, options);
     const BracketResult ftb = cast_ftb(h, ray, FtbOptions{tolerance});
     const CpResult cp = cast_cp(v, ray, CpOptions{tolerance});
-    const std::string where = "seed " + std::to_string(kSeed + 1) + " trial " + std::to_string(trial);
+    const std::string where =
+        "seed " + std::to_string(kSeed + 1) + " trial " + std::to_string(trial);
     ASSERT_TRUE(aeb.met && ftb.met && cp.met) << where;
     const double slack = kGeometrySlack * (1 + cp.intensity.upper);
     for (const render::Amended& a : {aeb.intensity, ftb.intensity}) {
@@ -246,7 +257,8 @@ TEST(Aeb, AgreesWithFtbAndCp) {
 TEST(Aeb, ConstantVolumeClosedForm) {
   std::mt19937 rng(kSeed + 2);
   for (int trial = 0; trial < 50; ++trial) {
-    const double sigma = trial % 5 == 0 ? 0 : uniform(rng, 0.01, 2), emission = uniform(rng, 0.1, 3);
+    const double sigma = trial % 5 == 0 ? 0 : uniform(rng, 0.01, 2),
+                 emission = uniform(rng, 0.1, 3);
     grid::RectVolume v({9, 7, 12}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 1.5, 0.7));
     for (double& s : v.sigma_values()) s = sigma;
     for (double& e : v.emission_values()) e = emission;
@@ -262,8 +274,10 @@ TEST(Aeb, ConstantVolumeClosedForm) {
       options.tolerance = tolerance;
       const BracketResult r = cast_aeb(h, ray, options);
       EXPECT_TRUE(r.met);
-      EXPECT_LE(r.intensity.lower, exact + 1e-12 * exact) << "trial " << trial << " tol " << tolerance;
-      EXPECT_GE(r.intensity.upper, exact - 1e-12 * exact) << "trial " << trial << " tol " << tolerance;
+      EXPECT_LE(r.intensity.lower, exact + 1e-12 * exact)
+          << "trial " << trial << " tol " << tolerance;
+      EXPECT_GE(r.intensity.upper, exact - 1e-12 * exact)
+          << "trial " << trial << " tol " << tolerance;
     }
     // A constant field is bounded exactly by PCB at the root: no quadrature at all.
     AebOptions loose;
@@ -332,7 +346,8 @@ TEST(Aeb, PatternReuseKeepsBounds) {
     EXPECT_EQ(stats.unmet_pixels, 0);
     for (int y = 0; y < 12; y += 3)
       for (int x = 0; x < 12; x += 2) {
-        const testing::RefIntegral ref = testing::reference_integral(v, camera.pixel_ray(x, y, 12, 12));
+        const testing::RefIntegral ref =
+            testing::reference_integral(v, camera.pixel_ray(x, y, 12, 12));
         const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
         EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "trial " << trial;
         EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "trial " << trial;
@@ -358,7 +373,8 @@ TEST(Aeb, ProgressivePassesStayCertifiedAndTighten) {
         EXPECT_EQ(stats.unmet_pixels, 0) << "pass " << pass;
         for (int y = 0; y < 10; y += 3)
           for (int x = 0; x < 10; x += 3) {
-            const testing::RefIntegral ref = testing::reference_integral(v, camera.pixel_ray(x, y, 10, 10));
+            const testing::RefIntegral ref =
+                testing::reference_integral(v, camera.pixel_ray(x, y, 10, 10));
             const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
             EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "pass " << pass;
             EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "pass " << pass;

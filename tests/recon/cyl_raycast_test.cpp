@@ -8,6 +8,8 @@
 // has its kink or near-singularity), with the optical depth integrated by a nested Gauss–Legendre
 // rule from each piece's start. Its own error is estimated by halving the sub-intervals; the
 // certified interval must contain the reference within that estimate.
+#include "recon/cyl_raycast.h"
+
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -17,7 +19,6 @@
 #include <sstream>
 #include <vector>
 
-#include "recon/cyl_raycast.h"
 #include "recon/cyl_traversal.h"
 #include "render/util/error.h"
 
@@ -122,9 +123,11 @@ RefResult reference_integral(const grid::CylindricalVolume& v, const render::Ray
   }
   RefResult out;
   if (cuts.empty()) return out;
-  const Real a = Real(ray.direction.x()) * ray.direction.x() + Real(ray.direction.z()) * ray.direction.z();
+  const Real a =
+      Real(ray.direction.x()) * ray.direction.x() + Real(ray.direction.z()) * ray.direction.z();
   if (a > 0) {
-    const Real ts = -(Real(ray.origin.x()) * ray.direction.x() + Real(ray.origin.z()) * ray.direction.z()) / a;
+    const Real ts =
+        -(Real(ray.origin.x()) * ray.direction.x() + Real(ray.origin.z()) * ray.direction.z()) / a;
     if (ts > cuts.front() && ts < cuts.back()) cuts.push_back(ts);
     std::sort(cuts.begin(), cuts.end());
   }
@@ -177,9 +180,11 @@ void expect_contains(const grid::CylindricalVolume& v, const CylField& field,
   EXPECT_TRUE(r.met) << "width " << r.intensity.upper - r.intensity.lower;
   EXPECT_LE(r.intensity.upper - r.intensity.lower, tolerance);
   EXPECT_LE(r.intensity.lower, fine.intensity + ref_error)
-      << "reference " << static_cast<double>(fine.intensity) << " ± " << static_cast<double>(ref_error);
+      << "reference " << static_cast<double>(fine.intensity) << " ± "
+      << static_cast<double>(ref_error);
   EXPECT_GE(r.intensity.upper, fine.intensity - ref_error)
-      << "reference " << static_cast<double>(fine.intensity) << " ± " << static_cast<double>(ref_error);
+      << "reference " << static_cast<double>(fine.intensity) << " ± "
+      << static_cast<double>(ref_error);
   EXPECT_LE(r.transparency.lower, fine.transparency + t_error);
   EXPECT_GE(r.transparency.upper, fine.transparency - t_error);
   EXPECT_LE(r.intensity.lower, r.intensity.estimate);
@@ -260,11 +265,13 @@ TEST(CylPc, ConvergesToTheCertifiedValue) {
   double previous = 1e300;
   for (double step : {0.4, 0.1, 0.025, 0.00625}) {
     const PcResult pc = cast_cylpc(field, ray, PcOptions{step});
-    const double error = std::max(pc.intensity - cp.intensity.upper, cp.intensity.lower - pc.intensity);
+    const double error =
+        std::max(pc.intensity - cp.intensity.upper, cp.intensity.lower - pc.intensity);
     const double distance = std::max(error, 0.0);
     // The midpoint rule is O(step) at the kinks of the interpolant at cell faces and O(step²)
     // inside cells: a 4× smaller step must at least halve the error (or be inside the bounds).
-    EXPECT_TRUE(distance <= 0.5 * previous || distance == 0) << "step " << step << " error " << distance;
+    EXPECT_TRUE(distance <= 0.5 * previous || distance == 0)
+        << "step " << step << " error " << distance;
     previous = std::max(distance, 1e-300);
   }
   const PcResult finest = cast_cylpc(field, ray, PcOptions{0.00625});

@@ -5,14 +5,14 @@
 // between any two neighbouring samples of different cells, and (5) never split a cell into two
 // consecutive long segments of the same cell. Random rays plus the hard families: through the
 // axis, tangent to a cylinder, along y, on the axis, eye inside, crossing the φ wrap.
+#include "recon/cyl_traversal.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
 #include <sstream>
 #include <vector>
-
-#include "recon/cyl_traversal.h"
 
 namespace echo4d::recon {
 namespace {
@@ -106,8 +106,7 @@ bool long_clip(const grid::CylindricalGrid& g, const LongRay& ray, Real& t0, Rea
 std::string describe(const render::Ray& ray) {
   std::ostringstream os;
   os.precision(17);
-  os << "origin (" << ray.origin.transpose() << ") direction (" << ray.direction.transpose()
-     << ")";
+  os << "origin (" << ray.origin.transpose() << ") direction (" << ray.direction.transpose() << ")";
   return os.str();
 }
 
@@ -155,7 +154,8 @@ int check_ray(const grid::CylindricalGrid& g, const render::Ray& ray, const std:
   for (std::size_t n = 0; n + 1 < segments.size(); ++n) {
     EXPECT_EQ(segments[n].t_exit, segments[n + 1].t_enter) << "gap after segment " << n;
     EXPECT_GT(segments[n].t_exit, segments[n].t_enter);
-    const bool long_pair = segments[n].length() > 1e-6 * scale && segments[n + 1].length() > 1e-6 * scale;
+    const bool long_pair =
+        segments[n].length() > 1e-6 * scale && segments[n + 1].length() > 1e-6 * scale;
     if (long_pair && !in_band(segments[n].t_exit)) {
       EXPECT_NE(segments[n].cell, segments[n + 1].cell) << "segment " << n << " split a cell";
     }
@@ -176,19 +176,19 @@ int check_ray(const grid::CylindricalGrid& g, const render::Ray& ray, const std:
     if (interior && !in_band(t)) {
       EXPECT_TRUE(same_cell(cell, here.cell))
           << "sample t=" << static_cast<double>(t) << " is in cell (" << cell.i << "," << cell.j
-          << "," << cell.k << ") but segment " << seg << " [" << here.t_enter << ", "
-          << here.t_exit << "] says (" << here.cell[0] << "," << here.cell[1] << ","
-          << here.cell[2] << ")";
+          << "," << cell.k << ") but segment " << seg << " [" << here.t_enter << ", " << here.t_exit
+          << "] says (" << here.cell[0] << "," << here.cell[1] << "," << here.cell[2] << ")";
     }
-    if (n > 0 && !in_band(t) && !in_band(t_previous) && !(cell.i == previous.i && cell.j == previous.j &&
-                   (cell.k == previous.k || cell.on_axis || previous.on_axis))) {
+    if (n > 0 && !in_band(t) && !in_band(t_previous) &&
+        !(cell.i == previous.i && cell.j == previous.j &&
+          (cell.k == previous.k || cell.on_axis || previous.on_axis))) {
       // A crossing between t_previous and t: some segment boundary must lie there.
       bool found = false;
       for (const auto& sg : segments) {
         if (sg.t_exit >= t_previous - tol && sg.t_exit <= t + tol) found = true;
       }
-      EXPECT_TRUE(found) << "no segment boundary between samples " << static_cast<double>(t_previous)
-                         << " and " << static_cast<double>(t);
+      EXPECT_TRUE(found) << "no segment boundary between samples "
+                         << static_cast<double>(t_previous) << " and " << static_cast<double>(t);
     }
     previous = cell;
     t_previous = t;

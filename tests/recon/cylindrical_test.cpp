@@ -1,13 +1,14 @@
 // The cylindrical grid type: index <-> world <-> Cartesian maps, periodic φ, trilinear sampling
 // against an independently written trilinear formula, coverage of interpolated points, and the
 // single-point axis.
+#include "recon/grid/cylindrical.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numbers>
 #include <random>
 
-#include "recon/grid/cylindrical.h"
 #include "render/util/error.h"
 
 namespace echo4d::grid {

@@ -1,13 +1,14 @@
 // Echo mapping and cylindrical resampling against closed forms: linear Cartesian fields have
 // known gradients, linear (r, y) fields are reproduced exactly by trilinear interpolation, and
 // Levoy's opacity of a linear ramp is a tent of known width.
+#include "recon/echo_mapping.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numbers>
 
 #include "recon/cyl_resample.h"
-#include "recon/echo_mapping.h"
 #include "render/util/error.h"
 
 namespace echo4d::recon {
@@ -88,8 +89,8 @@ TEST(EchoMapping, LevoyOpacityOfLinearRampIsTentOfShellWidth) {
   m.ambient = 1.0;
   m.diffuse = 0.0;
   const double s = 0.02;
-  auto echo = volume_of(g, {"intensity"},
-                        [&](const Eigen::Vector3d& p, int) { return 0.5 + s * p.x(); });
+  auto echo =
+      volume_of(g, {"intensity"}, [&](const Eigen::Vector3d& p, int) { return 0.5 + s * p.x(); });
   const grid::CylindricalVolume out = map_echo(echo, m);
   const double sigma_max = -std::log(0.2) / 2.0;
   int inside = 0;
@@ -144,7 +145,8 @@ TEST(Resample, LinearRadialDepthFieldIsReproducedExactlyEverywhere) {
   for (int k = 0; k < rect.dims()[2]; ++k)
     for (int j = 0; j < rect.dims()[1]; ++j)
       for (int i = 0; i < rect.dims()[0]; ++i) {
-        const Eigen::Vector3d p = rect.origin() + rect.spacing().cwiseProduct(Eigen::Vector3d(i, j, k));
+        const Eigen::Vector3d p =
+            rect.origin() + rect.spacing().cwiseProduct(Eigen::Vector3d(i, j, k));
         const double r = std::hypot(p.x(), p.z());
         if (r > radius || p.y() > g.y(g.ny - 1)) {
           EXPECT_EQ(rect.sigma(i, j, k), 0.0);

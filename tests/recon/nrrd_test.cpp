@@ -225,7 +225,8 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   write_nrrd_fields(dir_ / "g.nrrd", v, 2, NrrdEncoding::gzip);
   std::string gz = slurp(dir_ / "g.nrrd");
   const std::size_t data = read_nrrd_header(dir_ / "g.nrrd").data_offset;
-  for (std::size_t i = data + 20; i < gz.size() - 8; i += 7) gz[i] = static_cast<char>(gz[i] ^ 0x5a);
+  for (std::size_t i = data + 20; i < gz.size() - 8; i += 7)
+    gz[i] = static_cast<char>(gz[i] ^ 0x5a);
   expect_message(gz, "gzip data");
   expect_message(slurp(dir_ / "g.nrrd").substr(0, data + 30), "gzip data is truncated");
 

@@ -159,7 +159,8 @@ inline RefIntegral reference_integral(const grid::RectVolume& v, const render::R
   // ∫_a^b σ, exact for the cubic σ(t) along one cell.
   const auto depth = [&](const RefSegment& s, Real a, Real b) {
     Real sum = 0;
-    for (int i = 0; i < 3; ++i) sum += w3[i] * sigma_at(s, 0.5L * (a + b) + 0.5L * (b - a) * x3[i])[0];
+    for (int i = 0; i < 3; ++i)
+      sum += w3[i] * sigma_at(s, 0.5L * (a + b) + 0.5L * (b - a) * x3[i])[0];
     return 0.5L * (b - a) * sum;
   };
   for (const RefSegment& s : cells.segments) {

@@ -28,14 +28,16 @@ grid::RectVolume random_volume(std::mt19937& rng, int max_dim) {
   const std::array<int, 3> dims{2 + static_cast<int>(rng() % (max_dim - 1)),
                                 2 + static_cast<int>(rng() % (max_dim - 1)),
                                 2 + static_cast<int>(rng() % (max_dim - 1))};
-  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -3, 3), 0, 1),
-                     Eigen::Vector3d(uniform(rng, 0.5, 2), uniform(rng, 0.5, 2), uniform(rng, 0.5, 2)));
+  grid::RectVolume v(
+      dims, Eigen::Vector3d(uniform(rng, -3, 3), 0, 1),
+      Eigen::Vector3d(uniform(rng, 0.5, 2), uniform(rng, 0.5, 2), uniform(rng, 0.5, 2)));
   const double empty_below = uniform(rng, 0, 0.6);
   for (int k = 0; k < dims[2]; ++k)
     for (int j = 0; j < dims[1]; ++j)
       for (int i = 0; i < dims[0]; ++i) {
         const double u = uniform(rng, 0, 1);
-        v.set(i, j, k, u < empty_below ? 0 : uniform(rng, 0, 3), u < empty_below ? 0 : uniform(rng, 0, 1));
+        v.set(i, j, k, u < empty_below ? 0 : uniform(rng, 0, 3),
+              u < empty_below ? 0 : uniform(rng, 0, 1));
       }
   return v;
 }
@@ -86,12 +88,16 @@ TEST(RectHierarchy, BoundsContainDenselySampledInterpolant) {
       for (int p = 0; p < 60; ++p) {
         Eigen::Vector3d g;
         for (int a = 0; a < 3; ++a) {
-          const double u = p < 8 ? ((p >> a) & 1) : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
+          const double u = p < 8
+                               ? ((p >> a) & 1)
+                               : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
           g[a] = b.lo[a] + u * (b.hi[a] - b.lo[a]);
         }
         const auto sample = v.sample_grid(g);
-        ASSERT_GE(sample.sigma, f.sigma.lower) << describe(n, b) << " seed " << kSeed << " trial " << trial;
-        ASSERT_LE(sample.sigma, f.sigma.upper) << describe(n, b) << " seed " << kSeed << " trial " << trial;
+        ASSERT_GE(sample.sigma, f.sigma.lower)
+            << describe(n, b) << " seed " << kSeed << " trial " << trial;
+        ASSERT_LE(sample.sigma, f.sigma.upper)
+            << describe(n, b) << " seed " << kSeed << " trial " << trial;
         ASSERT_GE(sample.emission, f.emission.lower) << describe(n, b);
         ASSERT_LE(sample.emission, f.emission.upper) << describe(n, b);
       }
@@ -107,14 +113,16 @@ TEST(RectHierarchy, ChildrenPartitionParentAndCellsAreReachedOnce) {
     std::vector<HierarchyNode> nodes;
     all_nodes(h, h.root(), nodes);
     std::set<std::uint64_t> ids;
-    std::vector<int> reached(static_cast<std::size_t>(v.cells()[0] * v.cells()[1] * v.cells()[2]), 0);
+    std::vector<int> reached(static_cast<std::size_t>(v.cells()[0] * v.cells()[1] * v.cells()[2]),
+                             0);
     for (const HierarchyNode& n : nodes) {
       ASSERT_TRUE(ids.insert(h.node_id(n)).second) << "duplicate node id";
       const CellBox b = h.box(n);
       ASSERT_GT(b.cell_count(), 0);
       if (n.depth == h.max_depth()) {
         ASSERT_TRUE(b.is_cell()) << describe(n, b);
-        ++reached[static_cast<std::size_t>(b.lo[0] + v.cells()[0] * (b.lo[1] + v.cells()[1] * b.lo[2]))];
+        ++reached[static_cast<std::size_t>(b.lo[0] +
+                                           v.cells()[0] * (b.lo[1] + v.cells()[1] * b.lo[2]))];
         continue;
       }
       const RectHierarchy::Split s = h.split(n);
@@ -149,7 +157,8 @@ TEST(RectHierarchy, RootMeanIsMeanOfCellMeans) {
           const render::CellValues c = v.cell(i, j, k);
           for (double s : c.sigma) sum += s / 8;
         }
-    const double mean = static_cast<double>(sum / (static_cast<long double>(cells[0]) * cells[1] * cells[2]));
+    const double mean =
+        static_cast<double>(sum / (static_cast<long double>(cells[0]) * cells[1] * cells[2]));
     // Stored in float: a relative 1e-6 covers float rounding through the levels.
     EXPECT_NEAR(h.bounds(h.root()).sigma.mean, mean, 1e-6 * mean + 1e-12) << "trial " << trial;
   }
@@ -171,10 +180,12 @@ TEST(RectHierarchy, ParallelBuildEqualsSerial) {
 }
 
 TEST(RectHierarchy, MemoryWithinSixteenBytesPerVoxel) {
-  for (const std::array<int, 3> dims : {std::array<int, 3>{64, 64, 64}, {65, 33, 17}, {97, 97, 116}, {2, 2, 2}}) {
+  for (const std::array<int, 3> dims :
+       {std::array<int, 3>{64, 64, 64}, {65, 33, 17}, {97, 97, 116}, {2, 2, 2}}) {
     grid::RectVolume v(dims, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
     const RectHierarchy h(v);
-    const double per_voxel = static_cast<double>(h.memory_bytes()) / static_cast<double>(v.sample_count());
+    const double per_voxel =
+        static_cast<double>(h.memory_bytes()) / static_cast<double>(v.sample_count());
     // The tiny volume is dominated by the fixed level table; the budget is about real volumes.
     if (v.sample_count() >= 1000) {
       EXPECT_LE(per_voxel, 16.0) << dims[0] << "x" << dims[1] << "x" << dims[2];

@@ -35,7 +35,9 @@ Real inside_length(const RectVolume& v, const Ray& ray) {
 // crossing points, which lie within a few ulps of the exact ray (geometric rounding is not part
 // of the certificate; see recon/rect_raycast.h). Both are ~1e-16 relative to the integral's
 // scale, so 1e-14 of the scale never hides a real containment failure of a tolerance >= 1e-12.
-Real slack(Real scale) { return 1e-14L * (1 + scale); }
+Real slack(Real scale) {
+  return 1e-14L * (1 + scale);
+}
 
 void expect_contains(const render::Amended& a, Real exact, Real scale, const std::string& ctx) {
   EXPECT_LE(static_cast<Real>(a.lower), exact + slack(scale)) << ctx;
@@ -186,15 +188,14 @@ TEST(CpRaycast, ContainsTheReferenceOnRandomVolumes) {
                                        trial % 2 ? 2.0 : 0.3, trial % 3 ? 1.0 : 50.0);
     for (const Ray& ray : probe_rays(v, seed * 31 + trial, 10)) {
       const auto ref = testing::reference_integral(v, ray);
-      for (render::Rule rule : {render::Rule::automatic, render::Rule::power,
-                                render::Rule::simpson, render::Rule::trapezoid}) {
+      for (render::Rule rule : {render::Rule::automatic, render::Rule::power, render::Rule::simpson,
+                                render::Rule::trapezoid}) {
         for (double tol : {1e-2, 1e-6, 1e-10}) {
           if (rule == render::Rule::trapezoid && tol < 1e-8) continue;  // work cap of R's rule
           const CpResult r = cast_cp(v, ray, CpOptions{tol, rule});
-          const std::string ctx = "seed " + std::to_string(seed) + " trial " +
-                                  std::to_string(trial) + " rule " +
-                                  std::string(render::rule_name(rule)) + " tol " +
-                                  std::to_string(tol);
+          const std::string ctx =
+              "seed " + std::to_string(seed) + " trial " + std::to_string(trial) + " rule " +
+              std::string(render::rule_name(rule)) + " tol " + std::to_string(tol);
           expect_contains(r.intensity, ref.intensity, ref.intensity, ctx);
           expect_contains(r.transparency, ref.transparency, 1, ctx);
           EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
@@ -240,7 +241,8 @@ TEST(CpRaycast, PcConvergesToTheCertifiedValue) {
   double previous = INFINITY;
   for (int m = 0; m < 6; ++m) {
     const double step = 0.5 * std::ldexp(1.0, -m);
-    const double err = std::fabs(cast_pc(v, ray, PcOptions{step}).intensity - cp.intensity.estimate);
+    const double err =
+        std::fabs(cast_pc(v, ray, PcOptions{step}).intensity - cp.intensity.estimate);
     EXPECT_LT(err, previous) << "step " << step;
     previous = err;
   }

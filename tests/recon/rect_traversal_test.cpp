@@ -96,16 +96,15 @@ TEST(RectTraversal, RandomRaysMatchBruteForce) {
     const Eigen::Vector3d lo = v.bounds().min(), hi = v.bounds().max(), ext = hi - lo;
     Eigen::Vector3d o, target;
     for (int a = 0; a < 3; ++a) {
-      o[a] = lo[a] - ext[a] + 3 * ext[a] * u(rng);       // often outside, sometimes inside
-      target[a] = lo[a] + ext[a] * u(rng);               // aim into the box mostly
+      o[a] = lo[a] - ext[a] + 3 * ext[a] * u(rng);  // often outside, sometimes inside
+      target[a] = lo[a] + ext[a] * u(rng);          // aim into the box mostly
     }
     Eigen::Vector3d d = trial % 5 == 0 ? Eigen::Vector3d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5)
                                        : Eigen::Vector3d(target - o);
     if (trial % 7 == 0) d[trial % 3] = 0;  // zero components
     if (d.norm() == 0) continue;
     const Ray ray = make_ray(o, d);
-    const std::string context = "seed " + std::to_string(seed) + " trial " +
-                                std::to_string(trial) +
+    const std::string context = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " (replay: set trial loop start to this trial)";
     expect_matches_brute_force(v, ray, context);
     if (HasFatalFailure() || HasNonfatalFailure()) return;
@@ -159,7 +158,8 @@ TEST(RectTraversal, RayInAFacePicksTheUpperCellExceptOnTheLastPlane) {
   // In the first plane y = 0 going in -x.
   segs = walk(v, make_ray({10, 0, 0.5}, {-1, 0, 0}));
   ASSERT_EQ(segs.size(), 4u);
-  for (std::size_t n = 0; n < 4; ++n) EXPECT_EQ(segs[n].cell, (std::array<int, 3>{3 - int(n), 0, 0}));
+  for (std::size_t n = 0; n < 4; ++n)
+    EXPECT_EQ(segs[n].cell, (std::array<int, 3>{3 - int(n), 0, 0}));
 }
 
 TEST(RectTraversal, RayAlongAnEdge) {
@@ -204,11 +204,11 @@ TEST(RectTraversal, OriginInsideStartsAtZero) {
 
 TEST(RectTraversal, Misses) {
   RectVolume v({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
-  EXPECT_TRUE(walk(v, make_ray({-1, 1, 1}, {-1, 0, 0})).empty());      // pointing away
-  EXPECT_TRUE(walk(v, make_ray({-1, 3.5, 1}, {1, 0, 0})).empty());     // parallel, outside
-  EXPECT_TRUE(walk(v, make_ray({3, 1, 1}, {1, 0, 0})).empty());        // starts on the far face
-  EXPECT_TRUE(walk(v, make_ray({-1, -1, 1}, {1, -1, 0})).empty());     // passes by the edge
-  EXPECT_TRUE(walk(v, make_ray({-1, 1, 1}, {1, 5, 0})).empty());       // misses the side
+  EXPECT_TRUE(walk(v, make_ray({-1, 1, 1}, {-1, 0, 0})).empty());   // pointing away
+  EXPECT_TRUE(walk(v, make_ray({-1, 3.5, 1}, {1, 0, 0})).empty());  // parallel, outside
+  EXPECT_TRUE(walk(v, make_ray({3, 1, 1}, {1, 0, 0})).empty());     // starts on the far face
+  EXPECT_TRUE(walk(v, make_ray({-1, -1, 1}, {1, -1, 0})).empty());  // passes by the edge
+  EXPECT_TRUE(walk(v, make_ray({-1, 1, 1}, {1, 5, 0})).empty());    // misses the side
   // Touching only the edge x = 0, y = 0: zero length inside, a miss.
   EXPECT_TRUE(walk(v, make_ray({-1, 1, 1}, {1, -1, 0})).empty());
   EXPECT_FALSE(clip_to_volume(v, make_ray({-1, 1, 1}, {1, -1, 0})).hit);

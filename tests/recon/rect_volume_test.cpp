@@ -3,6 +3,7 @@
 #include "recon/grid/rect_volume.h"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 #include <vtkDoubleArray.h>
 #include <vtkFloatArray.h>
 #include <vtkImageData.h>
@@ -16,7 +17,6 @@
 #include <fstream>
 #include <limits>
 #include <random>
-#include <unistd.h>
 
 #include "render/util/error.h"
 
@@ -46,7 +46,7 @@ RectVolume random_volume(unsigned seed) {
   RectVolume v({4, 3, 5}, Eigen::Vector3d(-1.5, 2.25, 10), Eigen::Vector3d(0.5, 1.75, 0.125));
   for (auto& s : v.sigma_values()) s = u(rng);
   for (auto& e : v.emission_values()) e = 3 * u(rng);
-  v.sigma_values()[7] = 0;  // exact zeros survive
+  v.sigma_values()[7] = 0;          // exact zeros survive
   v.emission_values()[3] = 1e-300;  // so do denormal-adjacent values (double storage)
   return v;
 }
@@ -149,9 +149,7 @@ void expect_input_error(const fs::path& file, const std::string& fragment) {
 TEST(RectVolume, ReaderRejectsBadFilesNamingTheFileAndProblem) {
   TempDir dir;
   expect_input_error(dir / "absent.vti", "no such file");
-  {
-    std::ofstream(dir / "garbage.vti") << "this is not xml at all";
-  }
+  { std::ofstream(dir / "garbage.vti") << "this is not xml at all"; }
   expect_input_error(dir / "garbage.vti", "");
   {
     std::ofstream(dir / "truncated.vti") << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" ";
@@ -161,15 +159,16 @@ TEST(RectVolume, ReaderRejectsBadFilesNamingTheFileAndProblem) {
   expect_input_error(write_with_vtk(dir / "vec.vti", true, 3, 1.0), "components");
   expect_input_error(write_with_vtk(dir / "neg.vti", true, 1, -0.5), "(1, 1, 1)");
   expect_input_error(write_with_vtk(dir / "nan.vti", true, 1, std::nan("")), "absorption");
-  expect_input_error(write_with_vtk(dir / "inf.vti", true, 1,
-                                    std::numeric_limits<double>::infinity()),
-                     "finite");
+  expect_input_error(
+      write_with_vtk(dir / "inf.vti", true, 1, std::numeric_limits<double>::infinity()), "finite");
 }
 
 TEST(RectVolume, RejectsDegenerateGeometry) {
   EXPECT_THROW(RectVolume({1, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), InputError);
-  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 1)), InputError);
-  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, -1, 1)), InputError);
+  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 1)),
+               InputError);
+  EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, -1, 1)),
+               InputError);
 }
 
 TEST(RectVolume, CellCornerOrderAndTrilinearSampling) {
@@ -188,14 +187,15 @@ TEST(RectVolume, CellCornerOrderAndTrilinearSampling) {
   for (int k = 0; k < 5; ++k)
     for (int j = 0; j < 4; ++j)
       for (int i = 0; i < 3; ++i) {
-        const Eigen::Vector3d w = lin.origin() + Eigen::Vector3d(i, j, k).cwiseProduct(lin.spacing());
+        const Eigen::Vector3d w =
+            lin.origin() + Eigen::Vector3d(i, j, k).cwiseProduct(lin.spacing());
         lin.set(i, j, k, 1 + w.x() + 2 * w.y() + 3 * w.z(), 0);
       }
   std::mt19937 rng(3);
   std::uniform_real_distribution<double> u(0, 1);
   for (int n = 0; n < 100; ++n) {
     const Eigen::Vector3d w = lin.bounds().min() + lin.bounds().diagonal().cwiseProduct(
-                                                      Eigen::Vector3d(u(rng), u(rng), u(rng)));
+                                                       Eigen::Vector3d(u(rng), u(rng), u(rng)));
     EXPECT_NEAR(lin.sample(w).sigma, 1 + w.x() + 2 * w.y() + 3 * w.z(), 1e-12);
   }
   EXPECT_THROW(v.cell(3, 0, 0), InternalError);

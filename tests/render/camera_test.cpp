@@ -31,7 +31,8 @@ TEST(Camera, PerspectiveCentreAndEdgeRays) {
   EXPECT_GT(top.direction.y(), 0);  // row 0 is at the top: +y
   const Camera wide = Camera::perspective(eye, at, {0, 1, 0}, 40);
   const Ray left = wide.pixel_ray(0.0, 50.0, 200, 100);
-  const double expected = std::atan(2 * std::tan(20 * std::numbers::pi / 180)) * 180 / std::numbers::pi;
+  const double expected =
+      std::atan(2 * std::tan(20 * std::numbers::pi / 180)) * 180 / std::numbers::pi;
   EXPECT_NEAR(degrees_between(left.direction, at - eye), expected, 1e-12);
   EXPECT_LT(left.direction.x(), 0);  // column 0 is on the left: -x when looking along -z
   EXPECT_NEAR(left.direction.norm(), 1, 1e-15);
@@ -43,8 +44,8 @@ TEST(Camera, OrthographicRaysAreParallelAndSpanTheHeight) {
   const Ray b = c.pixel_ray(20.0, 10.0, 20, 10);
   EXPECT_EQ(a.direction, b.direction);
   EXPECT_NEAR((a.direction - Eigen::Vector3d(0, 0, -1)).norm(), 0, 1e-15);
-  EXPECT_NEAR(a.origin.y() - b.origin.y(), 4, 1e-14);   // height 4 from top to bottom
-  EXPECT_NEAR(b.origin.x() - a.origin.x(), 8, 1e-14);   // aspect 2: width 8
+  EXPECT_NEAR(a.origin.y() - b.origin.y(), 4, 1e-14);  // height 4 from top to bottom
+  EXPECT_NEAR(b.origin.x() - a.origin.x(), 8, 1e-14);  // aspect 2: width 8
   EXPECT_NEAR(a.origin.z(), 5, 1e-15);
 }
 
@@ -91,9 +92,9 @@ TEST(Camera, ParsesTheCommandLineString) {
 
 TEST(Camera, RejectsBadStrings) {
   const Eigen::AlignedBox3d box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1));
-  for (const char* bad : {"eye=1,2", "eye=a,b,c", "fov=0", "fov=180", "ortho=-1", "zoom=2",
-                          "fov=30;ortho=2", "eye=0,0,0;at=0,0,0", "eye=0,0,5;at=0,0,0;up=0,0,1",
-                          "eye", "fov=nan"}) {
+  for (const char* bad :
+       {"eye=1,2", "eye=a,b,c", "fov=0", "fov=180", "ortho=-1", "zoom=2", "fov=30;ortho=2",
+        "eye=0,0,0;at=0,0,0", "eye=0,0,5;at=0,0,0;up=0,0,1", "eye", "fov=nan"}) {
     EXPECT_THROW(Camera::parse(bad, box, 1), InputError) << bad;
   }
 }

@@ -37,8 +37,12 @@ TEST(ConstantBounds, EncloseConstantFieldsInRange) {
     const Composite c = constant_bounds(s, e, length);
     // Any constant pair in range, including the ends.
     for (int pick = 0; pick < 3; ++pick) {
-      const long double sigma = pick == 0 ? s.lower : pick == 1 ? s.upper : uniform(rng, s.lower, s.upper);
-      const long double emission = pick == 0 ? e.upper : pick == 1 ? e.lower : uniform(rng, e.lower, e.upper);
+      const long double sigma = pick == 0   ? s.lower
+                                : pick == 1 ? s.upper
+                                            : uniform(rng, s.lower, s.upper);
+      const long double emission = pick == 0   ? e.upper
+                                   : pick == 1 ? e.lower
+                                               : uniform(rng, e.lower, e.upper);
       const long double i = exact_intensity(sigma, emission, length);
       const long double t = std::exp(-sigma * static_cast<long double>(length));
       ASSERT_LE(c.intensity.lower, i) << "seed " << kSeed << " trial " << trial;
@@ -57,7 +61,8 @@ TEST(ConstantBounds, TightForPointRanges) {
     const double sigma = trial % 7 == 0 ? 0 : std::pow(10.0, uniform(rng, -8, 3));
     const double emission = uniform(rng, 0.1, 2);
     const double length = std::pow(10.0, uniform(rng, -6, 2));
-    const Composite c = constant_bounds({sigma, sigma, sigma}, {emission, emission, emission}, length);
+    const Composite c =
+        constant_bounds({sigma, sigma, sigma}, {emission, emission, emission}, length);
     const long double i = exact_intensity(sigma, emission, length);
     // The length margin (2^-50) and the φ margin (2^-50) dominate: well under 1e-13 relative.
     EXPECT_LE(c.intensity.upper - c.intensity.lower, 1e-13 * static_cast<double>(i)) << trial;

@@ -23,8 +23,8 @@ namespace fs = std::filesystem;
 
 fs::path temp_dir() {
   static int counter = 0;
-  const fs::path p = fs::temp_directory_path() /
-                     ("echo4d_image_io_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+  const fs::path p = fs::temp_directory_path() / ("echo4d_image_io_" + std::to_string(::getpid()) +
+                                                  "_" + std::to_string(counter++));
   fs::create_directories(p);
   return p;
 }

@@ -34,11 +34,16 @@ double random_double(std::mt19937_64& rng, int max_exponent) {
   std::uniform_int_distribution<int> ex(-max_exponent, max_exponent);
   const double sign = (rng() & 1) ? -1.0 : 1.0;
   switch (kind(rng)) {
-    case 0: return 0.0;
-    case 1: return sign * std::ldexp(1.0, ex(rng));  // a power of two
-    case 2: return sign * std::numeric_limits<double>::denorm_min() * double(rng() % 1000 + 1);
-    case 3: return sign * (1.0 + std::ldexp(double(rng() % 8), -52));  // near 1
-    default: return sign * std::ldexp(mant(rng), ex(rng));
+    case 0:
+      return 0.0;
+    case 1:
+      return sign * std::ldexp(1.0, ex(rng));  // a power of two
+    case 2:
+      return sign * std::numeric_limits<double>::denorm_min() * double(rng() % 1000 + 1);
+    case 3:
+      return sign * (1.0 + std::ldexp(double(rng() % 8), -52));  // near 1
+    default:
+      return sign * std::ldexp(mant(rng), ex(rng));
   }
 }
 
@@ -53,8 +58,10 @@ Interval random_interval(std::mt19937_64& rng, int max_exponent) {
 // A member of the interval: an endpoint half of the time (where rounding bites), else inside.
 double member(std::mt19937_64& rng, Interval x) {
   switch (rng() % 4) {
-    case 0: return x.lo();
-    case 1: return x.hi();
+    case 0:
+      return x.lo();
+    case 1:
+      return x.hi();
     default: {
       const double t = std::uniform_real_distribution<double>(0, 1)(rng);
       const double v = x.lo() + t * (x.hi() - x.lo());
@@ -65,9 +72,9 @@ double member(std::mt19937_64& rng, Interval x) {
 
 ::testing::AssertionResult encloses(Interval r, Quad exact, const std::string& what) {
   if (Quad(r.lo()) <= exact && exact <= Quad(r.hi())) return ::testing::AssertionSuccess();
-  return ::testing::AssertionFailure() << what << ": " << r << " misses " << q2s(exact)
-                                       << " (seed " << kSeed
-                                       << "; replay: render_tests --gtest_filter=Interval*)";
+  return ::testing::AssertionFailure()
+         << what << ": " << r << " misses " << q2s(exact) << " (seed " << kSeed
+         << "; replay: render_tests --gtest_filter=Interval*)";
 }
 
 TEST(Interval, ArithmeticContainsExactResultMillionPairs) {
@@ -123,7 +130,8 @@ TEST(Interval, ResultsAreTight) {
   for (int i = 0; i < 10'000; ++i) {
     const Interval a(d(rng)), b(d(rng));
     for (const Interval r : {a + b, a - b, a * b, a / b, exp(a)}) {
-      const double ulp = std::nextafter(std::fabs(r.midpoint()), INFINITY) - std::fabs(r.midpoint());
+      const double ulp =
+          std::nextafter(std::fabs(r.midpoint()), INFINITY) - std::fabs(r.midpoint());
       EXPECT_LE(r.hi() - r.lo(), 4 * ulp + 4 * std::numeric_limits<double>::denorm_min()) << r;
     }
   }
@@ -142,12 +150,11 @@ double ball_member(std::mt19937_64& rng, Ball b) {
   return v;
 }
 ::testing::AssertionResult ball_encloses(Ball r, Quad exact, const std::string& what) {
-  if (Quad(r.lo()) <= exact && exact <= Quad(r.hi()))
-    return ::testing::AssertionSuccess();
+  if (Quad(r.lo()) <= exact && exact <= Quad(r.hi())) return ::testing::AssertionSuccess();
   char buf[128];
   std::snprintf(buf, sizeof buf, "(%.17g ± %.3g)", r.mid, r.rad);
-  return ::testing::AssertionFailure() << what << ": " << buf << " misses " << q2s(exact) << " (seed "
-                                       << kSeed << ")";
+  return ::testing::AssertionFailure()
+         << what << ": " << buf << " misses " << q2s(exact) << " (seed " << kSeed << ")";
 }
 
 TEST(Ball, ArithmeticContainsExactResult) {

@@ -70,9 +70,10 @@ TEST(Polynomial, RangeBoundsContainSampledRangeAndBernsteinIsTightest) {
     bernstein.ratios.push_back((rb.hi() - rb.lo()) / width);
   }
   const double mb = bernstein.median(), mh = horner.median(), mn = naive.median();
-  std::printf("range width / true width, median (p95): naive %.2f (%.2f), horner %.2f (%.2f), "
-              "bernstein %.2f (%.2f)\n",
-              mn, naive.p95(), mh, horner.p95(), mb, bernstein.p95());
+  std::printf(
+      "range width / true width, median (p95): naive %.2f (%.2f), horner %.2f (%.2f), "
+      "bernstein %.2f (%.2f)\n",
+      mn, naive.p95(), mh, horner.p95(), mb, bernstein.p95());
   // Measured (this seed): Bernstein median 1.00, p95 1.63; interval Horner 1.30; the thesis's
   // naive bound 3.76 (p95 14.7). The asserts leave a little room above the measurement.
   EXPECT_LE(mb, 1.1);
@@ -144,11 +145,13 @@ TEST(Polynomial, TaylorCoefficientBoundsContainAndAreTight) {
     }
   }
   for (int k = 0; k < 3; ++k) {
-    std::printf("sup|p^(%d)/%d!| bound / sampled: bernstein median %.3f p95 %.3f, naive median %.3f\n",
-                k, k, ratio[k].median(), ratio[k].p95(), naive_ratio[k].median());
+    std::printf(
+        "sup|p^(%d)/%d!| bound / sampled: bernstein median %.3f p95 %.3f, naive median %.3f\n", k,
+        k, ratio[k].median(), ratio[k].p95(), naive_ratio[k].median());
     EXPECT_LE(ratio[k].median(), 1.3) << "k " << k;
     EXPECT_LE(ratio[k].p95(), 2.0) << "k " << k;
-    EXPECT_LE(ratio[k].median(), naive_ratio[k].median() * (1 + 1e-9)) << "k " << k;  // equal when exact
+    EXPECT_LE(ratio[k].median(), naive_ratio[k].median() * (1 + 1e-9))
+        << "k " << k;  // equal when exact
   }
 }
 
@@ -163,7 +166,8 @@ TEST(Polynomial, IntegrandDerivativeBoundsContainAndAreTight) {
     std::array<Ball, 4> sb{Ball(d(rng)), Ball(d(rng)), Ball(d(rng)), Ball(d(rng))};
     std::array<Ball, 4> eb{Ball(d(rng)), Ball(d(rng)), Ball(d(rng)), Ball(d(rng))};
     const auto sigma = monomial_from_bernstein(sb), q = monomial_from_bernstein(eb);
-    IntegrandDerivativeBounds bounds(taylor_coefficient_bounds(sigma), taylor_coefficient_bounds(q), 1.0);
+    IntegrandDerivativeBounds bounds(taylor_coefficient_bounds(sigma), taylor_coefficient_bounds(q),
+                                     1.0);
     double B[7];
     for (double& b : B) b = bounds.next();
     long double sup[7] = {};
@@ -191,8 +195,8 @@ TEST(Polynomial, IntegrandDerivativeBoundsContainAndAreTight) {
     }
   }
   for (int n : {2, 4, 6}) {
-    std::printf("B_%d / sampled sup|f^(%d)/%d!|: median %.2f p95 %.2f\n", n, n, n, ratio[n].median(),
-                ratio[n].p95());
+    std::printf("B_%d / sampled sup|f^(%d)/%d!|: median %.2f p95 %.2f\n", n, n, n,
+                ratio[n].median(), ratio[n].p95());
   }
   // The majorant replaces every term by its magnitude, so it overestimates where the terms of
   // f^{(n)} cancel; measured medians 2.0 (n = 2) and 3.9 (n = 4). The step of trapezoid scales

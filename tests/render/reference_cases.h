@@ -25,7 +25,8 @@ struct ReferenceCase {
 inline std::vector<ReferenceCase> load_reference_cases() {
   const QString path = QStringLiteral(ECHO4D_SOURCE_DIR "/tests/data/cell_integrals.jsonl");
   QFile file(path);
-  if (!file.open(QIODevice::ReadOnly)) throw std::runtime_error("cannot open " + path.toStdString());
+  if (!file.open(QIODevice::ReadOnly))
+    throw std::runtime_error("cannot open " + path.toStdString());
   std::vector<ReferenceCase> out;
   while (!file.atEnd()) {
     const QByteArray line = file.readLine().trimmed();

@@ -78,7 +78,9 @@ std::string quad_to_string(Quad v) {
   return buf;
 }
 
-Quad parse_quad(const std::string& text) { return strtoflt128(text.c_str(), nullptr); }
+Quad parse_quad(const std::string& text) {
+  return strtoflt128(text.c_str(), nullptr);
+}
 
 namespace {
 

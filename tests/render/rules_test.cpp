@@ -29,7 +29,9 @@ CellValues cell_of(const test::ReferenceCell& c) {
   v.emission = c.emission;
   return v;
 }
-Eigen::Vector3d vec(const std::array<double, 3>& p) { return {p[0], p[1], p[2]}; }
+Eigen::Vector3d vec(const std::array<double, 3>& p) {
+  return {p[0], p[1], p[2]};
+}
 
 SegmentResult run(const test::ReferenceCell& c, Rule rule, double tol) {
   return integrate_chord(cell_of(c), vec(c.from), vec(c.to), rule, tol);
@@ -49,9 +51,12 @@ SegmentResult run(const test::ReferenceCell& c, Rule rule, double tol) {
 // Rules whose work caps are far beyond a tolerance: met must hold there (pcb is first order).
 bool must_meet(Rule rule, int bits) {
   switch (rule) {
-    case Rule::pcb: return bits <= 12;
-    case Rule::trapezoid: return bits <= 30;
-    default: return bits <= 44;
+    case Rule::pcb:
+      return bits <= 12;
+    case Rule::trapezoid:
+      return bits <= 30;
+    default:
+      return bits <= 44;
   }
 }
 
@@ -94,7 +99,8 @@ struct ClosedCase {
 
 Quad chord_length(const test::ReferenceCell& c) {
   Quad s = 0;
-  for (int i = 0; i < 3; ++i) s += (Quad(c.to[i]) - Quad(c.from[i])) * (Quad(c.to[i]) - Quad(c.from[i]));
+  for (int i = 0; i < 3; ++i)
+    s += (Quad(c.to[i]) - Quad(c.from[i])) * (Quad(c.to[i]) - Quad(c.from[i]));
   return sqrtq(s);
 }
 
@@ -105,7 +111,8 @@ Quad chord_mean(const std::array<double, 8>& v, const test::ReferenceCell& c) {
   for (Quad s : nodes)
     sum += test::trilinear(v, c.from[0] + s * (Quad(c.to[0]) - c.from[0]),
                            c.from[1] + s * (Quad(c.to[1]) - c.from[1]),
-                           c.from[2] + s * (Quad(c.to[2]) - c.from[2])) / 2;
+                           c.from[2] + s * (Quad(c.to[2]) - c.from[2])) /
+           2;
   return sum;
 }
 
@@ -156,8 +163,9 @@ TEST(Rules, ClosedFormsEveryRule) {
         // Absolute tolerance, so bright cells (ε = 1e6) are asked for relative 2^-bits·1e-6.
         const double tol = std::ldexp(1.0, -bits);
         const SegmentResult r = run(cc.cell, rule, tol);
-        const std::string where = std::string(cc.name) + " sigma " + std::to_string(cc.cell.sigma[0]) +
-                                  " eps " + std::to_string(cc.cell.emission[0]) + " rule " +
+        const std::string where = std::string(cc.name) + " sigma " +
+                                  std::to_string(cc.cell.sigma[0]) + " eps " +
+                                  std::to_string(cc.cell.emission[0]) + " rule " +
                                   std::string(rule_name(rule)) + " 2^-" + std::to_string(bits);
         EXPECT_TRUE(contains(r.intensity, cc.intensity, ("I " + where).c_str()));
         EXPECT_TRUE(contains(r.transparency, cc.transparency, ("T " + where).c_str()));
@@ -166,7 +174,8 @@ TEST(Rules, ClosedFormsEveryRule) {
         }
         // Absolute tolerance on a bright cell (I ~ 1e6) asks for 20 more bits of relative
         // precision: judge feasibility by the relative precision requested.
-        const int relative_bits = bits + std::max(0, int(std::ceil(std::log2(double(cc.intensity)))));
+        const int relative_bits =
+            bits + std::max(0, int(std::ceil(std::log2(double(cc.intensity)))));
         if (must_meet(rule, relative_bits)) {
           EXPECT_TRUE(r.met) << where << " width " << r.intensity.width();
         }
@@ -221,7 +230,8 @@ TEST(Rules, ZeroLengthAndTinySegments) {
     for (Rule rule : kAllRules) {
       for (double tol : {1e-3, 1e-20, 0.0}) {
         const SegmentResult r = run(t, rule, tol);
-        const std::string where = "len " + std::to_string(len) + " rule " + std::string(rule_name(rule));
+        const std::string where =
+            "len " + std::to_string(len) + " rule " + std::string(rule_name(rule));
         EXPECT_TRUE(contains(r.intensity, ref.intensity, where.c_str()));
         EXPECT_TRUE(contains(r.transparency, ref.transparency, where.c_str()));
         // Relative precision ~1e-13 of a ≤ 1e-9 value is reachable: an absolute 1e-20 is met
@@ -277,7 +287,8 @@ TEST(Rules, SegmentsInAFaceAndAlongAnEdge) {
         const double tol = std::ldexp(1.0, -bits);
         const SegmentResult r = run(t, rule, tol);
         EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
-        EXPECT_TRUE(contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
+        EXPECT_TRUE(
+            contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
         EXPECT_TRUE(r.met);
       }
     }
@@ -353,7 +364,8 @@ TEST(Rules, WorldLengthScalesTheCell) {
     const test::ReferenceValue ref = test::reference_integral(c, Quad(world));
     for (Rule rule : kAllRules) {
       const double tol = rule == Rule::pcb ? 1e-3 : 1e-7;  // pcb is first order
-      const SegmentResult r = integrate_segment(cell_of(c), vec(c.from), vec(c.to), world, rule, tol);
+      const SegmentResult r =
+          integrate_segment(cell_of(c), vec(c.from), vec(c.to), world, rule, tol);
       EXPECT_TRUE(contains(r.intensity, ref.intensity, std::string(rule_name(rule)).c_str()));
       EXPECT_TRUE(contains(r.transparency, ref.transparency, std::string(rule_name(rule)).c_str()));
       EXPECT_TRUE(r.met);
@@ -403,11 +415,11 @@ TEST(Rules, RandomCellsAgainstQuadReference) {
                         (!r.met || r.intensity.width() <= tol);
         if (!ok) {
           ++failures;
-          ADD_FAILURE() << "random cell " << i << " (seed " << kRandomSeed << ", sigma scale " << scale
-                        << ") rule " << rule_name(rule) << " tol 2^-" << bits << ": I ["
-                        << r.intensity.lower << ", " << r.intensity.upper << "] ref "
-                        << quad_to_string(ref.intensity)
-                        << "; replay: render_tests --gtest_filter=Rules.RandomCellsAgainstQuadReference";
+          ADD_FAILURE()
+              << "random cell " << i << " (seed " << kRandomSeed << ", sigma scale " << scale
+              << ") rule " << rule_name(rule) << " tol 2^-" << bits << ": I [" << r.intensity.lower
+              << ", " << r.intensity.upper << "] ref " << quad_to_string(ref.intensity)
+              << "; replay: render_tests --gtest_filter=Rules.RandomCellsAgainstQuadReference";
         }
         if (bits <= 33 && rule != Rule::pcb) {
           EXPECT_TRUE(r.met) << "random cell " << i << " " << rule_name(rule);

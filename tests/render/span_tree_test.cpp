@@ -162,7 +162,8 @@ TEST(SpanTree, ClosedLeavesAreNeverSelected) {
   SpanTree tree;
   const Composite wide{{0, 0.5, 1}, {0, 0.5, 1}};
   tree.reset(wide, 0, true);
-  const auto [f, b] = tree.split(0, {wide, 1, false, 1}, {Composite{{0, 0, 1e-9}, {1, 1, 1}}, 2, true, 1});
+  const auto [f, b] =
+      tree.split(0, {wide, 1, false, 1}, {Composite{{0, 0, 1e-9}, {1, 1, 1}}, 2, true, 1});
   EXPECT_EQ(tree.select().leaf, b);  // the wide front leaf is closed
   tree.update(b, Composite{}, false);
   EXPECT_FALSE(tree.any_open());
