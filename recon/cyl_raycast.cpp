@@ -12,6 +12,7 @@
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
 #include "render/interval.h"
+#include "render/pixel_loop.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
 
@@ -409,50 +410,19 @@ PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptio
   return result;
 }
 
-namespace {
-
-// Runs pixel(x, y) for every pixel, rows in parallel with a dynamic schedule.
-void for_each_pixel(int width, int height, bool show_progress, const char* label,
-                    const std::function<void(int, int)>& pixel) {
-  Progress progress(label, static_cast<std::size_t>(height));
-  const bool draw = show_progress && Progress::enabled();
-  // An exception must not leave an OpenMP region: keep the first, rethrow after the loop.
-  std::exception_ptr failure;
-#pragma omp parallel for schedule(dynamic, 1)
-  for (int y = 0; y < height; ++y) {
-    try {
-      for (int x = 0; x < width; ++x) pixel(x, y);
-    } catch (...) {
-#pragma omp critical(echo4d_cyl_pixel_failure)
-      if (!failure) failure = std::current_exception();
-    }
-    if (draw) progress.advance();
-  }
-  if (draw) progress.finish();
-  if (failure) std::rethrow_exception(failure);
-}
-
-}  // namespace
-
 render::Image render_cylcp(const CylField& field, const render::Camera& camera, int width,
                            int height, const CylCpOptions& options, RenderStats* stats,
                            bool show_progress) {
   render::Image image(width, height);
-  auto& estimate = image.add_layer("estimate");
-  auto& lower = image.add_layer("lower");
-  auto& upper = image.add_layer("upper");
-  auto& error = image.add_layer("error");
+  render::CertifiedLayers layers(image);
   std::vector<CylCpResult> results(image.pixel_count());
-  for_each_pixel(width, height, show_progress, "cylcp render", [&](int x, int y) {
+  render::for_each_pixel(width, height, show_progress, "cylcp render", [&](int x, int y) {
     results[image.index(x, y)] = cast_cylcp(field, camera.pixel_ray(x, y, width, height), options);
   });
   RenderStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
     const CylCpResult& r = results[n];
-    estimate[n] = static_cast<float>(r.intensity.estimate);
-    lower[n] = render::float_down(r.intensity.lower);
-    upper[n] = render::float_up(r.intensity.upper);
-    error[n] = render::float_up(r.intensity.upper - r.intensity.lower);
+    layers.store(n, r.intensity);
     s.quadratures += r.pieces;
     s.segments += r.segments;
     s.unmet_pixels += r.met ? 0 : 1;
@@ -468,7 +438,7 @@ render::Image render_cylpc(const CylField& field, const render::Camera& camera, 
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");
-  for_each_pixel(width, height, show_progress, "cylpc render", [&](int x, int y) {
+  render::for_each_pixel(width, height, show_progress, "cylpc render", [&](int x, int y) {
     const PcResult r = cast_cylpc(field, camera.pixel_ray(x, y, width, height), options);
     estimate[image.index(x, y)] = static_cast<float>(r.intensity);
     transparency[image.index(x, y)] = static_cast<float>(r.transparency);

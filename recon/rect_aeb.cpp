@@ -8,6 +8,7 @@
 #include "recon/rect_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
+#include "render/pixel_loop.h"
 #include "render/span_tree.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -452,18 +453,12 @@ void for_each_row(int width, int height, bool show_progress, const char* label, 
 render::Image image_of(int width, int height, const std::vector<BracketResult>& results,
                        BracketStats* stats) {
   render::Image image(width, height);
-  auto& estimate = image.add_layer("estimate");
-  auto& lower = image.add_layer("lower");
-  auto& upper = image.add_layer("upper");
-  auto& error = image.add_layer("error");
+  render::CertifiedLayers layers(image);
   auto& quadratures = image.add_layer("quadratures");
   BracketStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
     const BracketResult& r = results[n];
-    estimate[n] = static_cast<float>(r.intensity.estimate);
-    lower[n] = render::float_down(r.intensity.lower);
-    upper[n] = render::float_up(r.intensity.upper);
-    error[n] = render::float_up(r.intensity.upper - r.intensity.lower);
+    layers.store(n, r.intensity);
     quadratures[n] = static_cast<float>(r.quadratures);
     ++s.rays;
     s.quadratures += r.quadratures;

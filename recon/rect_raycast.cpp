@@ -11,6 +11,7 @@
 #include "recon/rect_traversal.h"
 #include "render/float_bits.h"
 #include "render/interval.h"
+#include "render/pixel_loop.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
 
@@ -184,50 +185,19 @@ PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const P
   return result;
 }
 
-namespace {
-
-// Runs pixel(x, y) for every pixel, rows in parallel with a dynamic schedule.
-void for_each_pixel(int width, int height, bool show_progress, const char* label,
-                    const std::function<void(int, int)>& pixel) {
-  Progress progress(label, static_cast<std::size_t>(height));
-  const bool draw = show_progress && Progress::enabled();
-  // An exception must not leave an OpenMP region: keep the first, rethrow after the loop.
-  std::exception_ptr failure;
-#pragma omp parallel for schedule(dynamic, 1)
-  for (int y = 0; y < height; ++y) {
-    try {
-      for (int x = 0; x < width; ++x) pixel(x, y);
-    } catch (...) {
-#pragma omp critical(echo4d_pixel_failure)
-      if (!failure) failure = std::current_exception();
-    }
-    if (draw) progress.advance();
-  }
-  if (draw) progress.finish();
-  if (failure) std::rethrow_exception(failure);
-}
-
-}  // namespace
-
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, RenderStats* stats,
                         bool show_progress) {
   render::Image image(width, height);
-  auto& estimate = image.add_layer("estimate");
-  auto& lower = image.add_layer("lower");
-  auto& upper = image.add_layer("upper");
-  auto& error = image.add_layer("error");
+  render::CertifiedLayers layers(image);
   std::vector<CpResult> results(image.pixel_count());
-  for_each_pixel(width, height, show_progress, "cp render", [&](int x, int y) {
+  render::for_each_pixel(width, height, show_progress, "cp render", [&](int x, int y) {
     results[image.index(x, y)] = cast_cp(volume, camera.pixel_ray(x, y, width, height), options);
   });
   RenderStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
     const CpResult& r = results[n];
-    estimate[n] = static_cast<float>(r.intensity.estimate);
-    lower[n] = render::float_down(r.intensity.lower);
-    upper[n] = render::float_up(r.intensity.upper);
-    error[n] = render::float_up(r.intensity.upper - r.intensity.lower);
+    layers.store(n, r.intensity);
     s.quadratures += r.quadratures;
     s.segments += r.segments;
     s.unmet_pixels += r.met ? 0 : 1;
@@ -243,7 +213,7 @@ render::Image render_pc(const grid::RectVolume& volume, const render::Camera& ca
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");
-  for_each_pixel(width, height, show_progress, "pc render", [&](int x, int y) {
+  render::for_each_pixel(width, height, show_progress, "pc render", [&](int x, int y) {
     const PcResult r = cast_pc(volume, camera.pixel_ray(x, y, width, height), options);
     estimate[image.index(x, y)] = static_cast<float>(r.intensity);
     transparency[image.index(x, y)] = static_cast<float>(r.transparency);
