@@ -2,9 +2,13 @@
 // running the real echo4d binary with stdout and stderr captured. One copy for all CLI suites.
 #pragma once
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <QByteArray>
+#include <QJsonDocument>
+#include <QJsonObject>
 #include <atomic>
 #include <cstdlib>
 #include <filesystem>
@@ -88,6 +92,23 @@ inline CliRun run_echo4d(const std::string& args, const fs::path& logs,
   std::error_code ignored;
   fs::remove(out, ignored);
   fs::remove(err, ignored);
+  return r;
+}
+
+// A run of a command that answers one JSON object a line (`ray`), with stdout also parsed.
+struct JsonCliRun : CliRun {
+  std::vector<QJsonObject> objects;  // one per stdout line
+};
+
+// run_echo4d, then each stdout line parsed; a line that is not a JSON object fails the test (and
+// stands as an empty object, so the line count still says how many lines were written).
+inline JsonCliRun run_echo4d_json(const std::string& args, const fs::path& logs) {
+  JsonCliRun r{run_echo4d(args, logs), {}};
+  for (const std::string& line : r.lines()) {
+    const QJsonDocument doc = QJsonDocument::fromJson(QByteArray::fromStdString(line));
+    EXPECT_TRUE(doc.isObject()) << "not a JSON object: " << line;
+    r.objects.push_back(doc.object());
+  }
   return r;
 }
 

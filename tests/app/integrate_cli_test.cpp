@@ -3,76 +3,26 @@
 // with 17 significant digits, bad lines get an error object (the others are still answered) and
 // the exit status is 2, the single-case form works, and `--batch -` reads stdin.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <QByteArray>
 #include <QJsonArray>
 #include <QJsonDocument>
 #include <QJsonObject>
-#include <atomic>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <fstream>
-#include <regex>
-#include <sstream>
 #include <string>
 #include <vector>
 
+#include "tests/app/cli_harness.h"
+
+namespace echo4d::testing {
 namespace {
 
-namespace fs = std::filesystem;
-
-class Scratch {
- public:
-  Scratch() {
-    static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() / ("echo4d_integrate_cli_" + std::to_string(::getpid()) +
-                                         "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~Scratch() { fs::remove_all(path_); }
-  fs::path file(const std::string& name, const std::string& content = "") const {
-    const fs::path p = path_ / name;
-    if (!content.empty()) std::ofstream(p) << content;
-    return p;
-  }
-
- private:
-  fs::path path_;
-};
-
-std::string read_text(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-struct CliRun {
-  int status = -1;
-  std::string out, err;
-  std::vector<std::string> lines() const {
-    std::vector<std::string> v;
-    std::istringstream in(out);
-    for (std::string l; std::getline(in, l);) v.push_back(l);
-    return v;
-  }
-};
-
 // `echo4d integrate ARGS [< stdin_file]`, stdout and stderr captured.
-CliRun integrate(const Scratch& s, const std::string& args, const std::string& stdin_file = "") {
-  const fs::path out = s.file("stdout.txt"), err = s.file("stderr.txt");
-  std::string command = std::string("'") + ECHO4D_BINARY + "' integrate " + args;
-  if (!stdin_file.empty()) command += " <'" + stdin_file + "'";
-  command += " >'" + out.string() + "' 2>'" + err.string() + "'";
-  const int raw = std::system(command.c_str());
-  CliRun r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = read_text(out);
-  r.err = read_text(err);
-  return r;
+CliRun integrate(const ScratchDir& s, const std::string& args, const std::string& stdin_file = "") {
+  return run_echo4d("integrate " + args, s.path(), stdin_file);
 }
 
 QJsonObject parse(const std::string& line) {
@@ -92,10 +42,16 @@ std::vector<std::string> reference_lines() {
 
 // Every number in an output line must be written as %.17g writes it (round trip).
 void expect_seventeen_digits(const std::string& line) {
-  static const std::regex number(R"re("(estimate|lower|upper)": ([-+0-9.eE]+))re");
   int found = 0;
-  for (std::sregex_iterator it(line.begin(), line.end(), number), end; it != end; ++it) {
-    const std::string text = (*it)[2];
+  for (const char* key : {"estimate", "lower", "upper"}) {
+    std::string tag = "\"";  // appends: GCC 12 warns falsely (-Wrestrict) on a + chain
+    tag += key;
+    tag += "\": ";
+    const std::size_t at = line.find(tag);
+    if (at == std::string::npos) continue;
+    const std::size_t begin = at + tag.size();
+    const std::size_t end = line.find_first_not_of("-+0123456789.eE", begin);
+    const std::string text = line.substr(begin, end - begin);
     char again[40];
     std::snprintf(again, sizeof again, "%.17g", std::strtod(text.c_str(), nullptr));
     EXPECT_EQ(text, std::string(again)) << line;
@@ -105,7 +61,7 @@ void expect_seventeen_digits(const std::string& line) {
 }
 
 TEST(IntegrateCli, BatchBoundsContainTheSharedReferences) {
-  Scratch s;
+  ScratchDir s{"integrate"};
   const auto refs = reference_lines();
   std::string batch;
   for (const auto& l : refs) batch += l + "\n";
@@ -138,7 +94,7 @@ TEST(IntegrateCli, BatchBoundsContainTheSharedReferences) {
 }
 
 TEST(IntegrateCli, BadLinesGetErrorsOthersAreAnsweredExitTwo) {
-  Scratch s;
+  ScratchDir s{"integrate"};
   const std::string good =
       R"("sigma": [1,1,1,1,1,1,1,1], "emission": [0.5,0.5,0.5,0.5,0.5,0.5,0.5,0.5], "from": [0,0,0], "to": [1,0,0])";
   const std::vector<std::string> lines{
@@ -193,7 +149,7 @@ TEST(IntegrateCli, BadLinesGetErrorsOthersAreAnsweredExitTwo) {
 }
 
 TEST(IntegrateCli, StdinAndSingleCase) {
-  Scratch s;
+  ScratchDir s{"integrate"};
   const auto refs = reference_lines();
   const fs::path one = s.file("one.jsonl", refs[0] + "\n\n");  // a blank line is not a case
   const CliRun piped = integrate(s, "--rule power --tol 1e-12 --batch -", one.string());
@@ -225,7 +181,7 @@ TEST(IntegrateCli, StdinAndSingleCase) {
 }
 
 TEST(IntegrateCli, BadArgumentsExitTwoWithAMessage) {
-  Scratch s;
+  ScratchDir s{"integrate"};
   const std::string cell =
       " --sigma 1,1,1,1,1,1,1,1 --emission 1,1,1,1,1,1,1,1 --from 0,0,0 --to 1,1,1";
   const struct {
@@ -253,3 +209,4 @@ TEST(IntegrateCli, BadArgumentsExitTwoWithAMessage) {
 }
 
 }  // namespace
+}  // namespace echo4d::testing

@@ -1,12 +1,8 @@
 // The `echo4d phantom` command line: the built binary reproduces the committed sample study bit
 // for bit, and bad arguments give exit status 2, a message on stderr and no output.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <algorithm>
-#include <atomic>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/core.hpp>
@@ -14,52 +10,14 @@
 #include <string>
 #include <vector>
 
+#include "tests/app/cli_harness.h"
+
+namespace echo4d::testing {
 namespace {
 
-namespace fs = std::filesystem;
-
-class ScratchDir {
- public:
-  ScratchDir() {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ =
-        fs::temp_directory_path() / ("echo4d_phantom_cli_" + std::string(info->name()) + "_" +
-                                     std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-struct RunResult {
-  int status = -1;
-  std::string out, err;
-};
-
-// Runs `echo4d phantom ARGS` with stdout and stderr captured in files beside (not inside) the
-// scratch folder's outputs.
-RunResult run_phantom(const std::string& args, const fs::path& logs) {
-  const fs::path out = logs / "stdout.txt", err = logs / "stderr.txt";
-  const std::string command = std::string("'") + ECHO4D_BINARY + "' phantom " + args + " >'" +
-                              out.string() + "' 2>'" + err.string() + "'";
-  const int raw = std::system(command.c_str());
-  RunResult r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = read_bytes(out);
-  r.err = read_bytes(err);
-  fs::remove(out);
-  fs::remove(err);
-  return r;
+// Runs `echo4d phantom ARGS` with stdout and stderr captured in files in `logs`.
+CliRun run_phantom(const std::string& args, const fs::path& logs) {
+  return run_echo4d("phantom " + args, logs);
 }
 
 std::vector<fs::path> files_under(const fs::path& root) {
@@ -73,10 +31,10 @@ std::vector<fs::path> files_under(const fs::path& root) {
 TEST(PhantomCli, RegeneratesTheCommittedSampleStudyBitForBit) {
   const fs::path committed = fs::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
   ASSERT_TRUE(fs::is_directory(committed)) << committed << " is missing";
-  ScratchDir dir;
+  ScratchDir dir{"phantom"};
   const fs::path study = dir.path() / "study";
   // The command in sample_data/README.md.
-  const RunResult r = run_phantom(
+  const CliRun r = run_phantom(
       "--out '" + study.string() + "' --size 128 --angles 24 --phases 8 --seed 1", dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find(study.string()), std::string::npos) << "says where it wrote: " << r.out;
@@ -84,8 +42,8 @@ TEST(PhantomCli, RegeneratesTheCommittedSampleStudyBitForBit) {
   ASSERT_EQ(files_under(study), files);
   EXPECT_EQ(files.size(), 24u * 8u + 3u);
   for (const fs::path& f : files) {
-    const std::string expected = read_bytes(committed / f);
-    const std::string got = read_bytes(study / f);
+    const std::string expected = read_file(committed / f);
+    const std::string got = read_file(study / f);
     if (got == expected) continue;
     // Say whether only the PNG encoding differs (a different zlib) or the pixels themselves.
     std::string detail;
@@ -118,11 +76,11 @@ class PhantomCliBadArguments : public ::testing::TestWithParam<BadArguments> {};
 
 TEST_P(PhantomCliBadArguments, ExitTwoWithAMessageAndWriteNothing) {
   const BadArguments& c = GetParam();
-  ScratchDir dir;
+  ScratchDir dir{"phantom"};
   const fs::path logs = dir.path() / "logs";
   fs::create_directories(logs);
   const std::string out = c.with_out ? "--out '" + (dir.path() / "study").string() + "' " : "";
-  const RunResult r = run_phantom(out + c.args, logs);
+  const CliRun r = run_phantom(out + c.args, logs);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find(c.message), std::string::npos) << r.err;
   EXPECT_TRUE(r.out.empty()) << r.out;
@@ -150,7 +108,7 @@ INSTANTIATE_TEST_SUITE_P(
     });
 
 TEST(PhantomCli, RefusesToReplaceANonEmptyFolderUnlessForced) {
-  ScratchDir dir;
+  ScratchDir dir{"phantom"};
   const fs::path logs = dir.path() / "logs";
   fs::create_directories(logs);
   const fs::path study = dir.path() / "study";
@@ -158,10 +116,10 @@ TEST(PhantomCli, RefusesToReplaceANonEmptyFolderUnlessForced) {
   { std::ofstream(study / "keep.txt") << "precious"; }
   const std::string small = " --size 16 --angles 2 --phases 1";
 
-  RunResult r = run_phantom("--out '" + study.string() + "'" + small, logs);
+  CliRun r = run_phantom("--out '" + study.string() + "'" + small, logs);
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("not empty"), std::string::npos) << r.err;
-  EXPECT_EQ(read_bytes(study / "keep.txt"), "precious");
+  EXPECT_EQ(read_file(study / "keep.txt"), "precious");
 
   // A trailing separator names the same folder.
   r = run_phantom("--out '" + study.string() + "/' --force" + small, logs);
@@ -182,8 +140,8 @@ TEST(PhantomCli, RefusesToReplaceANonEmptyFolderUnlessForced) {
 }
 
 TEST(PhantomCli, HelpListsTheOptions) {
-  ScratchDir dir;
-  const RunResult r = run_phantom("--help", dir.path());
+  ScratchDir dir{"phantom"};
+  const CliRun r = run_phantom("--help", dir.path());
   EXPECT_EQ(r.status, 0);
   for (const char* option :
        {"--out", "--size", "--angles", "--phases", "--seed", "--arrhythmia", "--force"})
@@ -191,3 +149,4 @@ TEST(PhantomCli, HelpListsTheOptions) {
 }
 
 }  // namespace
+}  // namespace echo4d::testing

@@ -2,16 +2,10 @@
 // (ids echoed in order, certified bounds containing closed forms, 17-digit numbers, bad lines
 // answered with errors and exit status 2), missing or invalid volumes, and images written.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <QByteArray>
 #include <QJsonArray>
-#include <QJsonDocument>
 #include <QJsonObject>
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <opencv2/core.hpp>
@@ -22,55 +16,10 @@
 
 #include "recon/grid/rect_volume.h"
 #include "recon/synthetic_volumes.h"
+#include "tests/app/cli_harness.h"
 
+namespace echo4d::testing {
 namespace {
-
-namespace fs = std::filesystem;
-
-class Scratch {
- public:
-  Scratch() {
-    static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() /
-            ("echo4d_ray_cli_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path_);
-  }
-  ~Scratch() { fs::remove_all(path_); }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-struct CliRun {
-  int status = -1;
-  std::string out, err;
-  std::vector<QJsonObject> lines;
-};
-
-CliRun run(const std::string& args, const Scratch& dir) {
-  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string command = std::string("'") + ECHO4D_BINARY + "' " + args + " >'" +
-                              out.string() + "' 2>'" + err.string() + "'";
-  const int raw = std::system(command.c_str());
-  CliRun r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = read_bytes(out);
-  r.err = read_bytes(err);
-  std::istringstream lines(r.out);
-  std::string line;
-  while (std::getline(lines, line)) {
-    const QJsonDocument doc = QJsonDocument::fromJson(QByteArray::fromStdString(line));
-    EXPECT_TRUE(doc.isObject()) << "not a JSON object: " << line;
-    r.lines.push_back(doc.object());
-  }
-  return r;
-}
 
 void write_text(const fs::path& p, const std::string& text) {
   std::ofstream(p) << text;
@@ -78,7 +27,7 @@ void write_text(const fs::path& p, const std::string& text) {
 
 // Constant σ = 0.5, ε = 2 in a 6×5×4 box with anisotropic spacing: along a ray of length L inside,
 // I = ε/σ·(1 − e^{−σL}) = 4·(1 − e^{−L/2}).
-fs::path constant_volume(const Scratch& dir) {
+fs::path constant_volume(const ScratchDir& dir) {
   const fs::path p = dir / "constant.vti";
   echo4d::grid::write_vti(
       p, echo4d::recon::constant_volume({6, 5, 4}, {1, 2, 3}, {0.5, 1, 2}, 0.5, 2.0));
@@ -86,7 +35,7 @@ fs::path constant_volume(const Scratch& dir) {
 }
 
 TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
-  Scratch dir;
+  ScratchDir dir{"ray"};
   const fs::path volume = constant_volume(dir);
   // Box: x in [1, 3.5], y in [2, 6], z in [3, 9].
   write_text(dir / "rays.jsonl",
@@ -95,17 +44,18 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
              "\n"                                                                   // skipped
              "{\"id\": [1,2], \"origin\": [2, 4, 5], \"direction\": [0, -1, 0]}\n"  // inside: L = 2
              "{\"id\": 4, \"origin\": [0, 0, 0], \"direction\": [-1, 0, 0]}\n");    // misses
-  const CliRun r = run("ray --volume '" + volume.string() + "' --method cp --tol 1e-9 --batch '" +
-                           (dir / "rays.jsonl").string() + "'",
-                       dir);
+  const JsonCliRun r =
+      run_echo4d_json("ray --volume '" + volume.string() + "' --method cp --tol 1e-9 --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.lines.size(), 4u) << r.out;
+  ASSERT_EQ(r.objects.size(), 4u) << r.out;
   const double lengths[] = {2.5, 6, 2, 0};
-  EXPECT_EQ(r.lines[0]["id"].toInt(), 1);
-  EXPECT_EQ(r.lines[1]["id"].toString(), "s");
-  EXPECT_EQ(r.lines[2]["id"].toArray(), (QJsonArray{1, 2}));
+  EXPECT_EQ(r.objects[0]["id"].toInt(), 1);
+  EXPECT_EQ(r.objects[1]["id"].toString(), "s");
+  EXPECT_EQ(r.objects[2]["id"].toArray(), (QJsonArray{1, 2}));
   for (int n = 0; n < 4; ++n) {
-    const QJsonObject& o = r.lines[n];
+    const QJsonObject& o = r.objects[n];
     const long double exact = 4.0L * -std::expm1(-0.5L * lengths[n]);
     EXPECT_LE(o["lower"].toDouble(), exact + 1e-15) << n;
     EXPECT_GE(o["upper"].toDouble(), exact - 1e-15) << n;
@@ -116,8 +66,8 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
          {"estimate", "lower", "upper", "transparency", "quadratures", "segments"})
       EXPECT_TRUE(o[key].isDouble()) << n << " " << key;
   }
-  EXPECT_EQ(r.lines[0]["segments"].toInt(), 5);  // five cells along x
-  EXPECT_EQ(r.lines[3]["segments"].toInt(), 0);
+  EXPECT_EQ(r.objects[0]["segments"].toInt(), 5);  // five cells along x
+  EXPECT_EQ(r.objects[3]["segments"].toInt(), 0);
   // 17 significant digits: 4(1 − e^{−1.25}) is not a short decimal.
   EXPECT_NE(r.out.find("\"lower\": 2.85"), std::string::npos);
   const auto at = r.out.find("\"estimate\": ") + 12;
@@ -126,24 +76,25 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
 }
 
 TEST(RayCli, PcGivesEstimateAndTransparencyOnly) {
-  Scratch dir;
+  ScratchDir dir{"ray"};
   const fs::path volume = constant_volume(dir);
   write_text(dir / "rays.jsonl", "{\"id\": 7, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
-  const CliRun r = run("ray --volume '" + volume.string() + "' --method pc --step 0.1 --batch '" +
-                           (dir / "rays.jsonl").string() + "'",
-                       dir);
+  const JsonCliRun r =
+      run_echo4d_json("ray --volume '" + volume.string() + "' --method pc --step 0.1 --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.lines.size(), 1u);
-  EXPECT_EQ(r.lines[0]["id"].toInt(), 7);
+  ASSERT_EQ(r.objects.size(), 1u);
+  EXPECT_EQ(r.objects[0]["id"].toInt(), 7);
   // pc is exact for a constant volume.
-  EXPECT_NEAR(r.lines[0]["estimate"].toDouble(), 4 * -std::expm1(-1.25), 1e-13);
-  EXPECT_NEAR(r.lines[0]["transparency"].toDouble(), std::exp(-1.25), 1e-13);
-  EXPECT_FALSE(r.lines[0].contains("lower"));
-  EXPECT_FALSE(r.lines[0].contains("upper"));
+  EXPECT_NEAR(r.objects[0]["estimate"].toDouble(), 4 * -std::expm1(-1.25), 1e-13);
+  EXPECT_NEAR(r.objects[0]["transparency"].toDouble(), std::exp(-1.25), 1e-13);
+  EXPECT_FALSE(r.objects[0].contains("lower"));
+  EXPECT_FALSE(r.objects[0].contains("upper"));
 }
 
 TEST(RayCli, BadLinesGetErrorsTheOthersAreAnsweredExitTwo) {
-  Scratch dir;
+  ScratchDir dir{"ray"};
   const fs::path volume = constant_volume(dir);
   write_text(dir / "rays.jsonl",
              "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n"
@@ -154,38 +105,42 @@ TEST(RayCli, BadLinesGetErrorsTheOthersAreAnsweredExitTwo) {
              "{\"id\": 6, \"origin\": [0, \"x\", 6], \"direction\": [1, 0, 0]}\n"
              "[1, 2, 3]\n"
              "{\"id\": 8, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
-  const CliRun r = run("ray --volume '" + volume.string() + "' --method cp --tol 1e-6 --batch '" +
-                           (dir / "rays.jsonl").string() + "'",
-                       dir);
+  const JsonCliRun r =
+      run_echo4d_json("ray --volume '" + volume.string() + "' --method cp --tol 1e-6 --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   EXPECT_EQ(r.status, 2);
-  ASSERT_EQ(r.lines.size(), 8u) << r.out;
-  EXPECT_TRUE(r.lines[0].contains("lower"));
-  EXPECT_TRUE(r.lines[7].contains("lower"));
-  EXPECT_EQ(r.lines[7]["id"].toInt(), 8);
+  ASSERT_EQ(r.objects.size(), 8u) << r.out;
+  EXPECT_TRUE(r.objects[0].contains("lower"));
+  EXPECT_TRUE(r.objects[7].contains("lower"));
+  EXPECT_EQ(r.objects[7]["id"].toInt(), 8);
   const char* fragments[] = {"line 2", "origin", "non-zero", "missing \"origin\"",
                              "origin", "object"};
   for (int n = 1; n <= 6; ++n) {
-    ASSERT_TRUE(r.lines[n].contains("error")) << n;
-    EXPECT_NE(r.lines[n]["error"].toString().toStdString().find(fragments[n - 1]),
+    ASSERT_TRUE(r.objects[n].contains("error")) << n;
+    EXPECT_NE(r.objects[n]["error"].toString().toStdString().find(fragments[n - 1]),
               std::string::npos)
-        << r.lines[n]["error"].toString().toStdString();
-    EXPECT_FALSE(r.lines[n].contains("lower"));
+        << r.objects[n]["error"].toString().toStdString();
+    EXPECT_FALSE(r.objects[n].contains("lower"));
   }
-  EXPECT_TRUE(r.lines[1]["id"].isNull());  // unparseable: no id to echo
-  EXPECT_EQ(r.lines[2]["id"].toInt(), 3);
+  EXPECT_TRUE(r.objects[1]["id"].isNull());  // unparseable: no id to echo
+  EXPECT_EQ(r.objects[2]["id"].toInt(), 3);
 }
 
 TEST(RayCli, MissingOrInvalidVolumeAndBadArgumentsExitTwo) {
-  Scratch dir;
+  ScratchDir dir{"ray"};
   write_text(dir / "rays.jsonl", "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
   const std::string batch = " --batch '" + (dir / "rays.jsonl").string() + "'";
-  CliRun r = run(
-      "ray --volume '" + (dir / "absent.vti").string() + "' --method cp --tol 1e-3" + batch, dir);
+  JsonCliRun r = run_echo4d_json(
+      "ray --volume '" + (dir / "absent.vti").string() + "' --method cp --tol 1e-3" + batch,
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("absent.vti"), std::string::npos) << r.err;
   EXPECT_TRUE(r.out.empty());
   write_text(dir / "bad.vti", "<VTKFile type=\"ImageData\"> broken");
-  r = run("ray --volume '" + (dir / "bad.vti").string() + "' --method cp --tol 1e-3" + batch, dir);
+  r = run_echo4d_json(
+      "ray --volume '" + (dir / "bad.vti").string() + "' --method cp --tol 1e-3" + batch,
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("bad.vti"), std::string::npos) << r.err;
   const fs::path volume = constant_volume(dir);
@@ -193,23 +148,24 @@ TEST(RayCli, MissingOrInvalidVolumeAndBadArgumentsExitTwo) {
   for (const std::string& args :
        {v + " --method cp --tol -1" + batch, v + " --method cp --tol 1e-3 --step 0.5" + batch,
         v + " --method pc --tol 1e-3" + batch, v + " --method cp --tol 1e-3"}) {
-    r = run(args, dir);
+    r = run_echo4d_json(args, dir.path());
     EXPECT_EQ(r.status, 2) << args << "\n" << r.err;
     EXPECT_FALSE(r.err.empty()) << args;
   }
   // One ray without a batch file.
-  r = run(v + " --method cp --tol 1e-6 --origin 0,4,6 --direction 1,0,0", dir);
+  r = run_echo4d_json(v + " --method cp --tol 1e-6 --origin 0,4,6 --direction 1,0,0", dir.path());
   EXPECT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.lines.size(), 1u);
-  EXPECT_NEAR(r.lines[0]["estimate"].toDouble(), 4 * -std::expm1(-1.25), 1e-6);
+  ASSERT_EQ(r.objects.size(), 1u);
+  EXPECT_NEAR(r.objects[0]["estimate"].toDouble(), 4 * -std::expm1(-1.25), 1e-6);
 }
 
 TEST(RenderCli, WritesExrLayersAndPngCertifiedToTheTolerance) {
-  Scratch dir;
+  ScratchDir dir{"ray"};
   const fs::path volume = dir / "ct.vti";
   echo4d::grid::write_vti(volume, echo4d::recon::ct_phantom({40, 30, 24}));
   const std::string base = "render --volume '" + volume.string() + "' --size 48x32 ";
-  CliRun r = run(base + "--method cp --rel-tol 0.01 --out '" + (dir / "a.png").string() + "'", dir);
+  JsonCliRun r = run_echo4d_json(
+      base + "--method cp --rel-tol 0.01 --out '" + (dir / "a.png").string() + "'", dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   const cv::Mat png = cv::imread((dir / "a.png").string(), cv::IMREAD_UNCHANGED);
   ASSERT_EQ(png.cols, 48);
@@ -218,28 +174,32 @@ TEST(RenderCli, WritesExrLayersAndPngCertifiedToTheTolerance) {
   cv::minMaxLoc(png, &lo, &hi);
   EXPECT_EQ(hi, 255);  // scaled to the brightest pixel
   EXPECT_EQ(lo, 0);    // the corners see no volume
-  r = run(base + "--method cp --tol 1e-3 --camera 'eye=20,15,80;at=20,15,12;fov=35' --out '" +
-              (dir / "a.exr").string() + "'",
-          dir);
+  r = run_echo4d_json(
+      base + "--method cp --tol 1e-3 --camera 'eye=20,15,80;at=20,15,12;fov=35' --out '" +
+          (dir / "a.exr").string() + "'",
+      dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   // Read back independently of render/image_io: OpenCV's EXR reader is not built with every
   // Debian OpenCV, so check the file is a real EXR by its magic number and size.
-  const std::string exr = read_bytes(dir / "a.exr");
+  const std::string exr = read_file(dir / "a.exr");
   ASSERT_GT(exr.size(), 4u);
   EXPECT_EQ(static_cast<unsigned char>(exr[0]), 0x76);
   EXPECT_EQ(static_cast<unsigned char>(exr[1]), 0x2f);
   for (const char* layer : {"estimate", "lower", "upper", "error"})
     EXPECT_NE(exr.find(layer), std::string::npos) << layer;
-  r = run(base + "--method pc --tol 1e-3 --out '" + (dir / "b.png").string() + "'", dir);
+  r = run_echo4d_json(base + "--method pc --tol 1e-3 --out '" + (dir / "b.png").string() + "'",
+                      dir.path());
   EXPECT_EQ(r.status, 2);
-  r = run(base + "--method cp --tol 1e-3 --out '" + (dir / "b.tiff").string() + "'", dir);
+  r = run_echo4d_json(base + "--method cp --tol 1e-3 --out '" + (dir / "b.tiff").string() + "'",
+                      dir.path());
   EXPECT_EQ(r.status, 2);
-  r = run(
+  r = run_echo4d_json(
       base + "--method cp --tol 1e-3 --camera 'zoom=3' --out '" + (dir / "b.png").string() + "'",
-      dir);
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("zoom"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "b.png"));
 }
 
 }  // namespace
+}  // namespace echo4d::testing

@@ -4,15 +4,9 @@
 // the chord's midpoint), the coverage file found by the study's naming or given explicitly, and
 // bad invocations answered with exit status 2 and a message.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
-#include <QByteArray>
-#include <QJsonDocument>
 #include <QJsonObject>
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -21,57 +15,13 @@
 
 #include "recon/grid/cylindrical.h"
 #include "recon/grid/nrrd_io.h"
+#include "tests/app/cli_harness.h"
 
+namespace echo4d::testing {
 namespace {
 
-namespace fs = std::filesystem;
 using echo4d::grid::CylindricalGrid;
 using echo4d::grid::CylindricalVolume;
-
-class Scratch {
- public:
-  Scratch() {
-    static std::atomic<int> counter{0};
-    path_ = fs::temp_directory_path() /
-            ("echo4d_ray_cyl_cli_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::create_directories(path_);
-  }
-  ~Scratch() { fs::remove_all(path_); }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-struct CliRun {
-  int status = -1;
-  std::string out, err;
-  std::vector<QJsonObject> lines;
-};
-
-CliRun run(const std::string& args, const Scratch& dir) {
-  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
-  const std::string command = std::string("'") + ECHO4D_BINARY + "' " + args + " >'" +
-                              out.string() + "' 2>'" + err.string() + "'";
-  const int raw = std::system(command.c_str());
-  CliRun r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = read_bytes(out);
-  r.err = read_bytes(err);
-  std::istringstream lines(r.out);
-  std::string line;
-  while (std::getline(lines, line)) {
-    const QJsonDocument doc = QJsonDocument::fromJson(QByteArray::fromStdString(line));
-    EXPECT_TRUE(doc.isObject()) << "not a JSON object: " << line;
-    r.lines.push_back(doc.object());
-  }
-  return r;
-}
 
 CylindricalGrid test_grid() {
   CylindricalGrid g;
@@ -89,7 +39,7 @@ constexpr double kSigma = 0.5, kEmission = 2.0;
 constexpr double kSlope = 0.25, kIntercept = 1.0;  // linear case: ε = 1 + 0.25·y, σ = 0
 
 // Writes the fields and coverage files (study naming: NAME.nrrd + NAME_coverage.nrrd).
-fs::path write_volume(const Scratch& dir, const std::string& name, bool linear) {
+fs::path write_volume(const ScratchDir& dir, const std::string& name, bool linear) {
   const CylindricalGrid g = test_grid();
   CylindricalVolume v(g, {"absorption", "emission"});
   for (int k = 0; k < g.nphi; ++k)
@@ -140,22 +90,22 @@ const std::vector<TestRay> kRays = {
 };
 
 TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
-  Scratch dir;
+  ScratchDir dir{"ray_cyl"};
   const fs::path volume = write_volume(dir, "phase_00", false);
   std::string batch;
   for (std::size_t n = 0; n < kRays.size(); ++n)
     batch += ray_line(static_cast<int>(n), kRays[n].o, kRays[n].d);
   std::ofstream(dir / "rays.jsonl") << batch;
   const double tol = 1e-6;
-  const CliRun r =
-      run("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-6 --batch '" +
-              (dir / "rays.jsonl").string() + "'",
-          dir);
+  const JsonCliRun r =
+      run_echo4d_json("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-6 --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.lines.size(), kRays.size());
+  ASSERT_EQ(r.objects.size(), kRays.size());
   for (std::size_t n = 0; n < kRays.size(); ++n) {
     SCOPED_TRACE("ray " + std::to_string(n));
-    const QJsonObject& line = r.lines[n];
+    const QJsonObject& line = r.objects[n];
     EXPECT_EQ(line.value("id").toInt(), static_cast<int>(n));
     double t0, t1;
     chord(kRays[n].o, kRays[n].d, t0, t1);
@@ -169,22 +119,23 @@ TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
   }
 
   // cylpc: a constant medium is integrated exactly by constant pieces (up to rounding).
-  const CliRun pc = run("ray --volume '" + volume.string() + "' --method cylpc --batch '" +
-                            (dir / "rays.jsonl").string() + "'",
-                        dir);
+  const JsonCliRun pc =
+      run_echo4d_json("ray --volume '" + volume.string() + "' --method cylpc --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   ASSERT_EQ(pc.status, 0) << pc.err;
-  ASSERT_EQ(pc.lines.size(), kRays.size());
+  ASSERT_EQ(pc.objects.size(), kRays.size());
   for (std::size_t n = 0; n < kRays.size(); ++n) {
     double t0, t1;
     chord(kRays[n].o, kRays[n].d, t0, t1);
-    EXPECT_NEAR(pc.lines[n].value("estimate").toDouble(),
+    EXPECT_NEAR(pc.objects[n].value("estimate").toDouble(),
                 kEmission / kSigma * -std::expm1(-kSigma * (t1 - t0)), 1e-12);
-    EXPECT_FALSE(pc.lines[n].contains("lower"));
+    EXPECT_FALSE(pc.objects[n].contains("lower"));
   }
 }
 
 TEST(RayCylCli, LinearEmissionClosedFormWithExplicitCoverage) {
-  Scratch dir;
+  ScratchDir dir{"ray_cyl"};
   const fs::path volume = write_volume(dir, "linear", true);
   fs::rename(dir / "linear_coverage.nrrd", dir / "mask.nrrd");  // not the default name
   const TestRay& ray = kRays[1];
@@ -193,62 +144,66 @@ TEST(RayCylCli, LinearEmissionClosedFormWithExplicitCoverage) {
   args << "ray --volume '" << volume.string() << "' --coverage '" << (dir / "mask.nrrd").string()
        << "' --method cylcp --tol 1e-4 --origin " << ray.o[0] << "," << ray.o[1] << "," << ray.o[2]
        << " --direction " << ray.d[0] << "," << ray.d[1] << "," << ray.d[2];
-  const CliRun r = run(args.str(), dir);
+  const JsonCliRun r = run_echo4d_json(args.str(), dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.lines.size(), 1u);
+  ASSERT_EQ(r.objects.size(), 1u);
   double t0, t1;
   chord(ray.o, ray.d, t0, t1);
   const double norm = std::sqrt(ray.d[0] * ray.d[0] + ray.d[1] * ray.d[1] + ray.d[2] * ray.d[2]);
   const double y_mid = ray.o[1] + 0.5 * (t0 + t1) * ray.d[1] / norm;
   const double exact = (t1 - t0) * (kIntercept + kSlope * y_mid);
-  EXPECT_LE(r.lines[0].value("lower").toDouble(), exact);
-  EXPECT_GE(r.lines[0].value("upper").toDouble(), exact);
-  EXPECT_LE(r.lines[0].value("upper").toDouble() - r.lines[0].value("lower").toDouble(), 1e-4);
+  EXPECT_LE(r.objects[0].value("lower").toDouble(), exact);
+  EXPECT_GE(r.objects[0].value("upper").toDouble(), exact);
+  EXPECT_LE(r.objects[0].value("upper").toDouble() - r.objects[0].value("lower").toDouble(), 1e-4);
   // σ = 0: T = 1, enclosed within the outward rounding of compositing (each interval product
   // steps one ulp down, over ~1e4 pieces at this tolerance).
-  EXPECT_GE(r.lines[0].value("transparency_lower").toDouble(), 1 - 1e-9);
-  EXPECT_EQ(r.lines[0].value("transparency_upper").toDouble(), 1.0);
+  EXPECT_GE(r.objects[0].value("transparency_lower").toDouble(), 1 - 1e-9);
+  EXPECT_EQ(r.objects[0].value("transparency_upper").toDouble(), 1.0);
 }
 
 TEST(RayCylCli, BadInvocationsAreExitStatusTwo) {
-  Scratch dir;
+  ScratchDir dir{"ray_cyl"};
   const fs::path volume = write_volume(dir, "phase_00", false);
   const std::string one_ray = " --origin -20,0,0.5 --direction 1,0,0";
   // No coverage file under the default name.
   fs::copy_file(volume, dir / "lonely.nrrd");
-  CliRun r = run(
+  JsonCliRun r = run_echo4d_json(
       "ray --volume '" + (dir / "lonely.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray,
-      dir);
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("lonely_coverage.nrrd"), std::string::npos) << r.err;
   // Options of other methods.
-  r = run(
+  r = run_echo4d_json(
       "ray --volume '" + volume.string() + "' --method cylcp --tol 1e-3 --rule simpson" + one_ray,
-      dir);
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("--rule"), std::string::npos) << r.err;
-  r = run("ray --volume '" + volume.string() + "' --method cylpc --tol 1e-3" + one_ray, dir);
+  r = run_echo4d_json("ray --volume '" + volume.string() + "' --method cylpc --tol 1e-3" + one_ray,
+                      dir.path());
   EXPECT_EQ(r.status, 2);
-  r = run("ray --volume '" + volume.string() + "' --method cylcp" + one_ray, dir);  // no --tol
+  r = run_echo4d_json("ray --volume '" + volume.string() + "' --method cylcp" + one_ray,
+                      dir.path());  // no --tol
   EXPECT_EQ(r.status, 2);
   // A bad line among good ones: answered in place, exit status 2.
   std::ofstream(dir / "rays.jsonl") << ray_line(7, kRays[0].o, kRays[0].d) << "{not json\n";
-  r = run("ray --volume '" + volume.string() + "' --method cylpc --batch '" +
-              (dir / "rays.jsonl").string() + "'",
-          dir);
+  r = run_echo4d_json("ray --volume '" + volume.string() + "' --method cylpc --batch '" +
+                          (dir / "rays.jsonl").string() + "'",
+                      dir.path());
   EXPECT_EQ(r.status, 2);
-  ASSERT_EQ(r.lines.size(), 2u);
-  EXPECT_EQ(r.lines[0].value("id").toInt(), 7);
-  EXPECT_TRUE(r.lines[1].contains("error"));
+  ASSERT_EQ(r.objects.size(), 2u);
+  EXPECT_EQ(r.objects[0].value("id").toInt(), 7);
+  EXPECT_TRUE(r.objects[1].contains("error"));
   // A mapped-intensity volume (no absorption/emission fields) is refused with the field names.
   CylindricalVolume echo(test_grid(), {"intensity"});
   echo4d::grid::write_nrrd_fields(dir / "echo.nrrd", echo, 0, echo4d::grid::NrrdEncoding::raw);
   echo4d::grid::write_nrrd_coverage(dir / "echo_coverage.nrrd", echo, 0,
                                     echo4d::grid::NrrdEncoding::raw);
-  r = run("ray --volume '" + (dir / "echo.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray,
-          dir);
+  r = run_echo4d_json(
+      "ray --volume '" + (dir / "echo.nrrd").string() + "' --method cylcp --tol 1e-3" + one_ray,
+      dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("absorption"), std::string::npos) << r.err;
 }
 
 }  // namespace
+}  // namespace echo4d::testing

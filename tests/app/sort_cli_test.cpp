@@ -2,8 +2,6 @@
 // exports; the export reads back with VTK's own .vts reader at the cylindrical grid's Cartesian
 // points; bad input gives exit status 2, a message naming the problem, and no output at all.
 #include <gtest/gtest.h>
-#include <sys/wait.h>
-#include <unistd.h>
 #include <vtkDataArray.h>
 #include <vtkNew.h>
 #include <vtkPointData.h>
@@ -13,9 +11,7 @@
 
 #include <QFile>
 #include <QXmlStreamReader>
-#include <atomic>
 #include <cmath>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <initializer_list>
@@ -24,53 +20,10 @@
 #include <string>
 
 #include "acquisition/study.h"
+#include "tests/app/cli_harness.h"
 
+namespace echo4d::testing {
 namespace {
-
-namespace fs = std::filesystem;
-
-class ScratchDir {
- public:
-  ScratchDir() {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ =
-        fs::temp_directory_path() / ("echo4d_sort_cli_" + std::string(info->name()) + "_" +
-                                     std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
-
-struct RunResult {
-  int status = -1;
-  std::string out, err;
-};
-
-// Runs `echo4d ARGS`, capturing stdout and stderr in files in `logs`.
-RunResult run(const std::string& args, const fs::path& logs) {
-  const fs::path out = logs / "stdout.txt", err = logs / "stderr.txt";
-  const std::string command = std::string("'") + ECHO4D_BINARY + "' " + args + " >'" +
-                              out.string() + "' 2>'" + err.string() + "'";
-  const int raw = std::system(command.c_str());
-  RunResult r;
-  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
-  r.out = read_bytes(out);
-  r.err = read_bytes(err);
-  fs::remove(out);
-  fs::remove(err);
-  return r;
-}
 
 std::set<std::string> listing(const fs::path& dir) {
   std::set<std::string> out;
@@ -87,17 +40,18 @@ std::string sort_args(const fs::path& raw, const fs::path& out) {
 }
 
 TEST(SortCli, SortsAndExportsTheSampleStudy) {
-  ScratchDir dir;
-  const std::string manifest_before = read_bytes(kSample / "manifest.csv");
+  ScratchDir dir{"sort"};
+  const std::string manifest_before = read_file(kSample / "manifest.csv");
   const auto sample_before = listing(kSample);
   const fs::path study = dir.path() / "study", pvd = dir.path() / "pvd";
-  RunResult r = run(sort_args(kSample, study) + " --encoding gzip", dir.path());
+  CliRun r = run_echo4d(sort_args(kSample, study) + " --encoding gzip", dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find("192 of 192 frames sorted into 8 phases"), std::string::npos) << r.out;
-  EXPECT_EQ(read_bytes(kSample / "manifest.csv"), manifest_before);  // inputs untouched
+  EXPECT_EQ(read_file(kSample / "manifest.csv"), manifest_before);  // inputs untouched
   EXPECT_EQ(listing(kSample), sample_before);
 
-  r = run("export --study '" + study.string() + "' --pvd '" + pvd.string() + "'", dir.path());
+  r = run_echo4d("export --study '" + study.string() + "' --pvd '" + pvd.string() + "'",
+                 dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
 
   const echo4d::acquisition::Study s = echo4d::acquisition::read_study(study);
@@ -154,11 +108,12 @@ TEST(SortCli, SortsAndExportsTheSampleStudy) {
 }
 
 TEST(SortCli, EkgGatingFromTheCommandLine) {
-  ScratchDir dir;
+  ScratchDir dir{"sort"};
   const fs::path study = dir.path() / "study";
-  const RunResult r = run(sort_args(kSample, study) + " --ekg '" + (kSample / "ekg.csv").string() +
-                              "' --phases 8 --interval-s 0.1 --arrhythmia-tolerance 20%",
-                          dir.path());
+  const CliRun r =
+      run_echo4d(sort_args(kSample, study) + " --ekg '" + (kSample / "ekg.csv").string() +
+                     "' --phases 8 --interval-s 0.1 --arrhythmia-tolerance 20%",
+                 dir.path());
   ASSERT_EQ(r.status, 0) << r.err;
   const auto s = echo4d::acquisition::read_study(study);
   ASSERT_EQ(s.record.phases.size(), 8u);
@@ -171,13 +126,13 @@ TEST(SortCli, EkgGatingFromTheCommandLine) {
 
 // Each bad input: exit status 2, the message, and nothing written next to the output.
 TEST(SortCli, BadInputFailsWithAMessageAndWritesNothing) {
-  ScratchDir dir;
+  ScratchDir dir{"sort"};
   const fs::path raw = dir.path() / "raw";
   fs::copy(kSample, raw, fs::copy_options::recursive);
   const fs::path out = dir.path() / "study";
   const auto before = listing(dir.path());
   auto expect_failure = [&](const std::string& args, std::initializer_list<std::string> needles) {
-    const RunResult r = run(args, dir.path());
+    const CliRun r = run_echo4d(args, dir.path());
     EXPECT_EQ(r.status, 2) << args << "\n" << r.err;
     for (const auto& needle : needles)
       EXPECT_NE(r.err.find(needle), std::string::npos) << "wanted '" << needle << "' in:\n"
@@ -191,7 +146,7 @@ TEST(SortCli, BadInputFailsWithAMessageAndWritesNothing) {
   expect_failure(sort_args(raw, out) + " --ekg '" + (raw / "ekg.csv").string() + "' --phases 8",
                  {"missing required option --interval-s"});
 
-  const std::string manifest = read_bytes(raw / "manifest.csv");
+  const std::string manifest = read_file(raw / "manifest.csv");
   auto with_manifest = [&](const std::string& text, std::initializer_list<std::string> needles) {
     std::ofstream(raw / "manifest.csv", std::ios::binary) << text;
     expect_failure(sort_args(raw, out), needles);
@@ -216,3 +171,4 @@ TEST(SortCli, BadInputFailsWithAMessageAndWritesNothing) {
 }
 
 }  // namespace
+}  // namespace echo4d::testing
