@@ -75,6 +75,33 @@ TEST(RayCli, CpAnswersEveryLineInOrderWithCertifiedBounds) {
   EXPECT_GE(digits.size(), 17u) << digits;
 }
 
+TEST(RayCli, AebAndFtbContainTheClosedFormThroughTheCommandLine) {
+  ScratchDir dir{"ray"};
+  const fs::path volume = constant_volume(dir);
+  write_text(dir / "rays.jsonl",
+             "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [2, 0, 0]}\n"     // L = 2.5
+             "{\"id\": 2, \"origin\": [2, 4, 5], \"direction\": [0, -1, 0]}\n"    // inside: L = 2
+             "{\"id\": 3, \"origin\": [0, 0, 0], \"direction\": [-1, 0, 0]}\n");  // misses
+  const double lengths[] = {2.5, 2, 0};
+  for (const char* method : {"aeb", "ftb"}) {
+    const JsonCliRun r = run_echo4d_json("ray --volume " + quoted(volume) + " --method " + method +
+                                             " --tol 1e-9 --batch " + quoted(dir / "rays.jsonl"),
+                                         dir.path());
+    ASSERT_EQ(r.status, 0) << method << ": " << r.err;
+    ASSERT_EQ(r.objects.size(), 3u) << r.out;
+    for (int n = 0; n < 3; ++n) {
+      const QJsonObject& o = r.objects[n];
+      EXPECT_EQ(o["id"].toInt(), n + 1);
+      const long double exact = 4.0L * -std::expm1(-0.5L * lengths[n]);
+      // The long-double closed form is exact to ~1e-19; 1e-15 only absorbs its own rounding.
+      EXPECT_LE(o["lower"].toDouble(), exact + 1e-15) << method << " " << n;
+      EXPECT_GE(o["upper"].toDouble(), exact - 1e-15) << method << " " << n;
+      EXPECT_LE(o["upper"].toDouble() - o["lower"].toDouble(), 1e-9) << method << " " << n;
+      EXPECT_TRUE(o["met"].toBool()) << method << " " << n;
+    }
+  }
+}
+
 TEST(RayCli, PcGivesEstimateAndTransparencyOnly) {
   ScratchDir dir{"ray"};
   const fs::path volume = constant_volume(dir);
