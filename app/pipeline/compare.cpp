@@ -210,6 +210,7 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
     rect = recon::resample_to_rectilinear(mapped, options.resample);
     out.resample_seconds = seconds_since(start);
     out.rect_samples = rect.sample_count();
+    out.samples_per_cell = recon::samples_per_cell_histogram(mapped.grid(), rect, 16);
   }
 
   // One camera for every method, framed on the sampled cylinder.
@@ -352,6 +353,9 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
     phase["mapping_seconds"] = p.mapping_seconds;
     phase["resample_seconds"] = p.resample_seconds;
     phase["rect_samples"] = static_cast<double>(p.rect_samples);
+    QJsonArray histogram;
+    for (std::size_t n : p.samples_per_cell) histogram.append(static_cast<double>(n));
+    phase["rect_cells_by_cylindrical_samples"] = histogram;
     phase["methods"] = methods;
     rows.append(phase);
   }

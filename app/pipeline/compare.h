@@ -64,6 +64,9 @@ struct PhaseOutcome {
   double mapping_seconds = 0;    // echo → σ, ε
   double resample_seconds = 0;   // cylindrical → rectilinear
   std::size_t rect_samples = 0;  // resampled grid size
+  // Thesis Fig. 6.5: histogram[n] = rectilinear cells holding n cylindrical samples (last bin:
+  // that many or more); empty when no resample-* method ran.
+  std::vector<std::size_t> samples_per_cell;
   std::vector<MethodOutcome> methods;
 };
 

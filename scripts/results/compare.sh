@@ -35,6 +35,18 @@ cp "$work/demo/report.json" docs/results/compare/report.json
   echo
   echo "![montage](compare/montage.png)"
   echo
+  echo "Thesis Fig. 6.5, resampling at the radial spacing: rectilinear cells by the number of"
+  echo "cylindrical samples inside them (phase 0; last bin: 16 or more). Most cells of the box hold"
+  echo "none (the periphery, where arcs r·Δφ exceed the cell), while cells at the core hold many:"
+  echo
+  /usr/bin/python3 - "$work/demo/report.json" <<'PY'
+import json, sys
+h = json.load(open(sys.argv[1]))["phases"][0]["rect_cells_by_cylindrical_samples"]
+print("| samples per cell | " + " | ".join(str(n) if n < 16 else "16+" for n in range(len(h))) + " |")
+print("|" + "---|" * (len(h) + 1))
+print("| cells | " + " | ".join(str(v) for v in h) + " |")
+PY
+  echo
   echo "Full numbers: \`compare/report.csv\`, \`compare/report.json\` (formats in docs/formats.md §6)."
 } > docs/results/compare.md
 echo "wrote docs/results/compare.md"

@@ -79,6 +79,10 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
       brightest = std::max(brightest, static_cast<double>(ref["estimate"][n]));
     }
     ASSERT_GT(brightest, 0) << "the heart is in the picture";
+    // Thesis Fig. 6.5 counts: an empty periphery (cells without a cylindrical sample) exists.
+    const QJsonArray histogram = phase["rect_cells_by_cylindrical_samples"].toArray();
+    ASSERT_EQ(histogram.size(), 17);
+    EXPECT_GT(histogram[0].toDouble(), 0.0);
     const double grey = brightest / 255.0;
     EXPECT_NEAR(phase["grey_level"].toDouble(), grey, 1e-12 * grey);
     for (const auto& mv : phase["methods"].toArray()) {
