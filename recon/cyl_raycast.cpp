@@ -30,12 +30,6 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 // p + w·(q − p) within ~3u of max(|p|, |q|)) with a factor 2 of margin: 18u.
 constexpr double kTrilinearMargin = 18 * kU;
 
-double constant_piece_intensity(double sigma, double emission, double length) {
-  const double optical_depth = sigma * length;
-  if (optical_depth < 1e-300) return emission * length;
-  return emission * (-std::expm1(-optical_depth)) / sigma;
-}
-
 }  // namespace
 
 CylField::CylField(const grid::CylindricalVolume& volume) : volume_(&volume) {
@@ -387,27 +381,13 @@ PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptio
   const grid::CylindricalGrid& grid = field.grid();
   const CylClip clip = clip_to_cylinder(grid, ray);
   if (!clip.hit) return result;
-  const double span = clip.t_exit - clip.t_enter;
-  const long steps = std::max(1L, static_cast<long>(std::ceil(span / options.step)));
-  double intensity = 0, transparency = 1;
-  for (long s = 0; s < steps; ++s) {
-    // Step ends from the step index, not by accumulation, so no drift over long rays.
-    const double a = clip.t_enter + static_cast<double>(s) * options.step;
-    const double b = s + 1 == steps ? clip.t_exit : std::min(a + options.step, clip.t_exit);
-    if (!(b > a)) continue;
-    const Eigen::Vector3d p = ray.origin + 0.5 * (a + b) * ray.direction;
-    const Eigen::Vector3d cyl = grid::cylindrical_from_cartesian(p);
-    const Eigen::Vector3d index = grid.to_index(cyl.x(), cyl.y(), cyl.z());
-    double sigma, emission;
-    field.sample(index.x(), index.y(), index.z(), sigma, emission);
-    const double length = b - a;
-    intensity += transparency * constant_piece_intensity(sigma, emission, length);
-    transparency *= std::exp(-sigma * length);
-  }
-  result.intensity = intensity;
-  result.transparency = transparency;
-  result.samples = steps;
-  return result;
+  return march_piecewise_constant(
+      clip.t_enter, clip.t_exit, options.step, [&](double t, double& sigma, double& emission) {
+        const Eigen::Vector3d cyl =
+            grid::cylindrical_from_cartesian(ray.origin + t * ray.direction);
+        const Eigen::Vector3d index = grid.to_index(cyl.x(), cyl.y(), cyl.z());
+        field.sample(index.x(), index.y(), index.z(), sigma, emission);
+      });
 }
 
 render::Image render_cylcp(const CylField& field, const render::Camera& camera, int width,
@@ -423,11 +403,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
   for (std::size_t n = 0; n < results.size(); ++n) {
     const CylCpResult& r = results[n];
     layers.store(n, r.intensity);
-    s.quadratures += r.pieces;
-    s.segments += r.segments;
-    s.unmet_pixels += r.met ? 0 : 1;
-    s.widest_error = std::max(s.widest_error, r.intensity.upper - r.intensity.lower);
-    s.brightest_lower = std::max(s.brightest_lower, r.intensity.lower);
+    s.add(r.pieces, r.segments, r.met, r.intensity);
   }
   if (stats) *stats = s;
   return image;

@@ -42,13 +42,6 @@ double trilinear(const std::array<double, 8>& v, const Eigen::Vector3d& p) {
   return (c00 * (1 - y) + c10 * y) * (1 - z) + (c01 * (1 - y) + c11 * y) * z;
 }
 
-// (1 − e^{−σΔ})/σ · ε with its σ → 0 limit εΔ; never 0/0.
-double constant_piece_intensity(double sigma, double emission, double length) {
-  const double optical_depth = sigma * length;
-  if (optical_depth < 1e-300) return emission * length;
-  return emission * (-std::expm1(-optical_depth)) / sigma;
-}
-
 // Upper bounds of one segment's I and T from the cell's corner extremes: along the segment
 // σ >= σ_min and ε <= ε_max (a trilinear value lies between its corners), so
 // I <= ε_max · min(L, 1/σ_min) and T <= e^{−σ_min L}, each rounded up.
@@ -165,24 +158,12 @@ PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const P
   const Eigen::Vector3d grid_origin = volume.to_grid(ray.origin);
   const Eigen::Vector3d grid_direction =
       (ray.direction.array() / volume.spacing().array()).matrix();
-  const double span = clip.t_exit - clip.t_enter;
-  const long steps = std::max(1L, static_cast<long>(std::ceil(span / options.step)));
-  double intensity = 0, transparency = 1;
-  for (long s = 0; s < steps; ++s) {
-    // Step ends from the step index, not by accumulation, so no drift over long rays.
-    const double a = clip.t_enter + static_cast<double>(s) * options.step;
-    const double b = s + 1 == steps ? clip.t_exit : std::min(a + options.step, clip.t_exit);
-    if (!(b > a)) continue;
-    const double mid = 0.5 * (a + b);
-    const auto sample = volume.sample_grid(grid_origin + mid * grid_direction);
-    const double length = b - a;
-    intensity += transparency * constant_piece_intensity(sample.sigma, sample.emission, length);
-    transparency *= std::exp(-sample.sigma * length);
-  }
-  result.intensity = intensity;
-  result.transparency = transparency;
-  result.samples = steps;
-  return result;
+  return march_piecewise_constant(
+      clip.t_enter, clip.t_exit, options.step, [&](double t, double& sigma, double& emission) {
+        const auto sample = volume.sample_grid(grid_origin + t * grid_direction);
+        sigma = sample.sigma;
+        emission = sample.emission;
+      });
 }
 
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
@@ -198,11 +179,7 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
   for (std::size_t n = 0; n < results.size(); ++n) {
     const CpResult& r = results[n];
     layers.store(n, r.intensity);
-    s.quadratures += r.quadratures;
-    s.segments += r.segments;
-    s.unmet_pixels += r.met ? 0 : 1;
-    s.widest_error = std::max(s.widest_error, r.intensity.upper - r.intensity.lower);
-    s.brightest_lower = std::max(s.brightest_lower, r.intensity.lower);
+    s.add(r.quadratures, r.segments, r.met, r.intensity);
   }
   if (stats) *stats = s;
   return image;

@@ -9,6 +9,9 @@
 // Both integrate the whole intersection of the ray (t >= 0) with the volume's box.
 #pragma once
 
+#include <algorithm>
+#include <cmath>
+
 #include "recon/grid/rect_volume.h"
 #include "render/camera.h"
 #include "render/compositing.h"
@@ -58,7 +61,51 @@ struct RenderStats {
   long unmet_pixels = 0;       // cp: pixels whose interval is wider than the tolerance
   double widest_error = 0;     // cp: max (upper - lower) over pixels
   double brightest_lower = 0;  // cp: max lower bound over pixels
+
+  // Accounts for one certified pixel.
+  void add(long pixel_quadratures, long pixel_segments, bool met,
+           const render::Amended& intensity) {
+    quadratures += pixel_quadratures;
+    segments += pixel_segments;
+    unmet_pixels += met ? 0 : 1;
+    widest_error = std::max(widest_error, intensity.upper - intensity.lower);
+    brightest_lower = std::max(brightest_lower, intensity.lower);
+  }
 };
+
+// (1 − e^{−σΔ})/σ · ε with its σ → 0 limit εΔ; never 0/0. The intensity of one piece of
+// constant σ, ε and length Δ.
+inline double constant_piece_intensity(double sigma, double emission, double length) {
+  const double optical_depth = sigma * length;
+  if (optical_depth < 1e-300) return emission * length;
+  return emission * (-std::expm1(-optical_depth)) / sigma;
+}
+
+// The piecewise-constant march shared by pc and cylpc: steps of `step` from t_enter, the last
+// one shortened to end exactly at t_exit, each sampled at its midpoint by
+// sample_at(t, sigma, emission) and composited front to back.
+template <class SampleAt>
+PcResult march_piecewise_constant(double t_enter, double t_exit, double step,
+                                  SampleAt&& sample_at) {
+  PcResult result;
+  const long steps = std::max(1L, static_cast<long>(std::ceil((t_exit - t_enter) / step)));
+  double intensity = 0, transparency = 1;
+  for (long s = 0; s < steps; ++s) {
+    // Step ends from the step index, not by accumulation, so no drift over long rays.
+    const double a = t_enter + static_cast<double>(s) * step;
+    const double b = s + 1 == steps ? t_exit : std::min(a + step, t_exit);
+    if (!(b > a)) continue;
+    double sigma = 0, emission = 0;
+    sample_at(0.5 * (a + b), sigma, emission);
+    const double length = b - a;
+    intensity += transparency * constant_piece_intensity(sigma, emission, length);
+    transparency *= std::exp(-sigma * length);
+  }
+  result.intensity = intensity;
+  result.transparency = transparency;
+  result.samples = steps;
+  return result;
+}
 
 // Layers `estimate`, `lower`, `upper`, `error` (upper − lower), lower rounded down and upper
 // rounded up to float, so the stored bounds still enclose the exact value.
