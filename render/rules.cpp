@@ -58,12 +58,13 @@ struct Setup {
   double emission_integral = 0;  // ≥ ∫_0^1 exact ε̂
   double sigma_relative_error = 0;
   double emission_relative_error = 0;
+  double sigma_absolute_error = 0;
+  double emission_absolute_error = 0;
 };
 
 // Upper bound of the exact value behind a nominal x ≥ 0.
-double exact_upper(double x, double relative_error) {
-  return round_up_positive(round_up_positive(x * (1 + relative_error)) +
-                           SegmentPolynomials::kAbsoluteError);
+double exact_upper(double x, double relative_error, double absolute_error) {
+  return round_up_positive(round_up_positive(x * (1 + relative_error)) + absolute_error);
 }
 
 Cubic as_balls(const std::array<double, 4>& c) {
@@ -82,17 +83,20 @@ Setup make_setup(const SegmentPolynomials& segment) {
   s.sigma_nominal_max = *std::max_element(segment.absorption.begin(), segment.absorption.end());
   s.sigma_relative_error = segment.absorption_relative_error;
   s.emission_relative_error = segment.emission_relative_error;
+  s.sigma_absolute_error = segment.absorption_absolute_error;
+  s.emission_absolute_error = segment.emission_absolute_error;
   s.emission_max = exact_upper(*std::max_element(segment.emission.begin(), segment.emission.end()),
-                               s.emission_relative_error);
-  s.emission_integral =
-      exact_upper(bernstein_integral(segment.emission).hi(), s.emission_relative_error);
+                               s.emission_relative_error, s.emission_absolute_error);
+  s.emission_integral = exact_upper(bernstein_integral(segment.emission).hi(),
+                                    s.emission_relative_error, s.emission_absolute_error);
   return s;
 }
 
 // A nominal optical depth (ball) widened to enclose the exact one: τ(1 ± g) ± α.
-Ball exact_depth(Ball nominal, double relative_error) {
+// (α bounds the rate's error per unit s, so it bounds the depth's over any s ≤ 1.)
+Ball exact_depth(Ball nominal, double relative_error, double absolute_error) {
   return {nominal.mid, round_up_positive(nominal.rad + relative_error * std::fabs(nominal.hi()) +
-                                         SegmentPolynomials::kAbsoluteError)};
+                                         absolute_error)};
 }
 
 // [e^{-x}, e^{x}] ⊂ 1 ± (e^x - 1) for x ≥ 0: the factor by which an uncertain depth scales.
@@ -106,7 +110,8 @@ Ball depth_uncertainty_factor(double x) {
 Amended transparency_of(const SegmentPolynomials& segment) {
   if (segment.absorption_zero) return {1.0, 1.0, 1.0};
   const Ball depth =
-      exact_depth(bernstein_integral(segment.absorption), segment.absorption_relative_error);
+      exact_depth(bernstein_integral(segment.absorption), segment.absorption_relative_error,
+                  segment.absorption_absolute_error);
   return amended_from_ball(exp(-depth), 0.0, 1.0);
 }
 
@@ -188,8 +193,9 @@ SegmentResult integrate_by_pieces(const SegmentPolynomials& segment, double tole
   Ball intensity(0.0), nominal_depth(0.0);
   double tail = 0;
   for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
-    const Ball front =
-        a == 0 ? Ball(1.0) : exp(-exact_depth(nominal_depth, setup.sigma_relative_error));
+    const Ball front = a == 0 ? Ball(1.0)
+                              : exp(-exact_depth(nominal_depth, setup.sigma_relative_error,
+                                                 setup.sigma_absolute_error));
     const double front_hi = std::min(1.0, front.hi());
     const double rest =
         round_up_positive(round_up_positive(front_hi * setup.emission_max) * (1.0 - a));
@@ -203,13 +209,13 @@ SegmentResult integrate_by_pieces(const SegmentPolynomials& segment, double tole
     const Ball depth_across = piece_depth(sigma);
     const Ball local = piece_rule(sigma, emission, budget, r.evaluations) *
                        depth_uncertainty_factor(setup.sigma_relative_error * depth_across.hi() +
-                                                SegmentPolynomials::kAbsoluteError);
+                                                setup.sigma_absolute_error);
     intensity = fused_add_mul(intensity, front, local);
     nominal_depth = nominal_depth + depth_across;
   }
   // Exact ε = nominal·(1 ± g) ± α, and ∫ α e^{-τ} ≤ α.
   intensity = intensity * Ball(1.0, setup.emission_relative_error);
-  intensity.rad = round_up_positive(intensity.rad + SegmentPolynomials::kAbsoluteError);
+  intensity.rad = round_up_positive(intensity.rad + setup.emission_absolute_error);
   // I ≤ ∫ε (T ≤ 1) is a free upper bound that helps when a rule is loose.
   Amended in = amended_from_ball(intensity, 0.0, kInf);
   in.upper = std::min(setup.emission_integral, round_up_positive(in.upper + tail));
@@ -357,9 +363,8 @@ struct PcbPass {
 };
 
 // Lower bound of the exact value behind a nominal x (clamped: the fields are ≥ 0).
-double exact_lower(double x, double relative_error) {
-  return round_down_positive(round_down_positive(x * (1 - relative_error)) -
-                             SegmentPolynomials::kAbsoluteError);
+double exact_lower(double x, double relative_error, double absolute_error) {
+  return round_down_positive(round_down_positive(x * (1 - relative_error)) - absolute_error);
 }
 
 PcbPass pcb_pass(const Setup& setup, long n, double tail_budget) {
@@ -386,10 +391,10 @@ PcbPass pcb_pass(const Setup& setup, long n, double tail_budget) {
       e_lo = std::min(e_lo, b.lo());
       e_hi = std::max(e_hi, b.hi());
     }
-    s_lo = exact_lower(s_lo, setup.sigma_relative_error);
-    s_hi = exact_upper(s_hi, setup.sigma_relative_error);
-    e_lo = exact_lower(e_lo, setup.emission_relative_error);
-    e_hi = exact_upper(e_hi, setup.emission_relative_error);
+    s_lo = exact_lower(s_lo, setup.sigma_relative_error, setup.sigma_absolute_error);
+    s_hi = exact_upper(s_hi, setup.sigma_relative_error, setup.sigma_absolute_error);
+    e_lo = exact_lower(e_lo, setup.emission_relative_error, setup.emission_absolute_error);
+    e_hi = exact_upper(e_hi, setup.emission_relative_error, setup.emission_absolute_error);
     // I_k ∈ [ε⁻ φ(σ⁺), ε⁺ φ(σ⁻)] (rates already include the piece length), T_k ∈ [e^{-σ⁺},
     // e^{-σ⁻}].
     const PhiBounds phi_at_hi = phi_bounds(s_hi), phi_at_lo = phi_bounds(s_lo);

@@ -21,10 +21,12 @@
 
 namespace echo4d::render {
 
-// The exact polynomials are enclosed by nominal ones with exact double coefficients: for every
-// Bernstein coefficient, exact = nominal·(1 + θ) + α with |θ| ≤ relative_error and
-// |α| ≤ kAbsoluteError (underflow). Because the coefficients and the Bernstein basis are
-// non-negative, the same holds for the polynomials at every s, and for τ(s). The rules integrate
+// The exact fields are enclosed by nominal polynomials with exact double coefficients: at every
+// s, exact(s) = nominal(s)·(1 + θ) + α with |θ| ≤ relative_error and |α| ≤ absolute_error (for
+// a restricted trilinear cell: per Bernstein coefficient, α only from underflow, kAbsoluteError;
+// for a field that is only approximated by a cubic, e.g. a Taylor model of a cylindrical cell
+// (recon/), α carries the approximation's remainder). Because the coefficients and the Bernstein
+// basis are non-negative, the same holds for τ(s) with α·s. The rules integrate
 // the nominal polynomials (exact doubles, so only their own rounding enters) and widen by these
 // factors where they are smallest: per piece for σ (the transparency in front already carries
 // the uncertainty of the depth before it), at the end for ε (I is linear in ε).
@@ -34,6 +36,8 @@ struct SegmentPolynomials {
   std::array<double, 4> emission{};    // nominal Bernstein coefficients of L·ε(s), ≥ 0
   double absorption_relative_error = 0;
   double emission_relative_error = 0;
+  double absorption_absolute_error = kAbsoluteError;  // per unit s, ≥ kAbsoluteError
+  double emission_absolute_error = kAbsoluteError;
   // All 8 corner values exactly zero (then the field is exactly zero along the segment and the
   // rules can return exact answers: I = 0, or T = 1).
   bool absorption_zero = false;

@@ -429,5 +429,75 @@ TEST(Rules, RandomCellsAgainstQuadReference) {
   }
 }
 
+// A field known only as a cubic plus a bounded remainder (how recon/ hands over a Taylor model of
+// a cylindrical cell): exact(s) = nominal(s) + α·sin(ωs + ϕ), |α·sin| ≤ α. Every rule's bounds
+// must contain the integral of the exact field, computed independently in quad precision (τ in
+// closed form: the Bernstein mean of the cubic part plus the sine's antiderivative).
+TEST(Rules, AbsoluteErrorOfAnApproximatedFieldIsEnclosed) {
+  std::mt19937_64 rng(kRandomSeed + 7);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  static const test::GaussLegendre gl(24);
+  int failures = 0;
+  for (int i = 0; i < 120 && failures < 5; ++i) {
+    const double sigma_scale = i % 3 == 0 ? 20.0 : 2.0;
+    const double alpha_s = (i % 4 == 0 ? 0.0 : 0.05) * sigma_scale * unit(rng);
+    const double alpha_e = (i % 5 == 0 ? 0.0 : 0.1) * unit(rng);
+    const double ws = 1 + 20 * unit(rng), ps = 6 * unit(rng);
+    const double we = 1 + 20 * unit(rng), pe = 6 * unit(rng);
+    SegmentPolynomials seg;
+    for (int k = 0; k < 4; ++k) {
+      // Bernstein coefficients ≥ α keep the exact field ≥ 0, as fields are.
+      seg.absorption[k] = alpha_s + sigma_scale * unit(rng);
+      seg.emission[k] = alpha_e + unit(rng);
+    }
+    seg.absorption_absolute_error = std::max(alpha_s, SegmentPolynomials::kAbsoluteError);
+    seg.emission_absolute_error = std::max(alpha_e, SegmentPolynomials::kAbsoluteError);
+    auto bern = [](const std::array<double, 4>& b, Quad s) {
+      const Quad t = 1 - s;
+      return b[0] * t * t * t + 3 * b[1] * s * t * t + 3 * b[2] * s * s * t + b[3] * s * s * s;
+    };
+    auto depth = [&](Quad s) {  // ∫_0^s σ: Bernstein antiderivative + sine part
+      const auto& b = seg.absorption;
+      const Quad t = 1 - s;
+      const Quad c1 = Quad(b[0]) / 4, c2 = c1 + Quad(b[1]) / 4, c3 = c2 + Quad(b[2]) / 4,
+                 c4 = c3 + Quad(b[3]) / 4;
+      const Quad poly = 4 * c1 * s * t * t * t + 6 * c2 * s * s * t * t + 4 * c3 * s * s * s * t +
+                        c4 * s * s * s * s;
+      return poly + Quad(alpha_s) * (cosq(Quad(ps)) - cosq(Quad(ws) * s + Quad(ps))) / Quad(ws);
+    };
+    Quad intensity = 0;
+    const int panels = 64;
+    for (int p = 0; p < panels; ++p)
+      for (std::size_t g = 0; g < gl.nodes.size(); ++g) {
+        const Quad s = (p + gl.nodes[g]) / panels;
+        const Quad e = bern(seg.emission, s) + Quad(alpha_e) * sinq(Quad(we) * s + Quad(pe));
+        intensity += gl.weights[g] / panels * e * expq(-depth(s));
+      }
+    const Quad transparency = expq(-depth(1));
+    for (Rule rule : kAllRules) {
+      for (int bits : {4, 12, 30}) {
+        if (rule == Rule::pcb && bits > 12) continue;
+        const double tol = std::ldexp(1.0, -bits);
+        const SegmentResult r = integrate_polynomials(seg, rule, tol);
+        const bool ok =
+            contains(r.intensity, intensity, "I") && contains(r.transparency, transparency, "T");
+        if (!ok) {
+          ++failures;
+          ADD_FAILURE() << "case " << i << " (seed " << kRandomSeed + 7 << ") rule "
+                        << rule_name(rule) << " tol 2^-" << bits << " alpha " << alpha_s << ", "
+                        << alpha_e
+                        << "; replay: render_tests "
+                           "--gtest_filter=Rules.AbsoluteErrorOfAnApproximatedFieldIsEnclosed";
+        }
+        // The remainder alone makes the interval at least ~α_ε wide; a tolerance well above the
+        // remainders must still be met.
+        if (rule != Rule::pcb && tol > 8 * (alpha_e + sigma_scale * alpha_s + 0.01)) {
+          EXPECT_TRUE(r.met) << "case " << i << " " << rule_name(rule) << " tol " << tol;
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace echo4d::render
