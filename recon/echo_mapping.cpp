@@ -1,6 +1,8 @@
 #include "recon/echo_mapping.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <numbers>
 #include <sstream>
 
@@ -22,13 +24,144 @@ void EchoMapping::validate() const {
            std::isfinite(specular) && specular >= 0 && std::isfinite(shininess) && shininess >= 0,
        "Phong coefficients must be finite and >= 0");
   need(light.allFinite() && light.norm() > 0, "light direction must be a nonzero vector");
+  need(view.allFinite() && view.norm() > 0, "view direction must be a nonzero vector");
 }
 
 std::string EchoMapping::to_string() const {
   std::ostringstream os;
   os << "level=" << level << " shell=" << shell_width_mm << "mm T=" << transparency << " through "
-     << thickness_mm << "mm, smoothing=" << smoothing_passes;
+     << thickness_mm << "mm, smoothing=" << smoothing_passes << ", Phong " << ambient << "/"
+     << diffuse << "/" << specular << "^" << shininess << ", light (" << light.x() << ", "
+     << light.y() << ", " << light.z() << ") fixed to the "
+     << (light_frame == LightFrame::object ? "object" : "viewer");
   return os.str();
+}
+
+const std::vector<std::string>& EchoMapping::preset_names() {
+  static const std::vector<std::string> names = {"myocardium", "translucent", "bright"};
+  return names;
+}
+
+EchoMapping EchoMapping::preset(std::string_view name) {
+  EchoMapping m;
+  if (name == "myocardium") return m;
+  if (name == "translucent") {
+    m.level = 0.3;
+    m.shell_width_mm = 3.0;
+    m.transparency = 0.5;
+    m.thickness_mm = 2.0;
+    m.ambient = 0.4;
+    m.diffuse = 0.6;
+    return m;
+  }
+  if (name == "bright") {
+    m.level = 0.55;
+    m.shell_width_mm = 2.0;
+    m.thickness_mm = 1.0;
+    return m;
+  }
+  std::string known;
+  for (const std::string& n : preset_names()) known += (known.empty() ? "" : ", ") + n;
+  throw InputError("echo mapping: unknown preset '" + std::string(name) + "' (known: " + known +
+                   ")");
+}
+
+namespace {
+
+double parse_mapping_number(std::string_view key, std::string_view text) {
+  const std::string s(text);
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (s.empty() || end != s.c_str() + s.size() || !std::isfinite(v)) {
+    std::string msg = "echo mapping: ";
+    msg += key;
+    msg += "=";
+    msg += s;
+    msg += ": not a number";
+    throw InputError(msg);
+  }
+  return v;
+}
+
+}  // namespace
+
+void EchoMapping::apply(std::string_view spec) {
+  std::size_t start = 0;
+  while (start <= spec.size()) {
+    const std::size_t end = std::min(spec.find(';', start), spec.size());
+    const std::string_view pair = spec.substr(start, end - start);
+    start = end + 1;
+    if (pair.empty()) continue;
+    const std::size_t eq = pair.find('=');
+    if (eq == std::string_view::npos) {
+      std::string msg = "echo mapping: '";
+      msg += pair;
+      msg += "' is not key=value";
+      throw InputError(msg);
+    }
+    const std::string_view key = pair.substr(0, eq), value = pair.substr(eq + 1);
+    auto number = [&] { return parse_mapping_number(key, value); };
+    if (key == "level") {
+      level = number();
+    } else if (key == "shell") {
+      shell_width_mm = number();
+    } else if (key == "transparency") {
+      transparency = number();
+    } else if (key == "thickness") {
+      thickness_mm = number();
+    } else if (key == "smoothing") {
+      const double v = number();
+      if (v != std::floor(v) || v < 0 || v > 50)
+        throw InputError("echo mapping: smoothing must be a whole number of passes 0..50");
+      smoothing_passes = static_cast<int>(v);
+    } else if (key == "ambient") {
+      ambient = number();
+    } else if (key == "diffuse") {
+      diffuse = number();
+    } else if (key == "specular") {
+      specular = number();
+    } else if (key == "shininess") {
+      shininess = number();
+    } else if (key == "light") {
+      Eigen::Vector3d v;
+      std::size_t from = 0;
+      for (int c = 0; c < 3; ++c) {
+        const std::size_t comma = value.find(',', from);
+        const bool last = c == 2;
+        if (last != (comma == std::string_view::npos))
+          throw InputError("echo mapping: light must be x,y,z");
+        v[c] = parse_mapping_number(key, value.substr(from, last ? value.npos : comma - from));
+        from = comma + 1;
+      }
+      light = v;
+    } else if (key == "lights") {
+      if (value == "object") {
+        light_frame = LightFrame::object;
+      } else if (value == "viewer") {
+        light_frame = LightFrame::viewer;
+      } else {
+        throw InputError("echo mapping: lights must be object or viewer");
+      }
+    } else {
+      std::string msg = "echo mapping: unknown key '";
+      msg += key;
+      msg +=
+          "' (known: level, shell, transparency, thickness, smoothing, ambient, diffuse, "
+          "specular, shininess, light, lights)";
+      throw InputError(msg);
+    }
+  }
+  validate();
+}
+
+EchoMapping EchoMapping::for_view(const render::Camera& camera) const {
+  EchoMapping m = *this;
+  const Eigen::Vector3d towards_viewer = -camera.forward();
+  if (light_frame == LightFrame::viewer)
+    m.light = light.x() * camera.right() + light.y() * camera.up() + light.z() * towards_viewer;
+  m.light_frame = LightFrame::object;
+  m.view = towards_viewer;
+  return m;
 }
 
 namespace {
@@ -119,8 +252,10 @@ CylindricalVolume map_echo(const CylindricalVolume& echo, const EchoMapping& map
   CylindricalVolume out(g, {"absorption", "emission"});
   std::copy(echo.coverage().begin(), echo.coverage().end(), out.coverage().begin());
   const double sigma_max = -std::log(mapping.transparency) / mapping.thickness_mm;
+  // A viewer-fixed light has no world direction until a camera is chosen (for_view).
+  ECHO4D_CHECK(mapping.light_frame == LightFrame::object);
   const Eigen::Vector3d light = mapping.light.normalized();
-  const Eigen::Vector3d view = Eigen::Vector3d(0, 0, 1);
+  const Eigen::Vector3d view = mapping.view.normalized();
   const Eigen::Vector3d half = (light + view).normalized();
   auto sigma = out.field(0);
   auto emission = out.field(1);

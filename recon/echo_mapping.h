@@ -7,10 +7,18 @@
 
 #include <Eigen/Core>
 #include <string>
+#include <string_view>
+#include <vector>
 
 #include "recon/grid/cylindrical.h"
+#include "render/camera.h"
 
 namespace echo4d::recon {
+
+// Where the light is fixed: to the object (a world direction; the shading is the same from every
+// view, so one mapping serves every camera) or to the viewer (a direction in the camera's frame;
+// the emission must be re-shaded for every view, as a probe-mounted light would be).
+enum class LightFrame { object, viewer };
 
 struct EchoMapping {
   // Speckle reduction: passes of the separable [1 2 1]/4 filter along r, y and φ (index space).
@@ -24,12 +32,38 @@ struct EchoMapping {
   double transparency = 0.1;
   double thickness_mm = 1.5;
   // Phong shading of the normalised gradient: ka + kd·|n·l| + ks·|n·h|^shininess (two-sided,
-  // since an echo surface has no outside). The light is fixed to the object.
+  // since an echo surface has no outside), h the half vector between the light and the view.
   double ambient = 0.3;
   double diffuse = 0.7;
   double specular = 0.0;
   double shininess = 16.0;
-  Eigen::Vector3d light = Eigen::Vector3d(0.3, -0.6, 0.75);  // towards the light
+  // Towards the light: world coordinates (LightFrame::object), or the camera's frame
+  // (LightFrame::viewer: x right, y up, z towards the viewer; (0, 0, 1) is a headlight).
+  Eigen::Vector3d light = Eigen::Vector3d(0.3, -0.6, 0.75);
+  LightFrame light_frame = LightFrame::object;
+  // Towards the viewer, world coordinates: only the specular half vector uses it. for_view sets it
+  // from the camera (its central direction: one view vector for the whole image, the usual
+  // approximation for a distant viewer).
+  Eigen::Vector3d view = Eigen::Vector3d(0, 0, 1);
+
+  // Named starting points for echo data (values documented in docs/formats.md):
+  //   myocardium   the default: the wall of the ventricle as a solid shaded surface
+  //   translucent  a lower level, wider shell, T = 0.5 through 2 mm: see the far wall through
+  //                the near one
+  //   bright       only strong echoes (valves, pericardium): level 0.55, narrow shell
+  // Throws InputError for an unknown name, listing the known ones.
+  static EchoMapping preset(std::string_view name);
+  static const std::vector<std::string>& preset_names();
+
+  // Overrides from a `;`-separated list of key=value pairs: level, shell (mm), transparency,
+  // thickness (mm), smoothing (passes), ambient, diffuse, specular, shininess, light=x,y,z,
+  // lights=object|viewer. Throws InputError naming the bad pair; validates the result.
+  void apply(std::string_view spec);
+
+  // This mapping with the light and view resolved to world coordinates for `camera` (the light
+  // frame becomes object). Objects lights keep their direction; viewer lights turn with the
+  // camera.
+  EchoMapping for_view(const render::Camera& camera) const;
 
   // Throws InputError unless every parameter is finite and in range.
   void validate() const;

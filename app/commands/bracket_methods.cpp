@@ -3,17 +3,12 @@
 #include <chrono>
 #include <cstdio>
 
+#include "app/commands/json_lines.h"
 #include "recon/rect_raycast.h"
 #include "render/util/error.h"
 
 namespace echo4d::cli {
 namespace {
-
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);  // round-trip precision
-  return buf;
-}
 
 const char* method_name(BracketMethod m) {
   return m == BracketMethod::aeb ? "aeb" : "ftb";
@@ -45,14 +40,7 @@ std::string BracketCaster::json_fields(const render::Ray& ray) const {
   } else {
     r = recon::cast_ftb(*hierarchy_, ray, recon::FtbOptions{tolerance_});
   }
-  return ", \"estimate\": " + number(r.intensity.estimate) +
-         ", \"lower\": " + number(r.intensity.lower) + ", \"upper\": " + number(r.intensity.upper) +
-         ", \"transparency\": " + number(r.transparency.estimate) +
-         ", \"transparency_lower\": " + number(r.transparency.lower) +
-         ", \"transparency_upper\": " + number(r.transparency.upper) +
-         ", \"met\": " + (r.met ? "true" : "false") +
-         ", \"quadratures\": " + std::to_string(r.quadratures) +
-         ", \"segments\": " + std::to_string(r.refinements);
+  return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.refinements);
 }
 
 render::Image render_bracketed(const grid::RectVolume& volume, const render::Camera& camera,

@@ -17,12 +17,25 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "R", "0.002");
   cl.option("reference",
             "certified reference every method is measured against: resample-cp (fast; certified "
-            "for the resampled model) or cylcp (certified on the cylindrical grid itself; slow)",
+            "for the resampled model) or cylcp (certified on the cylindrical grid itself; slow), "
+            "with knobs as in --methods",
             "METHOD", "resample-cp");
   cl.option("methods",
             "methods besides the reference, comma-separated, from: "
-            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp",
+            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp; each may carry knobs "
+            "after ':' (e.g. cylpc:step=0.25, resample-pc:spacing=0.5:step=0.5, "
+            "splat:overlap=0.4:hierarchical=1, resample-aeb:rel-tol=0.02; see docs/formats.md)",
             "LIST", "resample-aeb,resample-pc,splat,cylpc");
+  cl.option("pc-step",
+            "default step of resample-pc and cylpc, as a fraction of the smallest grid spacing",
+            "F", "0.5");
+  cl.option("preset", "echo mapping preset: myocardium, translucent or bright", "NAME",
+            "myocardium");
+  cl.option("mapping",
+            "echo mapping overrides 'key=value;...': level, shell, transparency, thickness, "
+            "smoothing, ambient, diffuse, specular, shininess, light=x,y,z, lights=object|viewer "
+            "(viewer: the light is in the camera's frame, x right, y up, z towards you)",
+            "SPEC", "");
   cl.option("camera",
             "camera 'eye=x,y,z;at=x,y,z;up=x,y,z;fov=DEG' or ortho=HEIGHT (see 'echo4d render "
             "--help'); default: a side view of the whole cylinder, apex on top",
@@ -38,15 +51,32 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
   if (!(options.rel_tol > 0 && options.rel_tol < 1))
     throw UsageError("--rel-tol must be in (0, 1), got " + cl.text("rel-tol"));
   options.camera = cl.text("camera");
-  options.reference = cl.choice("reference", {"resample-cp", "cylcp"});
+  options.pc_step = cl.number("pc-step");
+  if (!(options.pc_step > 0)) throw UsageError("--pc-step must be > 0, got " + cl.text("pc-step"));
+  // Specs are checked here so a typo fails before any rendering.
+  auto spec = [&](const std::string& text) {
+    try {
+      return app::parse_method_spec(text);
+    } catch (const InputError& e) {
+      throw UsageError(std::string(e.what()) + " (see 'echo4d " + cl.name() + " --help')");
+    }
+  };
+  options.reference = cl.text("reference");
+  const app::MethodSpec reference = spec(options.reference);
+  if (!reference.certified() || reference.family == "resample-aeb")
+    throw UsageError("--reference " + options.reference +
+                     ": the reference must be cylcp or resample-cp");
   options.methods.clear();
   std::stringstream list(cl.required_text("methods"));
   for (std::string m; std::getline(list, m, ',');) {
-    const auto& known = app::known_methods();
-    if (std::find(known.begin(), known.end(), m) == known.end())
-      throw UsageError("--methods: unknown method '" + m + "' (see 'echo4d " + cl.name() +
-                       " --help')");
+    spec(m);
     options.methods.push_back(m);
+  }
+  try {
+    options.mapping = recon::EchoMapping::preset(cl.text("preset"));
+    options.mapping.apply(cl.text("mapping"));
+  } catch (const InputError& e) {
+    throw UsageError(std::string("--preset/--mapping: ") + e.what());
   }
   return options;
 }

@@ -15,13 +15,12 @@
 #include <QJsonValue>
 #include <cmath>
 #include <cstdio>
-#include <fstream>
-#include <iostream>
 #include <string>
 #include <vector>
 
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
+#include "app/commands/json_lines.h"
 #include "render/segment.h"
 #include "render/util/error.h"
 
@@ -47,23 +46,6 @@ struct Answer {
   std::string error;
 };
 
-std::string json_text(const QJsonValue& v) {
-  // QJsonDocument holds only arrays/objects: serialise [v] and strip the brackets.
-  const QByteArray a = QJsonDocument(QJsonArray{v}).toJson(QJsonDocument::Compact);
-  return a.mid(1, a.size() - 2).toStdString();
-}
-
-std::string json_string(const std::string& s) {
-  return json_text(QJsonValue(QString::fromStdString(s)));
-}
-
-// Round-trip precision: 17 significant digits.
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
-
 std::string format_answer(const Answer& a, double tolerance) {
   if (!a.ok) return "{\"id\": " + json_text(a.id) + ", \"error\": " + json_string(a.error) + "}";
   const auto& in = a.result.intensity;
@@ -71,8 +53,8 @@ std::string format_answer(const Answer& a, double tolerance) {
   // asks it of the transparency, which near T = 1 cannot be narrower than an ulp, 1.1e-16.) The
   // subtraction is exact whenever L ≥ U/2 (Sterbenz), i.e. for every interval near the tolerance.
   const bool met = in.upper - in.lower <= tolerance;
-  return "{\"id\": " + json_text(a.id) + ", \"estimate\": " + number(in.estimate) +
-         ", \"lower\": " + number(in.lower) + ", \"upper\": " + number(in.upper) +
+  return "{\"id\": " + json_text(a.id) + ", \"estimate\": " + json_number(in.estimate) +
+         ", \"lower\": " + json_number(in.lower) + ", \"upper\": " + json_number(in.upper) +
          ", \"met\": " + (met ? "true" : "false") +
          ", \"evaluations\": " + std::to_string(a.result.evaluations) + "}";
 }
@@ -139,24 +121,8 @@ Answer answer_line(const QByteArray& line, long line_number, Rule rule, double t
   return a;
 }
 
-std::vector<QByteArray> read_lines(const std::string& path) {
-  std::vector<QByteArray> lines;
-  auto read = [&](std::istream& in) {
-    std::string line;
-    while (std::getline(in, line)) lines.push_back(QByteArray::fromStdString(line));
-  };
-  if (path == "-") {
-    read(std::cin);
-  } else {
-    std::ifstream in(path);
-    if (!in) throw InputError("cannot open batch file '" + path + "'");
-    read(in);
-  }
-  return lines;
-}
-
 int run_batch(const std::string& path, Rule rule, double tolerance) {
-  const std::vector<QByteArray> lines = read_lines(path);
+  const std::vector<QByteArray> lines = read_batch_lines(path, "batch file");
   std::vector<Answer> answers(lines.size());
   std::vector<char> blank(lines.size(), 0);
   // Lines are independent; the output order is the input order whatever the thread count.
@@ -211,7 +177,7 @@ int run_integrate(const QStringList& args) {
   const Rule rule =
       render::parse_rule(cl.choice("rule", {"pcb", "trapezoid", "simpson", "power", "auto"}));
   const double tolerance = cl.number("tol");
-  if (tolerance < 0) throw UsageError("--tol " + number(tolerance) + " must be >= 0");
+  if (tolerance < 0) throw UsageError("--tol " + json_number(tolerance) + " must be >= 0");
   if (cl.has("batch")) {
     for (const char* single : {"sigma", "emission", "from", "to"})
       if (cl.has(single))

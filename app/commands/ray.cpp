@@ -4,16 +4,15 @@
 // Cylindrical volumes (issue 6): an echo4d NRRD fields file with `absorption,emission` and its
 // coverage file, rendered natively by --method cylpc | cylcp with the same output contract.
 #include <QByteArray>
-#include <QFile>
 #include <QJsonArray>
 #include <QJsonDocument>
 #include <QJsonObject>
 #include <QJsonParseError>
 #include <QStringList>
-#include <QTextStream>
 #include <cmath>
 #include <cstdio>
 #include <exception>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -22,6 +21,7 @@
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
 #include "app/commands/bracket_methods.h"
+#include "app/commands/json_lines.h"
 #include "recon/cyl_raycast.h"
 #include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
@@ -30,23 +30,6 @@
 
 namespace echo4d::cli {
 namespace {
-
-// 17 significant digits: every double round-trips.
-std::string number(double v) {
-  char buf[40];
-  std::snprintf(buf, sizeof buf, "%.17g", v);
-  return buf;
-}
-
-// A JSON value (the echoed id) as compact text.
-std::string json_text(const QJsonValue& value) {
-  const QByteArray wrapped = QJsonDocument(QJsonArray{value}).toJson(QJsonDocument::Compact);
-  return wrapped.mid(1, wrapped.size() - 2).toStdString();  // strip "[" and "]"
-}
-
-std::string json_string(const std::string& s) {
-  return json_text(QString::fromStdString(s));
-}
 
 struct RayRequest {
   QJsonValue id;  // null when the line could not be parsed
@@ -100,41 +83,38 @@ RayRequest parse_line(const QByteArray& line, long line_number) {
   return request;
 }
 
-std::vector<QByteArray> read_lines(const std::string& path) {
-  QFile file;
-  if (path == "-") {
-    if (!file.open(stdin, QIODevice::ReadOnly)) throw InputError("cannot read standard input");
-  } else {
-    file.setFileName(QString::fromStdString(path));
-    if (!file.open(QIODevice::ReadOnly)) throw InputError(path + ": cannot open the ray batch");
-  }
-  std::vector<QByteArray> lines;
-  while (!file.atEnd()) lines.push_back(file.readLine());
-  return lines;
-}
-
 enum class Method { cp, pc };
 
-std::string answer(const RayRequest& request, const grid::RectVolume& volume, Method method,
-                   const recon::CpOptions& cp, const recon::PcOptions& pc,
-                   const BracketCaster* bracket) {
-  const std::string id = "{\"id\": " + json_text(request.id);
-  if (!request.error.empty()) return id + ", \"error\": " + json_string(request.error) + "}";
-  if (bracket) return id + bracket->json_fields(*request.ray) + "}";  // aeb, ftb (issue 5)
-  if (method == Method::pc) {
-    const recon::PcResult r = recon::cast_pc(volume, *request.ray, pc);
-    return id + ", \"estimate\": " + number(r.intensity) +
-           ", \"transparency\": " + number(r.transparency) + "}";
+// What a method answers for one ray: the JSON fields after the id (json_lines.h).
+using RayAnswerer = std::function<std::string(const render::Ray&)>;
+
+// Answers every request in parallel, prints the lines in input order, returns the exit status
+// (2 if any line was bad).
+int answer_batch(const std::vector<RayRequest>& requests, const RayAnswerer& answer) {
+  std::vector<std::string> answers(requests.size());
+  // An exception must not leave an OpenMP region: keep the first, rethrow after.
+  std::exception_ptr failure;
+#pragma omp parallel for schedule(dynamic, 1)
+  for (std::size_t n = 0; n < requests.size(); ++n) {
+    try {
+      const RayRequest& request = requests[n];
+      answers[n] = "{\"id\": " + json_text(request.id);
+      answers[n] += request.error.empty() ? answer(*request.ray)
+                                          : ", \"error\": " + json_string(request.error);
+      answers[n] += "}\n";
+    } catch (...) {
+#pragma omp critical(echo4d_ray_failure)
+      if (!failure) failure = std::current_exception();
+    }
   }
-  const recon::CpResult r = recon::cast_cp(volume, *request.ray, cp);
-  return id + ", \"estimate\": " + number(r.intensity.estimate) +
-         ", \"lower\": " + number(r.intensity.lower) + ", \"upper\": " + number(r.intensity.upper) +
-         ", \"transparency\": " + number(r.transparency.estimate) +
-         ", \"transparency_lower\": " + number(r.transparency.lower) +
-         ", \"transparency_upper\": " + number(r.transparency.upper) +
-         ", \"met\": " + (r.met ? "true" : "false") +
-         ", \"quadratures\": " + std::to_string(r.quadratures) +
-         ", \"segments\": " + std::to_string(r.segments) + "}";
+  if (failure) std::rethrow_exception(failure);
+  bool any_bad = false;
+  for (std::size_t n = 0; n < requests.size(); ++n) {
+    std::fputs(answers[n].c_str(), stdout);
+    any_bad = any_bad || !requests[n].error.empty();
+  }
+  std::fflush(stdout);
+  return any_bad ? 2 : 0;
 }
 
 // The coverage file paired with a fields file by the study's naming (phase_03.nrrd ->
@@ -145,27 +125,6 @@ std::string default_coverage_path(const std::string& volume_path) {
       volume_path.compare(volume_path.size() - suffix.size(), suffix.size(), suffix) == 0)
     return volume_path.substr(0, volume_path.size() - suffix.size()) + "_coverage.nrrd";
   return volume_path + "_coverage.nrrd";
-}
-
-std::string answer_cylindrical(const RayRequest& request, const recon::CylField& field,
-                               bool piecewise_constant, const recon::CylCpOptions& cp,
-                               const recon::PcOptions& pc) {
-  const std::string id = "{\"id\": " + json_text(request.id);
-  if (!request.error.empty()) return id + ", \"error\": " + json_string(request.error) + "}";
-  if (piecewise_constant) {
-    const recon::PcResult r = recon::cast_cylpc(field, *request.ray, pc);
-    return id + ", \"estimate\": " + number(r.intensity) +
-           ", \"transparency\": " + number(r.transparency) + "}";
-  }
-  const recon::CylCpResult r = recon::cast_cylcp(field, *request.ray, cp);
-  return id + ", \"estimate\": " + number(r.intensity.estimate) +
-         ", \"lower\": " + number(r.intensity.lower) + ", \"upper\": " + number(r.intensity.upper) +
-         ", \"transparency\": " + number(r.transparency.estimate) +
-         ", \"transparency_lower\": " + number(r.transparency.lower) +
-         ", \"transparency_upper\": " + number(r.transparency.upper) +
-         ", \"met\": " + (r.met ? "true" : "false") +
-         ", \"quadratures\": " + std::to_string(r.pieces) +
-         ", \"segments\": " + std::to_string(r.segments) + "}";
 }
 
 }  // namespace
@@ -233,7 +192,7 @@ int run_ray(const QStringList& args) {
   std::vector<RayRequest> requests;
   if (cl.has("batch")) {
     long line_number = 0;
-    for (const QByteArray& line : read_lines(cl.required_text("batch"))) {
+    for (const QByteArray& line : read_batch_lines(cl.required_text("batch"), "ray batch")) {
       ++line_number;
       if (line.trimmed().isEmpty()) continue;  // blank lines are not rays
       requests.push_back(parse_line(line, line_number));
@@ -257,58 +216,35 @@ int run_ray(const QStringList& args) {
     const grid::CylindricalGrid& g = cyl.volume.grid();
     pc.step = cl.has("step") ? cl.number("step") : 0.5 * std::min(g.dr, g.dy);
     if (!(pc.step > 0)) usage("--step must be > 0");
+    if (method == Method::pc)
+      return answer_batch(requests, [&](const render::Ray& ray) {
+        const recon::PcResult r = recon::cast_cylpc(field, ray, pc);
+        return uncertified_ray_fields(r.intensity, r.transparency);
+      });
     const recon::CylCpOptions cyl_cp{cp.tolerance};
-    std::vector<std::string> answers(requests.size());
-    std::exception_ptr failure;
-#pragma omp parallel for schedule(dynamic, 1)
-    for (std::size_t n = 0; n < requests.size(); ++n) {
-      try {
-        answers[n] = answer_cylindrical(requests[n], field, method == Method::pc, cyl_cp, pc);
-      } catch (...) {
-#pragma omp critical(echo4d_ray_failure)
-        if (!failure) failure = std::current_exception();
-      }
-    }
-    if (failure) std::rethrow_exception(failure);
-    bool any_bad = false;
-    for (std::size_t n = 0; n < requests.size(); ++n) {
-      std::fputs(answers[n].c_str(), stdout);
-      std::fputc('\n', stdout);
-      any_bad = any_bad || !requests[n].error.empty();
-    }
-    std::fflush(stdout);
-    return any_bad ? 2 : 0;
+    return answer_batch(requests, [&](const render::Ray& ray) {
+      const recon::CylCpResult r = recon::cast_cylcp(field, ray, cyl_cp);
+      return certified_ray_fields(r.intensity, r.transparency, r.met, r.pieces, r.segments);
+    });
   }
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
   if (method == Method::pc)
     pc.step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
   if (!(pc.step > 0)) usage("--step must be > 0");
 
-  std::unique_ptr<BracketCaster> bracket;
-  if (bracket_method)
-    bracket = std::make_unique<BracketCaster>(volume, *bracket_method, cp.tolerance);
-
-  std::vector<std::string> answers(requests.size());
-  // An exception must not leave an OpenMP region: keep the first, rethrow after.
-  std::exception_ptr failure;
-#pragma omp parallel for schedule(dynamic, 1)
-  for (std::size_t n = 0; n < requests.size(); ++n) {
-    try {
-      answers[n] = answer(requests[n], volume, method, cp, pc, bracket.get());
-    } catch (...) {
-#pragma omp critical(echo4d_ray_failure)
-      if (!failure) failure = std::current_exception();
-    }
+  if (bracket_method) {  // aeb, ftb (issue 5)
+    const BracketCaster bracket(volume, *bracket_method, cp.tolerance);
+    return answer_batch(requests, [&](const render::Ray& ray) { return bracket.json_fields(ray); });
   }
-  if (failure) std::rethrow_exception(failure);
-  bool any_bad = false;
-  for (std::size_t n = 0; n < requests.size(); ++n) {
-    std::fputs(answers[n].c_str(), stdout);
-    std::fputc('\n', stdout);
-    any_bad = any_bad || !requests[n].error.empty();
-  }
-  std::fflush(stdout);
-  return any_bad ? 2 : 0;
+  if (method == Method::pc)
+    return answer_batch(requests, [&](const render::Ray& ray) {
+      const recon::PcResult r = recon::cast_pc(volume, ray, pc);
+      return uncertified_ray_fields(r.intensity, r.transparency);
+    });
+  return answer_batch(requests, [&](const render::Ray& ray) {
+    const recon::CpResult r = recon::cast_cp(volume, ray, cp);
+    return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.segments);
+  });
 }
 
 }  // namespace echo4d::cli

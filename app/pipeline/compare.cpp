@@ -7,6 +7,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <map>
 #include <numbers>
 #include <sstream>
 
@@ -29,6 +31,89 @@ const std::vector<std::string>& known_methods() {
   static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc",
                                                  "splat",       "cylpc",        "cylcp"};
   return names;
+}
+
+namespace {
+
+// The knobs each family takes (see MethodSpec).
+const std::vector<std::string>& knobs_of(const std::string& family) {
+  static const std::vector<std::string> resample_cert = {"spacing", "rel-tol"};
+  static const std::vector<std::string> resample_pc = {"spacing", "step"};
+  static const std::vector<std::string> splat = {"overlap", "hierarchical", "merge"};
+  static const std::vector<std::string> step = {"step"};
+  static const std::vector<std::string> tol = {"rel-tol"};
+  if (family == "resample-cp" || family == "resample-aeb") return resample_cert;
+  if (family == "resample-pc") return resample_pc;
+  if (family == "splat") return splat;
+  if (family == "cylpc") return step;
+  return tol;  // cylcp
+}
+
+}  // namespace
+
+double MethodSpec::knob(const std::string& key, double fallback) const {
+  for (const auto& [k, v] : knobs)
+    if (k == key) return v;
+  return fallback;
+}
+
+std::string MethodSpec::file_stem() const {
+  std::string stem = text;
+  for (char& c : stem) {
+    if (c == ':') c = '_';
+    if (c == '=') c = '-';
+  }
+  return stem;
+}
+
+bool MethodSpec::certified() const {
+  return family == "resample-cp" || family == "resample-aeb" || family == "cylcp";
+}
+
+MethodSpec parse_method_spec(const std::string& text) {
+  MethodSpec spec;
+  spec.text = text;
+  std::stringstream parts(text);
+  std::getline(parts, spec.family, ':');
+  const auto& known = known_methods();
+  if (std::find(known.begin(), known.end(), spec.family) == known.end()) {
+    std::string list;
+    for (const std::string& m : known) list += (list.empty() ? "" : ", ") + m;
+    throw InputError("method '" + text + "': unknown method '" + spec.family + "' (known: " + list +
+                     ")");
+  }
+  const auto& allowed = knobs_of(spec.family);
+  for (std::string pair; std::getline(parts, pair, ':');) {
+    const std::size_t eq = pair.find('=');
+    const std::string key = pair.substr(0, eq);
+    if (eq == std::string::npos ||
+        std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
+      std::string list;
+      for (const std::string& k : allowed) list += (list.empty() ? "" : ", ") + k + "=VALUE";
+      throw InputError("method '" + text + "': '" + pair + "' is not a knob of " + spec.family +
+                       " (it takes " + list + ")");
+    }
+    const std::string value = pair.substr(eq + 1);
+    char* end = nullptr;
+    const double v = std::strtod(value.c_str(), &end);
+    bool ok = !value.empty() && end == value.c_str() + value.size() && std::isfinite(v);
+    if (key == "hierarchical")
+      ok = ok && (v == 0 || v == 1);
+    else if (key == "overlap")
+      ok = ok && v >= 0 && v <= 0.95;
+    else if (key == "rel-tol")
+      ok = ok && v > 0 && v < 1;
+    else
+      ok = ok && v > 0;
+    if (!ok)
+      throw InputError("method '" + text + "': bad value '" + value + "' for " + key +
+                       (key == "hierarchical" ? " (0 or 1)"
+                        : key == "overlap"    ? " (0 to 0.95)"
+                        : key == "rel-tol"    ? " (in (0, 1))"
+                                              : " (a number > 0)"));
+    spec.knobs.emplace_back(key, v);
+  }
+  return spec;
 }
 
 namespace {
@@ -110,66 +195,94 @@ namespace {
 struct PhaseScene {
   const grid::CylindricalVolume* mapped = nullptr;
   const recon::CylField* field = nullptr;
-  const grid::RectVolume* rect = nullptr;  // null when no resample-* method runs
   const render::Camera* camera = nullptr;
   int width = 0, height = 0;
-  double tolerance = 0;  // absolute, for every certified method
+  double tolerance = 0;  // absolute, for every certified method (at the reference's rel-tol)
+  double rel_tol = 0;    // the relative request `tolerance` answers
   double pc_step = 0.5;
+  // Resampled grids by spacing (mm), made on first use, with the time each took.
+  struct Resampled {
+    grid::RectVolume volume;
+    double seconds = 0;
+  };
+  std::map<double, Resampled>* resampled = nullptr;
+  double default_spacing = 0;  // CompareOptions::resample.spacing_mm (0: the radial spacing)
+
+  const Resampled& rect(double spacing_mm) const {
+    auto it = resampled->find(spacing_mm);
+    if (it == resampled->end()) {
+      const auto start = Clock::now();
+      Resampled r;
+      r.volume = recon::resample_to_rectilinear(*mapped, recon::ResampleOptions{spacing_mm});
+      r.seconds = seconds_since(start);
+      it = resampled->emplace(spacing_mm, std::move(r)).first;
+    }
+    return it->second;
+  }
 };
 
-MethodOutcome render_method(const std::string& name, const PhaseScene& scene) {
+MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
   const grid::CylindricalGrid& g = scene.mapped->grid();
   const std::size_t cyl_bytes = g.sample_count() * 2 * sizeof(float);
-  const std::size_t rect_bytes = scene.rect ? scene.rect->sample_count() * 2 * sizeof(double) : 0;
   const int w = scene.width, h = scene.height;
   MethodOutcome m;
-  m.method = name;
+  m.method = spec.text;
+  m.file_stem = spec.file_stem();
+  m.certified = spec.certified();
+  // A certified method's own rel-tol scales the shared absolute tolerance (same anchor).
+  const double tolerance = scene.tolerance * spec.knob("rel-tol", scene.rel_tol) / scene.rel_tol;
+  const grid::RectVolume* rect = nullptr;
+  if (spec.family.rfind("resample-", 0) == 0) {
+    const auto& r = scene.rect(spec.knob("spacing", scene.default_spacing));
+    rect = &r.volume;
+    m.setup_seconds = r.seconds;
+    m.memory_bytes = rect->sample_count() * 2 * sizeof(double);
+  }
   const auto start = Clock::now();
-  if (name == "cylcp") {
-    m.certified = true;
+  if (spec.family == "cylcp") {
     m.certified_for = "cylindrical";
     m.memory_bytes = cyl_bytes;
     recon::CylCpOptions o;
-    o.tolerance = scene.tolerance;
+    o.tolerance = tolerance;
     recon::RenderStats s;
     m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
     m.unmet_pixels = s.unmet_pixels;
     m.certified_width = s.widest_error;
-  } else if (name == "resample-cp") {
-    m.certified = true;
+  } else if (spec.family == "resample-cp") {
     m.certified_for = "resampled";
-    m.memory_bytes = rect_bytes;
     recon::CpOptions o;
-    o.tolerance = scene.tolerance;
+    o.tolerance = tolerance;
     recon::RenderStats s;
-    m.image = recon::render_cp(*scene.rect, *scene.camera, w, h, o, &s);
+    m.image = recon::render_cp(*rect, *scene.camera, w, h, o, &s);
     m.unmet_pixels = s.unmet_pixels;
     m.certified_width = s.widest_error;
-  } else if (name == "resample-aeb") {
+  } else if (spec.family == "resample-aeb") {
     // The hierarchy build (once per volume) is part of the time.
-    m.certified = true;
     m.certified_for = "resampled";
-    const recon::RectHierarchy hierarchy(*scene.rect);
+    const recon::RectHierarchy hierarchy(*rect);
     recon::AebOptions o;
-    o.tolerance = scene.tolerance;
+    o.tolerance = tolerance;
     recon::BracketStats s;
     m.image = recon::render_aeb(hierarchy, *scene.camera, w, h, o, &s);
-    m.memory_bytes = rect_bytes + hierarchy.memory_bytes();
+    m.memory_bytes += hierarchy.memory_bytes();
     m.unmet_pixels = s.unmet_pixels;
     m.certified_width = s.widest_error;
-  } else if (name == "resample-pc") {
-    m.memory_bytes = rect_bytes;
-    m.image = recon::render_pc(*scene.rect, *scene.camera, w, h,
-                               recon::PcOptions{scene.pc_step * scene.rect->spacing().minCoeff()});
-  } else if (name == "splat") {
+  } else if (spec.family == "resample-pc") {
+    const double step = spec.knob("step", scene.pc_step) * rect->spacing().minCoeff();
+    m.image = recon::render_pc(*rect, *scene.camera, w, h, recon::PcOptions{step});
+  } else if (spec.family == "splat") {
     m.memory_bytes = cyl_bytes;
-    m.image = recon::render_splat(*scene.mapped, *scene.camera, w, h);
-  } else if (name == "cylpc") {
+    recon::SplatOptions o;
+    o.overlap = spec.knob("overlap", o.overlap);
+    o.hierarchical = spec.knob("hierarchical", o.hierarchical ? 1 : 0) != 0;
+    o.merge_sd_px = spec.knob("merge", o.merge_sd_px);
+    m.image = recon::render_splat(*scene.mapped, *scene.camera, w, h, o);
+  } else if (spec.family == "cylpc") {
     m.memory_bytes = cyl_bytes;
-    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h,
-                                  recon::PcOptions{scene.pc_step * std::min(g.dr, g.dy)});
+    const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
+    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h, recon::PcOptions{step});
   } else {
-    throw InternalError("render_method: no method " + name);
+    throw InternalError("render_method: no method " + spec.family);
   }
   m.seconds = seconds_since(start);
   return m;
@@ -179,74 +292,75 @@ MethodOutcome render_method(const std::string& name, const PhaseScene& scene) {
 
 PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
                            const CompareOptions& options) {
-  auto known = [](const std::string& m) {
-    return std::find(known_methods().begin(), known_methods().end(), m) != known_methods().end();
-  };
-  for (const std::string& m : options.methods)
-    if (!known(m)) throw InputError("unknown method '" + m + "'");
-  if (options.reference != "cylcp" && options.reference != "resample-cp")
+  const MethodSpec reference = parse_method_spec(options.reference);
+  if (reference.family != "cylcp" && reference.family != "resample-cp")
     throw InputError("the reference must be certified: cylcp or resample-cp, not '" +
                      options.reference + "'");
-  // The reference first, then the other methods in the order asked.
-  std::vector<std::string> methods = {options.reference};
+  // The reference first, then the other methods in the order asked (the reference's own spec
+  // is not rendered twice).
+  std::vector<MethodSpec> methods = {reference};
   for (const std::string& m : options.methods)
-    if (m != options.reference) methods.push_back(m);
-  auto uses_rect = [&] {
-    for (const std::string& m : methods)
-      if (m.rfind("resample-", 0) == 0) return true;
-    return false;
-  };
+    if (m != options.reference) methods.push_back(parse_method_spec(m));
 
   PhaseOutcome out;
   out.phase = phase;
   out.reference = options.reference;
-  auto start = Clock::now();
-  const grid::CylindricalVolume mapped = recon::map_echo(echo, options.mapping);
-  out.mapping_seconds = seconds_since(start);
-  const recon::CylField field(mapped);
-  grid::RectVolume rect;
-  if (uses_rect()) {
-    start = Clock::now();
-    rect = recon::resample_to_rectilinear(mapped, options.resample);
-    out.resample_seconds = seconds_since(start);
-    out.rect_samples = rect.sample_count();
-    out.samples_per_cell = recon::samples_per_cell_histogram(mapped.grid(), rect, 16);
-  }
 
   // One camera for every method, framed on the sampled cylinder.
-  PhaseScene scene;
-  scene.mapped = &mapped;
-  scene.field = &field;
-  scene.rect = uses_rect() ? &rect : nullptr;
-  scene.width = options.width;
-  scene.height = options.height;
-  scene.pc_step = options.pc_step;
   const double aspect = static_cast<double>(options.width) / options.height;
-  const Eigen::AlignedBox3d box = recon::cylindrical_bounds(mapped.grid());
+  const Eigen::AlignedBox3d box = recon::cylindrical_bounds(echo.grid());
   const render::Camera camera = options.camera.empty()
                                     ? default_heart_camera(box, aspect)
                                     : render::Camera::parse(options.camera, box, aspect);
-  scene.camera = &camera;
   out.camera = camera.to_string();
+
+  // Shading for this view (viewer-fixed lights turn with the camera; the specular half vector
+  // follows the view either way).
+  auto start = Clock::now();
+  const grid::CylindricalVolume mapped = recon::map_echo(echo, options.mapping.for_view(camera));
+  out.mapping_seconds = seconds_since(start);
+  const recon::CylField field(mapped);
+
+  std::map<double, PhaseScene::Resampled> resampled;
+  PhaseScene scene;
+  scene.mapped = &mapped;
+  scene.field = &field;
+  scene.camera = &camera;
+  scene.width = options.width;
+  scene.height = options.height;
+  scene.pc_step = options.pc_step;
+  scene.resampled = &resampled;
+  scene.default_spacing = options.resample.spacing_mm;
+  scene.rel_tol = reference.knob("rel-tol", options.rel_tol);
+  for (const MethodSpec& m : methods)
+    if (m.family.rfind("resample-", 0) == 0) {
+      const auto& r = scene.rect(m.knob("spacing", scene.default_spacing));
+      out.resample_seconds = r.seconds;
+      out.rect_samples = r.volume.sample_count();
+      out.samples_per_cell = recon::samples_per_cell_histogram(mapped.grid(), r.volume, 16);
+      break;
+    }
 
   // One absolute tolerance for every certified method: the relative request anchored on a
   // certified lower bound of the reference's brightest pixel.
   const grid::CylindricalGrid& g = mapped.grid();
-  scene.tolerance = options.reference == "cylcp"
-                        ? cyl_relative_tolerance(field, camera, options.width, options.height,
-                                                 options.rel_tol, std::min(g.dr, g.dy))
-                        : recon::relative_tolerance(rect, camera, options.width, options.height,
-                                                    options.rel_tol, render::Rule::automatic);
+  scene.tolerance =
+      reference.family == "cylcp"
+          ? cyl_relative_tolerance(field, camera, options.width, options.height, scene.rel_tol,
+                                   std::min(g.dr, g.dy))
+          : recon::relative_tolerance(
+                scene.rect(reference.knob("spacing", scene.default_spacing)).volume, camera,
+                options.width, options.height, scene.rel_tol, render::Rule::automatic);
   if (!(scene.tolerance > 0)) scene.tolerance = 1e-9;  // an empty image: anything certifies it
 
-  for (const std::string& name : methods) out.methods.push_back(render_method(name, scene));
-  const render::Image& reference = out.methods.front().image;
-  const double brightest = render::brightest(reference, "estimate");
+  for (const MethodSpec& m : methods) out.methods.push_back(render_method(m, scene));
+  const render::Image& reference_image = out.methods.front().image;
+  const double brightest = render::brightest(reference_image, "estimate");
   out.grey_level = brightest > 0 ? brightest / 255.0 : 1.0;
   out.tolerance = scene.tolerance;
   for (MethodOutcome& m : out.methods) {
     m.certified_width /= out.grey_level;
-    measure_errors(m, reference, out.grey_level);
+    measure_errors(m, reference_image, out.grey_level);
   }
   return out;
 }
@@ -257,8 +371,8 @@ void write_phase_images(const fs::path& dir, const PhaseOutcome& outcome) {
   const fs::path phase_dir = dir / name;
   fs::create_directories(phase_dir);
   for (const MethodOutcome& m : outcome.methods) {
-    render::write_exr(phase_dir / (m.method + ".exr"), m.image);
-    render::write_png(phase_dir / (m.method + ".png"), m.image, "estimate",
+    render::write_exr(phase_dir / (m.file_stem + ".exr"), m.image);
+    render::write_png(phase_dir / (m.file_stem + ".png"), m.image, "estimate",
                       outcome.grey_level * 255.0);
   }
 }
@@ -317,8 +431,9 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
                   const CompareOptions& options) {
   QJsonArray rows;
   std::ostringstream csv;
-  csv << "phase,method,certified,seconds,memory_bytes,max_error_grey,mean_error_grey,"
-         "p99_error_grey,max_error_bound_grey,certified_width_grey,unmet_pixels\n";
+  csv << "phase,method,certified,seconds,setup_seconds,memory_bytes,max_error_grey,"
+         "mean_error_grey,p99_error_grey,max_error_bound_grey,certified_width_grey,"
+         "unmet_pixels\n";
   for (const PhaseOutcome& p : phases) {
     QJsonArray methods;
     for (const MethodOutcome& m : p.methods) {
@@ -326,7 +441,9 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
       o["method"] = QString::fromStdString(m.method);
       o["certified"] = m.certified;
       if (m.certified) o["certified_for"] = QString::fromStdString(m.certified_for);
+      o["file"] = QString::fromStdString(m.file_stem);
       o["seconds"] = m.seconds;
+      o["setup_seconds"] = m.setup_seconds;
       o["memory_bytes"] = static_cast<double>(m.memory_bytes);
       o["max_error_grey"] = m.max_error;
       o["mean_error_grey"] = m.mean_error;
@@ -338,9 +455,9 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
       }
       methods.append(o);
       char line[512];
-      std::snprintf(line, sizeof line, "%d,%s,%d,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%.6g,%ld\n", p.phase,
-                    m.method.c_str(), m.certified ? 1 : 0, m.seconds, m.memory_bytes, m.max_error,
-                    m.mean_error, m.p99_error, m.max_error_bound,
+      std::snprintf(line, sizeof line, "%d,%s,%d,%.6g,%.6g,%zu,%.6g,%.6g,%.6g,%.6g,%.6g,%ld\n",
+                    p.phase, m.method.c_str(), m.certified ? 1 : 0, m.seconds, m.setup_seconds,
+                    m.memory_bytes, m.max_error, m.mean_error, m.p99_error, m.max_error_bound,
                     m.certified ? m.certified_width : 0.0, m.unmet_pixels);
       csv << line;
     }
@@ -361,7 +478,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
   }
   QJsonObject root;
   root["format"] = "echo4d-comparison-report";
-  root["version"] = 1;
+  root["version"] = 2;
   root["image_size"] = QJsonArray{options.width, options.height};
   root["reference"] = QString::fromStdString(options.reference);
   root["reference_rel_tol"] = options.rel_tol;

@@ -30,21 +30,51 @@ struct CompareOptions {
   std::string camera;      // --camera string; empty: a side view of the heart, apex at the top
   double rel_tol = 0.002;  // reference tolerance relative to its brightest pixel (½ grey level)
   double pc_step = 0.5;    // pc and cylpc step as a fraction of the smallest grid spacing
-  std::string reference = "resample-cp";  // cylcp or resample-cp; always rendered first
+  // Method specs (parse_method_spec): the reference (cylcp or resample-cp, any knobs) is always
+  // rendered first.
+  std::string reference = "resample-cp";
   std::vector<std::string> methods = {"resample-aeb", "resample-pc", "splat", "cylpc"};
-  recon::EchoMapping mapping;
+  recon::EchoMapping mapping;  // light_frame viewer: re-shaded for the camera (for_view)
   recon::ResampleOptions resample;
 };
 
-// Method names known to compare_phase, in the order the montage shows them.
+// Method families known to compare_phase.
 const std::vector<std::string>& known_methods();
 
+// A method with its knobs, written "family[:key=value]...", e.g. "cylpc:step=0.25",
+// "resample-pc:spacing=0.5:step=0.25", "splat:overlap=0.4:hierarchical=1". Knobs left out take
+// the comparison's defaults. Knobs per family:
+//   resample-cp, resample-aeb   spacing (mm, rectilinear grid; default the radial spacing),
+//                               rel-tol (this method's tolerance relative to the reference's
+//                               brightest pixel; default --rel-tol)
+//   resample-pc                 spacing, step (fraction of the spacing; default --pc-step)
+//   splat                       overlap (kernel overlap fraction, 0..0.95), hierarchical (0|1),
+//                               merge (hierarchical: largest merged footprint, px)
+//   cylpc                       step (fraction of min(dr, dy); default --pc-step)
+//   cylcp                       rel-tol
+// The spec text is the method's name in reports and, with ':' → '_' and '=' → '-', its file
+// name.
+struct MethodSpec {
+  std::string family;
+  std::vector<std::pair<std::string, double>> knobs;  // as given
+  std::string text;
+
+  double knob(const std::string& key, double fallback) const;
+  std::string file_stem() const;
+  bool certified() const;
+};
+// Throws InputError naming the spec and the bad family, key or value.
+MethodSpec parse_method_spec(const std::string& text);
+
 struct MethodOutcome {
-  std::string method;
+  std::string method;  // the spec text
+  std::string file_stem;
   bool certified = false;
   std::string certified_for;     // the model its bounds hold for ("cylindrical", "resampled")
   render::Image image;           // layer "estimate"; certified methods also lower, upper, error
-  double seconds = 0;            // wall time of the render (mapping and resampling reported apart)
+  double seconds = 0;            // wall time of the render (mapping reported apart)
+  double setup_seconds = 0;      // resample-*: the resampling this method needs (a cached grid
+                                 // shared by several methods counts for each of them)
   std::size_t memory_bytes = 0;  // the data structures the method renders from
   // Against the reference estimate, in grey levels of the reference's brightest pixel.
   double max_error = 0, mean_error = 0, p99_error = 0;
@@ -57,15 +87,16 @@ struct MethodOutcome {
 
 struct PhaseOutcome {
   int phase = 0;
-  std::string camera;            // the camera used, as a --camera string
-  std::string reference;         // the method the errors are measured against
-  double grey_level = 0;         // intensity of one grey level (reference brightest / 255)
-  double tolerance = 0;          // absolute tolerance of every certified method
-  double mapping_seconds = 0;    // echo → σ, ε
-  double resample_seconds = 0;   // cylindrical → rectilinear
-  std::size_t rect_samples = 0;  // resampled grid size
-  // Thesis Fig. 6.5: histogram[n] = rectilinear cells holding n cylindrical samples (last bin:
-  // that many or more); empty when no resample-* method ran.
+  std::string camera;          // the camera used, as a --camera string
+  std::string reference;       // the method the errors are measured against
+  double grey_level = 0;       // intensity of one grey level (reference brightest / 255)
+  double tolerance = 0;        // absolute tolerance of every certified method
+  double mapping_seconds = 0;  // echo → σ, ε
+  // The first resampled grid (of the first resample-* method): its resampling time, size and
+  // the thesis's Fig. 6.5 for it: histogram[n] = rectilinear cells holding n cylindrical
+  // samples (last bin: that many or more); empty when no resample-* method ran.
+  double resample_seconds = 0;
+  std::size_t rect_samples = 0;
   std::vector<std::size_t> samples_per_cell;
   std::vector<MethodOutcome> methods;
 };

@@ -47,6 +47,33 @@ TEST_F(CompareCli, RendersTheChosenPhasesWithTheChosenMethods) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
 }
 
+// Knobs make variants of one method side by side, each with its own files and report row; against
+// the certified cylindrical reference a finer cylpc step must be closer (the even-step rule
+// converges to the continuous model).
+TEST_F(CompareCli, MethodKnobsGiveVariantsAndFinerStepsAreCloserToTheReference) {
+  const fs::path out = dir_ / "knobs";
+  const CliRun r = run_echo4d(
+      "compare --study " + quoted(dir_ / "study") + " --phase 2 --reference cylcp " +
+          "--methods cylpc:step=2,cylpc:step=0.125,splat:overlap=0.4 --size 24x20 " + "--mapping " +
+          quoted("lights=viewer;light=0,0,1;specular=0.3") + " --out " + quoted(out),
+      dir_.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(out / "report.json"))).object();
+  EXPECT_EQ(report["version"].toInt(), 2);
+  EXPECT_NE(report["mapping"].toString().indexOf("viewer"), -1) << r.out;
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 4);
+  const QJsonObject coarse = methods[1].toObject(), fine = methods[2].toObject();
+  EXPECT_EQ(coarse["method"].toString(), "cylpc:step=2");
+  EXPECT_EQ(fine["file"].toString(), "cylpc_step-0.125");
+  EXPECT_LT(fine["mean_error_grey"].toDouble(), coarse["mean_error_grey"].toDouble());
+  EXPECT_LT(fine["max_error_grey"].toDouble(), coarse["max_error_grey"].toDouble());
+  for (const char* f : {"phase_02/cylpc_step-2.exr", "phase_02/cylpc_step-0.125.png",
+                        "phase_02/splat_overlap-0.4.exr", "phase_02/cylcp.exr"})
+    EXPECT_TRUE(fs::exists(out / f)) << f;
+}
+
 TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
   const std::string base = "compare --study " + quoted(dir_ / "study") + " --size 8x8 --out " +
                            quoted(dir_ / "cmp") + " ";
@@ -54,7 +81,14 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
            {"--phase 8", "phase 8 does not exist"},
            {"--phase 1 --all-phases", "exclude each other"},
            {"--methods cylpc,bogus", "unknown method 'bogus'"},
-           {"--reference resample-pc", "is not one of"}}) {
+           {"--reference resample-pc", "must be cylcp or resample-cp"},
+           {"--methods cylpc:spacing=1", "'spacing=1' is not a knob of cylpc"},
+           {"--methods splat:overlap=2", "bad value '2' for overlap"},
+           {"--methods resample-pc:step=x", "bad value 'x' for step"},
+           {"--pc-step 0", "--pc-step must be > 0"},
+           {"--preset bone", "unknown preset 'bone'"},
+           {"--mapping level=2", "level must be in [0, 1]"},
+           {"--mapping lights=camera", "lights must be object or viewer"}}) {
     const CliRun r = run_echo4d(base + args, dir_.path());
     EXPECT_EQ(r.status, 2) << args;
     EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;

@@ -122,6 +122,78 @@ TEST(EchoMapping, NotDataStaysEmptyAndCoverageIsKept) {
   EXPECT_GT(out.at(0, 6, 5, 5), 0.0f);
 }
 
+// A ramp along the probe axis has the surface normal ±y everywhere (central differences along y
+// are exact for it). Shading then has closed forms: the diffuse term is |n·l|, the specular term
+// |n·h|^shininess with h between the light and the camera's view direction.
+TEST(EchoMapping, ViewerFixedLightsTurnWithTheCameraObjectLightsDoNot) {
+  const grid::CylindricalGrid g = test_grid();
+  const double s = 0.02, y_mid = g.y(g.ny / 2);
+  auto echo = volume_of(g, {"intensity"},
+                        [&](const Eigen::Vector3d& p, int) { return 0.5 + s * (p.y() - y_mid); });
+  EchoMapping m;
+  m.smoothing_passes = 0;
+  m.level = 0.5;
+  m.shell_width_mm = 4.0;
+  m.ambient = 0.25;
+  m.diffuse = 0.5;
+  // Looking down the probe axis (along −y), and from the side (along −z).
+  const render::Camera down = render::Camera::perspective({0, 40, 0}, {0, 0, 0}, {1, 0, 0}, 30);
+  const render::Camera side = render::Camera::perspective({0, 0, 40}, {0, 0, 0}, {0, 1, 0}, 30);
+  auto ratio = [&](const EchoMapping& mapping) {  // ε/σ at an interior sample on the level
+    const grid::CylindricalVolume out = map_echo(echo, mapping);
+    const int i = 5, j = g.ny / 2, k = 7;
+    EXPECT_GT(out.at(0, i, j, k), 0.0f);
+    return double(out.at(1, i, j, k)) / out.at(0, i, j, k);
+  };
+  // A headlight: full diffuse light looking along the normal, none from the side.
+  m.light_frame = LightFrame::viewer;
+  m.light = Eigen::Vector3d(0, 0, 1);
+  EXPECT_NEAR(ratio(m.for_view(down)), 0.75, 1e-6);
+  EXPECT_NEAR(ratio(m.for_view(side)), 0.25, 1e-6);
+  // A light from the camera's right: down's right is forward × up = (0,−1,0) × (1,0,0) = (0,0,1),
+  // perpendicular to the normal.
+  m.light = Eigen::Vector3d(1, 0, 0);
+  EXPECT_NEAR(ratio(m.for_view(down)), 0.25, 1e-6);
+  // Fixed to the object along +y: the same shading from both views.
+  m.light_frame = LightFrame::object;
+  m.light = Eigen::Vector3d(0, 1, 0);
+  EXPECT_NEAR(ratio(m.for_view(down)), 0.75, 1e-6);
+  EXPECT_NEAR(ratio(m.for_view(side)), 0.75, 1e-6);
+  // ...but the specular highlight follows the view: h = l (looking down), h = (l + z)/√2 (side).
+  m.diffuse = 0;
+  m.specular = 0.5;
+  m.shininess = 3;
+  EXPECT_NEAR(ratio(m.for_view(down)), 0.25 + 0.5, 1e-6);
+  EXPECT_NEAR(ratio(m.for_view(side)), 0.25 + 0.5 * std::pow(std::sqrt(0.5), 3), 1e-6);
+}
+
+TEST(EchoMapping, PresetsAndOverrides) {
+  for (const std::string& name : EchoMapping::preset_names())
+    EXPECT_NO_THROW(EchoMapping::preset(name).validate()) << name;
+  EXPECT_EQ(EchoMapping::preset("myocardium").level, EchoMapping{}.level);
+  EXPECT_LT(EchoMapping::preset("bright").shell_width_mm, EchoMapping{}.shell_width_mm);
+  try {
+    (void)EchoMapping::preset("bone");
+    ADD_FAILURE() << "no error for an unknown preset";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("translucent"), std::string::npos) << e.what();
+  }
+  EchoMapping m = EchoMapping::preset("translucent");
+  m.apply("level=0.42;shell=1.5;smoothing=3;light=0,0,2;lights=viewer;specular=0.2");
+  EXPECT_EQ(m.level, 0.42);
+  EXPECT_EQ(m.shell_width_mm, 1.5);
+  EXPECT_EQ(m.smoothing_passes, 3);
+  EXPECT_EQ(m.light, Eigen::Vector3d(0, 0, 2));
+  EXPECT_EQ(m.light_frame, LightFrame::viewer);
+  EXPECT_EQ(m.specular, 0.2);
+  EXPECT_EQ(m.transparency, 0.5);  // from the preset, not overridden
+  for (const char* bad : {"level", "level=abc", "colour=red", "light=1,2", "light=1,2,3,4",
+                          "lights=camera", "transparency=1.5", "smoothing=2.5", "shell=-1"}) {
+    EchoMapping copy;
+    EXPECT_THROW(copy.apply(bad), InputError) << bad;
+  }
+}
+
 TEST(EchoMapping, RejectsBadParameters) {
   EchoMapping m;
   m.transparency = 1.5;

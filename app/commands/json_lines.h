@@ -1,0 +1,32 @@
+// The pieces of the JSON Lines contracts (`echo4d integrate`, `echo4d ray`) every command writes
+// the same way: numbers in round-trip precision, echoed ids, and the certified / uncertified
+// result fields of one ray (docs/formats.md §4).
+#pragma once
+
+#include <QByteArray>
+#include <QJsonValue>
+#include <string>
+#include <vector>
+
+#include "render/amended.h"
+
+namespace echo4d::cli {
+
+// 17 significant digits: every double round-trips.
+std::string json_number(double v);
+// A JSON value (e.g. an echoed id) as compact text.
+std::string json_text(const QJsonValue& value);
+std::string json_string(const std::string& s);
+
+// The fields after the id, starting with ", ": estimate, lower, upper, transparency,
+// transparency_lower, transparency_upper, met, quadratures, segments.
+std::string certified_ray_fields(const render::Amended& intensity,
+                                 const render::Amended& transparency, bool met, long quadratures,
+                                 long segments);
+// ", estimate, transparency" of an uncertified method.
+std::string uncertified_ray_fields(double intensity, double transparency);
+
+// The lines of a batch file, or of standard input for "-". Throws InputError naming the file.
+std::vector<QByteArray> read_batch_lines(const std::string& path, const std::string& what);
+
+}  // namespace echo4d::cli
