@@ -35,7 +35,13 @@ cv::Mat to_grey(const Image& image, const std::string& layer, double scale) {
   return grey;
 }
 
-void put_caption(cv::Mat& canvas, const std::string& text, cv::Point origin, double size) {
+// Long captions (method specs with knobs) shrink to fit `max_width` pixels instead of running
+// into the next tile.
+void put_caption(cv::Mat& canvas, const std::string& text, cv::Point origin, double size,
+                 int max_width) {
+  int baseline = 0;
+  const int width = cv::getTextSize(text, cv::FONT_HERSHEY_SIMPLEX, size, 1, &baseline).width;
+  if (width > max_width && width > 0) size *= static_cast<double>(max_width) / width;
   cv::putText(canvas, text, origin, cv::FONT_HERSHEY_SIMPLEX, size, cv::Scalar(235), 1,
               cv::LINE_AA);
 }
@@ -57,13 +63,14 @@ void write_montage(const fs::path& path, const std::vector<MontageTile>& tiles, 
   const int title_h = title.empty() ? 0 : kTitleHeight;
   const int tile_h = cell_h + kCaptionHeight;
   cv::Mat canvas(title_h + rows * (tile_h + kGap), cols * (cell_w + kGap), CV_8UC1, cv::Scalar(25));
-  if (!title.empty()) put_caption(canvas, title, {6, 21}, 0.55);
+  if (!title.empty()) put_caption(canvas, title, {6, 21}, 0.55, canvas.cols - 12);
   for (std::size_t n = 0; n < tiles.size(); ++n) {
     const MontageTile& t = tiles[n];
     const int col = static_cast<int>(n) % cols, row = static_cast<int>(n) / cols;
     const int x0 = col * (cell_w + kGap), y0 = title_h + row * (tile_h + kGap);
-    put_caption(canvas, t.caption, {x0 + 4, y0 + 14}, 0.42);
-    if (!t.subcaption.empty()) put_caption(canvas, t.subcaption, {x0 + 4, y0 + 29}, 0.36);
+    put_caption(canvas, t.caption, {x0 + 4, y0 + 14}, 0.42, cell_w - 8);
+    if (!t.subcaption.empty())
+      put_caption(canvas, t.subcaption, {x0 + 4, y0 + 29}, 0.36, cell_w - 8);
     cv::Mat grey = to_grey(*t.image, t.layer, t.scale);
     const int ox = x0 + (cell_w - grey.cols) / 2,
               oy = y0 + kCaptionHeight + (cell_h - grey.rows) / 2;
