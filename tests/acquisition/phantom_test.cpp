@@ -22,35 +22,14 @@
 #include "acquisition/probe.h"
 #include "acquisition/probe_simulation.h"
 #include "render/util/error.h"
+#include "tests/scratch_dir.h"
 
 namespace echo4d::acquisition {
 namespace {
 
 namespace fs = std::filesystem;
+using echo4d::testing::ScratchDir;
 constexpr double kPi = std::numbers::pi;
-
-class ScratchDir {
- public:
-  ScratchDir() {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ =
-        fs::temp_directory_path() / ("echo4d_phantom_" + std::string(info->name()) + "_" +
-                                     std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-std::string read_bytes(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
 
 std::vector<std::string> read_lines(const fs::path& p) {
   std::ifstream in(p);
@@ -525,14 +504,6 @@ TEST(ProbeSimulation, ArrhythmiaAddsVariabilityAndOnePrematureBeat) {
   EXPECT_NE(plan_acquisition(o).r_peaks_s, plan.r_peaks_s);
 }
 
-std::vector<fs::path> files_under(const fs::path& root) {
-  std::vector<fs::path> files;
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), root));
-  std::sort(files.begin(), files.end());
-  return files;
-}
-
 TEST(ProbeSimulation, StudyFolderIsCompleteAndIndependentOfThreadCount) {
   ScratchDir dir;
   const Phantom phantom;
@@ -548,11 +519,13 @@ TEST(ProbeSimulation, StudyFolderIsCompleteAndIndependentOfThreadCount) {
   write_phantom_study(dir.path() / "two", phantom, o);
   omp_set_num_threads(threads_before);
 
-  const auto files = files_under(dir.path() / "one");
-  ASSERT_EQ(files, files_under(dir.path() / "two"));
+  const auto files = echo4d::testing::files_under(dir.path() / "one");
+  ASSERT_EQ(files, echo4d::testing::files_under(dir.path() / "two"));
   ASSERT_EQ(files.size(), static_cast<std::size_t>(o.angles * o.phases + 3));
   for (const auto& f : files)
-    EXPECT_EQ(read_bytes(dir.path() / "one" / f), read_bytes(dir.path() / "two" / f)) << f;
+    EXPECT_EQ(echo4d::testing::read_file(dir.path() / "one" / f),
+              echo4d::testing::read_file(dir.path() / "two" / f))
+        << f;
 
   // Manifest: header, then one row per frame in acquisition order, matching the plan.
   const AcquisitionPlan plan = plan_acquisition(o);

@@ -18,30 +18,13 @@
 
 #include "acquisition/probe_simulation.h"
 #include "render/util/error.h"
+#include "tests/scratch_dir.h"
 
 namespace echo4d::acquisition {
 namespace {
 
 namespace fs = std::filesystem;
-
-// A fresh empty folder per test, removed at the end.
-class ScratchDir {
- public:
-  ScratchDir() {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ =
-        fs::temp_directory_path() / ("echo4d_probe_" + std::string(info->name()) + "_" +
-                                     std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
+using echo4d::testing::ScratchDir;
 
 void write_text(const fs::path& p, const std::string& text) {
   std::ofstream out(p, std::ios::binary);

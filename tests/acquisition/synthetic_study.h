@@ -24,30 +24,13 @@
 #include <vector>
 
 #include "acquisition/probe.h"
+#include "tests/scratch_dir.h"
 
 namespace echo4d::acquisition::testing {
 
 namespace fs = std::filesystem;
 inline constexpr double kPi = std::numbers::pi;
-
-class ScratchDir {
- public:
-  explicit ScratchDir(const std::string& tag = "sort") {
-    static std::atomic<int> counter{0};
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    path_ = fs::temp_directory_path() /
-            ("echo4d_" + tag + "_" + std::string(info ? info->name() : "x") + "_" +
-             std::to_string(::getpid()) + "_" + std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() { fs::remove_all(path_); }
-  const fs::path& path() const { return path_; }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-
- private:
-  fs::path path_;
-};
+using echo4d::testing::ScratchDir;
 
 // A small probe: 64 x 48 pixels of 0.5 x 0.6 mm, fan apex at the top row on the axis.
 inline ProbeGeometry small_probe(double axis_column = 31.5) {

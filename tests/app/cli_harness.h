@@ -18,50 +18,11 @@
 #include <string>
 #include <vector>
 
+#include "tests/scratch_dir.h"
+
 namespace echo4d::testing {
 
 namespace fs = std::filesystem;
-
-// A fresh folder under the system temp dir, unique per process and instance, removed (with
-// everything in it) when the object goes out of scope.
-class ScratchDir {
- public:
-  explicit ScratchDir(const std::string& tag = "cli") {
-    static std::atomic<int> counter{0};
-    std::string name = "echo4d_";  // appends: GCC 12 warns falsely (-Wrestrict) on a + chain
-    name += tag;
-    name += "_";
-    name += std::to_string(::getpid());
-    name += "_";
-    name += std::to_string(counter++);
-    path_ = fs::temp_directory_path() / name;
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~ScratchDir() {
-    std::error_code ignored;
-    fs::remove_all(path_, ignored);
-  }
-  ScratchDir(const ScratchDir&) = delete;
-  ScratchDir& operator=(const ScratchDir&) = delete;
-
-  const fs::path& path() const { return path_; }
-  fs::path operator/(const std::string& name) const { return path_ / name; }
-  // Writes `content` to a file in the folder and returns its path.
-  fs::path file(const std::string& name, const std::string& content) const {
-    const fs::path p = path_ / name;
-    std::ofstream(p, std::ios::binary) << content;
-    return p;
-  }
-
- private:
-  fs::path path_;
-};
-
-inline std::string read_file(const fs::path& p) {
-  std::ifstream in(p, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-}
 
 struct CliRun {
   int status = -1;  // exit status, -1 if the process did not exit normally (a crash)

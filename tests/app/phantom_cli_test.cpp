@@ -20,14 +20,6 @@ CliRun run_phantom(const std::string& args, const fs::path& logs) {
   return run_echo4d("phantom " + args, logs);
 }
 
-std::vector<fs::path> files_under(const fs::path& root) {
-  std::vector<fs::path> files;
-  for (const auto& e : fs::recursive_directory_iterator(root))
-    if (e.is_regular_file()) files.push_back(fs::relative(e.path(), root));
-  std::sort(files.begin(), files.end());
-  return files;
-}
-
 TEST(PhantomCli, RegeneratesTheCommittedSampleStudyBitForBit) {
   const fs::path committed = fs::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
   ASSERT_TRUE(fs::is_directory(committed)) << committed << " is missing";
