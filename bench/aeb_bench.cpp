@@ -89,7 +89,19 @@ Scene& scene(const std::string& name) {
   return s;
 }
 
-enum class Method { ftb, aeb_thesis, aeb_adaptive, aeb_cost, aeb_whole, aeb_reuse, aeb_best, cp };
+enum class Method {
+  ftb,
+  aeb_thesis,
+  aeb_adaptive,
+  aeb_cost,
+  aeb_whole,
+  aeb_reuse,
+  aeb_zero,
+  aeb_best,
+  aeb_best_noreuse,
+  ftb_first,
+  cp
+};
 
 const char* method_name(Method m) {
   switch (m) {
@@ -105,23 +117,39 @@ const char* method_name(Method m) {
       return "aeb_whole";
     case Method::aeb_reuse:
       return "aeb_reuse";
+    case Method::aeb_zero:
+      return "aeb_zero";
     case Method::aeb_best:
       return "aeb_best";
+    case Method::aeb_best_noreuse:
+      return "aeb_best_noreuse";
+    case Method::ftb_first:
+      return "ftb_first";
     case Method::cp:
       return "cp";
   }
   return "?";
 }
 
-// Each idea alone on top of the thesis's AEB with adaptive leaves; aeb_best is the library's
-// default combination (recon::AebOptions{}).
+// Each idea alone on top of the thesis's AEB with adaptive leaves (zero-order bounds);
+// aeb_best is the library's default combination (recon::AebOptions{}) and aeb_zero the same
+// without first-order transparency bounds (the combination kept before them).
 recon::AebOptions aeb_options(Method m) {
   recon::AebOptions o;
   if (m == Method::aeb_best) return o;
+  if (m == Method::aeb_zero) {
+    o.first_order = false;
+    return o;
+  }
+  if (m == Method::aeb_best_noreuse) {  // does pattern reuse still pay with first-order bounds?
+    o.reuse_pattern = false;
+    return o;
+  }
   o.leaf_precision = recon::LeafPrecision::adaptive;
   o.cost_aware = false;
   o.whole_levels = 0;
   o.reuse_pattern = false;
+  o.first_order = false;
   switch (m) {
     case Method::aeb_thesis:
       o.leaf_precision = recon::LeafPrecision::full;
@@ -145,6 +173,7 @@ struct Rendered {
   render::Image image;
   long quadratures = 0;
   long refinements = 0;
+  long splits = 0;
   long unmet = 0;
 };
 
@@ -160,9 +189,10 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
     return r;
   }
   recon::BracketStats stats;
-  if (m == Method::ftb) {
-    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size,
-                                recon::FtbOptions{tolerance}, &stats);
+  if (m == Method::ftb || m == Method::ftb_first) {
+    recon::FtbOptions o{tolerance};
+    o.first_order = m == Method::ftb_first;
+    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size, o, &stats);
   } else {
     recon::AebOptions o = aeb_options(m);
     o.tolerance = tolerance;
@@ -170,6 +200,7 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
   }
   r.quadratures = stats.quadratures;
   r.refinements = stats.refinements;
+  r.splits = stats.splits;
   r.unmet = stats.unmet_pixels;
   return r;
 }
@@ -188,18 +219,21 @@ long violations(const render::Image& image, const render::Image& reference) {
 
 std::map<std::string, render::Image> g_images;  // "scene/method/index" → last image
 
+// index < 0: the issue's target tolerance, exactly 1% (between the ladder's 2.7% and 0.7%).
 void BM_Render(benchmark::State& state, std::string scene_name, Method method, int index) {
   Scene& s = scene(scene_name);
-  const double tolerance = kRelative[static_cast<std::size_t>(index)] * s.brightest;
+  const double relative = index < 0 ? 0.01 : kRelative[static_cast<std::size_t>(index)];
+  const double tolerance = relative * s.brightest;
   Rendered r;
   for (auto _ : state) {
     r = render_with(s, method, tolerance);
     benchmark::DoNotOptimize(r.image.layer("estimate").data());
   }
-  state.counters["relative"] = kRelative[static_cast<std::size_t>(index)];
+  state.counters["relative"] = relative;
   state.counters["tolerance"] = tolerance;
   state.counters["quadratures"] = static_cast<double>(r.quadratures);
   state.counters["refinements"] = static_cast<double>(r.refinements);
+  state.counters["splits"] = static_cast<double>(r.splits);
   state.counters["unmet"] = static_cast<double>(r.unmet);
   state.counters["violations"] = static_cast<double>(violations(r.image, s.reference));
   state.counters["pixels"] = static_cast<double>(g_size) * g_size;
@@ -221,6 +255,42 @@ void BM_Hierarchy(benchmark::State& state, std::string scene_name) {
   state.counters["voxels"] = static_cast<double>(volume.sample_count());
 }
 
+// Progressive refinement of the whole image from 170% down to `relative`, every pass (issue 5
+// item: keep each unfinished pixel's span tree between passes). resume = false restarts every
+// pass's pixels from the root (the earlier behaviour).
+void BM_Progressive(benchmark::State& state, std::string scene_name, bool resume, double relative) {
+  Scene& s = scene(scene_name);
+  recon::ProgressiveOptions o;
+  o.relative = relative;
+  o.start_relative = kRelative.front();
+  o.factor = 4;
+  o.resume_memory = resume ? std::size_t{256} << 20 : 0;
+  long quadratures = 0, refinements = 0, resumed = 0, unmet = 0;
+  int passes = 0;
+  render::Image image;
+  for (auto _ : state) {
+    quadratures = refinements = resumed = 0;
+    passes = 0;
+    image = recon::render_progressive(
+        *s.hierarchy, s.camera, g_size, g_size, o,
+        [&](const render::Image&, int, double, const recon::BracketStats& st) {
+          ++passes;
+          quadratures += st.quadratures;
+          refinements += st.refinements;
+          resumed += st.resumed;
+          unmet = st.unmet_pixels;
+          return true;
+        });
+  }
+  state.counters["passes"] = passes;
+  state.counters["quadratures"] = static_cast<double>(quadratures);
+  state.counters["refinements"] = static_cast<double>(refinements);
+  state.counters["resumed"] = static_cast<double>(resumed);
+  state.counters["unmet"] = static_cast<double>(unmet);
+  state.counters["relative"] = relative;
+  state.counters["violations"] = static_cast<double>(violations(image, s.reference));
+}
+
 void register_all() {
   const char* scenes[] = {"cloud", "bone", "density"};
   for (const char* sc : scenes)
@@ -228,9 +298,10 @@ void register_all() {
                                  std::string(sc))
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
-  const Method methods[] = {Method::ftb,      Method::aeb_thesis, Method::aeb_adaptive,
-                            Method::aeb_cost, Method::aeb_whole,  Method::aeb_reuse,
-                            Method::aeb_best, Method::cp};
+  const Method methods[] = {Method::ftb,       Method::aeb_thesis, Method::aeb_adaptive,
+                            Method::aeb_cost,  Method::aeb_whole,  Method::aeb_reuse,
+                            Method::aeb_zero,  Method::aeb_best,   Method::aeb_best_noreuse,
+                            Method::ftb_first, Method::cp};
   for (const char* sc : scenes)
     for (Method m : methods)
       for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
@@ -241,6 +312,22 @@ void register_all() {
             ->UseRealTime()
             ->Iterations(1);
       }
+  for (Method m : {Method::ftb, Method::aeb_zero, Method::aeb_best, Method::aeb_best_noreuse,
+                   Method::ftb_first})
+    benchmark::RegisterBenchmark(
+        (std::string("BM_Render/cloud/") + method_name(m) + "/target1pct").c_str(), BM_Render,
+        std::string("cloud"), m, -1)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime()
+        ->Iterations(1);
+  for (const char* sc : scenes)
+    for (bool resume : {false, true})
+      benchmark::RegisterBenchmark(
+          (std::string("BM_Progressive/") + sc + (resume ? "/resume" : "/restart")).c_str(),
+          BM_Progressive, std::string(sc), resume, 0.007)
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime()
+          ->Iterations(1);
 }
 
 void write_figures() {

@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "recon/rect_raycast.h"
 #include "recon/rect_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
+#include "render/interval.h"
 #include "render/pixel_loop.h"
 #include "render/span_tree.h"
 #include "render/util/error.h"
@@ -53,7 +55,8 @@ struct Straddle {
 
 class Geometry {
  public:
-  Geometry(const RectHierarchy& h, const Line& line) : h_(h), line_(line) {}
+  Geometry(const RectHierarchy& h, const Line& line, bool first_order = false)
+      : h_(h), line_(line), first_order_(first_order) {}
 
   const RectHierarchy& hierarchy() const { return h_; }
 
@@ -111,9 +114,64 @@ class Geometry {
     const FieldBounds f = h_.bounds(s.node);
     empty = f.empty();
     if (empty) return Composite{};
-    Composite c = render::constant_bounds(f.sigma, f.emission, s.t1 - s.t0);
-    if (f.emission.upper == 0) c.intensity = {0, 0, 0};  // no emission: I = 0 exactly
+    Composite c;
+    if (f.emission.upper == 0) {  // no emission: I = 0 exactly
+      c.transparency = render::constant_transparency(f.sigma, s.t1 - s.t0);
+    } else {
+      c = render::constant_bounds(f.sigma, f.emission, s.t1 - s.t0);
+    }
+    // I and T are bounded separately, so a tighter T from the first-order model of σ can
+    // replace PCB's T alone (PCB's I stays valid).
+    if (first_order_ && f.sigma.upper > f.sigma.lower)
+      tighten_transparency(s, f.sigma.upper - f.sigma.lower, c.transparency);
     return c;
+  }
+
+  // T = e^{−τ}, τ = ∫σ over the segment ∈ L·(a(m) ± ρ') for the node's affine model a of
+  // deviation ρ (RectHierarchy::linear_sigma), m the segment's midpoint. Exact for the ideal
+  // line: ∫a along a straight segment is L·a(midpoint) and |σ − a| <= ρ in the box. ρ' adds
+  // what moves the certified path's value from that (see the header: each cell piece runs
+  // between computed points clamped into its cell, within `pos` of the ideal line per
+  // coordinate, with computed lengths that add up to L within the length margin) and the
+  // rounding of evaluating a(m).
+  // Skipped (PCB's T kept) unless the model's band 2ρ is under half of σ's range over the
+  // node: otherwise it cannot tighten T much and only costs time (measured: 10–15% slower on
+  // the bone and density scenes when always applied).
+  void tighten_transparency(const Segment& s, double sigma_range, render::Amended& t) const {
+    const LinearBound lb = h_.linear_sigma(s.node);
+    if (!lb.valid || !(4 * lb.deviation < sigma_range)) return;
+    constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
+    const double length = s.t1 - s.t0;
+    const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
+    const double length_hi = next_up(length * (1 + kLengthMargin));
+    const double t_mid = 0.5 * (s.t0 + s.t1);
+    // Generous: 2^8 times the rounding of g0 + t·dg and of the plane crossings.
+    const double pos =
+        0x1p-44 * (1 + line_.g0.cwiseAbs().maxCoeff() +
+                   std::max(std::fabs(s.t0), std::fabs(s.t1)) * line_.dg.cwiseAbs().maxCoeff());
+    double model = lb.value, evaluated = std::fabs(lb.value), node_magnitude = std::fabs(lb.value);
+    double gradient_sum = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double d = line_.g0[a] + t_mid * line_.dg[a] - lb.centre[a];
+      const double term = lb.gradient[a] * d;
+      model += term;
+      evaluated += std::fabs(term);
+      gradient_sum += std::fabs(lb.gradient[a]);
+      node_magnitude += std::fabs(lb.gradient[a]) * std::max(std::fabs(s.box.lo[a] - lb.centre[a]),
+                                                             std::fabs(s.box.hi[a] - lb.centre[a]));
+    }
+    // The model's spread over the node weights the pieces' relative length errors.
+    const double rho = next_up(next_up(lb.deviation + gradient_sum * pos + 0x1p-48 * evaluated +
+                                       0x1p-50 * (node_magnitude + lb.deviation)));
+    const double low = render::next_down(model - rho);
+    const double tau_lo = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
+    const double tau_hi = next_up(next_up(model + rho) * length_hi);
+    const render::Interval e = render::exp(render::Interval(-tau_hi, -tau_lo));
+    const double lower = std::max(t.lower, e.lo()), upper = std::min({t.upper, e.hi(), 1.0});
+    if (!(lower <= upper)) return;  // both enclose T, so this cannot happen; keep PCB's
+    t.lower = lower;
+    t.upper = upper;
+    t.estimate = std::clamp(std::exp(-std::max(0.0, model) * length), t.lower, t.upper);
   }
 
   // Certified integral of a one-cell segment; its end points are clamped into the cell.
@@ -130,6 +188,7 @@ class Geometry {
  private:
   const RectHierarchy& h_;
   Line line_;
+  bool first_order_ = false;
 };
 
 Line line_of(const RectHierarchy& h, const render::Ray& ray) {
@@ -203,15 +262,32 @@ void finish(BracketResult& r, const Composite& c, double tolerance) {
   r.met = r.intensity.upper - r.intensity.lower <= tolerance;
 }
 
-// The per-ray AEB state: segments (span-tree payloads index it) and the span tree.
+// What one ray's refinement needs to continue later: its segments (span-tree payloads index
+// them), the span tree, and the work counted so far.
+struct RayState {
+  std::vector<Segment> segments;
+  render::SpanTree tree;
+  BracketResult result;
+  std::size_t memory_bytes() const {
+    return sizeof(RayState) + segments.capacity() * sizeof(Segment) + tree.memory_bytes();
+  }
+};
+
+// The per-ray AEB refinement over a RayState: a fresh one (start) or one left by an earlier,
+// looser call (resume: the same ray, a new tolerance).
 class AebRay {
  public:
   AebRay(const RectHierarchy& h, const Line& line, const AebOptions& options, double t_enter,
-         double t_exit)
-      : geo_(h, line),
+         double t_exit, RayState& state, bool resume)
+      : geo_(h, line, options.first_order),
         options_(options),
         bottom_cells_(1L << std::clamp(options.whole_levels, 0, 30)),
-        share_(options.tolerance / cells_crossed_bound(line, t_enter, t_exit)) {
+        share_(options.tolerance / cells_crossed_bound(line, t_enter, t_exit)),
+        segments_(state.segments),
+        tree_(state.tree),
+        result_(state.result) {
+    if (resume) return;
+    result_ = BracketResult{};
     segments_.clear();
     Segment root;
     root.t0 = t_enter;
@@ -227,9 +303,12 @@ class AebRay {
   BracketResult& result() { return result_; }
 
   // Splits the nodes listed in `pattern` (the neighbour's splits), front to back, no selection.
+  // Starts from every current leaf, so a resumed ray also catches up with its neighbour.
   void presplit(const RefinementPattern& pattern) {
     thread_local std::vector<int> todo;
-    todo.assign(1, 0);
+    todo.clear();
+    for (int n = tree_.size() - 1; n >= 0; --n)
+      if (tree_.is_leaf(n)) todo.push_back(n);
     bool any = false;
     while (!todo.empty()) {
       const int leaf = todo.back();
@@ -322,19 +401,17 @@ class AebRay {
   const AebOptions& options_;
   long bottom_cells_;
   double share_;
-  static thread_local std::vector<Segment> segments_;
-  static thread_local render::SpanTree tree_;
-  BracketResult result_;
+  std::vector<Segment>& segments_;
+  render::SpanTree& tree_;
+  BracketResult& result_;
 };
 
-thread_local std::vector<Segment> AebRay::segments_;
-thread_local render::SpanTree AebRay::tree_;
-
-}  // namespace
-
-BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
-                       const AebOptions& options, const BracketObserver* observer,
-                       RefinementPattern* pattern) {
+// cast_aeb on `storage`: from scratch, or (resume) continuing the refinement left in it by an
+// earlier call for the same ray at a looser tolerance (then the neighbour's pattern splits the
+// current leaves that it lists).
+BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                      const AebOptions& options, const BracketObserver* observer,
+                      RefinementPattern* pattern, RayState& storage, bool resume) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   BracketResult none;
@@ -344,7 +421,8 @@ BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
     finish(none, miss(), options.tolerance);
     return none;
   }
-  AebRay state(hierarchy, line_of(hierarchy, ray), options, clip.t_enter, clip.t_exit);
+  AebRay state(hierarchy, line_of(hierarchy, ray), options, clip.t_enter, clip.t_exit, storage,
+               resume);
   render::SpanTree& tree = state.tree();
   if (pattern && options.reuse_pattern && !pattern->split_nodes.empty()) state.presplit(*pattern);
   if (observer) (*observer)(tree.total());
@@ -362,6 +440,15 @@ BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   r.span_depth = tree.depth();
   if (pattern) state.record(*pattern);
   return r;
+}
+
+}  // namespace
+
+BracketResult cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
+                       const AebOptions& options, const BracketObserver* observer,
+                       RefinementPattern* pattern) {
+  thread_local RayState scratch;  // capacity reused across rays
+  return run_aeb(hierarchy, ray, options, observer, pattern, scratch, false);
 }
 
 namespace {
@@ -385,7 +472,7 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
     finish(r, miss(), options.tolerance);
     return r;
   }
-  const Geometry geo(hierarchy, line_of(hierarchy, ray));
+  const Geometry geo(hierarchy, line_of(hierarchy, ray), options.first_order);
   thread_local std::vector<FtbEntry> stack;
   stack.clear();
   const auto push = [&](const Segment& s) {
@@ -463,6 +550,7 @@ render::Image image_of(int width, int height, const std::vector<BracketResult>& 
     ++s.rays;
     s.quadratures += r.quadratures;
     s.refinements += r.refinements;
+    s.splits += r.splits;
     s.unmet_pixels += r.met ? 0 : 1;
     s.widest_error = std::max(s.widest_error, r.intensity.upper - r.intensity.lower);
     s.brightest_lower = std::max(s.brightest_lower, r.intensity.lower);
@@ -514,34 +602,59 @@ render::Image render_progressive(const RectHierarchy& hierarchy, const render::C
       relative_tolerance(hierarchy.volume(), camera, width, height, 1.0, options.aeb.rule);
   const double target = unit > 0 ? options.relative * unit : options.aeb.tolerance;
   double tolerance = unit > 0 ? options.start_relative * unit : target;
-  std::vector<BracketResult> results(static_cast<std::size_t>(width) *
-                                     static_cast<std::size_t>(height));
-  std::vector<char> done(results.size(), 0);
+  const std::size_t pixels = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);
+  std::vector<BracketResult> results(pixels);
+  std::vector<char> done(pixels, 0);
+  std::vector<std::unique_ptr<RayState>> kept(pixels);
+  const std::size_t row_budget = options.resume_memory / static_cast<std::size_t>(height);
   render::Image image;
   for (int pass = 0;; ++pass) {
     AebOptions aeb = options.aeb;
     aeb.tolerance = tolerance;
     BracketStats pass_stats;
-    long recomputed = 0, quadratures = 0, refinements = 0;
-#pragma omp parallel for schedule(dynamic, 1) reduction(+ : recomputed, quadratures, refinements)
+    long recomputed = 0, resumed = 0, quadratures = 0, refinements = 0;
+#pragma omp parallel for schedule(dynamic, 1) \
+    reduction(+ : recomputed, resumed, quadratures, refinements)
     for (int y = 0; y < height; ++y) {
+      thread_local RayState scratch;
       RefinementPattern pattern;
+      std::size_t row_used = 0;  // kept bytes of this row's pixels before x
       for (int x = 0; x < width; ++x) {
         const std::size_t n = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
                               static_cast<std::size_t>(x);
+        std::unique_ptr<RayState>& state = kept[n];
         const BracketResult& old = results[n];
-        if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) continue;
-        results[n] = cast_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,
-                              aeb.reuse_pattern ? &pattern : nullptr);
+        if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) {
+          if (state) row_used += state->memory_bytes();
+          continue;
+        }
+        const bool resume = state != nullptr;
+        RayState& storage = resume ? *state : scratch;
+        const long q0 = resume ? storage.result.quadratures : 0;
+        const long r0 = resume ? storage.result.refinements : 0;
+        results[n] = run_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,
+                             aeb.reuse_pattern ? &pattern : nullptr, storage, resume);
         done[n] = 1;
         ++recomputed;
-        quadratures += results[n].quadratures;
-        refinements += results[n].refinements;
+        resumed += resume ? 1 : 0;
+        quadratures += results[n].quadratures - q0;
+        refinements += results[n].refinements - r0;
+        // Keep the refinement while a later pass may need it (wider than the target and still
+        // refinable; a missed ray has width 0) and the row's share of the budget allows.
+        const bool more = results[n].intensity.upper - results[n].intensity.lower > target &&
+                          storage.tree.any_open();
+        if (more && !resume) state = std::make_unique<RayState>(scratch);
+        if (more && row_used + state->memory_bytes() <= row_budget) {
+          row_used += state->memory_bytes();
+        } else {
+          state.reset();
+        }
       }
     }
     image = image_of(width, height, results, &pass_stats);
     // This pass's work (the image's statistics describe the current results).
     pass_stats.rays = recomputed;
+    pass_stats.resumed = resumed;
     pass_stats.quadratures = quadratures;
     pass_stats.refinements = refinements;
     pass_stats.unmet_pixels = 0;

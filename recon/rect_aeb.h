@@ -30,8 +30,19 @@
 //   nodes).
 // - reuse_pattern (images): each ray first splits the nodes its left neighbour split
 //   (coherence between neighbouring rays), without selection.
+// - first_order: a segment's transparency is also bounded from its node's affine model of σ
+//   (RectHierarchy::linear_sigma): τ ∈ L·(a(midpoint) ± ρ'), intersected with PCB's. For a
+//   smooth field the width then shrinks with the deviation from linear, not with the range of σ
+//   over the node, so large nodes suffice (the cloud scene's linear density ramp). The intensity
+//   bound stays PCB's. ρ' covers the certified path's geometry: every cell piece's points are
+//   computed and clamped into the cell, so they lie within a few ulps of the ideal line (the
+//   bound allows 2^-44 of the coordinates' magnitude), and the pieces' computed lengths add up to
+//   L within constant_bounds's length margin.
+//   Applied only where the model's band is under half of σ's range over the node (4ρ < range);
+//   elsewhere it cannot tighten much and only costs time.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <vector>
@@ -50,8 +61,8 @@ enum class LeafPrecision {
 };
 
 // The defaults are the combination kept after measuring each idea (docs/results/aeb.md):
-// adaptive leaves, nodes of up to 2 cells integrated whole, the neighbour's pattern reused;
-// cost-aware selection did not pay and is off.
+// adaptive leaves, nodes of up to 2 cells integrated whole, the neighbour's pattern reused,
+// first-order transparency; cost-aware selection did not pay and is off.
 struct AebOptions {
   double tolerance = 1e-3;                      // absolute: width of the ray's intensity interval
   render::Rule rule = render::Rule::automatic;  // adaptive leaves
@@ -61,10 +72,14 @@ struct AebOptions {
   bool reuse_pattern = true;  // images only (render_aeb / render_progressive)
   // Relative cost of one quadrature against one split, for cost_aware selection.
   double quadrature_cost = 8;
+  // Transparency bounds from the hierarchy's first-order σ models (if it has them).
+  bool first_order = true;
 };
 
 struct FtbOptions {
   double tolerance = 1e-3;
+  // Off: the thesis's baseline (PCB only). On: the rest's bound uses the first-order T too.
+  bool first_order = false;
 };
 
 struct BracketResult {
@@ -109,6 +124,8 @@ struct BracketStats {
   long unmet_pixels = 0;
   double widest_error = 0;
   double brightest_lower = 0;
+  long resumed = 0;  // render_progressive: pixels of the pass that continued a kept state
+  long splits = 0;   // segment splits, including reuse_pattern's presplits
 };
 
 render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
@@ -120,16 +137,21 @@ render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& c
 
 // Progressive refinement of a whole image (interactive preview): pass 0 certifies every pixel to
 // a coarse tolerance (start_relative × the brightest pixel), each later pass divides the
-// tolerance by `factor` and re-integrates only the pixels whose interval is still too wide,
-// until `relative` is reached. After every pass `on_pass(image, pass, absolute tolerance, stats
-// of that pass)` gets a complete certified image; returning false stops early. The absolute
-// tolerance is anchored on a certified lower bound of the brightest pixel
+// tolerance by `factor` and refines only the pixels whose interval is still too wide, until
+// `relative` is reached. A pixel's refinement (segments and span tree) is kept between passes
+// within `resume_memory`, so a later pass continues it instead of starting over; the budget is
+// split evenly among rows and spent on a row's pixels in order, so which pixels keep their state
+// does not depend on the thread count (nor do the images). After every pass `on_pass(image, pass,
+// absolute tolerance, stats of that pass)` gets a complete certified image; returning false stops
+// early. The absolute tolerance is anchored on a certified lower bound of the brightest pixel
 // (recon::relative_tolerance), so the last pass meets the same contract as render --rel-tol.
 struct ProgressiveOptions {
   double relative = 0.002;
   double start_relative = 1.0;
   double factor = 4;
   AebOptions aeb;  // tolerance is set per pass
+  // Bytes of kept per-pixel state in all; 0: every pass restarts its pixels from the root.
+  std::size_t resume_memory = std::size_t{256} << 20;
 };
 using PassCallback =
     std::function<bool(const render::Image&, int pass, double tolerance, const BracketStats&)>;

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "render/float_bits.h"
 #include "render/image.h"
 #include "render/util/error.h"
 
@@ -55,6 +56,7 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
               static_cast<std::size_t>(l.count[2]);
   }
   stored_.resize(offset);
+  if (options.first_order) linear_.resize(offset);
   build(options.parallel);
 }
 
@@ -90,8 +92,8 @@ std::uint64_t RectHierarchy::node_id(const HierarchyNode& node) const {
 }
 
 std::size_t RectHierarchy::memory_bytes() const {
-  return stored_.capacity() * sizeof(StoredBounds) + levels_.capacity() * sizeof(Level) +
-         sizeof(*this);
+  return stored_.capacity() * sizeof(StoredBounds) + linear_.capacity() * sizeof(StoredLinear) +
+         levels_.capacity() * sizeof(Level) + sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
@@ -102,6 +104,80 @@ FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
             {s.emission_min, s.emission_mean, s.emission_max}};
   }
   return bounds_from_samples(box(node));
+}
+
+LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
+  LinearBound out;
+  if (linear_.empty()) return out;
+  HierarchyNode stored = node;
+  if (node.depth >= stored_depths_) {
+    // The deepest stored ancestor: per axis, drop the splits made below it.
+    stored.depth = stored_depths_ - 1;
+    const Level& own = levels_[static_cast<std::size_t>(node.depth)];
+    const Level& up = levels_[static_cast<std::size_t>(stored.depth)];
+    for (int a = 0; a < 3; ++a)
+      stored.index[a] = node.index[a] >> (own.axis_level[a] - up.axis_level[a]);
+  }
+  const Level& level = levels_[static_cast<std::size_t>(stored.depth)];
+  const StoredLinear& l = linear_[level.storage_offset + level_index(level, stored.index)];
+  const CellBox b = box(stored);
+  out.valid = true;
+  out.value = l.value;
+  out.deviation = l.deviation;
+  for (int a = 0; a < 3; ++a) {
+    out.centre[a] = 0.5 * (b.lo[a] + b.hi[a]);  // exact: half-integers
+    out.gradient[a] = l.gradient[a];
+  }
+  return out;
+}
+
+RectHierarchy::StoredLinear RectHierarchy::linear_from_samples(const CellBox& b) const {
+  const grid::RectVolume& v = *volume_;
+  const std::vector<double>& sigma = v.sigma_values();
+  std::array<double, 3> c{}, n{};
+  for (int a = 0; a < 3; ++a) {
+    c[a] = 0.5 * (b.lo[a] + b.hi[a]);
+    n[a] = b.hi[a] - b.lo[a] + 1;  // samples along the axis, >= 2
+  }
+  // Least squares on a full tensor grid of samples decouples: the value at the centre is the
+  // mean and each gradient component is Σ(x − c)·s / Σ(x − c)² (the fit only needs to be good;
+  // the deviation below is what is certified).
+  double sum = 0, sx = 0, sy = 0, sz = 0;
+  for (int k = b.lo[2]; k <= b.hi[2]; ++k)
+    for (int j = b.lo[1]; j <= b.hi[1]; ++j)
+      for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
+        const double s = sigma[v.index(i, j, k)];
+        sum += s;
+        sx += (i - c[0]) * s;
+        sy += (j - c[1]) * s;
+        sz += (k - c[2]) * s;
+      }
+  const auto second_moment = [&](int a) { return n[a] * (n[a] * n[a] - 1) / 12; };
+  const double count = n[0] * n[1] * n[2];
+  StoredLinear l;
+  l.value = static_cast<float>(sum / count);
+  l.gradient[0] = static_cast<float>(sx / (second_moment(0) * n[1] * n[2]));
+  l.gradient[1] = static_cast<float>(sy / (second_moment(1) * n[0] * n[2]));
+  l.gradient[2] = static_cast<float>(sz / (second_moment(2) * n[0] * n[1]));
+  // The deviation of the float model, evaluated in double: (x − c) is exact (half-integers) and
+  // each float × (x − c) product is exact (24 + 29 bits for axes below 2^28 cells), the three
+  // additions and the
+  // subtraction round by at most 2^-53 of the magnitudes involved each; 2^-48 of their sum
+  // covers all of them with room.
+  double deviation = 0;
+  for (int k = b.lo[2]; k <= b.hi[2]; ++k)
+    for (int j = b.lo[1]; j <= b.hi[1]; ++j)
+      for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
+        const double s = sigma[v.index(i, j, k)];
+        const double gx = l.gradient[0] * (i - c[0]), gy = l.gradient[1] * (j - c[1]),
+                     gz = l.gradient[2] * (k - c[2]);
+        const double model = static_cast<double>(l.value) + gx + gy + gz;
+        const double slack = 0x1p-48 * (std::fabs(l.value) + std::fabs(gx) + std::fabs(gy) +
+                                        std::fabs(gz) + std::fabs(s));
+        deviation = std::max(deviation, std::fabs(s - model) + slack);
+      }
+  l.deviation = render::float_up(render::next_up(deviation));
+  return l;
 }
 
 FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b) const {
@@ -178,6 +254,9 @@ void RectHierarchy::build(bool parallel) {
         }
       }
       stored_[level.storage_offset + static_cast<std::size_t>(n)] = quantise(f);
+      if (!linear_.empty())
+        linear_[level.storage_offset + static_cast<std::size_t>(n)] =
+            linear_from_samples(box(node));
     }
   }
 }

@@ -18,6 +18,19 @@
 // samples when asked (at most 27 samples per field with the default 3). The stored nodes keep
 // float bounds rounded outward (min down, max up), 24 bytes a node; with the default this is
 // about 6 bytes per voxel (the thesis's tree: 2N−1 nodes of 36 bytes, 72 bytes per voxel).
+//
+// First-order bounds of σ (beyond the thesis; Options::first_order): every stored node also
+// keeps an affine model a(p) = value + gradient·(p − centre) of σ over its box, fitted to its
+// samples by least squares, and a certified deviation bound ρ with |σ(p) − a(p)| <= ρ at every
+// point p of the box. Why the samples suffice: trilinear interpolation reproduces affine
+// functions, so inside a cell σ − a is the trilinear interpolant of the corner values of σ − a, a
+// convex combination of them; its extremes over the box are at samples. With it, ∫σ along a
+// straight segment of length L in the box is L·a(midpoint) ± L·ρ, so a large node of a smooth
+// (nearly linear) field bounds the segment's transparency tightly, where [σmin, σmax] cannot.
+// Five more floats per stored node (44 bytes a node, about 11 bytes per voxel); nodes below the
+// stored depths use their deepest stored ancestor's model, valid in every sub-box.
+// Building them reads every sample twice per stored depth (fit, then deviation): O(N · depth),
+// about 7× the zero-order build (tens to hundreds of ms for the scenes of docs/results/aeb.md).
 #pragma once
 
 #include <array>
@@ -47,6 +60,16 @@ struct CellBox {
   bool is_cell() const { return hi[0] - lo[0] == 1 && hi[1] - lo[1] == 1 && hi[2] - lo[2] == 1; }
 };
 
+// |σ(p) − (value + gradient·(p − centre))| <= deviation for every point p (grid coordinates:
+// sample (i, j, k) at (i, j, k)) of the node's box, including the rounding of the stored floats.
+struct LinearBound {
+  bool valid = false;  // false: no model (Options::first_order off)
+  std::array<double, 3> centre{0, 0, 0};
+  double value = 0;
+  std::array<double, 3> gradient{0, 0, 0};
+  double deviation = 0;
+};
+
 struct HierarchyNode {
   int depth = 0;
   std::array<int, 3> index{0, 0, 0};
@@ -57,6 +80,7 @@ class RectHierarchy {
   struct Options {
     int implicit_levels = 3;  // deepest depths computed from samples instead of stored
     bool parallel = true;     // OpenMP build; the result is identical either way
+    bool first_order = true;  // also store affine models of σ (LinearBound)
   };
 
   // Builds the stored levels (bottom-up, OpenMP over nodes). The volume must outlive the
@@ -72,6 +96,9 @@ class RectHierarchy {
 
   CellBox box(const HierarchyNode& node) const;
   FieldBounds bounds(const HierarchyNode& node) const;
+  // The first-order bound of σ valid over the node's box (its own if stored, else its deepest
+  // stored ancestor's); invalid when built without first_order.
+  LinearBound linear_sigma(const HierarchyNode& node) const;
 
   // How a node divides: along `axis` at grid plane `plane` (a sample index) into the child below
   // (`low`, cells < plane) and above (`high`). Near the volume's far faces one child can be
@@ -103,6 +130,11 @@ class RectHierarchy {
     float sigma_min, sigma_mean, sigma_max;
     float emission_min, emission_mean, emission_max;
   };
+  struct StoredLinear {
+    float value;
+    float gradient[3];
+    float deviation;  // rounded up, covers the float model's evaluation
+  };
 
   std::size_t level_index(const Level& level, const std::array<int, 3>& index) const {
     return static_cast<std::size_t>(index[0]) +
@@ -111,6 +143,7 @@ class RectHierarchy {
                 static_cast<std::size_t>(level.count[1]) * static_cast<std::size_t>(index[2]));
   }
   FieldBounds bounds_from_samples(const CellBox& box) const;
+  StoredLinear linear_from_samples(const CellBox& box) const;
   void build(bool parallel);
 
   const grid::RectVolume* volume_ = nullptr;
@@ -119,6 +152,7 @@ class RectHierarchy {
   std::vector<Level> levels_;         // depth 0 .. max_depth
   int stored_depths_ = 0;             // depths 0 .. stored_depths_-1 are stored
   std::vector<StoredBounds> stored_;
+  std::vector<StoredLinear> linear_;  // parallel to stored_ (empty without first_order)
 };
 
 }  // namespace echo4d::recon

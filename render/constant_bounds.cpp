@@ -64,15 +64,21 @@ Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emiss
   const double i_hi =
       std::isinf(emission.upper) ? emission.upper : product_up(emission.upper, g_hi);
 
-  const double t_lo = exp(Interval(-product_up(sigma.upper, length_hi))).lo();
-  const double t_hi = std::min(1.0, exp(Interval(-product_down(sigma.lower, length_lo))).hi());
-
   const double depth_estimate = sigma.mean * length;
   const double i_est = emission.mean * length * phi_estimate(depth_estimate);
-  const double t_est = std::exp(-depth_estimate);
   out.intensity = {i_lo, std::clamp(i_est, i_lo, i_hi), i_hi};
-  out.transparency = {t_lo, std::clamp(t_est, t_lo, t_hi), t_hi};
+  out.transparency = constant_transparency(sigma, length, length_margin);
   return out;
+}
+
+Amended constant_transparency(const ConstantRange& sigma, double length, double length_margin) {
+  if (length == 0) return {1, 1, 1};
+  const double length_lo = std::max(0.0, next_down(length * (1 - length_margin)));
+  const double length_hi = next_up(length * (1 + length_margin));
+  const double t_lo = exp(Interval(-product_up(sigma.upper, length_hi))).lo();
+  const double t_hi = std::min(1.0, exp(Interval(-product_down(sigma.lower, length_lo))).hi());
+  const double t_est = std::exp(-(sigma.mean * length));
+  return {t_lo, std::clamp(t_est, t_lo, t_hi), t_hi};
 }
 
 }  // namespace echo4d::render

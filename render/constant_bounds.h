@@ -28,6 +28,11 @@ struct ConstantRange {
 Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emission, double length,
                           double length_margin = 0x1p-50);
 
+// The transparency part of constant_bounds alone (the same bounds and estimate), for pieces
+// known to emit nothing (I = 0 exactly), where computing I's bounds would be wasted work.
+Amended constant_transparency(const ConstantRange& sigma, double length,
+                              double length_margin = 0x1p-50);
+
 // Certified bounds of g(σ, Δ) = (1 − e^{−σΔ})/σ for σ >= 0, Δ >= 0 (g = Δ at σ = 0).
 Interval attenuated_length(double sigma, double length);
 

@@ -15,6 +15,7 @@
 // Memory is a flat vector reused across rays (reset keeps the capacity).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -80,6 +81,9 @@ class SpanTree {
 
   // Largest number of edges from the root to a leaf (for statistics).
   int depth() const;
+
+  // Heap bytes held (the node array's capacity), e.g. to budget trees kept between passes.
+  std::size_t memory_bytes() const { return nodes_.capacity() * sizeof(Node); }
 
  private:
   void recompute(Node& n);

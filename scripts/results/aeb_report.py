@@ -18,7 +18,8 @@ SCENES = [
     ("bone", "CT-like bone phantom, 192×112×73 (thesis Fig. 5.25)"),
     ("density", "blobby electron density, 97×97×116 (thesis Fig. 5.26)"),
 ]
-METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_best", "cp"]
+METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_zero",
+           "aeb_best", "aeb_best_noreuse", "ftb_first", "cp"]
 LABELS = {
     "ftb": "FTB (certified front-to-back)",
     "aeb_thesis": "AEB as in the thesis (leaves to machine precision)",
@@ -26,7 +27,10 @@ LABELS = {
     "aeb_cost": "AEB, adaptive + cost-aware selection",
     "aeb_whole": "AEB, adaptive + depth limited (nodes ≤ 4 cells whole)",
     "aeb_reuse": "AEB, adaptive + neighbour's pattern reused",
-    "aeb_best": "AEB, kept combination (library default)",
+    "aeb_zero": "AEB, kept combination without first-order bounds (the previous default)",
+    "aeb_best": "AEB, kept combination (library default, first-order transparency bounds)",
+    "aeb_best_noreuse": "AEB, kept combination without pattern reuse",
+    "ftb_first": "FTB with the first-order transparency bounds in its termination test",
     "cp": "cp (issue 4, front-to-back per cell, δ/n)",
 }
 
@@ -41,15 +45,19 @@ def atomic_write(path, text):
 def load(path):
     with open(path) as f:
         data = json.load(f)
-    runs, hierarchy = {}, {}
+    runs, hierarchy, targets, progressive = {}, {}, {}, {}
     for b in data["benchmarks"]:
         parts = b["name"].split("/")
-        if parts[0] == "BM_Render":
+        if parts[0] == "BM_Render" and parts[3] == "target1pct":
+            targets[(parts[1], parts[2])] = b
+        elif parts[0] == "BM_Render":
             scene, method, index = parts[1], parts[2], int(parts[3])
             runs[(scene, method, index)] = b
         elif parts[0] == "BM_Hierarchy":
             hierarchy[parts[1]] = b
-    return data, runs, hierarchy
+        elif parts[0] == "BM_Progressive":
+            progressive[(parts[1], parts[2])] = b
+    return data, runs, hierarchy, targets, progressive
 
 
 def cpu_ms(b):
@@ -59,7 +67,7 @@ def cpu_ms(b):
 
 def main():
     bench_json, out_dir, size = sys.argv[1], sys.argv[2], int(sys.argv[3])
-    data, runs, hierarchy = load(bench_json)
+    data, runs, hierarchy, targets, progressive = load(bench_json)
     indices = sorted({k[2] for k in runs})
     md = []
     md.append("# Adaptive error bracketing (AEB) against the certified front-to-back baseline (FTB)\n")
@@ -91,13 +99,18 @@ def main():
     md.append(
         "\nImplicit balanced k-d tree (no pointers), float bounds rounded outward, the deepest three "
         "levels (bricks of ≤ 8 cells down to single cells) computed from the samples on demand. "
+        "Each stored node holds [min, mean, max] of σ and ε (24 bytes) and the first-order model "
+        "of σ (value, gradient, certified deviation: 20 bytes); nodes below the stored depths use "
+        "their stored ancestor's model. Without the models it is about 6 bytes per voxel. "
         "The thesis's tree: 2N−1 nodes × 36 bytes = 72 bytes per voxel. (The volume itself holds "
         "σ and ε as doubles, 16 bytes per voxel, not counted.)\n")
 
-    total_violations = sum(int(b["violations"]) for b in runs.values())
-    total_unmet = sum(int(b["unmet"]) for b in runs.values())
+    everything = list(runs.values()) + list(targets.values()) + list(progressive.values())
+    total_violations = sum(int(b["violations"]) for b in everything)
+    total_unmet = sum(int(b["unmet"]) for b in everything)
     md.append("## Certification\n")
-    md.append(f"Over all {len(runs)} images ({len(runs) * size * size} pixels): "
+    md.append(f"Over all {len(everything)} images ({len(everything) * size * size} pixels, "
+              "progressive runs counted by their final image): "
               f"**{total_violations} violations**, {total_unmet} unmet pixels.\n")
 
     for scene, title in SCENES:
@@ -125,7 +138,8 @@ def main():
 
         fig, axes = plt.subplots(1, 2, figsize=(11, 4))
         for m, style in [("ftb", "k-o"), ("aeb_thesis", "b--s"), ("aeb_best", "r-^"), ("cp", "g:d"),
-                         ("aeb_adaptive", "c-."), ("aeb_whole", "m-."), ("aeb_reuse", "y-.")]:
+                         ("aeb_adaptive", "c-."), ("aeb_whole", "m-."), ("aeb_reuse", "y-."),
+                         ("aeb_zero", "r:v")]:
             xs, ts, qs = [], [], []
             for i in indices:
                 b = runs.get((scene, m, i))
@@ -158,18 +172,59 @@ def main():
         return cpu_ms(a) / cpu_ms(b) if a and b else float("nan")
 
     rel_all = [runs[("cloud", "ftb", i)]["relative"] for i in indices]
-    # 1% lies between 2.7% and 0.7% on the ladder: report both neighbours.
+    # 1% lies between 2.7% and 0.7% on the ladder: report both neighbours, and the runs at
+    # exactly 1% (BM_Render/cloud/*/target1pct).
     near = [i for i in indices if 0.005 <= rel_all[i] <= 0.03]
     cloud = [ratio("cloud", i, "ftb", "aeb_best") for i in near]
-    md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB/AEB = " +
-              ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
-              (" — **met**" if cloud and min(cloud) >= 10 else " — **not met**"))
+    exact = []
+    if ("cloud", "ftb") in targets:
+        f = cpu_ms(targets[("cloud", "ftb")])
+        for m in ["aeb_zero", "aeb_best", "aeb_best_noreuse"]:
+            if ("cloud", m) in targets:
+                exact.append((m, f / cpu_ms(targets[("cloud", m)])))
+    if exact:
+        md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: at exactly 1%, FTB/AEB = " +
+                  ", ".join(f"{r:.2f}× ({m})" for m, r in exact) + "; on the ladder " +
+                  ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
+                  (" — **met**" if dict(exact).get("aeb_best", 0) >= 10 else " — **not met**") +
+                  " (aeb_zero: without first-order bounds, the previous default)")
+    else:
+        md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB/AEB = " +
+                  ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
+                  (" — **met**" if cloud and min(cloud) >= 10 else " — **not met**"))
     bone = [ratio("bone", i, "aeb_best", "ftb") for i in indices]
     md.append("- Bone, AEB ≤ 1.1× FTB's time at every tolerance: AEB/FTB = " +
               ", ".join(f"{r:.2f}" for r in bone) +
               (" — **met**" if bone and max(bone) <= 1.1 else " — **not met**"))
     md.append(f"- Every certified pixel holds against the cp reference: {total_violations} violations"
               + (" — **met**" if total_violations == 0 else " — **not met**") + "\n")
+
+    if targets:
+        md.append("## The cloud at exactly 1% (the target)\n")
+        md.append("| method | CPU ms | quadratures | refinements | splits (incl. presplits) |")
+        md.append("|---|---|---|---|---|")
+        for m in ["ftb", "ftb_first", "aeb_zero", "aeb_best", "aeb_best_noreuse"]:
+            b = targets.get(("cloud", m))
+            if b:
+                md.append(f"| {m} | {cpu_ms(b):.0f} | {b['quadratures'] / 1e3:.1f}k | "
+                          f"{b['refinements'] / 1e3:.1f}k | {b.get('splits', 0) / 1e3:.1f}k |")
+        md.append("")
+    if progressive:
+        md.append("## Progressive refinement: restart against resume\n")
+        md.append("render_progressive from 170% down to 0.7% (passes 170%, 43%, 11%, 2.7%, 0.7%), "
+                  "total CPU time of all passes; `restart` re-integrates each unfinished pixel "
+                  "from the root every pass (resume_memory = 0, the previous behaviour), "
+                  "`resume` continues its kept span tree (resume_memory = 256 MB).\n")
+        md.append("| scene | restart ms | resume ms | restart/resume | quadratures restart → resume "
+                  "| pixels resumed |")
+        md.append("|---|---|---|---|---|---|")
+        for scene, _ in SCENES:
+            a, b = progressive.get((scene, "restart")), progressive.get((scene, "resume"))
+            if a and b:
+                md.append(f"| {scene} | {cpu_ms(a):.0f} | {cpu_ms(b):.0f} | "
+                          f"{cpu_ms(a) / cpu_ms(b):.2f}× | {a['quadratures'] / 1e3:.1f}k → "
+                          f"{b['quadratures'] / 1e3:.1f}k | {int(b['resumed'])} |")
+        md.append("")
 
     md.append(open(os.path.join(os.path.dirname(__file__), "aeb_discussion.md")).read())
     atomic_write(os.path.join(out_dir, "aeb.md"), "\n".join(md) + "\n")

@@ -141,90 +141,201 @@ struct Variant {
   std::string name;
   AebOptions aeb;
   bool ftb = false;
+  FtbOptions ftb_options;
 };
 
 std::vector<Variant> variants() {
   std::vector<Variant> out;
+  const auto add = [&](const char* name, const AebOptions& aeb, bool ftb = false,
+                       const FtbOptions& ftb_options = FtbOptions{}) {
+    out.push_back(Variant{name, aeb, ftb, ftb_options});
+  };
   AebOptions thesis;
   thesis.leaf_precision = LeafPrecision::full;
   thesis.whole_levels = 0;
-  out.push_back({"aeb_thesis", thesis});
+  thesis.reuse_pattern = false;
+  thesis.first_order = false;  // the thesis's PCB only
+  add("aeb_thesis", thesis);
   AebOptions defaults;  // the kept combination
-  out.push_back({"aeb_default", defaults});
+  add("aeb_default", defaults);
   AebOptions adaptive;
   adaptive.whole_levels = 0;
   adaptive.reuse_pattern = false;
-  out.push_back({"aeb_adaptive", adaptive});
+  add("aeb_adaptive", adaptive);
   AebOptions cost = adaptive;
   cost.cost_aware = true;
-  out.push_back({"aeb_cost_aware", cost});
+  add("aeb_cost_aware", cost);
   AebOptions whole = adaptive;
   whole.whole_levels = 2;
-  out.push_back({"aeb_whole2", whole});
+  add("aeb_whole2", whole);
   AebOptions pcb_rule = adaptive;
   pcb_rule.rule = render::Rule::trapezoid;
-  out.push_back({"aeb_trapezoid", pcb_rule});
-  out.push_back({"ftb", AebOptions{}, true});
+  add("aeb_trapezoid", pcb_rule);
+  AebOptions zero = defaults;  // without the first-order transparency bounds
+  zero.first_order = false;
+  add("aeb_zero_order", zero);
+  AebOptions first_thesis = thesis;  // first-order bounds with machine-precision leaves
+  first_thesis.first_order = true;
+  add("aeb_thesis_first_order", first_thesis);
+  add("ftb", AebOptions{}, true);
+  FtbOptions ftb_first;
+  ftb_first.first_order = true;
+  add("ftb_first_order", AebOptions{}, true, ftb_first);
   return out;
+}
+
+// Runs `variant` on the ray, asserting through the observer that every intermediate interval
+// (intensity; transparency too for AEB, FTB bounds only the part it has integrated) contains the
+// reference. The caller checks the returned final result.
+BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
+                          const testing::RefIntegral& ref, double tolerance, const Variant& variant,
+                          const std::string& where, int& checked_steps) {
+  const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
+  int step = 0;
+  const BracketObserver observer = [&](const render::Composite& c) {
+    ++step;
+    ++checked_steps;
+    ASSERT_LE(c.intensity.lower, ref.intensity + slack) << where << " step " << step;
+    ASSERT_GE(c.intensity.upper, ref.intensity - slack) << where << " step " << step;
+    ASSERT_LE(c.intensity.lower, c.intensity.upper) << where;
+    if (!variant.ftb) {
+      ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack)
+          << where << " step " << step;
+      ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack)
+          << where << " step " << step;
+    }
+  };
+  if (variant.ftb) {
+    FtbOptions options = variant.ftb_options;
+    options.tolerance = tolerance;
+    return cast_ftb(h, ray, options, &observer);
+  }
+  AebOptions options = variant.aeb;
+  options.tolerance = tolerance;
+  return cast_aeb(h, ray, options, &observer);
+}
+
+// The random cases of the step-by-step tests: 60 volumes from `make_volume`, each with a
+// hierarchy of random implicit depth and one ray of every kind at a random tolerance.
+template <class MakeVolume, class Body>
+void for_each_case(std::mt19937& rng, MakeVolume make_volume, Body body) {
+  const RayKind kinds[] = {RayKind::through, RayKind::axis_aligned, RayKind::in_plane,
+                           RayKind::inside, RayKind::missing};
+  for (int trial = 0; trial < 60; ++trial) {
+    const grid::RectVolume v = make_volume(rng);
+    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    for (const RayKind kind : kinds) {
+      const render::Ray ray = random_ray(rng, v, kind);
+      const testing::RefIntegral ref = testing::reference_integral(v, ray);
+      const double tolerance = std::pow(10.0, uniform(rng, -8, -1));
+      body(trial, h, kind, ray, ref, tolerance);
+    }
+  }
 }
 
 // Every step's interval must contain the reference; the last must meet the tolerance.
 TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
   std::mt19937 rng(kSeed);
   const std::vector<Variant> all = variants();
-  const RayKind kinds[] = {RayKind::through, RayKind::axis_aligned, RayKind::in_plane,
-                           RayKind::inside, RayKind::missing};
   int checked_steps = 0;
-  for (int trial = 0; trial < 60; ++trial) {
-    const grid::RectVolume v = random_volume(rng);
-    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
-    for (int r = 0; r < 5; ++r) {
-      const RayKind kind = kinds[r];
-      const render::Ray ray = random_ray(rng, v, kind);
-      const testing::RefIntegral ref = testing::reference_integral(v, ray);
-      const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
-      const double tolerance = std::pow(10.0, uniform(rng, -8, -1));
-      for (const Variant& variant : all) {
-        const std::string where =
-            "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) + " ray " +
-            kind_name(kind) + " variant " + variant.name +
-            " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
-        int step = 0;
-        const BracketObserver observer = [&](const render::Composite& c) {
-          ++step;
-          ++checked_steps;
-          ASSERT_LE(c.intensity.lower, ref.intensity + slack) << where << " step " << step;
-          ASSERT_GE(c.intensity.upper, ref.intensity - slack) << where << " step " << step;
-          ASSERT_LE(c.intensity.lower, c.intensity.upper) << where;
-          if (!variant.ftb) {  // FTB bounds only the part it has integrated exactly
-            ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack)
-                << where << " step " << step;
-            ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack)
-                << where << " step " << step;
+  for_each_case(
+      rng, [](std::mt19937& r) { return random_volume(r); },
+      [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
+          const testing::RefIntegral& ref, double tolerance) {
+        const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
+        for (const Variant& variant : all) {
+          const std::string where =
+              "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) + " ray " +
+              kind_name(kind) + " variant " + variant.name +
+              " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
+          const BracketResult result =
+              run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
+          ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol "
+                                  << tolerance;
+          ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
+          ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
+          ASSERT_LE(result.intensity.lower, result.intensity.estimate) << where;
+          ASSERT_LE(result.intensity.estimate, result.intensity.upper) << where;
+          if (kind == RayKind::missing) {
+            EXPECT_EQ(result.intensity.upper, 0) << where;
+            EXPECT_EQ(result.quadratures, 0) << where;
           }
-        };
-        BracketResult result;
-        if (variant.ftb) {
-          result = cast_ftb(h, ray, FtbOptions{tolerance}, &observer);
-        } else {
-          AebOptions options = variant.aeb;
-          options.tolerance = tolerance;
-          result = cast_aeb(h, ray, options, &observer);
         }
-        ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol "
-                                << tolerance;
-        ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
-        ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
-        ASSERT_LE(result.intensity.lower, result.intensity.estimate) << where;
-        ASSERT_LE(result.intensity.estimate, result.intensity.upper) << where;
-        if (kind == RayKind::missing) {
-          EXPECT_EQ(result.intensity.upper, 0) << where;
-          EXPECT_EQ(result.quadratures, 0) << where;
-        }
-      }
-    }
-  }
+      });
   EXPECT_GT(checked_steps, 10000);  // the observer really saw many intermediate steps
+}
+
+// A smooth absorber for the first-order bounds: σ affine plus noise from 0 to 10% (and a kink in
+// some volumes), emission zero on one side of a plane (so the first-order T is what bounds
+// those segments: I = 0 exactly) and a blob on the other.
+grid::RectVolume near_affine_volume(std::mt19937& rng) {
+  const std::array<int, 3> dims{3 + static_cast<int>(rng() % 14), 3 + static_cast<int>(rng() % 14),
+                                3 + static_cast<int>(rng() % 14)};
+  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5),
+                                uniform(rng, 0.5, 1.5));
+  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -2, 2), uniform(rng, -2, 2), 0), spacing);
+  const double density = std::pow(10.0, uniform(rng, -1.5, 0.5));
+  const Eigen::Vector3d g(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+  const double base = g.cwiseAbs().dot(Eigen::Vector3d(dims[0], dims[1], dims[2]));
+  const double noise = rng() % 3 == 0 ? 0 : std::pow(10.0, uniform(rng, -6, -1));
+  const bool kink = rng() % 4 == 0;
+  const double kink_at = uniform(rng, 0, dims[0]);
+  const int dark_axis = static_cast<int>(rng() % 3);
+  const double dark_below = uniform(rng, 0, dims[dark_axis]);
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        const Eigen::Vector3d p(i, j, k);
+        double s = base + g.dot(p) + (kink ? 2 * std::max(0.0, i - kink_at) : 0);
+        s *= density / (1 + base) * (1 + noise * uniform(rng, -1, 1));
+        const double e =
+            p[dark_axis] < dark_below
+                ? 0
+                : std::exp(-(p - 0.5 * Eigen::Vector3d(dims[0], dims[1], dims[2])).squaredNorm() /
+                           50);
+        v.set(i, j, k, s, e);
+      }
+  return v;
+}
+
+// The first-order transparency bounds at every step, on fields where they are the binding ones;
+// with first_order the root's transparency interval must also be narrower than PCB's alone on
+// an affine field (the bounds are used, not just valid).
+TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
+  std::mt19937 rng(kSeed + 6);
+  std::vector<Variant> all;
+  for (const Variant& variant : variants())
+    if (variant.ftb ? variant.ftb_options.first_order : variant.aeb.first_order)
+      all.push_back(variant);
+  int checked_steps = 0, tighter = 0, rays = 0;
+  for_each_case(
+      rng, [](std::mt19937& r) { return near_affine_volume(r); },
+      [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
+          const testing::RefIntegral& ref, double tolerance) {
+        const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
+        for (const Variant& variant : all) {
+          const std::string where =
+              "seed " + std::to_string(kSeed + 6) + " trial " + std::to_string(trial) + " ray " +
+              kind_name(kind) + " variant " + variant.name +
+              " (replay: --gtest_filter=Aeb.FirstOrderIntermediateIntervalsEncloseReference)";
+          const BracketResult result =
+              run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
+          ASSERT_TRUE(result.met) << where;
+          ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
+          ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
+        }
+        // The initial interval (one segment through the root) with and without the models.
+        if (kind == RayKind::missing) return;
+        AebOptions with, without;
+        with.tolerance = without.tolerance = 1e300;  // no refinement: the root's bounds
+        without.first_order = false;
+        const BracketResult a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
+        ASSERT_LE(a.transparency.width(), b.transparency.width()) << "trial " << trial;
+        ++rays;
+        tighter += a.transparency.width() < 0.5 * b.transparency.width() ? 1 : 0;
+      });
+  EXPECT_GT(checked_steps, 10000);
+  EXPECT_GT(tighter, rays / 4) << "first-order bounds rarely tighter than PCB";
 }
 
 // AEB, FTB and cp (issue 4's certified caster, a separate code path) give overlapping intervals,
@@ -352,6 +463,68 @@ TEST(Aeb, PatternReuseKeepsBounds) {
         EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "trial " << trial;
         EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "trial " << trial;
       }
+  }
+}
+
+// Progressive passes that continue each pixel's kept span tree (resume_memory > 0, also a
+// budget so small that only some pixels keep theirs) against passes that restart: every pass's
+// image contains the reference at sampled pixels and meets its tolerance, and each setting gives
+// identical passes on 1 and 2 threads (which pixels keep their state does not depend on the
+// schedule).
+TEST(Aeb, ProgressiveResumeIsCertifiedAndThreadIndependent) {
+  std::mt19937 rng(kSeed + 7);
+  for (int trial = 0; trial < 3; ++trial) {
+    const grid::RectVolume v = trial == 2 ? near_affine_volume(rng) : random_volume(rng);
+    const RectHierarchy h(v);
+    const render::Camera camera = test_camera(v);
+    constexpr int kW = 12, kH = 10;
+    for (const std::size_t budget : {std::size_t{0}, std::size_t{64} << 20, std::size_t{6000}}) {
+      ProgressiveOptions options;
+      options.relative = 0.003;
+      options.start_relative = 1.0;
+      options.factor = 4;
+      options.resume_memory = budget;
+      std::vector<std::vector<float>> passes[2];
+      long resumed = 0;
+      for (int threads = 1; threads <= 2; ++threads) {
+        const int saved = omp_get_max_threads();
+        omp_set_num_threads(threads);
+        render_progressive(
+            h, camera, kW, kH, options,
+            [&](const render::Image& image, int pass, double tolerance, const BracketStats& st) {
+              const std::string where = "seed " + std::to_string(kSeed + 7) + " trial " +
+                                        std::to_string(trial) + " budget " +
+                                        std::to_string(budget) + " threads " +
+                                        std::to_string(threads) + " pass " + std::to_string(pass);
+              EXPECT_EQ(st.unmet_pixels, 0) << where;
+              if (threads == 1) resumed += st.resumed;
+              for (const char* layer : {"lower", "estimate", "upper"})
+                passes[threads - 1].push_back(image.layer(layer));
+              for (int y = 0; y < kH; y += 3)
+                for (int x = 0; x < kW; x += 2) {
+                  const testing::RefIntegral ref =
+                      testing::reference_integral(v, camera.pixel_ray(x, y, kW, kH));
+                  const double slack =
+                      kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
+                  EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << where;
+                  EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << where;
+                  EXPECT_LE(image.at("error", x, y), tolerance * (1 + 1e-6)) << where;
+                }
+              return true;
+            });
+        omp_set_num_threads(saved);
+      }
+      ASSERT_EQ(passes[0].size(), passes[1].size());
+      for (std::size_t p = 0; p < passes[0].size(); ++p)
+        EXPECT_EQ(passes[0][p], passes[1][p])
+            << "trial " << trial << " budget " << budget << " layer/pass " << p
+            << " (replay: --gtest_filter=Aeb.ProgressiveResume*)";
+      if (budget == 0) {
+        EXPECT_EQ(resumed, 0);
+      } else if (budget > 6000) {
+        EXPECT_GT(resumed, 0) << "trial " << trial << ": no pixel continued its refinement";
+      }
+    }
   }
 }
 

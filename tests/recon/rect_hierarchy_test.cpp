@@ -3,7 +3,9 @@
 // shares no code with the hierarchy) and be tight (equal to the extremes over the node's
 // samples, up to the float rounding of stored nodes); children must partition their parent;
 // every cell must be reached exactly once; the parallel build must equal the serial one; and
-// the memory must stay within issue 5's 16 bytes per voxel.
+// the memory must stay within issue 5's 16 bytes per voxel. First-order σ models: the
+// deviation bound must hold at dense random points of every node's box (stored or inherited
+// from the deepest stored ancestor), and be tight for affine fields.
 #include "recon/rect_hierarchy.h"
 
 #include <gtest/gtest.h>
@@ -164,6 +166,84 @@ TEST(RectHierarchy, RootMeanIsMeanOfCellMeans) {
   }
 }
 
+// A field that is affine plus noise of relative size `noise` (0: exactly affine), with a
+// steep kink for some volumes, so the models range from exact to poor.
+grid::RectVolume near_affine_volume(std::mt19937& rng, int max_dim, double noise) {
+  grid::RectVolume v = random_volume(rng, max_dim);
+  const Eigen::Vector3d g(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+  const double base = 1 + g.cwiseAbs().sum() * max_dim;  // keeps σ >= 0
+  const bool kink = rng() % 3 == 0;
+  const double kink_at = uniform(rng, 0, max_dim);
+  const auto dims = v.dims();
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        double s = base + g.dot(Eigen::Vector3d(i, j, k));
+        if (kink) s += 3 * std::max(0.0, i - kink_at);
+        s *= 1 + noise * uniform(rng, -1, 1);
+        v.set(i, j, k, s, v.emission(i, j, k));
+      }
+  return v;
+}
+
+TEST(RectHierarchy, LinearBoundsContainDenselySampledInterpolant) {
+  std::mt19937 rng(kSeed + 5);
+  for (int trial = 0; trial < 40; ++trial) {
+    const double noise = trial % 4 == 0 ? 0 : std::pow(10.0, uniform(rng, -6, -0.5));
+    const grid::RectVolume v = trial % 5 == 4 ? random_volume(rng, 12)  // rough: no structure
+                                              : near_affine_volume(rng, 12, noise);
+    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    std::vector<HierarchyNode> nodes;
+    all_nodes(h, h.root(), nodes);
+    const std::string where = "seed " + std::to_string(kSeed + 5) + " trial " +
+                              std::to_string(trial) +
+                              " (replay: --gtest_filter=RectHierarchy.LinearBounds*)";
+    for (const HierarchyNode& n : nodes) {
+      const CellBox b = h.box(n);
+      const LinearBound l = h.linear_sigma(n);
+      ASSERT_TRUE(l.valid) << describe(n, b) << " " << where;
+      ASSERT_GE(l.deviation, 0) << describe(n, b) << " " << where;
+      for (int p = 0; p < 60; ++p) {
+        Eigen::Vector3d g;
+        for (int a = 0; a < 3; ++a) {
+          const double u = p < 8
+                               ? ((p >> a) & 1)
+                               : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
+          g[a] = b.lo[a] + u * (b.hi[a] - b.lo[a]);
+        }
+        const long double sigma = v.sample_grid(g).sigma;
+        long double model = l.value;
+        for (int a = 0; a < 3; ++a)
+          model += static_cast<long double>(l.gradient[a]) * (g[a] - l.centre[a]);
+        // The test's own interpolation (sample_grid, double) rounds by a few ulps of σ; the
+        // bound covers the exact interpolant, so allow 1e-14 of σ for that rounding only.
+        ASSERT_LE(std::fabs(sigma - model), l.deviation + 1e-14L * (1 + std::fabs(sigma)))
+            << describe(n, b) << " at " << g.transpose() << " " << where;
+      }
+    }
+  }
+}
+
+TEST(RectHierarchy, AffineFieldHasTightRootModel) {
+  grid::RectVolume v({33, 20, 17}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
+  for (int k = 0; k < 17; ++k)
+    for (int j = 0; j < 20; ++j)
+      for (int i = 0; i < 33; ++i) v.set(i, j, k, 0.5 + 0.02 * i + 0.01 * j + 0.03 * k, 0);
+  const RectHierarchy h(v);
+  const LinearBound root = h.linear_sigma(h.root());
+  const FieldBounds zero = h.bounds(h.root());
+  // Range of σ over the volume: 0.02·32 + 0.01·19 + 0.03·16 = 1.31; the model is exact up to
+  // float rounding, so its deviation is five orders of magnitude below the range.
+  EXPECT_NEAR(zero.sigma.upper - zero.sigma.lower, 1.31, 1e-6);
+  EXPECT_LE(root.deviation, 1e-6);
+  EXPECT_NEAR(root.gradient[0], 0.02, 1e-7);
+  EXPECT_NEAR(root.gradient[1], 0.01, 1e-7);
+  EXPECT_NEAR(root.gradient[2], 0.03, 1e-7);
+  // Without first_order there is no model.
+  const RectHierarchy plain(v, {3, true, false});
+  EXPECT_FALSE(plain.linear_sigma(plain.root()).valid);
+}
+
 TEST(RectHierarchy, ParallelBuildEqualsSerial) {
   std::mt19937 rng(kSeed + 3);
   const grid::RectVolume v = random_volume(rng, 40);
@@ -176,6 +256,10 @@ TEST(RectHierarchy, ParallelBuildEqualsSerial) {
     ASSERT_EQ(a.sigma.mean, b.sigma.mean);
     ASSERT_EQ(a.sigma.upper, b.sigma.upper);
     ASSERT_EQ(a.emission.upper, b.emission.upper);
+    const LinearBound la = serial.linear_sigma(n), lb = parallel.linear_sigma(n);
+    ASSERT_EQ(la.value, lb.value);
+    ASSERT_EQ(la.gradient, lb.gradient);
+    ASSERT_EQ(la.deviation, lb.deviation);
   }
 }
 
@@ -187,9 +271,13 @@ TEST(RectHierarchy, MemoryWithinSixteenBytesPerVoxel) {
     const double per_voxel =
         static_cast<double>(h.memory_bytes()) / static_cast<double>(v.sample_count());
     // The tiny volume is dominated by the fixed level table; the budget is about real volumes.
+    const RectHierarchy plain(v, {3, true, false});
+    const double plain_per_voxel =
+        static_cast<double>(plain.memory_bytes()) / static_cast<double>(v.sample_count());
     if (v.sample_count() >= 1000) {
       EXPECT_LE(per_voxel, 16.0) << dims[0] << "x" << dims[1] << "x" << dims[2];
-      EXPECT_LE(per_voxel, 8.0) << "default layout should be ~6 bytes per voxel";
+      EXPECT_LE(per_voxel, 12.0) << "default layout (first-order) should be ~11 bytes per voxel";
+      EXPECT_LE(plain_per_voxel, 8.0) << "zero-order layout should be ~6 bytes per voxel";
     }
     // Every level keeps the cells: the deepest level's node count is the cell count.
     EXPECT_TRUE(h.box(HierarchyNode{h.max_depth(), {0, 0, 0}}).is_cell());
