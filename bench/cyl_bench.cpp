@@ -6,28 +6,40 @@
 // largest and mean distance of its estimate from the certified interval (grey levels, 255 =
 // brightest certified lower bound), computed against the cylcp image rendered once.
 //
+// BM_CylCp/0 is the default certified method (Taylor models per cell piece, recon/cyl_piece.h),
+// BM_CylCp/1 the first-order baseline (PCB bisection over the whole ray), side by side on the
+// same image and tolerance. BM_CylCpThesis renders a thesis-scale phase (256 radii × 512 depths
+// × 124 half-planes, same shell, same physical extent) with the default method at
+// --thesis-size=N (skipped unless given); its tolerance is half a grey level of its own fine
+// cylpc pass. Time is wall time; CPU time is the whole process's (all OpenMP threads).
+//
 // Extra flags (before Google Benchmark's own): --size=N (image N×N, default 128);
 // --figures=DIR writes DIR/cyl_cp_estimate.png, cyl_cp_error.png (scaled to the widest interval)
 // and cyl_pc_dr.png (cylpc at one radial spacing) after the benchmarks.
-// Time: run with OMP_NUM_THREADS=1 for CPU time per image, or leave it for wall time on all cores.
+// Run with OMP_NUM_THREADS=2 (this machine) for wall time; CPU time counts every thread.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <memory>
+#include <numeric>
 #include <string>
+#include <vector>
 
 #include "recon/cyl_raycast.h"
+#include "recon/cyl_traversal.h"
 #include "recon/echo_mapping.h"
 #include "render/camera.h"
 #include "render/image_io.h"
+#include "render/pixel_loop.h"
 
 namespace {
 
 using namespace echo4d;
 
 int g_size = 128;
+int g_thesis_size = 0;
 std::string g_figures;
 
 // Echo intensity of a thick ellipsoidal shell (semi-axes 14, 22, 12 mm, wall ~4 mm) with a little
@@ -47,52 +59,62 @@ struct Scene {
   render::Camera camera = render::Camera::perspective({0, 0, 10}, {0, 0, 0}, {0, 1, 0}, 30);
 };
 
+// The shell sampled on nr × ny × 124 over the same 32 mm × 64 mm cylinder, then mapped.
+Scene* make_scene(int nr, int ny) {
+  auto* sc = new Scene;
+  grid::CylindricalGrid g;
+  g.nr = nr;
+  g.ny = ny;
+  g.nphi = 124;  // the thesis's 62 slices × 2 half-planes
+  g.dr = 32.0 / nr;
+  g.y0 = 0;
+  g.dy = 64.0 / ny;
+  g.phi0 = 0;
+  grid::CylindricalVolume echo(g, {"intensity"});
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i)
+        echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
+  for (auto& c : echo.coverage()) c = grid::kMeasured;
+  echo.unify_axis();
+  sc->mapped = recon::map_echo(echo, recon::EchoMapping{});
+  sc->field = std::make_unique<recon::CylField>(sc->mapped);
+  const Eigen::AlignedBox3d box = recon::cylindrical_bounds(g);
+  sc->camera = render::Camera::parse("eye=60,70,80", box, 1.0);
+  return sc;
+}
+
 Scene& scene() {
-  static Scene* s = [] {
-    auto* sc = new Scene;
-    grid::CylindricalGrid g;
-    g.nr = 64;
-    g.ny = 128;
-    g.nphi = 124;  // the thesis's 62 slices × 2 half-planes
-    g.dr = 0.5;
-    g.y0 = 0;
-    g.dy = 0.5;
-    g.phi0 = 0;
-    grid::CylindricalVolume echo(g, {"intensity"});
-    for (int k = 0; k < g.nphi; ++k)
-      for (int j = 0; j < g.ny; ++j)
-        for (int i = 0; i < g.nr; ++i)
-          echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
-    for (auto& c : echo.coverage()) c = grid::kMeasured;
-    echo.unify_axis();
-    sc->mapped = recon::map_echo(echo, recon::EchoMapping{});
-    sc->field = std::make_unique<recon::CylField>(sc->mapped);
-    const Eigen::AlignedBox3d box = recon::cylindrical_bounds(g);
-    sc->camera = render::Camera::parse("eye=60,70,80", box, 1.0);
-    return sc;
-  }();
+  static Scene* s = make_scene(64, 128);
+  return *s;
+}
+
+Scene& thesis_scene() {
+  static Scene* s = make_scene(256, 512);
   return *s;
 }
 
 // The certified reference image (kept from BM_CylCp's last run, or rendered on demand) and its
-// grey-level scale: 255 grey levels = the brightest pixel of a fine cylpc pass (step dr/10).
+// grey-level scale: 255 grey levels = the brightest pixel of a fine cylpc pass (step dr/10 of
+// the 64-radius grid).
 struct Reference {
   render::Image image;
   double tolerance = 0;
   double grey = 1;  // intensity of one grey level
 };
 
+Reference* make_reference(Scene& s, int size) {
+  auto* ref = new Reference;
+  const render::Image fine =
+      recon::render_cylpc(*s.field, s.camera, size, size, recon::PcOptions{0.05});
+  const auto& e = fine.layer("estimate");
+  ref->grey = *std::max_element(e.begin(), e.end()) / 255;
+  ref->tolerance = 0.5 * ref->grey;
+  return ref;
+}
+
 Reference& reference_scale() {
-  static Reference* r = [] {
-    auto* ref = new Reference;
-    Scene& s = scene();
-    const render::Image fine =
-        recon::render_cylpc(*s.field, s.camera, g_size, g_size, recon::PcOptions{0.05});
-    const auto& e = fine.layer("estimate");
-    ref->grey = *std::max_element(e.begin(), e.end()) / 255;
-    ref->tolerance = 0.5 * ref->grey;
-    return ref;
-  }();
+  static Reference* r = make_reference(scene(), g_size);
   return *r;
 }
 
@@ -106,18 +128,89 @@ const Reference& reference() {
   return ref;
 }
 
+void report(benchmark::State& state, const recon::RenderStats& stats, const Reference& ref,
+            int size, long evaluations) {
+  const double pixels = static_cast<double>(size) * size;
+  state.counters["unmet_pixels"] = static_cast<double>(stats.unmet_pixels);
+  state.counters["pieces_per_pixel"] = static_cast<double>(stats.quadratures) / pixels;
+  state.counters["segments_per_pixel"] = static_cast<double>(stats.segments) / pixels;
+  state.counters["work_per_pixel"] = static_cast<double>(evaluations) / pixels;
+  state.counters["widest_error_grey"] = stats.widest_error / ref.grey;
+  state.counters["pixels"] = pixels;
+}
+
+// Sum of the per-ray work counters (an extra pass is not needed: recomputed from one ray per
+// pixel would double the time, so the counter comes from a separate untimed cast of a subset).
+long sampled_work(const Scene& s, int size, const recon::CylCpOptions& options) {
+  long work = 0;
+  for (int y = 0; y < size; y += 4)
+    for (int x = 0; x < size; x += 4)
+      work += recon::cast_cylcp(*s.field, s.camera.pixel_ray(x, y, size, size), options)
+                  .box_evaluations;
+  return work * 16;
+}
+
 void BM_CylCp(benchmark::State& state) {
   Scene& s = scene();
   Reference& ref = reference_scale();
+  recon::CylCpOptions options{ref.tolerance};
+  options.method =
+      state.range(0) == 0 ? recon::CylCpOptions::Method::taylor : recon::CylCpOptions::Method::pcb;
   recon::RenderStats stats;
   for (auto _ : state) {
-    ref.image = recon::render_cylcp(*s.field, s.camera, g_size, g_size,
-                                    recon::CylCpOptions{ref.tolerance}, &stats);
-    benchmark::DoNotOptimize(ref.image);
+    render::Image image = recon::render_cylcp(*s.field, s.camera, g_size, g_size, options, &stats);
+    benchmark::DoNotOptimize(image);
+    if (state.range(0) == 0) ref.image = std::move(image);
   }
-  state.counters["unmet_pixels"] = static_cast<double>(stats.unmet_pixels);
-  state.counters["pieces_per_pixel"] = static_cast<double>(stats.quadratures) / (g_size * g_size);
-  state.counters["widest_error_grey"] = stats.widest_error / ref.grey;
+  report(state, stats, ref, g_size, sampled_work(s, g_size, options));
+}
+
+void BM_CylCpThesis(benchmark::State& state) {
+  if (g_thesis_size <= 0) {
+    state.SkipWithError("pass --thesis-size=N to run the thesis-scale phase");
+    for (auto _ : state) {
+    }
+    return;
+  }
+  Scene& s = thesis_scene();
+  static Reference* ref = make_reference(s, g_thesis_size);
+  recon::CylCpOptions options{ref->tolerance};
+  recon::RenderStats stats;
+  for (auto _ : state) {
+    render::Image image =
+        recon::render_cylcp(*s.field, s.camera, g_thesis_size, g_thesis_size, options, &stats);
+    benchmark::DoNotOptimize(image);
+  }
+  report(state, stats, *ref, g_thesis_size, sampled_work(s, g_thesis_size, options));
+}
+
+// The traversal alone on the thesis-scale phase (every pixel's cell sequence and the clear-cell
+// test, nothing integrated): the floor under cylcp's time there.
+void BM_CylTraversalThesis(benchmark::State& state) {
+  if (g_thesis_size <= 0) {
+    state.SkipWithError("pass --thesis-size=N to run the thesis-scale phase");
+    for (auto _ : state) {
+    }
+    return;
+  }
+  Scene& s = thesis_scene();
+  const int n = g_thesis_size;
+  std::vector<long> segments(static_cast<std::size_t>(n) * n), clear(segments.size());
+  for (auto _ : state) {
+    render::for_each_pixel(n, n, false, "traversal", [&](int x, int y) {
+      const std::size_t p = static_cast<std::size_t>(y) * n + x;
+      segments[p] = clear[p] = 0;
+      recon::traverse_cylindrical(
+          s.field->grid(), s.camera.pixel_ray(x, y, n, n), [&](const recon::CylSegment& seg) {
+            ++segments[p];
+            clear[p] += s.field->clear(seg.cell[0], seg.cell[1], seg.cell[2]);
+          });
+    });
+  }
+  const double total = static_cast<double>(std::accumulate(segments.begin(), segments.end(), 0L));
+  const double cleared = static_cast<double>(std::accumulate(clear.begin(), clear.end(), 0L));
+  state.counters["segments_per_pixel"] = total / (double(n) * n);
+  state.counters["clear_share"] = cleared / std::max(1.0, total);
 }
 
 void BM_CylPc(benchmark::State& state) {
@@ -146,14 +239,40 @@ void BM_CylPc(benchmark::State& state) {
 
 }  // namespace
 
-BENCHMARK(BM_CylCp)->Unit(benchmark::kMillisecond)->Iterations(1);
-BENCHMARK(BM_CylPc)->Arg(100)->Arg(50)->Arg(10)->Unit(benchmark::kMillisecond)->Iterations(1);
+BENCHMARK(BM_CylCp)
+    ->ArgName("pcb")
+    ->Arg(0)
+    ->Arg(1)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_CylTraversalThesis)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_CylCpThesis)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
+BENCHMARK(BM_CylPc)
+    ->Arg(100)
+    ->Arg(50)
+    ->Arg(10)
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
 
 int main(int argc, char** argv) {
   int kept = 1;
   for (int i = 1; i < argc; ++i) {
     if (std::strncmp(argv[i], "--size=", 7) == 0) {
       g_size = std::max(1, std::atoi(argv[i] + 7));
+    } else if (std::strncmp(argv[i], "--thesis-size=", 14) == 0) {
+      g_thesis_size = std::max(0, std::atoi(argv[i] + 14));
     } else if (std::strncmp(argv[i], "--figures=", 10) == 0) {
       g_figures = argv[i] + 10;
     } else {

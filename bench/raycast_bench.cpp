@@ -14,6 +14,10 @@
 //     (default 512): pc at several steps, cp at several relative tolerances, and VTK's
 //     vtkFixedPointVolumeRayCastMapper at several sample distances, all against a certified
 //     reference. Needs an X display (run under xvfb-run -a).
+//   raycast_bench cp_ratio OUTDIR [N W [shaded|albedo]]
+//     Only the target ratio of `speed`: cp at --rel-tol 0.002 against pc at step 0.5 on the same
+//     volume and camera (no reference, no VTK, no X display), appended as one line to
+//     OUTDIR/cp_ratio.jsonl: repeated runs for a median on a loaded machine, and profiling.
 //   raycast_bench vtk_check OUTDIR
 //     VTK's set-up against the closed form on constant volumes (X display needed).
 //
@@ -39,6 +43,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <functional>
 #include <string>
@@ -516,6 +521,49 @@ int vtk_check(const fs::path& out) {
 
 }  // namespace
 
+// CPU seconds of the whole process (all threads): on a shared machine less disturbed by other
+// jobs than wall time, which also counts the time this process waits for a core.
+double cpu_seconds(const std::function<void()>& work) {
+  const auto now = [] {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return double(t.tv_sec) + 1e-9 * double(t.tv_nsec);
+  };
+  const double start = now();
+  work();
+  return now() - start;
+}
+
+int cp_ratio(const fs::path& out, int n, int w, const std::string& variant) {
+  RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
+  if (variant == "albedo") volume.emission_values() = volume.sigma_values();
+  const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  Image pc;
+  const auto pc_run = [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{0.5}); };
+  const double pc_seconds = best_of_two(pc_run);
+  const double pc_cpu = std::min(cpu_seconds(pc_run), cpu_seconds(pc_run));
+  const CpRun cp = render_cp_relative(volume, camera, w, w, 0.002);
+  const auto cp_run = [&] { render_cp_relative(volume, camera, w, w, 0.002); };
+  const double cp_cpu = cpu_seconds(cp_run) / 2;  // render_cp_relative runs twice (best of two)
+  std::printf(
+      "cp_ratio %s %d^3 %dx%d, %d threads: pc 0.5 %.3f s (cpu %.3f), cp rel 0.002 %.3f s "
+      "(cpu %.3f; %ld quadratures, %ld segments, %ld unmet), ratio wall %.2f cpu %.2f\n",
+      variant.c_str(), n, w, w, omp_get_max_threads(), pc_seconds, pc_cpu, cp.seconds, cp_cpu,
+      cp.stats.quadratures, cp.stats.segments, cp.stats.unmet_pixels, cp.seconds / pc_seconds,
+      cp_cpu / pc_cpu);
+  // One line per run, appended: scripts/results/raycast.sh repeats the run and reports medians.
+  std::FILE* f = std::fopen((out / "cp_ratio.jsonl").c_str(), "a");
+  if (!f) return 1;
+  std::fprintf(f,
+               "{\"variant\": \"%s\", \"n\": %d, \"width\": %d, \"threads\": %d, "
+               "\"pc_seconds\": %.6g, \"cp_seconds\": %.6g, \"pc_cpu\": %.6g, \"cp_cpu\": %.6g, "
+               "\"quadratures\": %ld, \"segments\": %ld, \"unmet\": %ld}\n",
+               variant.c_str(), n, w, omp_get_max_threads(), pc_seconds, cp.seconds, pc_cpu, cp_cpu,
+               cp.stats.quadratures, cp.stats.segments, cp.stats.unmet_pixels);
+  std::fclose(f);
+  return 0;
+}
+
 int main(int argc, char** argv) {
   if (argc < 3) {
     std::fprintf(stderr, "usage: raycast_bench fig4_13|convergence|speed OUTDIR [args]\n");
@@ -529,6 +577,8 @@ int main(int argc, char** argv) {
   if (mode == "convergence") return convergence(out);
   if (mode == "speed") return speed(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "shaded");
   if (mode == "vtk_check") return vtk_check(out);
+  if (mode == "cp_ratio")
+    return cp_ratio(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "shaded");
   std::fprintf(stderr, "raycast_bench: unknown mode %s\n", mode.c_str());
   return 2;
 }

@@ -14,7 +14,9 @@
 #include <string>
 #include <vector>
 
+#include "render/rules.h"
 #include "render/segment.h"
+#include "render/trilinear_line.h"
 
 namespace {
 
@@ -53,15 +55,18 @@ const std::vector<Case>& cases() {
   return all;
 }
 
-void integrate_all(benchmark::State& state, Rule rule, int bits) {
+// Integrates all cases with integrate(case, tol) in every iteration; counters: integrals/s,
+// the CLI contract's met fraction, mean evaluations.
+template <class Integrate>
+void run_cases(benchmark::State& state, int bits, Integrate&& integrate) {
   const double tol = std::ldexp(1.0, -bits);
   const auto& all = cases();
   long met = 0, evaluations = 0, iterations = 0;
   for (auto _ : state) {
     for (const Case& c : all) {
-      const auto r = echo4d::render::integrate_chord(c.cell, c.from, c.to, rule, tol);
+      const echo4d::render::SegmentResult r = integrate(c, tol);
       benchmark::DoNotOptimize(r.intensity.estimate);
-      met += r.intensity.upper - r.intensity.lower <= tol;  // the CLI contract's met
+      met += r.intensity.upper - r.intensity.lower <= tol;
       evaluations += r.evaluations;
     }
     ++iterations;
@@ -71,6 +76,24 @@ void integrate_all(benchmark::State& state, Rule rule, int bits) {
   state.counters["met_fraction"] = double(met) / n;
   state.counters["evaluations"] = double(evaluations) / n;
   state.counters["bits"] = bits;
+}
+
+void integrate_all(benchmark::State& state, Rule rule, int bits) {
+  run_cases(state, bits, [rule](const Case& c, double tol) {
+    return echo4d::render::integrate_chord(c.cell, c.from, c.to, rule, tol);
+  });
+}
+
+// The power rule with and without its plain-double series (render/series_double.h), side by
+// side on the same cases: both through restrict_to_segment and the rule directly (no input
+// validation), so the ratio is what the double path saves.
+void power_paths(benchmark::State& state, bool balls, int bits) {
+  run_cases(state, bits, [balls](const Case& c, double tol) {
+    const auto segment = echo4d::render::restrict_to_segment(
+        c.cell, c.from, c.to, echo4d::render::euclidean_length(c.from, c.to));
+    return balls ? echo4d::render::integrate_power_balls(segment, tol)
+                 : echo4d::render::integrate_power(segment, tol);
+  });
 }
 
 void register_all() {
@@ -87,6 +110,15 @@ void register_all() {
     for (int bits = 4; bits <= r.max_bits; bits += 4) {
       const std::string name = std::string("Fig4_10/") + r.name + "/bits:" + std::to_string(bits);
       benchmark::RegisterBenchmark(name.c_str(), integrate_all, r.rule, bits)
+          ->Unit(benchmark::kMillisecond)
+          ->MinTime(0.2);
+    }
+  }
+  for (const bool balls : {true, false}) {
+    for (int bits = 4; bits <= 52; bits += 4) {
+      const std::string name = std::string("PowerPath/") + (balls ? "balls" : "double") +
+                               "/bits:" + std::to_string(bits);
+      benchmark::RegisterBenchmark(name.c_str(), power_paths, balls, bits)
           ->Unit(benchmark::kMillisecond)
           ->MinTime(0.2);
     }

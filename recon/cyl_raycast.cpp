@@ -5,9 +5,9 @@
 #include <exception>
 #include <functional>
 #include <limits>
-#include <numbers>
 #include <vector>
 
+#include "recon/cyl_piece.h"
 #include "recon/cyl_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
@@ -22,13 +22,6 @@ namespace {
 using render::Composite;
 using render::next_down;
 using render::next_up;
-
-constexpr double kU = std::numeric_limits<double>::epsilon() / 2;  // unit roundoff
-constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// Relative rounding bound of one trilinear evaluation (7 lerps in three levels, each
-// p + w·(q − p) within ~3u of max(|p|, |q|)) with a factor 2 of margin: 18u.
-constexpr double kTrilinearMargin = 18 * kU;
 
 }  // namespace
 
@@ -50,6 +43,59 @@ CylField::CylField(const grid::CylindricalVolume& volume) : volume_(&volume) {
   };
   check(sigma_, "absorption", sigma_max_);
   check(emission_, "emission", emission_max_);
+  compute_clear();
+}
+
+// clear_ by separable dilation of the non-zero samples: a cell's corners and its neighbours'
+// are the samples i−1..i+2, j−1..j+2, k−1..k+2 (clamped in i and j, wrapping in k).
+void CylField::compute_clear() {
+  const auto& g = grid();
+  const std::size_t count = g.sample_count();
+  std::vector<std::uint8_t> a(count), b(count);
+  for (std::size_t n = 0; n < count; ++n) a[n] = sigma_[n] != 0 || emission_[n] != 0;
+  auto at = [&](int i, int j, int k) { return g.index(i, j, k); };
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        std::uint8_t v = 0;
+        for (int m = std::max(0, i - 1); m <= std::min(g.nr - 1, i + 2); ++m) v |= a[at(m, j, k)];
+        b[at(i, j, k)] = v;
+      }
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        std::uint8_t v = 0;
+        for (int m = std::max(0, j - 1); m <= std::min(g.ny - 1, j + 2); ++m) v |= b[at(i, m, k)];
+        a[at(i, j, k)] = v;
+      }
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        std::uint8_t v = 0;
+        for (int m = k - 1; m <= k + 2; ++m) v |= a[at(i, j, m)];
+        b[at(i, j, k)] = v;
+      }
+  // Near the axis the half-planes meet: a piece of cell i <= 1 may be mislabelled in k by more
+  // than one cell when its φ crossings are rounded close to the axis; take every k there.
+  for (int j = 0; j < g.ny; ++j)
+    for (int i = 0; i < std::min(g.nr, 2); ++i) {
+      std::uint8_t v = 0;
+      for (int k = 0; k < g.nphi; ++k) v |= b[at(i, j, k)];
+      for (int k = 0; k < g.nphi; ++k) b[at(i, j, k)] = v;
+    }
+  clear_.resize(count);
+  for (std::size_t n = 0; n < count; ++n) clear_[n] = !b[n];
+}
+
+render::CellValues CylField::cell_values(int i, int j, int k) const {
+  const auto& g = grid();
+  render::CellValues c;
+  for (int n = 0; n < 8; ++n) {
+    const std::size_t s = g.index(i + (n & 1), j + ((n >> 1) & 1), k + ((n >> 2) & 1));
+    c.sigma[n] = sigma_[s];
+    c.emission[n] = emission_[s];
+  }
+  return c;
 }
 
 void CylField::sample(double ri, double yj, double pk, double& sigma, double& emission) const {
@@ -90,161 +136,23 @@ Eigen::AlignedBox3d cylindrical_bounds(const grid::CylindricalGrid& g) {
 
 namespace {
 
-// The ray's fixed quantities for bounding pieces.
-struct RayGeometry {
-  Eigen::Vector3d o, d;
-  double a = 0;       // d_x² + d_z²
-  double t_star = 0;  // closest approach to the axis (when a > 0)
-  double t_star_error = 0;
-  double origin_scale = 0;  // max |o_c|
-};
-
-RayGeometry ray_geometry(const render::Ray& ray) {
-  RayGeometry g;
-  g.o = ray.origin;
-  g.d = ray.direction;
-  g.a = g.d.x() * g.d.x() + g.d.z() * g.d.z();
-  g.origin_scale = g.o.cwiseAbs().maxCoeff();
-  if (g.a > 0) {
-    const double b = g.o.x() * g.d.x() + g.o.z() * g.d.z();
-    g.t_star = -b / g.a;
-    const double big_b = std::fabs(g.o.x() * g.d.x()) + std::fabs(g.o.z() * g.d.z());
-    g.t_star_error = 8 * kU * (big_b / g.a + std::fabs(g.t_star));
-  }
-  return g;
-}
-
-struct Point {
-  double rho, y, p;  // radius, y, φ index (reduced)
-};
-
-Point point_at(const grid::CylindricalGrid& grid, const RayGeometry& ray, double t) {
-  const Eigen::Vector3d q = ray.o + t * ray.d;
-  return {std::hypot(q.x(), q.z()), q.y(), grid.to_index(0, grid.y0, std::atan2(q.z(), q.x())).z()};
-}
-
-struct Bounds {
-  render::ConstantRange sigma, emission;
-  long evaluations = 0;
-};
-
-// Points along one index axis where a multilinear-per-cell function can take its extremes over
-// [lo, hi]: the ends and every grid line in between.
-void axis_points(double lo, double hi, std::vector<double>& out) {
-  out.clear();
-  out.push_back(lo);
-  for (double m = std::floor(lo) + 1; m < hi; m += 1) out.push_back(m);
-  if (hi > lo) out.push_back(hi);
-}
-
-// Certified σ, ε ranges over the exact points of the ray for t in [ta, tb].
-Bounds piece_bounds(const CylField& field, const RayGeometry& ray, double ta, double tb) {
-  const grid::CylindricalGrid& grid = field.grid();
-  const Point pa = point_at(grid, ray, ta), pb = point_at(grid, ray, tb);
-  // Rounding of a computed point o + t·d: at most ~2u per coordinate of |o| + |t|; 4× margin.
-  const double position_error =
-      8 * kU * (ray.origin_scale + std::max(std::fabs(ta), std::fabs(tb))) +
-      std::numeric_limits<double>::denorm_min();
-  double r_lo = std::min(pa.rho, pb.rho), r_hi = std::max(pa.rho, pb.rho);
-  if (ray.a > 0 && ray.t_star >= ta - ray.t_star_error && ray.t_star <= tb + ray.t_star_error) {
-    const double ts = std::clamp(ray.t_star, ta, tb);
-    // ρ at a parameter off t* by δ exceeds ρ* by at most sqrt(a)·|δ|.
-    const double rho = point_at(grid, ray, ts).rho - std::sqrt(ray.a) * ray.t_star_error;
-    r_lo = std::min(r_lo, rho);
-  }
-  const double radial_error = position_error + 4 * kU * r_hi;
-  r_lo = std::max(0.0, r_lo - radial_error);
-  r_hi = r_hi + radial_error;
-  const double y_lo = std::min(pa.y, pb.y) - position_error,
-               y_hi = std::max(pa.y, pb.y) + position_error;
-
-  // Index box (each division adds a relative rounding; 4u of margin each side).
-  const double ri_lo = std::clamp(r_lo / grid.dr * (1 - 4 * kU), 0.0, grid.nr - 1.0);
-  const double ri_hi = std::clamp(r_hi / grid.dr * (1 + 4 * kU), 0.0, grid.nr - 1.0);
-  auto y_index = [&](double y, double sign) {
-    const double v = (y - grid.y0) / grid.dy;
-    return v + sign * 4 * kU * ((std::fabs(y) + std::fabs(grid.y0)) / grid.dy + std::fabs(v));
-  };
-  const double yj_lo = std::clamp(y_index(y_lo, -1), 0.0, grid.ny - 1.0);
-  const double yj_hi = std::clamp(y_index(y_hi, +1), 0.0, grid.ny - 1.0);
-
-  const double n = grid.nphi;
-  bool full_turn = r_lo <= 1e3 * radial_error;  // at or near the axis φ is undetermined
-  double p_lo = 0, p_hi = 0;
-  if (!full_turn) {
-    double sweep = std::fmod(pb.p - pa.p, n);  // in (−n, n)
-    if (sweep > 0.5 * n) sweep -= n;
-    if (sweep < -0.5 * n) sweep += n;
-    // A sweep within rounding of half a turn has an ambiguous direction: take the whole turn.
-    const double angle_error =
-        (radial_error / r_lo + 8 * kU * (2 * std::numbers::pi + std::fabs(grid.phi0))) /
-            grid.dphi() +
-        8 * kU * n;
-    full_turn = std::fabs(sweep) >= 0.5 * n - 2 * angle_error;
-    p_lo = std::min(pa.p, pa.p + sweep) - angle_error;
-    p_hi = std::max(pa.p, pa.p + sweep) + angle_error;
-    if (p_hi - p_lo >= n) full_turn = true;
-  }
-
-  thread_local std::vector<double> rs, ys, ps;
-  axis_points(ri_lo, ri_hi, rs);
-  axis_points(yj_lo, yj_hi, ys);
-  if (full_turn) {
-    ps.clear();
-    for (int k = 0; k < grid.nphi; ++k) ps.push_back(k);
-  } else {
-    axis_points(p_lo, p_hi, ps);
-  }
-  double s_lo = kInf, s_hi = 0, e_lo = kInf, e_hi = 0;
-  Bounds b;
-  for (double p : ps) {
-    for (double y : ys) {
-      for (double r : rs) {
-        double s, e;
-        field.sample(r, y, p, s, e);
-        s_lo = std::min(s_lo, s);
-        s_hi = std::max(s_hi, s);
-        e_lo = std::min(e_lo, e);
-        e_hi = std::max(e_hi, e);
-        ++b.evaluations;
-      }
-    }
-  }
-  // Rounding of the evaluations: relative to the largest sample involved (<= the largest value
-  // found over the box, plus its own rounding). All samples are >= 0, so are the exact values.
-  auto widen = [](double lo, double hi, render::ConstantRange& out) {
-    const double slack = kTrilinearMargin * hi * (1 + 4 * kTrilinearMargin);
-    out.lower = std::max(0.0, next_down(lo - slack));
-    out.upper = hi == 0 ? 0.0 : next_up(hi + slack);
-  };
-  widen(s_lo, s_hi, b.sigma);
-  widen(e_lo, e_hi, b.emission);
-  return b;
-}
-
 struct Piece {
   double ta = 0, tb = 0;
   Composite value;
   bool empty = false;  // σ = ε = 0 over the whole piece: I = 0, T = 1 exactly
 };
 
-Piece make_piece(const CylField& field, const RayGeometry& ray, double ta, double tb,
+Piece make_piece(const CylField& field, const CylRayGeometry& ray, double ta, double tb,
                  long& evaluations) {
   Piece piece;
   piece.ta = ta;
   piece.tb = tb;
-  Bounds b = piece_bounds(field, ray, ta, tb);
+  const CylPieceBounds b = cyl_piece_bounds(field, ray, ta, tb);
   evaluations += b.evaluations;
   if (b.sigma.upper == 0 && b.emission.upper == 0) {
     piece.empty = true;
     return piece;  // Composite{} is the identity
   }
-  // Midpoint sample for the estimate (clamped into the certified range).
-  const Point m = point_at(field.grid(), ray, 0.5 * (ta + tb));
-  double s, e;
-  field.sample(m.rho / field.grid().dr, (m.y - field.grid().y0) / field.grid().dy, m.p, s, e);
-  b.sigma.mean = std::clamp(s, b.sigma.lower, b.sigma.upper);
-  b.emission.mean = std::clamp(e, b.emission.lower, b.emission.upper);
   piece.value = render::constant_bounds(b.sigma, b.emission, tb - ta);
   // No absorption anywhere on the piece: T = e^0 = 1 exactly (the outward-rounded exp would lose
   // a few ulps per piece, which add up over many pieces).
@@ -258,37 +166,20 @@ double width(const render::Amended& a) {
 
 }  // namespace
 
-// Refinement. Expanding the composited interval one factor at a time (all terms >= 0), the
-// width of the ray's intensity interval is at most Σ_p T̄_front(p)·(|I_p| + |T_p|·R̄_back(p)),
-// T̄_front the certified upper bound of the transparency in front of piece p and R̄_back that of
-// the intensity behind it. Each sweep computes these contributions and bisects every piece whose
-// contribution exceeds δ/N (N pieces): while the width exceeds δ some piece does, so every sweep
-// makes progress, and the widest contributions are refined first. Pieces whose midpoint rounds
-// to an end cannot be split (the budget runs out only on pathological rays).
-CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylCpOptions& options) {
-  ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
-                   "tolerance " << options.tolerance);
-  CylCpResult result;
-  CylTraversal walk(field.grid(), ray);
-  const CylClip clip = walk.clip();
-  // The clip's parameters may be off by t_error at either end: the exact ray may hold up to
-  // 2·t_error more or less of the volume than the pieces (outside, σ = ε = 0).
-  const double length_slack = 2 * clip.t_error;
-  const double sigma_max = field.sigma_max(), emission_max = field.emission_max();
-  if (!clip.hit) {
-    // (0·inf would be NaN: no emission anywhere means no intensity whatever the length.)
-    result.intensity = {
-        0, 0, length_slack == 0 || emission_max == 0 ? 0.0 : next_up(emission_max * length_slack)};
-    const double t_lo =
-        length_slack == 0 || sigma_max == 0
-            ? 1.0
-            : render::exp(render::Interval(-next_up(sigma_max * length_slack))).lo();
-    result.transparency = {t_lo, 1, 1};
-    result.met = width(result.intensity) <= options.tolerance || result.intensity.upper == 0;
-    return result;
-  }
+namespace {
 
-  const RayGeometry geometry = ray_geometry(ray);
+// Method pcb. Refinement: expanding the composited interval one factor at a time (all terms
+// >= 0), the width of the ray's intensity interval is at most
+// Σ_p T̄_front(p)·(|I_p| + |T_p|·R̄_back(p)), T̄_front the certified upper bound of the
+// transparency in front of piece p and R̄_back that of the intensity behind it. Each sweep
+// computes these contributions and bisects every piece whose contribution exceeds δ/N (N pieces):
+// while the width exceeds δ some piece does, so every sweep makes progress, and the widest
+// contributions are refined first. Pieces whose midpoint rounds to an end cannot be split (the
+// budget runs out only on pathological rays).
+Composite refine_pcb(const CylField& field, const render::Ray& ray, const CylCpOptions& options,
+                     double target, CylCpResult& result) {
+  CylTraversal walk(field.grid(), ray);
+  const CylRayGeometry geometry(ray);
   thread_local std::vector<Piece> pieces, next;
   thread_local std::vector<double> front_upper, back_upper;
   pieces.clear();
@@ -298,15 +189,6 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
     pieces.push_back(
         make_piece(field, geometry, segment.t_enter, segment.t_exit, result.box_evaluations));
   }
-
-  // The clip margin (below) takes part of the tolerance.
-  const double margin_estimate =
-      emission_max == 0 ? 0.0
-                        : emission_max * length_slack +
-                              (sigma_max == 0 ? 0.0 : std::expm1(sigma_max * length_slack)) *
-                                  emission_max * (clip.t_exit - clip.t_enter + length_slack);
-  const double target = options.tolerance * (1 - 1e-9) - 2 * margin_estimate;
-
   Composite total;
   for (;;) {
     const std::size_t count = pieces.size();
@@ -351,6 +233,147 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
     if (!split_any) break;
   }
   result.pieces = static_cast<long>(pieces.size());
+  return total;
+}
+
+// One non-empty cell piece of the ray for the taylor method.
+struct CellPiece {
+  double ta = 0, tb = 0;
+  CylCell cell{};
+  double rest_upper = 0;   // heuristic upper bound of the intensity of this and all later pieces
+  double rest_length = 0;  // upper bound of the total length of this and all later pieces
+};
+
+// Heuristic upper bounds of a piece's I and T from its cell's corners (σ >= min corner, ε <= max
+// corner inside the cell). Only used to allocate the tolerance, so the pieces' rounding outside
+// their cell does not matter here; the final width is checked.
+void corner_upper_bounds(const render::CellValues& c, double length, double& intensity_upper,
+                         double& transparency_upper) {
+  const double sigma_min = *std::min_element(c.sigma.begin(), c.sigma.end());
+  const double emission_max = *std::max_element(c.emission.begin(), c.emission.end());
+  double reach = length;
+  if (sigma_min > 0) reach = std::min(reach, 1 / sigma_min);
+  intensity_upper = emission_max * reach;
+  transparency_upper = std::exp(-sigma_min * length);
+}
+
+// Method taylor (see the header). Tolerance allocation as cast_cp: with n pieces and budget
+// β = δ/n, the width is at most Σ_k T̄_front(k)·(|I_k| + |T_k|·R̄_{k+1}), so asking piece k for
+// β/(T̄_front·(1 + R̄_{k+1})) keeps it <= δ when R̄ bounds the intensity behind. The R̄ used is
+// the corner heuristic (it can miss the pieces' rounding slivers outside their cells); a pass
+// whose width still exceeds δ is repeated once with the budget scaled down.
+Composite integrate_taylor(const CylField& field, const render::Ray& ray, double tolerance,
+                           double target, CylCpResult& result) {
+  const grid::CylindricalGrid& grid = field.grid();
+  thread_local std::vector<CellPiece> pieces;
+  pieces.clear();
+  CylTraversal walk(grid, ray);
+  CylSegment segment;
+  while (walk.next(segment)) {
+    ++result.segments;
+    const auto& c = segment.cell;
+    if (field.clear(c[0], c[1], c[2])) continue;  // exactly I = 0, T = 1 (CylField::clear)
+    pieces.push_back({segment.t_enter, segment.t_exit, c, 0});
+  }
+  double rest = 0, rest_length = 0;
+  for (auto it = pieces.rbegin(); it != pieces.rend(); ++it) {
+    rest_length = next_up(rest_length + next_up(it->tb - it->ta));
+    it->rest_length = rest_length;
+    double i_up = 0, t_up = 1;
+    corner_upper_bounds(field.cell_values(it->cell[0], it->cell[1], it->cell[2]), it->tb - it->ta,
+                        i_up, t_up);
+    rest = i_up + t_up * rest;
+    it->rest_upper = rest;
+  }
+  const CylRayGeometry geometry(ray);
+  const double emission_max = field.emission_max();
+  const std::size_t n = pieces.size();
+  Composite front;
+  if (n == 0) return front;
+  // target <= 0: the clip's own uncertainty exceeds the tolerance (the result is unmet); the
+  // pieces still have to be integrated, to some tolerance.
+  if (!(target > 0)) target = 0.5 * tolerance;
+  double scale = 1;
+  for (int pass = 0; pass < 2; ++pass) {
+    front = Composite{};
+    result.pieces = 0;
+    result.terminated_early = false;
+    const double budget = target * scale / static_cast<double>(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      const CellPiece& p = pieces[k];
+      const double t_front_upper = front.transparency.upper;
+      // Certified: the clear pieces behind emit nothing (CylField::clear), the others at most
+      // ε_max per unit length.
+      const double rest_bound =
+          emission_max == 0 ? 0.0 : next_up(t_front_upper * next_up(emission_max * p.rest_length));
+      if (rest_bound <= budget * static_cast<double>(n - k)) {
+        front.intensity.upper = next_up(front.intensity.upper + rest_bound);
+        front.intensity.estimate +=
+            std::min(front.transparency.estimate * p.rest_upper, rest_bound);
+        // The rest absorbs at most σ_max per unit length of its non-clear pieces (glibc's exp
+        // is within an ulp; two steps down cover it). σ_max = 0 keeps T exact.
+        const double depth_rest = next_up(field.sigma_max() * p.rest_length);
+        front.transparency.lower =
+            depth_rest == 0
+                ? front.transparency.lower
+                : std::max(0.0, next_down(front.transparency.lower *
+                                          next_down(next_down(std::exp(-depth_rest)))));
+        front.transparency.estimate =
+            std::clamp(front.transparency.estimate, front.transparency.lower,
+                       front.transparency.upper);
+        result.terminated_early = true;
+        break;
+      }
+      const double behind = k + 1 < n ? pieces[k + 1].rest_upper : 0.0;
+      double tolerance = budget / next_up(t_front_upper * next_up(1 + behind));
+      if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
+      const render::SegmentResult r =
+          integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, tolerance);
+      ++result.pieces;
+      result.box_evaluations += r.evaluations;
+      render::composite_behind(front, Composite{r.intensity, r.transparency});
+    }
+    const double w = width(front.intensity);
+    if (w <= target) break;
+    scale *= 0.5 * target / w;
+  }
+  return front;
+}
+
+}  // namespace
+
+CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylCpOptions& options) {
+  ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
+                   "tolerance " << options.tolerance);
+  CylCpResult result;
+  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  // The clip's parameters may be off by t_error at either end: the exact ray may hold up to
+  // 2·t_error more or less of the volume than the pieces (outside, σ = ε = 0).
+  const double length_slack = 2 * clip.t_error;
+  const double sigma_max = field.sigma_max(), emission_max = field.emission_max();
+  if (!clip.hit) {
+    // (0·inf would be NaN: no emission anywhere means no intensity whatever the length.)
+    result.intensity = {
+        0, 0, length_slack == 0 || emission_max == 0 ? 0.0 : next_up(emission_max * length_slack)};
+    const double t_lo =
+        length_slack == 0 || sigma_max == 0
+            ? 1.0
+            : render::exp(render::Interval(-next_up(sigma_max * length_slack))).lo();
+    result.transparency = {t_lo, 1, 1};
+    result.met = width(result.intensity) <= options.tolerance || result.intensity.upper == 0;
+    return result;
+  }
+
+  // The clip margin (below) takes part of the tolerance.
+  const double margin_estimate =
+      emission_max == 0 ? 0.0
+                        : emission_max * length_slack +
+                              (sigma_max == 0 ? 0.0 : std::expm1(sigma_max * length_slack)) *
+                                  emission_max * (clip.t_exit - clip.t_enter + length_slack);
+  const double target = options.tolerance * (1 - 1e-9) - 2 * margin_estimate;
+  const Composite total = options.method == CylCpOptions::Method::pcb
+                              ? refine_pcb(field, ray, options, target, result)
+                              : integrate_taylor(field, ray, options.tolerance, target, result);
 
   // Widen by the clip uncertainty: a front or back sliver of length <= length_slack adds at most
   // ε_max·length_slack and changes the attenuation of the rest by a factor within

@@ -2,30 +2,31 @@
 // - `cylpc`, the thesis's baseline: even world steps along the ray, each step's midpoint converted
 //   to (r, y, φ), σ and ε trilinear on the cylindrical axes, piecewise-constant integration
 //   (ε/σ)(1 − e^{−σS}) composited front to back. Uncertified: an even step misses core cells.
-// - `cylcp`, certified: the ray is cut at its cell crossings (recon/cyl_traversal.h), each piece
-//   bounded by piecewise-constant bounds (render/constant_bounds.h) from the extreme values of
-//   the interpolant over the piece's (r, y, φ) index box, and pieces bisected, the widest
-//   contributions first, until the composited intensity interval is at most the tolerance wide.
-//   Inside a cylindrical cell σ(t), ε(t) are not polynomials (r is the square root of a quadratic
-//   in t, φ an arctangent), but the piece's exact points all lie in the box: r between the
-//   endpoints' radii and the closest approach to the axis when it lies inside the piece, y
-//   between the endpoints', φ on the arc between the endpoints' angles (a piece of a line not
-//   through the axis sweeps less than π; a piece touching the axis takes the whole turn). The
-//   trilinear interpolant is multilinear in each cell, so its extremes over a box are among its
-//   values at the box's corners and where the box meets grid lines.
+// - `cylcp`, certified: the ray is cut at its cell crossings (recon/cyl_traversal.h). Default
+//   method (taylor): cells whose neighbourhood is all zero are skipped exactly (CylField::clear);
+//   every other piece is integrated by integrate_cyl_piece (recon/cyl_piece.h: Taylor models of
+//   the cylindrical coordinates composed with the cell's multilinear function, the certified
+//   rules, PCB bisection near the axis) with tolerance δ/(n·T̄_front·(1 + R̄_back)) as cast_cp
+//   (recon/rect_raycast.cpp); once T̄_front·ε_max·(length of the non-clear pieces left) fits the
+//   remaining budget the rest of the ray is enclosed by [0, that] instead of integrated. Method
+//   pcb, the first-order baseline: pieces bounded by piecewise-constant bounds (cyl_piece_bounds)
+//   and bisected, the widest contributions first, until the interval is narrow enough.
 //
-// Soundness with rounding: the box is widened by a bound on the rounding of the points, radii and
-// angles; corner values are widened by a bound on the rounding of the trilinear evaluation;
-// PCB and compositing use outward-rounded interval arithmetic; the uncertainty of the clip
-// parameters (CylClip::t_error) widens the final interval. The estimate is the composited
-// midpoint-rule value over the final pieces.
+// Soundness with rounding: all per-piece bounds account for the rounding of points, radii,
+// angles and evaluations (recon/cyl_piece.h); compositing uses outward-rounded interval
+// arithmetic; the uncertainty of the clip parameters (CylClip::t_error) widens the final
+// interval.
 #pragma once
+
+#include <cstdint>
+#include <vector>
 
 #include "recon/grid/cylindrical.h"
 #include "recon/rect_raycast.h"
 #include "render/camera.h"
 #include "render/compositing.h"
 #include "render/image.h"
+#include "render/segment.h"
 
 namespace echo4d::recon {
 
@@ -40,17 +41,36 @@ class CylField {
   void sample(double ri, double yj, double pk, double& sigma, double& emission) const;
   double sigma_max() const { return sigma_max_; }
   double emission_max() const { return emission_max_; }
+  // The 8 corner samples of cell (i, j, k) (i <= nr−2, j <= ny−2, k wrapping); corner a + 2b + 4c
+  // takes i + a, j + b, k + c.
+  render::CellValues cell_values(int i, int j, int k) const;
+  // Whether every sample of cell (i, j, k) and of its neighbours one cell away in each index
+  // (all k for i <= 1, where the half-planes meet) is zero in both fields: then the interpolant
+  // is exactly zero at every point within one index unit of the cell, so a piece labelled with
+  // this cell has I = 0 and T = 1 exactly even with its crossing parameters rounded.
+  bool clear(int i, int j, int k) const {
+    return clear_[static_cast<std::size_t>(i) +
+                  static_cast<std::size_t>(grid().nr) *
+                      (static_cast<std::size_t>(j) +
+                       static_cast<std::size_t>(grid().ny) * static_cast<std::size_t>(k))] != 0;
+  }
 
  private:
   const grid::CylindricalVolume* volume_;
   const float* sigma_ = nullptr;
   const float* emission_ = nullptr;
   double sigma_max_ = 0, emission_max_ = 0;
+  std::vector<std::uint8_t> clear_;  // per sample index (i, j, k) of the cell's first corner
+  void compute_clear();
 };
 
 struct CylCpOptions {
   double tolerance = 1e-3;     // absolute: width of the ray's intensity interval
-  long max_pieces = 1L << 18;  // refinement budget per ray; beyond it the result is unmet
+  long max_pieces = 1L << 18;  // refinement budget per ray (pcb); beyond it the result is unmet
+  // taylor: each cell piece integrated by integrate_cyl_piece (recon/cyl_piece.h: Taylor models
+  // and the certified rules) with the tolerance allocated per piece; pcb: the first-order
+  // baseline, piecewise-constant bounds bisected over the whole ray (kept for comparison).
+  enum class Method { taylor, pcb } method = Method::taylor;
 };
 
 struct CylCpResult {
@@ -58,8 +78,10 @@ struct CylCpResult {
   render::Amended transparency;  // of the whole ray through the volume
   bool met = false;              // intensity.upper - intensity.lower <= tolerance
   long segments = 0;             // traversal cell segments of the ray
-  long pieces = 0;               // pieces after refinement (PCB applications in the final state)
-  long box_evaluations = 0;      // interpolant evaluations for bounds, over all refinement
+  long pieces = 0;  // integrated pieces (taylor: non-empty cells; pcb: final bisection pieces)
+  long box_evaluations = 0;       // work: interpolant evaluations for bounds (pcb), model builds,
+                                  // rule evaluations and PCB evaluations (taylor)
+  bool terminated_early = false;  // taylor: the rest bounded by T̄·ε_max·(non-clear length)
 };
 
 // Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).

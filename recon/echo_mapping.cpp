@@ -1,6 +1,7 @@
 #include "recon/echo_mapping.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <numbers>
@@ -168,28 +169,53 @@ namespace {
 
 using grid::CylindricalVolume;
 
-// One [1 2 1]/4 pass along one axis. At the r and y ends the missing neighbour is replaced by
-// the sample itself; φ wraps. Across the axis (i = 0) the r-neighbour is the opposite half-plane,
-// which the r = 0 row already averages, so the axis row is only smoothed along y.
-void smooth_axis(std::vector<float>& v, const grid::CylindricalGrid& g, int axis) {
-  std::vector<float> out(v.size());
-  for (int k = 0; k < g.nphi; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nr; ++i) {
-        int i0 = i, i1 = i, j0 = j, j1 = j, k0 = k, k1 = k;
-        if (axis == 0 && i > 0) {
-          i0 = i - 1;
-          i1 = std::min(i + 1, g.nr - 1);
-        } else if (axis == 1) {
-          j0 = std::max(j - 1, 0);
-          j1 = std::min(j + 1, g.ny - 1);
-        } else if (axis == 2 && i > 0) {
-          k0 = k - 1;
-          k1 = k + 1;
+// One [1 2 1]/4 pass along r (axis 0) or y (axis 1). At the ends the missing neighbour is
+// replaced by the sample itself. The axis sample (i = 0) has the whole ring i = 1 as its radial
+// neighbours: its r pass takes their mean on both sides (the same for every k, so the axis stays
+// one point per j). Offsets are
+// computed directly (r fastest, then y, then φ) because this loop runs up to ~70 times over a
+// thesis-scale volume.
+// `out` is scratch of the same size (kept across passes: a fresh 60 MB buffer per pass would be
+// paid in page faults).
+void smooth_axis(std::vector<float>& v, std::vector<float>& out, const grid::CylindricalGrid& g,
+                 int axis) {
+  out.resize(v.size());
+  const std::size_t nr = static_cast<std::size_t>(g.nr);
+  const std::size_t plane = nr * static_cast<std::size_t>(g.ny);
+  std::vector<float> ring_mean;  // per j: mean over k of the samples at i = 1
+  if (axis == 0 && g.nr >= 2) {
+    ring_mean.assign(static_cast<std::size_t>(g.ny), 0.0f);
+    for (int j = 0; j < g.ny; ++j) {
+      double sum = 0;
+      for (int k = 0; k < g.nphi; ++k) sum += v[static_cast<std::size_t>(k) * plane + j * nr + 1];
+      ring_mean[static_cast<std::size_t>(j)] = static_cast<float>(sum / g.nphi);
+    }
+  }
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < g.nphi; ++k) {
+    const std::size_t base = static_cast<std::size_t>(k) * plane;
+    for (int j = 0; j < g.ny; ++j) {
+      const std::size_t row = static_cast<std::size_t>(j) * nr;
+      const std::size_t row_lo = static_cast<std::size_t>(std::max(j - 1, 0)) * nr;
+      const std::size_t row_hi = static_cast<std::size_t>(std::min(j + 1, g.ny - 1)) * nr;
+      for (std::size_t i = 0; i < nr; ++i) {
+        const std::size_t n = base + row + i;
+        std::size_t lo = n, hi = n;
+        if (axis == 0 && i == 0 && nr >= 2) {
+          out[n] = 0.5f * v[n] + 0.5f * ring_mean[static_cast<std::size_t>(j)];
+          continue;
         }
-        out[g.index(i, j, k)] = 0.25f * v[g.index(i0, j0, k0)] + 0.5f * v[g.index(i, j, k)] +
-                                0.25f * v[g.index(i1, j1, k1)];
+        if (axis == 0 && i > 0) {
+          lo = n - 1;
+          hi = i + 1 < nr ? n + 1 : n;
+        } else if (axis == 1) {
+          lo = base + row_lo + i;
+          hi = base + row_hi + i;
+        }
+        out[n] = 0.25f * v[lo] + 0.5f * v[n] + 0.25f * v[hi];
       }
+    }
+  }
   v.swap(out);
 }
 
@@ -233,20 +259,82 @@ Eigen::Vector3d cylindrical_gradient(const CylindricalVolume& volume, int f, int
   return {gr * c - gphi * s, gy, gr * s + gphi * c};
 }
 
+std::array<int, 3> speckle_passes(const grid::CylindricalGrid& grid, int passes) {
+  // n passes of [1 2 1]/4 have variance n/2 samples²: the same physical variance on a grid of
+  // spacing Δ takes n·(reference/Δ)² passes.
+  auto scaled = [&](double spacing) {
+    const double n = passes * (kSpeckleReferenceMm / spacing) * (kSpeckleReferenceMm / spacing);
+    return static_cast<int>(std::lround(std::min(n, 4096.0)));
+  };
+  return {scaled(grid.dr), scaled(grid.dy), passes};
+}
+
+namespace {
+
+// Along φ the sample spacing is the arc r_i·Δφ, from far below a millimetre near the axis to
+// several at the rim, so a fixed pass count in index space would leave neighbouring half-planes'
+// independent speckle unsmoothed near the axis, where the tangential gradient (1/r)∂φ magnifies
+// it into spurious surfaces. Each ring is instead convolved (circularly) with a Gaussian of the
+// same standard deviation in millimetres of arc as the r and y filter, truncated at 3 sd and at
+// half a turn; rings whose sd is below a quarter of a sample are left as they are.
+void smooth_rings(std::vector<float>& v, const grid::CylindricalGrid& g, double sd_mm) {
+  if (!(sd_mm > 0) || g.nphi < 3) return;
+  const std::size_t nr = static_cast<std::size_t>(g.nr);
+  const std::size_t plane = nr * static_cast<std::size_t>(g.ny);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int i = 1; i < g.nr; ++i) {
+    const double sd = sd_mm / (g.r(i) * g.dphi());  // in samples along φ
+    if (sd < 0.25) continue;
+    const int half = std::min(static_cast<int>(std::ceil(3 * sd)), g.nphi / 2);
+    std::vector<double> weight(static_cast<std::size_t>(2 * half + 1));
+    double total = 0;
+    for (int m = -half; m <= half; ++m)
+      total += weight[static_cast<std::size_t>(m + half)] = std::exp(-0.5 * (m / sd) * (m / sd));
+    // With an even nphi and half = nphi/2, offsets ±half are the same sample: count it once.
+    if (2 * half == g.nphi) {
+      total -= weight[0];
+      weight[0] = 0;
+    }
+    std::vector<float> ring(static_cast<std::size_t>(g.nphi));
+    for (int j = 0; j < g.ny; ++j) {
+      const std::size_t at = static_cast<std::size_t>(j) * nr + static_cast<std::size_t>(i);
+      for (int k = 0; k < g.nphi; ++k)
+        ring[static_cast<std::size_t>(k)] = v[static_cast<std::size_t>(k) * plane + at];
+      for (int k = 0; k < g.nphi; ++k) {
+        double sum = 0;
+        for (int m = -half; m <= half; ++m)
+          sum += weight[static_cast<std::size_t>(m + half)] *
+                 ring[static_cast<std::size_t>(((k + m) % g.nphi + g.nphi) % g.nphi)];
+        v[static_cast<std::size_t>(k) * plane + at] = static_cast<float>(sum / total);
+      }
+    }
+  }
+}
+
+}  // namespace
+
+std::vector<float> speckle_reduced(const CylindricalVolume& echo, int passes) {
+  // Works on a copy; the input is never modified.
+  auto src = echo.field(echo.field_index("intensity"));
+  std::vector<float> v(src.begin(), src.end());
+  const std::array<int, 3> n = speckle_passes(echo.grid(), passes);
+  std::vector<float> scratch;
+  // r and y in turn, one pass each (the filters along different axes commute).
+  for (int pass = 0; pass < std::max(n[0], n[1]); ++pass)
+    for (int axis = 0; axis < 2; ++axis)
+      if (pass < n[axis]) smooth_axis(v, scratch, echo.grid(), axis);
+  smooth_rings(v, echo.grid(), kSpeckleReferenceMm * std::sqrt(0.5 * passes));
+  return v;
+}
+
 CylindricalVolume map_echo(const CylindricalVolume& echo, const EchoMapping& mapping) {
   mapping.validate();
   const grid::CylindricalGrid& g = echo.grid();
-  const int fin = echo.field_index("intensity");
 
-  // Speckle reduction works on a copy; the input is never modified.
   CylindricalVolume work(g, {"intensity"});
   {
-    auto src = echo.field(fin);
-    auto dst = work.field(0);
-    std::vector<float> v(src.begin(), src.end());
-    for (int pass = 0; pass < mapping.smoothing_passes; ++pass)
-      for (int axis = 0; axis < 3; ++axis) smooth_axis(v, g, axis);
-    std::copy(v.begin(), v.end(), dst.begin());
+    const std::vector<float> v = speckle_reduced(echo, mapping.smoothing_passes);
+    std::copy(v.begin(), v.end(), work.field(0).begin());
   }
 
   CylindricalVolume out(g, {"absorption", "emission"});

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <array>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -21,7 +22,11 @@ namespace echo4d::recon {
 enum class LightFrame { object, viewer };
 
 struct EchoMapping {
-  // Speckle reduction: passes of the separable [1 2 1]/4 filter along r, y and φ (index space).
+  // Speckle reduction, sized in millimetres so a preset means the same on the 128² sample study
+  // and on a thesis-scale 512² acquisition: `smoothing_passes` passes of the [1 2 1]/4 filter
+  // along r and y on a grid of kSpeckleReferenceMm spacing (more on finer grids, fewer on coarser:
+  // speckle_passes), and along φ a Gaussian of the same standard deviation in millimetres of arc,
+  // sqrt(passes/2)·0.9 mm (0.9 mm for the default 2). 0 turns it off.
   int smoothing_passes = 2;
   // Echo level of the surface of interest and Levoy's shell half-width (mm) around it, on the
   // study's intensity scale 0..1 (pixel value / largest value of its bit depth).
@@ -76,6 +81,18 @@ struct EchoMapping {
 // so it is well defined and identical for every k.
 Eigen::Vector3d cylindrical_gradient(const grid::CylindricalVolume& volume, int f, int i, int j,
                                      int k);
+
+// The grid spacing (mm) at which EchoMapping::smoothing_passes applies along r and y as given:
+// the bundled sample study's (0.9 mm).
+inline constexpr double kSpeckleReferenceMm = 0.9;
+
+// Passes along (r, y) for `passes` at the reference spacing: round(passes·(0.9 mm/Δ)²) (n passes
+// have variance n/2 samples²); the third entry is `passes` (φ is filtered per ring in mm of arc).
+std::array<int, 3> speckle_passes(const grid::CylindricalGrid& grid, int passes);
+
+// Field `intensity` of `echo` after the speckle-reduction filter of `passes` (see
+// EchoMapping::smoothing_passes); one value per sample, the volume's order.
+std::vector<float> speckle_reduced(const grid::CylindricalVolume& echo, int passes);
 
 // Applies the mapping to field `intensity` (values 0..1) of `echo`. Returns a volume on the same
 // grid with fields "absorption" and "emission" and the same coverage. Samples that are not data

@@ -547,13 +547,7 @@ render::Image image_of(int width, int height, const std::vector<BracketResult>& 
     const BracketResult& r = results[n];
     layers.store(n, r.intensity);
     quadratures[n] = static_cast<float>(r.quadratures);
-    ++s.rays;
-    s.quadratures += r.quadratures;
-    s.refinements += r.refinements;
-    s.splits += r.splits;
-    s.unmet_pixels += r.met ? 0 : 1;
-    s.widest_error = std::max(s.widest_error, r.intensity.upper - r.intensity.lower);
-    s.brightest_lower = std::max(s.brightest_lower, r.intensity.lower);
+    s.add(r);
   }
   if (stats) *stats = s;
   return image;

@@ -42,6 +42,7 @@
 //   elsewhere it cannot tighten much and only costs time.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -126,6 +127,17 @@ struct BracketStats {
   double brightest_lower = 0;
   long resumed = 0;  // render_progressive: pixels of the pass that continued a kept state
   long splits = 0;   // segment splits, including reuse_pattern's presplits
+
+  // Counts one pixel's ray (all fields but `resumed`).
+  void add(const BracketResult& r) {
+    ++rays;
+    quadratures += r.quadratures;
+    refinements += r.refinements;
+    splits += r.splits;
+    unmet_pixels += r.met ? 0 : 1;
+    widest_error = std::max(widest_error, r.intensity.upper - r.intensity.lower);
+    brightest_lower = std::max(brightest_lower, r.intensity.lower);
+  }
 };
 
 render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,

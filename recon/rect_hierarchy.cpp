@@ -6,120 +6,31 @@
 
 #include "render/float_bits.h"
 #include "render/image.h"
-#include "render/util/error.h"
 
 namespace echo4d::recon {
-namespace {
-
-int ceil_log2(int n) {
-  int l = 0;
-  while ((1L << l) < n) ++l;
-  return l;
-}
-
-}  // namespace
 
 RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
-    : volume_(&volume), cells_(volume.cells()) {
-  ECHO4D_CHECK_MSG(cells_[0] >= 1 && cells_[1] >= 1 && cells_[2] >= 1,
-                   "hierarchy of a volume without cells");
-  ECHO4D_CHECK_MSG(options.implicit_levels >= 0, "implicit_levels " << options.implicit_levels);
-  for (int a = 0; a < 3; ++a) axis_levels_[a] = ceil_log2(cells_[a]);
-
-  // The split schedule: one axis per depth, the one with the most levels left (ties x, y, z).
-  Level level;
-  std::uint64_t id = 0;
-  while (true) {
-    for (int a = 0; a < 3; ++a) {
-      const int size = 1 << (axis_levels_[a] - level.axis_level[a]);
-      level.count[a] = (cells_[a] + size - 1) / size;
-    }
-    level.id_offset = id;
-    id += static_cast<std::uint64_t>(level.count[0]) * static_cast<std::uint64_t>(level.count[1]) *
-          static_cast<std::uint64_t>(level.count[2]);
-    int axis = -1, left = 0;
-    for (int a = 0; a < 3; ++a) {
-      const int r = axis_levels_[a] - level.axis_level[a];
-      if (r > left) left = r, axis = a;
-    }
-    level.split_axis = axis;
-    levels_.push_back(level);
-    if (axis < 0) break;
-    ++level.axis_level[axis];
-  }
-  stored_depths_ = std::max(1, static_cast<int>(levels_.size()) - options.implicit_levels);
-  std::size_t offset = 0;
-  for (int d = 0; d < stored_depths_; ++d) {
-    Level& l = levels_[static_cast<std::size_t>(d)];
-    l.storage_offset = offset;
-    offset += static_cast<std::size_t>(l.count[0]) * static_cast<std::size_t>(l.count[1]) *
-              static_cast<std::size_t>(l.count[2]);
-  }
-  stored_.resize(offset);
-  if (options.first_order) linear_.resize(offset);
+    : volume_(&volume), layout_(volume.cells(), options.implicit_levels) {
+  stored_.resize(layout_.stored_count());
+  if (options.first_order) linear_.resize(layout_.stored_count());
   build(options.parallel);
 }
 
-CellBox RectHierarchy::box(const HierarchyNode& node) const {
-  const Level& level = levels_[static_cast<std::size_t>(node.depth)];
-  CellBox b;
-  for (int a = 0; a < 3; ++a) {
-    const int size = 1 << (axis_levels_[a] - level.axis_level[a]);
-    b.lo[a] = node.index[a] * size;
-    b.hi[a] = std::min(cells_[a], b.lo[a] + size);
-  }
-  return b;
-}
-
-RectHierarchy::Split RectHierarchy::split(const HierarchyNode& node) const {
-  ECHO4D_CHECK_MSG(node.depth >= 0 && node.depth < max_depth(), "split at depth " << node.depth);
-  const Level& level = levels_[static_cast<std::size_t>(node.depth)];
-  Split s;
-  s.axis = level.split_axis;
-  const int child_size = 1 << (axis_levels_[s.axis] - level.axis_level[s.axis] - 1);
-  s.low.depth = s.high.depth = node.depth + 1;
-  s.low.index = s.high.index = node.index;
-  s.low.index[s.axis] = 2 * node.index[s.axis];
-  s.high.index[s.axis] = 2 * node.index[s.axis] + 1;
-  s.plane = s.high.index[s.axis] * child_size;
-  s.has_high = s.plane < cells_[s.axis];
-  return s;
-}
-
-std::uint64_t RectHierarchy::node_id(const HierarchyNode& node) const {
-  const Level& level = levels_[static_cast<std::size_t>(node.depth)];
-  return level.id_offset + level_index(level, node.index);
-}
-
 std::size_t RectHierarchy::memory_bytes() const {
-  return stored_.capacity() * sizeof(StoredBounds) + linear_.capacity() * sizeof(StoredLinear) +
-         levels_.capacity() * sizeof(Level) + sizeof(*this);
+  return stored_.capacity() * sizeof(StoredFieldBounds) +
+         linear_.capacity() * sizeof(StoredLinear) + layout_.memory_bytes() + sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
-  if (node.depth < stored_depths_) {
-    const Level& level = levels_[static_cast<std::size_t>(node.depth)];
-    const StoredBounds& s = stored_[level.storage_offset + level_index(level, node.index)];
-    return {{s.sigma_min, s.sigma_mean, s.sigma_max},
-            {s.emission_min, s.emission_mean, s.emission_max}};
-  }
+  if (node.depth < layout_.stored_depths()) return stored_[layout_.storage_index(node)].load();
   return bounds_from_samples(box(node));
 }
 
 LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
   LinearBound out;
   if (linear_.empty()) return out;
-  HierarchyNode stored = node;
-  if (node.depth >= stored_depths_) {
-    // The deepest stored ancestor: per axis, drop the splits made below it.
-    stored.depth = stored_depths_ - 1;
-    const Level& own = levels_[static_cast<std::size_t>(node.depth)];
-    const Level& up = levels_[static_cast<std::size_t>(stored.depth)];
-    for (int a = 0; a < 3; ++a)
-      stored.index[a] = node.index[a] >> (own.axis_level[a] - up.axis_level[a]);
-  }
-  const Level& level = levels_[static_cast<std::size_t>(stored.depth)];
-  const StoredLinear& l = linear_[level.storage_offset + level_index(level, stored.index)];
+  const HierarchyNode stored = layout_.stored_ancestor(node);
+  const StoredLinear& l = linear_[layout_.storage_index(stored)];
   const CellBox b = box(stored);
   out.valid = true;
   out.value = l.value;
@@ -210,55 +121,11 @@ FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b) const {
 }
 
 void RectHierarchy::build(bool parallel) {
-  const auto quantise = [](const FieldBounds& f) {
-    StoredBounds s;
-    s.sigma_min = render::float_down(f.sigma.lower);
-    s.sigma_max = render::float_up(f.sigma.upper);
-    s.sigma_mean = std::clamp(static_cast<float>(f.sigma.mean), s.sigma_min, s.sigma_max);
-    s.emission_min = render::float_down(f.emission.lower);
-    s.emission_max = render::float_up(f.emission.upper);
-    s.emission_mean =
-        std::clamp(static_cast<float>(f.emission.mean), s.emission_min, s.emission_max);
-    return s;
-  };
-  for (int d = stored_depths_ - 1; d >= 0; --d) {
-    const Level& level = levels_[static_cast<std::size_t>(d)];
-    const long count = static_cast<long>(level.count[0]) * level.count[1] * level.count[2];
-    const bool from_samples = d == stored_depths_ - 1;
-#pragma omp parallel for schedule(static) if (parallel && count > 256)
-    for (long n = 0; n < count; ++n) {
-      HierarchyNode node;
-      node.depth = d;
-      node.index = {static_cast<int>(n % level.count[0]),
-                    static_cast<int>((n / level.count[0]) % level.count[1]),
-                    static_cast<int>(n / (static_cast<long>(level.count[0]) * level.count[1]))};
-      FieldBounds f;
-      if (from_samples) {
-        f = bounds_from_samples(box(node));
-      } else {
-        // From the stored children: their float bounds are already outward, so min of mins
-        // and max of maxes stay conservative; the mean is weighted by cell counts.
-        const Split s = split(node);
-        f = bounds(s.low);
-        if (s.has_high) {
-          const FieldBounds h = bounds(s.high);
-          const double wl = static_cast<double>(box(s.low).cell_count());
-          const double wh = static_cast<double>(box(s.high).cell_count());
-          const auto merge = [&](render::ConstantRange& a, const render::ConstantRange& b) {
-            a.lower = std::min(a.lower, b.lower);
-            a.upper = std::max(a.upper, b.upper);
-            a.mean = std::clamp((wl * a.mean + wh * b.mean) / (wl + wh), a.lower, a.upper);
-          };
-          merge(f.sigma, h.sigma);
-          merge(f.emission, h.emission);
-        }
-      }
-      stored_[level.storage_offset + static_cast<std::size_t>(n)] = quantise(f);
-      if (!linear_.empty())
-        linear_[level.storage_offset + static_cast<std::size_t>(n)] =
-            linear_from_samples(box(node));
-    }
-  }
+  const auto from_samples = [&](const CellBox& b) { return bounds_from_samples(b); };
+  build_stored_bounds(layout_, parallel, stored_, from_samples,
+                      [&](const HierarchyNode& node, std::size_t slot) {
+                        if (!linear_.empty()) linear_[slot] = linear_from_samples(box(node));
+                      });
 }
 
 }  // namespace echo4d::recon

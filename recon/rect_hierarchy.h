@@ -7,11 +7,8 @@
 // attained at samples, and min/max over the node's samples bound every value it takes. The mean
 // is the average over the node's cells of the cells' corner means (an estimate only).
 //
-// Layout (implicit, no pointers): per axis the n cells are split like a binary tree over the
-// next power of two 2^L ≥ n, clipped to [0, n); at each depth every node is split along the same
-// axis, the one with the most levels left (ties x, y, z). A node is (depth, index per axis); its
-// box along an axis at level l is [i·2^(L−l), min(n, (i+1)·2^(L−l))). Nodes of a depth are stored
-// contiguously in mixed radix, so a node's storage index is computed, not looked up.
+// Layout: the implicit k-d layout of recon/hierarchy_layout.h over the volume's cells (ties x, y,
+// z), shared with CylHierarchy.
 //
 // Memory: the deepest `implicit_levels` depths (bricks of up to 2^implicit_levels cells and
 // below, down to single cells) are not stored: their bounds are computed from the volume's
@@ -39,26 +36,9 @@
 #include <vector>
 
 #include "recon/grid/rect_volume.h"
-#include "render/constant_bounds.h"
+#include "recon/hierarchy_layout.h"  // FieldBounds, CellBox, HierarchyNode
 
 namespace echo4d::recon {
-
-struct FieldBounds {
-  render::ConstantRange sigma;
-  render::ConstantRange emission;
-  // σ = ε = 0 everywhere in the box: I = 0 and T = 1 exactly.
-  bool empty() const { return sigma.upper == 0 && emission.upper == 0; }
-};
-
-// Half-open range of cells [lo, hi) per axis.
-struct CellBox {
-  std::array<int, 3> lo{0, 0, 0};
-  std::array<int, 3> hi{0, 0, 0};
-  long cell_count() const {
-    return static_cast<long>(hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]);
-  }
-  bool is_cell() const { return hi[0] - lo[0] == 1 && hi[1] - lo[1] == 1 && hi[2] - lo[2] == 1; }
-};
 
 // |σ(p) − (value + gradient·(p − centre))| <= deviation for every point p (grid coordinates:
 // sample (i, j, k) at (i, j, k)) of the node's box, including the rounding of the stored floats.
@@ -68,11 +48,6 @@ struct LinearBound {
   double value = 0;
   std::array<double, 3> gradient{0, 0, 0};
   double deviation = 0;
-};
-
-struct HierarchyNode {
-  int depth = 0;
-  std::array<int, 3> index{0, 0, 0};
 };
 
 class RectHierarchy {
@@ -91,10 +66,10 @@ class RectHierarchy {
   const grid::RectVolume& volume() const { return *volume_; }
   HierarchyNode root() const { return {}; }
   // Depth of the single cells (the deepest level).
-  int max_depth() const { return static_cast<int>(levels_.size()) - 1; }
-  int stored_depths() const { return stored_depths_; }
+  int max_depth() const { return layout_.max_depth(); }
+  int stored_depths() const { return layout_.stored_depths(); }
 
-  CellBox box(const HierarchyNode& node) const;
+  CellBox box(const HierarchyNode& node) const { return layout_.box(node); }
   FieldBounds bounds(const HierarchyNode& node) const;
   // The first-order bound of σ valid over the node's box (its own if stored, else its deepest
   // stored ancestor's); invalid when built without first_order.
@@ -103,55 +78,30 @@ class RectHierarchy {
   // How a node divides: along `axis` at grid plane `plane` (a sample index) into the child below
   // (`low`, cells < plane) and above (`high`). Near the volume's far faces one child can be
   // empty (has_high false): the node's box is then the low child's.
-  struct Split {
-    int axis = 0;
-    int plane = 0;
-    HierarchyNode low, high;
-    bool has_high = true;
-  };
+  using Split = HierarchySplit;
   // Requires depth < max_depth().
-  Split split(const HierarchyNode& node) const;
+  Split split(const HierarchyNode& node) const { return layout_.split(node); }
 
   // A unique number for every node of every depth (stored or not), e.g. for sets of nodes.
-  std::uint64_t node_id(const HierarchyNode& node) const;
+  std::uint64_t node_id(const HierarchyNode& node) const { return layout_.node_id(node); }
 
   // Bytes held by the hierarchy (stored bounds and level tables; not the volume).
   std::size_t memory_bytes() const;
 
  private:
-  struct Level {
-    std::array<int, 3> axis_level{};  // per axis: how many times it has been split
-    std::array<int, 3> count{};       // non-empty nodes per axis at this depth
-    int split_axis = -1;              // axis split going to depth + 1 (-1 for the cells)
-    std::uint64_t id_offset = 0;      // first node_id of this depth
-    std::size_t storage_offset = 0;   // first stored node of this depth (if stored)
-  };
-  struct StoredBounds {
-    float sigma_min, sigma_mean, sigma_max;
-    float emission_min, emission_mean, emission_max;
-  };
   struct StoredLinear {
     float value;
     float gradient[3];
     float deviation;  // rounded up, covers the float model's evaluation
   };
 
-  std::size_t level_index(const Level& level, const std::array<int, 3>& index) const {
-    return static_cast<std::size_t>(index[0]) +
-           static_cast<std::size_t>(level.count[0]) *
-               (static_cast<std::size_t>(index[1]) +
-                static_cast<std::size_t>(level.count[1]) * static_cast<std::size_t>(index[2]));
-  }
   FieldBounds bounds_from_samples(const CellBox& box) const;
   StoredLinear linear_from_samples(const CellBox& box) const;
   void build(bool parallel);
 
   const grid::RectVolume* volume_ = nullptr;
-  std::array<int, 3> cells_{};
-  std::array<int, 3> axis_levels_{};  // L per axis: 2^L >= cells
-  std::vector<Level> levels_;         // depth 0 .. max_depth
-  int stored_depths_ = 0;             // depths 0 .. stored_depths_-1 are stored
-  std::vector<StoredBounds> stored_;
+  HierarchyLayout layout_;
+  std::vector<StoredFieldBounds> stored_;
   std::vector<StoredLinear> linear_;  // parallel to stored_ (empty without first_order)
 };
 

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "recon/rect_traversal.h"
+#include "render/constant_bounds.h"
 #include "render/float_bits.h"
 #include "render/interval.h"
 #include "render/pixel_loop.h"
@@ -20,7 +21,6 @@ namespace {
 
 using render::Amended;
 using render::Composite;
-using render::Interval;
 using render::next_down;
 using render::next_up;
 
@@ -28,10 +28,19 @@ using render::next_up;
 struct SegmentRecord {
   CellSegment segment;
   render::CellValues cell;
-  bool empty = false;        // every corner σ = ε = 0: I = 0 and T = 1 exactly
-  double rest_upper = 0;     // certified upper bound of the intensity of this and all later
-                             // segments composited (absorption lower bound, emission upper)
-  double rest_estimate = 0;  // midpoint piecewise-constant estimate of the same
+  bool empty = false;      // every corner σ = ε = 0: I = 0 and T = 1 exactly
+  double rest_upper = 0;   // certified upper bound of the intensity of this and all later
+                           // segments composited (absorption lower bound, emission upper)
+  long nonempty_rest = 0;  // non-empty segments from this one on
+  double intensity_upper = 0, transparency_upper = 1;  // this segment's, from corner extremes
+  render::ConstantRange sigma_range, emission_range;   // corner extremes and means
+};
+
+// What collect_segments gathered: the segments, and where the traversal stopped early, a
+// certified bound of everything behind the last one (relative to its front, and composited).
+struct Collected {
+  double tail_relative = 0;    // ≥ ∫ ε e^{-∫σ} from the stop to the box exit
+  double tail_composited = 0;  // ≥ the same times the transparency in front of the stop
 };
 
 // Trilinear value at cell coordinates p from 8 corners (index a + 2b + 4c).
@@ -42,48 +51,144 @@ double trilinear(const std::array<double, 8>& v, const Eigen::Vector3d& p) {
   return (c00 * (1 - y) + c10 * y) * (1 - z) + (c01 * (1 - y) + c11 * y) * z;
 }
 
+// Corner extremes and means of one field (a trilinear value lies between its corners).
+render::ConstantRange corner_range(const std::array<double, 8>& v) {
+  const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
+  const double mean = std::accumulate(v.begin(), v.end(), 0.0) / 8;
+  return {*lo, std::clamp(mean, *lo, *hi), *hi};
+}
+
 // Upper bounds of one segment's I and T from the cell's corner extremes: along the segment
 // σ >= σ_min and ε <= ε_max (a trilinear value lies between its corners), so
 // I <= ε_max · min(L, 1/σ_min) and T <= e^{−σ_min L}, each rounded up.
-void piece_upper_bounds(const render::CellValues& cell, double length, double& intensity_upper,
-                        double& transparency_upper) {
-  const double sigma_min = *std::min_element(cell.sigma.begin(), cell.sigma.end());
-  const double emission_max = *std::max_element(cell.emission.begin(), cell.emission.end());
+void piece_upper_bounds(double sigma_min, double emission_max, double length,
+                        double& intensity_upper, double& transparency_upper) {
   double reach = length;  // the largest ∫ e^{−∫σ} can be
   if (sigma_min > 0) reach = std::min(reach, next_up(1 / sigma_min));
   intensity_upper = next_up(emission_max * reach);
-  transparency_upper = std::min(1.0, render::exp(Interval(-next_down(sigma_min * length))).hi());
+  // One exp (glibc's is within 1 ulp; two steps up cover it), none where σ_min = 0.
+  transparency_upper =
+      sigma_min > 0 ? std::min(1.0, next_up(next_up(std::exp(-next_down(sigma_min * length)))))
+                    : 1.0;
 }
 
-// Collects the segments and fills rest_upper / rest_estimate back to front.
-void collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
-                      std::vector<SegmentRecord>& records) {
+// Midpoint piecewise-constant estimate of one segment's I and T (uncertified).
+void piece_estimate(const SegmentRecord& r, double& intensity, double& transparency) {
+  const double length = r.segment.length();
+  const Eigen::Vector3d mid = 0.5 * (r.segment.from + r.segment.to);
+  const double sigma = trilinear(r.cell.sigma, mid);
+  intensity = constant_piece_intensity(sigma, trilinear(r.cell.emission, mid), length);
+  transparency = std::exp(-sigma * length);
+}
+
+// Collects the segments front to back and fills rest_upper / nonempty_rest back to front. With
+// an emission bound ε̄ (CpOptions::emission_bound), the traversal stops where everything behind
+// provably adds at most tail_cutoff: the transparency in front is at most the product of the
+// segments' corner-minimum bounds T̄, and the rest at most ε̄ times the path left in the box, so
+// the composited tail is ≤ T̄·ε̄·(t_exit - t). Behind opaque matter this skips the traversal,
+// the cell gathers and the bounds of every cell the ray would still cross.
+Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
+                           double emission_bound, double tail_cutoff,
+                           std::vector<SegmentRecord>& records) {
   records.clear();
-  traverse(volume, ray, [&](const CellSegment& s) {
+  Collected out;
+  const bool may_stop = std::isfinite(emission_bound);
+  double front_upper = 1;
+  RectTraversal walk(volume, ray);
+  CellSegment s;
+  while (walk.next(s)) {
+    if (may_stop && front_upper < 1) {
+      const double rest = next_up(emission_bound * next_up(walk.clip().t_exit - s.t_enter));
+      const double composited = next_up(front_upper * rest);
+      if (composited <= tail_cutoff) {
+        out.tail_relative = rest;
+        out.tail_composited = composited;
+        break;
+      }
+    }
     SegmentRecord& r = records.emplace_back();
     r.segment = s;
     r.cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
-    r.empty =
-        std::all_of(r.cell.sigma.begin(), r.cell.sigma.end(), [](double v) { return v == 0; }) &&
-        std::all_of(r.cell.emission.begin(), r.cell.emission.end(),
-                    [](double v) { return v == 0; });
-  });
-  double rest_upper = 0, rest_estimate = 0;
+    r.sigma_range = corner_range(r.cell.sigma);
+    r.emission_range = corner_range(r.cell.emission);
+    // All corners zero ⟺ min = max = 0.
+    r.empty = r.sigma_range.lower == 0 && r.sigma_range.upper == 0 && r.emission_range.lower == 0 &&
+              r.emission_range.upper == 0;
+    if (!r.empty) {
+      piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
+                         r.transparency_upper);
+      front_upper = next_up(front_upper * r.transparency_upper);
+    }
+  }
+  double rest_upper = out.tail_relative;
+  long nonempty = 0;
   for (auto it = records.rbegin(); it != records.rend(); ++it) {
     if (!it->empty) {
-      const double length = it->segment.length();
-      double i_up = 0, t_up = 1;
-      piece_upper_bounds(it->cell, length, i_up, t_up);
-      rest_upper = next_up(i_up + next_up(t_up * rest_upper));
-      const Eigen::Vector3d mid = 0.5 * (it->segment.from + it->segment.to);
-      const double sigma = trilinear(it->cell.sigma, mid);
-      const double emission = trilinear(it->cell.emission, mid);
-      rest_estimate = constant_piece_intensity(sigma, emission, length) +
-                      std::exp(-sigma * length) * rest_estimate;
+      rest_upper = next_up(it->intensity_upper + next_up(it->transparency_upper * rest_upper));
+      ++nonempty;
     }
     it->rest_upper = rest_upper;
-    it->rest_estimate = rest_estimate;
+    it->nonempty_rest = nonempty;
   }
+  return out;
+}
+
+// The estimate of everything from segment k on, composited (only needed where a ray terminates
+// early, so computed there rather than for every segment).
+double rest_estimate(const std::vector<SegmentRecord>& records, std::size_t k) {
+  double intensity = 0, transparency = 1;
+  for (std::size_t j = k; j < records.size(); ++j) {
+    if (records[j].empty) continue;
+    double i = 0, t = 1;
+    piece_estimate(records[j], i, t);
+    intensity += transparency * i;
+    transparency *= t;
+  }
+  return intensity;
+}
+
+// The volume's largest emission sample bounds the trilinear ε everywhere (an interpolant lies
+// between its corners): an image's rays share it.
+CpOptions with_emission_bound(const grid::RectVolume& volume, CpOptions options) {
+  const auto& e = volume.emission_values();
+  options.emission_bound =
+      std::min(options.emission_bound, e.empty() ? 0.0 : *std::max_element(e.begin(), e.end()));
+  return options;
+}
+
+// A segment whose cell is nearly constant may be bounded by PCB from its corner extremes
+// (render/constant_bounds.h, a few exps) instead of a quadrature: kept when both certified widths
+// meet the segment's tolerance. A first-order estimate of those widths, L·Δε + ε⁺L²Δσ/2 and
+// L·Δσ, filters the cells where trying would be wasted.
+bool corner_bounds_fit(const SegmentRecord& r, double tolerance, Composite& out) {
+  const render::ConstantRange& sigma = r.sigma_range;
+  const render::ConstantRange& emission = r.emission_range;
+  const double length = r.segment.length();
+  const double sigma_spread = (sigma.upper - sigma.lower) * length;
+  const double intensity_width =
+      (emission.upper - emission.lower) * length + emission.upper * length * sigma_spread * 0.5;
+  // (NaN or infinite values fail these comparisons and take the validating quadrature path.)
+  if (!(sigma.lower >= 0 && emission.lower >= 0 && sigma_spread <= 0.5 * tolerance &&
+        intensity_width <= 0.5 * tolerance))
+    return false;
+  if (sigma.lower == sigma.upper) {
+    // Constant σ (common inside homogeneous matter): one g(σ, L) serves both intensity bounds
+    // and one exp the transparency, half the work of the general bounds.
+    const render::Interval g = render::attenuated_length(sigma.lower, length);
+    out.intensity.lower = std::max(0.0, next_down(emission.lower * g.lo()));
+    out.intensity.upper = next_up(emission.upper * g.hi());
+    out.intensity.estimate =
+        std::clamp(constant_piece_intensity(sigma.lower, emission.mean, length),
+                   out.intensity.lower, out.intensity.upper);
+    const render::Interval t = render::exp(-(render::Interval(sigma.lower) * length));
+    out.transparency = {std::max(0.0, t.lo()), std::exp(-sigma.lower * length),
+                        std::min(1.0, t.hi())};
+    out.transparency.estimate =
+        std::clamp(out.transparency.estimate, out.transparency.lower, out.transparency.upper);
+  } else {
+    out = render::constant_bounds(sigma, emission, length);
+  }
+  return out.intensity.width() <= tolerance && out.transparency.width() <= tolerance;
 }
 
 Composite as_composite(const render::SegmentResult& r) {
@@ -92,7 +197,8 @@ Composite as_composite(const render::SegmentResult& r) {
 
 }  // namespace
 
-// Tolerance allocation. With n segments and per-segment budget β = δ/n, the width of the
+// Tolerance allocation. With n non-empty segments (empty ones are exact and skipped) and
+// per-segment budget β = δ/n, the width of the
 // composited intensity interval is at most (expanding the interval products one factor at a
 // time, all terms >= 0)
 //     Σ_k T̄_front(k) · ( |I_k| + |T_k| · R̄_{k+1} )
@@ -107,37 +213,54 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   thread_local std::vector<SegmentRecord> records;
-  collect_segments(volume, ray, records);
+  // A stopped traversal's tail takes at most 1/64 of δ, the segments share the rest.
+  const Collected collected =
+      collect_segments(volume, ray, options.emission_bound, options.tolerance / 64, records);
 
   CpResult result;
   result.segments = static_cast<long>(records.size());
   Composite front;  // I = [0,0,0], T = [1,1,1]
-  // A little margin for the rounding of the compositing itself (a few ulps per segment).
-  const double budget =
-      records.empty() ? 0 : options.tolerance * (1 - 1e-9) / static_cast<double>(records.size());
+  // Empty segments are exact (I = 0, T = 1) and skipped, so only the others share δ. A little
+  // margin for the rounding of the compositing itself (a few ulps per segment).
+  const long nonempty = records.empty() ? 0 : records.front().nonempty_rest;
+  const double budget = nonempty == 0 ? 0
+                                      : (options.tolerance - collected.tail_composited) *
+                                            (1 - 1e-9) / static_cast<double>(nonempty);
   for (std::size_t k = 0; k < records.size(); ++k) {
     const SegmentRecord& r = records[k];
     if (r.empty) continue;
     const double t_front_upper = front.transparency.upper;
-    const double remaining_budget = budget * static_cast<double>(records.size() - k);
+    const double remaining_budget = budget * static_cast<double>(r.nonempty_rest);
     const double rest_bound = next_up(t_front_upper * r.rest_upper);
     if (rest_bound <= remaining_budget) {
       // Everything from here on adds at most rest_bound: enclose it without integrating.
-      const double estimate = front.transparency.estimate * r.rest_estimate;
+      const double estimate = front.transparency.estimate * rest_estimate(records, k);
       front.intensity.upper = next_up(front.intensity.upper + rest_bound);
       front.intensity.estimate += std::min(estimate, rest_bound);
       front.transparency.lower = 0;
       result.terminated_early = true;
       break;
     }
-    const double behind = k + 1 < records.size() ? records[k + 1].rest_upper : 0.0;
+    const double behind =
+        k + 1 < records.size() ? records[k + 1].rest_upper : collected.tail_relative;
     double tolerance = budget / next_up(t_front_upper * next_up(1 + behind));
     if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
+    Composite piece;
+    if (corner_bounds_fit(r, tolerance, piece)) {
+      ++result.corner_bounded;
+      render::composite_behind(front, piece);
+      continue;
+    }
     const render::SegmentResult s = render::integrate_segment(
         r.cell, r.segment.from, r.segment.to, r.segment.length(), options.rule, tolerance);
     ++result.quadratures;
     result.evaluations += s.evaluations;
     render::composite_behind(front, as_composite(s));
+  }
+  if (!result.terminated_early && collected.tail_composited > 0) {
+    front.intensity.upper = next_up(front.intensity.upper + collected.tail_composited);
+    front.transparency.lower = 0;
+    result.terminated_early = true;
   }
   result.intensity = front.intensity;
   result.transparency = front.transparency;
@@ -172,8 +295,9 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
   render::Image image(width, height);
   render::CertifiedLayers layers(image);
   std::vector<CpResult> results(image.pixel_count());
+  const CpOptions with_bound = with_emission_bound(volume, options);
   render::for_each_pixel(width, height, show_progress, "cp render", [&](int x, int y) {
-    results[image.index(x, y)] = cast_cp(volume, camera.pixel_ray(x, y, width, height), options);
+    results[image.index(x, y)] = cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound);
   });
   RenderStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
@@ -215,13 +339,15 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
   //    then within about 1% of the pixel's true intensity, so δ is at most ~1% tighter than
   //    asked). The largest lower bound is <= the true brightest pixel's intensity.
   double best_lower = 0;
+  const CpOptions bound = with_emission_bound(volume, CpOptions{1.0, rule});
   for (std::size_t c = 0; c < keep; ++c) {
     const std::size_t n = order[c];
     if (!(values[n] > 0)) break;
     const int x = static_cast<int>(n % static_cast<std::size_t>(width));
     const int y = static_cast<int>(n / static_cast<std::size_t>(width));
-    const CpResult r =
-        cast_cp(volume, camera.pixel_ray(x, y, width, height), CpOptions{0.01 * values[n], rule});
+    CpOptions candidate = bound;
+    candidate.tolerance = 0.01 * values[n];
+    const CpResult r = cast_cp(volume, camera.pixel_ray(x, y, width, height), candidate);
     best_lower = std::max(best_lower, r.intensity.lower);
   }
   return relative * best_lower;

@@ -11,6 +11,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "recon/grid/rect_volume.h"
 #include "render/camera.h"
@@ -23,6 +24,11 @@ namespace echo4d::recon {
 struct CpOptions {
   double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
   render::Rule rule = render::Rule::automatic;
+  // An upper bound of ε over the volume (+∞: unknown). When finite, a ray's traversal stops
+  // where the corner-minimum bound of the transparency in front times this bound times the path
+  // left is ≤ tolerance/64, and that tail is enclosed by [0, that product] (render_cp sets it
+  // from the volume's samples). It must be a true bound: the result's rigor rests on it.
+  double emission_bound = std::numeric_limits<double>::infinity();
 };
 
 struct CpResult {
@@ -30,7 +36,8 @@ struct CpResult {
   render::Amended transparency;   // of the whole ray through the box
   bool met = false;               // intensity.upper - intensity.lower <= tolerance
   long quadratures = 0;           // integrate_segment calls
-  long segments = 0;              // cell segments of the ray inside the box
+  long corner_bounded = 0;        // segments bounded by PCB from their corners instead
+  long segments = 0;              // cell segments visited (up to a stopped traversal's stop)
   long evaluations = 0;           // summed SegmentResult::evaluations
   bool terminated_early = false;  // the back part was bounded instead of integrated
 };

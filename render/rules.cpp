@@ -4,8 +4,10 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <optional>
 
 #include "render/polynomial.h"
+#include "render/series_double.h"
 #include "render/util/error.h"
 
 namespace echo4d::render {
@@ -48,11 +50,8 @@ Amended amended_from_ball(Ball b, double floor, double ceiling) {
   return a;
 }
 
-// What the rules need about the segment, computed once: nominal monomial coefficients (balls
-// carrying the conversion's rounding) and rigorous bounds of the exact fields.
-struct Setup {
-  Cubic sigma_monomial;
-  Cubic emission_monomial;
+// Rigorous bounds of the exact fields, shared by every rule.
+struct FieldBounds {
   double sigma_nominal_max = 0;  // largest nominal Bernstein coefficient (sets piece lengths)
   double emission_max = 0;       // ≥ exact ε̂(s) on [0,1]
   double emission_integral = 0;  // ≥ ∫_0^1 exact ε̂
@@ -60,6 +59,13 @@ struct Setup {
   double emission_relative_error = 0;
   double sigma_absolute_error = 0;
   double emission_absolute_error = 0;
+};
+
+// What the ball rules need about the segment, computed once: nominal monomial coefficients
+// (balls carrying the conversion's rounding) and the field bounds.
+struct Setup : FieldBounds {
+  Cubic sigma_monomial;
+  Cubic emission_monomial;
 };
 
 // Upper bound of the exact value behind a nominal x ≥ 0.
@@ -76,10 +82,8 @@ Ball bernstein_integral(const std::array<double, 4>& b) {
   return (Ball(b[0]) + Ball(b[1]) + Ball(b[2]) + Ball(b[3])) * 0.25;
 }
 
-Setup make_setup(const SegmentPolynomials& segment) {
-  Setup s;
-  s.sigma_monomial = monomial_from_bernstein(as_balls(segment.absorption));
-  s.emission_monomial = monomial_from_bernstein(as_balls(segment.emission));
+FieldBounds field_bounds(const SegmentPolynomials& segment) {
+  FieldBounds s;
   s.sigma_nominal_max = *std::max_element(segment.absorption.begin(), segment.absorption.end());
   s.sigma_relative_error = segment.absorption_relative_error;
   s.emission_relative_error = segment.emission_relative_error;
@@ -89,6 +93,14 @@ Setup make_setup(const SegmentPolynomials& segment) {
                                s.emission_relative_error, s.emission_absolute_error);
   s.emission_integral = exact_upper(bernstein_integral(segment.emission).hi(),
                                     s.emission_relative_error, s.emission_absolute_error);
+  return s;
+}
+
+Setup make_setup(const SegmentPolynomials& segment) {
+  Setup s;
+  static_cast<FieldBounds&>(s) = field_bounds(segment);
+  s.sigma_monomial = monomial_from_bernstein(as_balls(segment.absorption));
+  s.emission_monomial = monomial_from_bernstein(as_balls(segment.emission));
   return s;
 }
 
@@ -177,6 +189,51 @@ struct LocalIntegrand {
   Ball operator()(double u) const { return evaluate(emission, u) * exp(-evaluate(depth, u)); }
 };
 
+// The transparency in front of a piece at a (exact depth: the nominal one widened by the
+// field's errors) and the bound front·ε_max·(1 - a) of everything behind it.
+struct PieceFront {
+  Ball front;
+  double front_hi = 1;
+  double rest = 0;
+};
+PieceFront piece_front(const FieldBounds& fields, Ball nominal_depth, double a) {
+  PieceFront f;
+  f.front = a == 0 ? Ball(1.0)
+                   : exp(-exact_depth(nominal_depth, fields.sigma_relative_error,
+                                      fields.sigma_absolute_error));
+  f.front_hi = std::min(1.0, f.front.hi());
+  f.rest = round_up_positive(round_up_positive(f.front_hi * fields.emission_max) * (1.0 - a));
+  return f;
+}
+
+// Σ front·local over the pieces, each local integral widened by the uncertainty of its depth.
+struct PieceSum {
+  Ball intensity{0.0};
+  Ball nominal_depth{0.0};
+  double tail = 0;
+  void add(Ball front, Ball local, double depth_uncertainty, Ball depth_across) {
+    intensity =
+        fused_add_mul(intensity, front, local * depth_uncertainty_factor(depth_uncertainty));
+    nominal_depth = nominal_depth + depth_across;
+  }
+};
+
+// The intensity from the piece sum: exact ε = nominal·(1 ± g) ± α, and ∫ α e^{-τ} ≤ α.
+void finish(Ball intensity, double tail, const FieldBounds& fields, double tolerance,
+            SegmentResult& r) {
+  intensity = intensity * Ball(1.0, fields.emission_relative_error);
+  intensity.rad = round_up_positive(intensity.rad + fields.emission_absolute_error);
+  // I ≤ ∫ε (T ≤ 1) is a free upper bound that helps when a rule is loose.
+  Amended in = amended_from_ball(intensity, 0.0, kInf);
+  in.upper = std::min(fields.emission_integral, round_up_positive(in.upper + tail));
+  in.estimate = std::clamp(in.estimate, in.lower, in.upper);
+  r.intensity = in;
+  r.met = r.intensity.width() <= tolerance && r.transparency.width() <= tolerance;
+}
+void finish(const PieceSum& sum, const FieldBounds& fields, double tolerance, SegmentResult& r) {
+  finish(sum.intensity, sum.tail, fields, tolerance, r);
+}
+
 // Sum over pieces (see rules.h). PieceRule(local σ, local q, truncation budget, evaluations)
 // returns a ball enclosing ∫_0^1 q(u) e^{-τ_loc(u)} du.
 template <class PieceRule>
@@ -190,38 +247,22 @@ SegmentResult integrate_by_pieces(const SegmentPolynomials& segment, double tole
   const double truncation_budget = kTruncationShare * tolerance;
   const double tail_budget = kTailShare * tolerance;
 
-  Ball intensity(0.0), nominal_depth(0.0);
-  double tail = 0;
+  PieceSum sum;
   for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
-    const Ball front = a == 0 ? Ball(1.0)
-                              : exp(-exact_depth(nominal_depth, setup.sigma_relative_error,
-                                                 setup.sigma_absolute_error));
-    const double front_hi = std::min(1.0, front.hi());
-    const double rest =
-        round_up_positive(round_up_positive(front_hi * setup.emission_max) * (1.0 - a));
-    if (rest <= tail_budget) {
-      tail = rest;
+    const PieceFront f = piece_front(setup, sum.nominal_depth, a);
+    if (f.rest <= tail_budget) {
+      sum.tail = f.rest;
       break;
     }
     const Cubic sigma = local_piece(setup.sigma_monomial, a, h);
     const Cubic emission = local_piece(setup.emission_monomial, a, h);
-    const double budget = truncation_budget * h / front_hi;
+    const double budget = truncation_budget * h / f.front_hi;
     const Ball depth_across = piece_depth(sigma);
-    const Ball local = piece_rule(sigma, emission, budget, r.evaluations) *
-                       depth_uncertainty_factor(setup.sigma_relative_error * depth_across.hi() +
-                                                setup.sigma_absolute_error);
-    intensity = fused_add_mul(intensity, front, local);
-    nominal_depth = nominal_depth + depth_across;
+    sum.add(f.front, piece_rule(sigma, emission, budget, r.evaluations),
+            setup.sigma_relative_error * depth_across.hi() + setup.sigma_absolute_error,
+            depth_across);
   }
-  // Exact ε = nominal·(1 ± g) ± α, and ∫ α e^{-τ} ≤ α.
-  intensity = intensity * Ball(1.0, setup.emission_relative_error);
-  intensity.rad = round_up_positive(intensity.rad + setup.emission_absolute_error);
-  // I ≤ ∫ε (T ≤ 1) is a free upper bound that helps when a rule is loose.
-  Amended in = amended_from_ball(intensity, 0.0, kInf);
-  in.upper = std::min(setup.emission_integral, round_up_positive(in.upper + tail));
-  in.estimate = std::clamp(in.estimate, in.lower, in.upper);
-  r.intensity = in;
-  r.met = r.intensity.width() <= tolerance && r.transparency.width() <= tolerance;
+  finish(sum, setup, tolerance, r);
   return r;
 }
 
@@ -267,6 +308,137 @@ Ball power_piece(const Cubic& sigma, const Cubic& emission, double budget, long&
   }
   sum.rad = round_up_positive(sum.rad + remainder);
   return sum;
+}
+
+double power_piece_depth(double tolerance) {
+  return tolerance < kPowerFineBelow ? kPowerPieceDepthFine : kPowerPieceDepthCoarse;
+}
+
+// ---- the power rule in plain double (render/series_double.h), balls only as a fallback ----
+//
+// The series runs on exact double coefficients; each conversion that produces them (Bernstein
+// to monomial, the shift to a piece) is accounted for as an absolute error of the field, so
+// the piece integral of the computed polynomials ± the series' bound, widened by those errors,
+// encloses the piece integral of the nominal fields. A piece whose bound does not fit its
+// budget (tight tolerances, where the a-priori bound is looser than a ball's running radius)
+// is redone with balls: both enclose the same quantity, so they mix freely.
+
+// The rounding share of a double piece, on top of kTruncationShare (the ball rule leaves its
+// rounding the unbudgeted ≥ 0.2 tol; here it is bounded up front, so it can take part of it).
+// (Measured: 0.07 let the totals of tight tolerances, 2^-44, exceed them: the emission's
+// relative error and the depth factors also take their part there.)
+constexpr double kSeriesRoundingShare = 0.02;
+
+// Exact double coefficients and a bound of sup_{[0,1]} |their polynomial - the one they stand
+// for|.
+struct DoubleCubic {
+  std::array<double, 4> c{};
+  double error = 0;
+};
+
+constexpr double kU = ball_detail::kUnitRoundoff;
+constexpr double kPositiveUp = 1 + 0x1p-48;  // covers ≤ 30 roundings of a positive sum
+
+// m = (b0, 3(b1-b0), 3(b2-2b1+b0), (b3-b0) + 3(b1-b2)) from Bernstein coefficients b ≥ 0, with
+// a running error bound (Higham §3.3): each rounded result r errs by ≤ u|r| (differences of
+// doubles in the subnormal range are exact; a product ×3 there loses ≤ 2^-1075), propagated
+// through the exact factors 3. The differences are small for smooth fields, so this bound is
+// far below the a-priori γ_4·(7b0 + 12b1 + 6b2 + b3), which cost 2^-44 tolerances their met.
+// sup_{[0,1]} |Σ error_k u^k| ≤ Σ_k |error_k|.
+DoubleCubic monomial_double(const std::array<double, 4>& b) {
+  const double b0 = b[0], b1 = b[1], b2 = b[2], b3 = b[3];
+  const double d = b1 - b0, d1 = b2 - 2 * b1, d2 = d1 + b0, e1 = b3 - b0, e2 = b1 - b2;
+  const double e3 = 3 * e2;
+  DoubleCubic m;
+  m.c = {b0, 3 * d, 3 * d2, e1 + e3};
+  const double running =
+      ((3 * std::fabs(d) + std::fabs(m.c[1])) +
+       (3 * (std::fabs(d1) + std::fabs(d2)) + std::fabs(m.c[2]))) +
+      ((std::fabs(e1) + 3 * std::fabs(e2)) + (std::fabs(e3) + std::fabs(m.c[3])));
+  m.error = kU * running * kPositiveUp + 0x1p-1070;
+  return m;
+}
+
+// The rate per unit u of the piece [a, a+h] (h·p(a + h·u)). The shift's coefficient k is a sum
+// over i ≥ k of C(i,k) m_i a^{i-k} through ≤ 6 roundings, so its error is ≤ γ_6 of that sum of
+// magnitudes, and summed over k with the weights h^{k+1} ≤ h·(a+h)^i ≤ h: ≤ h·γ_6·Σ|m_i|.
+// Scaling by powers of two is exact but for underflow.
+DoubleCubic local_piece_double(const DoubleCubic& m, double a, double h) {
+  if (a == 0 && h == 1) return m;
+  DoubleCubic out;
+  out.c = shift_and_scale(m.c, a, h);
+  for (double& x : out.c) x *= h;
+  const double magnitude =
+      (std::fabs(m.c[0]) + std::fabs(m.c[1])) + (std::fabs(m.c[2]) + std::fabs(m.c[3]));
+  out.error = h * (m.error + 6.01 * kU * magnitude) * kPositiveUp + 0x1p-1069;
+  return out;
+}
+
+// τ across the piece, Σ c_j/(j+1), as a ball around the nominal depth: the coefficients' error
+// integrates to ≤ error over u ∈ [0,1]; the sum of 4 rounded terms adds ≤ γ_4 of magnitudes.
+Ball depth_double(const DoubleCubic& s) {
+  const double d = ((s.c[0] + s.c[1] * 0.5) + s.c[2] / 3) + s.c[3] * 0.25;
+  const double magnitude = ((std::fabs(s.c[0]) + std::fabs(s.c[1]) * 0.5) + std::fabs(s.c[2]) / 3) +
+                           std::fabs(s.c[3]) * 0.25;
+  return {d, (s.error + 4.01 * kU * magnitude) * kPositiveUp + 0x1p-1070};
+}
+
+SegmentResult integrate_power_double(const SegmentPolynomials& segment, double tolerance) {
+  SegmentResult r;
+  r.transparency = transparency_of(segment);
+  const FieldBounds fields = field_bounds(segment);
+  const DoubleCubic sigma_monomial = monomial_double(segment.absorption);
+  const DoubleCubic emission_monomial = monomial_double(segment.emission);
+  const double h = piece_length(fields.sigma_nominal_max, power_piece_depth(tolerance));
+  const double double_budget = (kTruncationShare + kSeriesRoundingShare) * tolerance;
+  const double tail_budget = kTailShare * tolerance;
+  std::optional<Setup> balls;  // only built if a piece falls back
+
+  PieceSum sum;
+  for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
+    const PieceFront f = piece_front(fields, sum.nominal_depth, a);
+    if (f.rest <= tail_budget) {
+      sum.tail = f.rest;
+      break;
+    }
+    const DoubleCubic sigma = local_piece_double(sigma_monomial, a, h);
+    const DoubleCubic emission = local_piece_double(emission_monomial, a, h);
+    const Ball depth_across = depth_double(sigma);
+    // The computed σ may dip below 0 by its error: e^{-τ} ≤ e^{error} ≤ 1 + 2·error.
+    const double a0 = next_up(1 + 2 * sigma.error);
+    const double budget = double_budget * h / f.front_hi;
+    const double depth_uncertainty =
+        fields.sigma_relative_error * depth_across.hi() + fields.sigma_absolute_error;
+    // The a-priori bound is at least ~N·u·sup q with N ≥ 20 terms at such tolerances: below
+    // that, go to balls directly rather than pay for both.
+    if (budget > 32 * kU * fields.emission_max * h) {
+      const SeriesEnclosure series = power_series_double(sigma.c, emission.c, a0, budget);
+      r.evaluations += series.terms;
+      // ∫ q_nominal e^{-τ} differs from the computed q's by ≤ error·sup e^{-τ} ≤ error·a0.
+      const double radius = ball_detail::up(series.radius() + emission.error * a0);
+      if (radius <= budget) {
+        const Ball local(series.value, radius);
+        sum.add(f.front, local, depth_uncertainty + sigma.error, depth_across);
+        continue;
+      }
+    }
+    if (!balls) balls = make_setup(segment);
+    const Cubic sigma_ball = local_piece(balls->sigma_monomial, a, h);
+    const Cubic emission_ball = local_piece(balls->emission_monomial, a, h);
+    const Ball local = power_piece(sigma_ball, emission_ball,
+                                   kTruncationShare * tolerance * h / f.front_hi, r.evaluations);
+    sum.add(f.front, local, depth_uncertainty, depth_across);
+  }
+  finish(sum, fields, tolerance, r);
+  return r;
+}
+
+// σ = 0 exactly: I = ∫ε̂, the Bernstein mean, exactly; T = 1.
+SegmentResult transparent_result(const SegmentPolynomials& segment, double tolerance) {
+  SegmentResult r;
+  r.transparency = {1.0, 1.0, 1.0};
+  finish(bernstein_integral(segment.emission), 0.0, field_bounds(segment), tolerance, r);
+  return r;
 }
 
 // ---- trapezoid and Simpson (step from the derivative bound and the budget) ----
@@ -450,18 +622,25 @@ SegmentResult integrate_simpson(const SegmentPolynomials& segment, double tolera
   return integrate_by_pieces(segment, tolerance, kNodePieceDepth, simpson_piece);
 }
 
+SegmentResult integrate_power_balls(const SegmentPolynomials& segment, double tolerance) {
+  return integrate_by_pieces(segment, tolerance, power_piece_depth(tolerance), power_piece);
+}
+
 SegmentResult integrate_power(const SegmentPolynomials& segment, double tolerance) {
-  const double depth = tolerance < kPowerFineBelow ? kPowerPieceDepthFine : kPowerPieceDepthCoarse;
-  return integrate_by_pieces(segment, tolerance, depth, power_piece);
+  if (segment.emission_zero) return exact_dark_result(segment, tolerance);
+  if (segment.absorption_zero) return transparent_result(segment, tolerance);
+  return integrate_power_double(segment, tolerance);
 }
 
 Rule automatic_rule(double tolerance) {
   // Measured with bench/rules_bench (docs/results/rules.md: 10,000 random unit cells, one core):
-  // the power series is the fastest rule at every precision from 2^-4 to 2^-52 (at 2^-8 it ties
-  // Simpson within noise). Unlike the thesis's Fig. 4.10, where trapezoid and Simpson win at low
-  // precision, here every node of those rules costs an exp while the series costs none per
-  // term, and the series' work grows only linearly in the bits. Kept as a function of the
-  // tolerance so a re-measurement can move the crossovers.
+  // the power series is the fastest rule at every precision from 2^-4 to 2^-52; with its series
+  // in plain double (series_double.h) it is 1.3-1.6x faster than the ball-arithmetic trapezoid and
+  // Simpson rules at 2^-4 and 2^-8, where they had tied with the ball series. Unlike the
+  // thesis's Fig. 4.10, where trapezoid and Simpson win at low precision, here every node of
+  // those rules costs an exp while the series costs none per term, and the series' work grows
+  // only linearly in the bits. Kept as a function of the tolerance so a re-measurement can move
+  // the crossovers.
   (void)tolerance;
   return Rule::power;
 }

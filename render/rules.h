@@ -12,10 +12,11 @@
 // tolerance, the rest of the segment is bounded by [0, that product] and skipped. T is always
 // exp(-τ(1)) with τ the exact quartic optical depth, so its interval is tight for every rule.
 //
-// Rounding: every quantity is a Ball (render/ball.h), so the returned bounds contain the exact
-// integral of the interpolated data including all floating-point error. `met` is false only when
-// the requested tolerance is below what the rounding (or, for pcb and trapezoid, a work cap: see
-// kMaxPcbPieces, kMaxTrapezoidPanels) allows.
+// Rounding: every quantity is a Ball (render/ball.h), or, in the power rule's hot path, a plain
+// double with an a-priori rounding bound (render/series_double.h), so the returned bounds
+// contain the exact integral of the interpolated data including all floating-point error. `met` is
+// false only when the requested tolerance is below what the rounding (or, for pcb and trapezoid, a
+// work cap: see kMaxPcbPieces, kMaxTrapezoidPanels) allows.
 #pragma once
 
 #include "render/segment.h"
@@ -33,6 +34,10 @@ SegmentResult integrate_pcb(const SegmentPolynomials& segment, double tolerance)
 SegmentResult integrate_trapezoid(const SegmentPolynomials& segment, double tolerance);
 SegmentResult integrate_simpson(const SegmentPolynomials& segment, double tolerance);
 SegmentResult integrate_power(const SegmentPolynomials& segment, double tolerance);
+// The power rule with a ball per operation throughout (what integrate_power falls back to per
+// piece when its plain-double rounding bound does not fit the tolerance): kept callable so the
+// tests can compare the two and the bench can measure what the double path saves.
+SegmentResult integrate_power_balls(const SegmentPolynomials& segment, double tolerance);
 
 // The rule `automatic` uses for an absolute tolerance (crossovers measured by bench/rules_bench).
 Rule automatic_rule(double tolerance);

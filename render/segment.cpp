@@ -1,6 +1,7 @@
 #include "render/segment.h"
 
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "render/rules.h"
@@ -40,8 +41,24 @@ void validate_point(const Eigen::Vector3d& p, const char* name) {
   }
 }
 
+// One branch-free pass for the common all-valid case (the per-value checks below build messages
+// and cost as much as a low-precision integral): v ∈ [0, DBL_MAX] is false for NaN, ±∞ and
+// negatives alike.
+bool all_valid(const CellValues& cell, const Eigen::Vector3d& from, const Eigen::Vector3d& to,
+               double tolerance) {
+  constexpr double kMax = std::numeric_limits<double>::max();
+  bool ok = tolerance >= 0 && tolerance <= kMax;
+  for (int i = 0; i < 8; ++i) {
+    ok &= cell.sigma[i] >= 0 && cell.sigma[i] <= kMax;
+    ok &= cell.emission[i] >= 0 && cell.emission[i] <= kMax;
+  }
+  for (int i = 0; i < 3; ++i) ok &= from[i] >= 0 && from[i] <= 1 && to[i] >= 0 && to[i] <= 1;
+  return ok;
+}
+
 void validate(const CellValues& cell, const Eigen::Vector3d& from, const Eigen::Vector3d& to,
               double tolerance) {
+  if (all_valid(cell, from, to, tolerance)) return;
   validate_field(cell.sigma, "sigma");
   validate_field(cell.emission, "emission");
   validate_point(from, "from");

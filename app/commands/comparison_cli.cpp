@@ -16,16 +16,21 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "level)",
             "R", "0.002");
   cl.option("reference",
-            "certified reference every method is measured against: resample-cp (fast; certified "
-            "for the resampled model) or cylcp (certified on the cylindrical grid itself; slow), "
+            "certified reference every method is measured against: resample-cp (certified for "
+            "the resampled model), cylaeb or cylcp (certified on the cylindrical grid itself), "
             "with knobs as in --methods",
-            "METHOD", "resample-cp");
+            "METHOD", "cylcp");
   cl.option("methods",
             "methods besides the reference, comma-separated, from: "
-            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp; each may carry knobs "
+            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp,cylaeb (mip mode: cylmip, "
+            "cylmip-steps); each may carry knobs "
             "after ':' (e.g. cylpc:step=0.25, resample-pc:spacing=0.5:step=0.5, "
             "splat:overlap=0.4:hierarchical=1, resample-aeb:rel-tol=0.02; see docs/formats.md)",
-            "LIST", "resample-aeb,resample-pc,splat,cylpc");
+            "LIST", "cylaeb,resample-cp,resample-aeb,resample-pc,splat,cylpc");
+  cl.option("mode",
+            "composite (the emission-absorption model; the default) or mip (maximum-intensity "
+            "projection of the speckle-reduced echo: reference cylmip, methods cylmip-steps)",
+            "MODE", "composite");
   cl.option("pc-step",
             "default step of resample-pc and cylpc, as a fraction of the smallest grid spacing",
             "F", "0.5");
@@ -61,15 +66,21 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
       throw UsageError(std::string(e.what()) + " (see 'echo4d " + cl.name() + " --help')");
     }
   };
-  options.reference = cl.text("reference");
+  options.mode = cl.choice("mode", {"composite", "mip"});
+  const bool mip = options.mode == "mip";
+  options.reference = mip && !cl.has("reference") ? "cylmip" : cl.text("reference");
   const app::MethodSpec reference = spec(options.reference);
-  if (!reference.certified() || reference.family == "resample-aeb")
-    throw UsageError("--reference " + options.reference +
-                     ": the reference must be cylcp or resample-cp");
+  if (mip ? reference.family != "cylmip"
+          : !reference.certified() || reference.family == "resample-aeb" || reference.mip())
+    throw UsageError("--reference " + options.reference + ": the reference must be " +
+                     (mip ? "cylmip in mip mode" : "cylaeb, cylcp or resample-cp"));
   options.methods.clear();
-  std::stringstream list(cl.required_text("methods"));
+  std::stringstream list(mip && !cl.has("methods") ? std::string("cylmip-steps")
+                                                   : cl.required_text("methods"));
   for (std::string m; std::getline(list, m, ',');) {
-    spec(m);
+    if (spec(m).mip() != mip)
+      throw UsageError("--methods: " + m + " does not belong to the " + options.mode +
+                       " mode (mip: cylmip, cylmip-steps; composite: the others)");
     options.methods.push_back(m);
   }
   try {
@@ -82,13 +93,13 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
 }
 
 void print_comparison_table(const std::vector<app::PhaseOutcome>& outcomes) {
-  std::printf("%-6s %-14s %9s %12s %12s %12s %12s\n", "phase", "method", "seconds", "max_err_grey",
+  std::printf("%-6s %-28s %9s %12s %12s %12s %12s\n", "phase", "method", "seconds", "max_err_grey",
               "p99_err_grey", "bound_grey", "width_grey");
   for (const auto& p : outcomes)
     for (const auto& m : p.methods) {
       char width[32] = "-";
       if (m.certified) std::snprintf(width, sizeof width, "%.3f", m.certified_width);
-      std::printf("%-6d %-14s %9.3f %12.3f %12.3f %12.3f %12s\n", p.phase, m.method.c_str(),
+      std::printf("%-6d %-28s %9.3f %12.3f %12.3f %12.3f %12s\n", p.phase, m.method.c_str(),
                   m.seconds, m.max_error, m.p99_error, m.max_error_bound, width);
     }
 }

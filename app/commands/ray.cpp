@@ -22,6 +22,8 @@
 #include "app/cli/commands.h"
 #include "app/commands/bracket_methods.h"
 #include "app/commands/json_lines.h"
+#include "recon/cyl_aeb.h"
+#include "recon/cyl_hierarchy.h"
 #include "recon/cyl_raycast.h"
 #include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
@@ -133,23 +135,25 @@ int run_ray(const QStringList& args) {
   CommandLine cl("ray",
                  "integrate along rays through a .vti volume (certified cp, or pc) or a "
                  "cylindrical .nrrd volume (certified cylcp, or cylpc)");
-  cl.option("volume",
-            "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear); for "
-            "cylpc/cylcp an echo4d cylindrical NRRD file with echo4d_fields:=absorption,emission "
-            "(trilinear in r, y, phi)",
-            "V.vti|CYL.nrrd");
+  cl.option(
+      "volume",
+      "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear); for "
+      "cylpc/cylcp/cylaeb an echo4d cylindrical NRRD file with echo4d_fields:=absorption,emission "
+      "(trilinear in r, y, phi)",
+      "V.vti|CYL.nrrd");
   cl.option("coverage",
-            "cylpc/cylcp: the volume's coverage NRRD (default: the volume's name with "
+            "cylpc/cylcp/cylaeb: the volume's coverage NRRD (default: the volume's name with "
             "'_coverage' before '.nrrd', as in a study)",
             "COV.nrrd");
   cl.option("method",
             "cp: controlled precision, certified [lower, upper] with upper - lower <= --tol; "
             "pc: uncertified piecewise-constant marching at --step (estimate and transparency); "
             "aeb, ftb: certified like cp, by adaptive error bracketing or front-to-back over a "
-            "hierarchy of the volume (segments = refinements); cylpc, cylcp: the pc and cp "
-            "contracts natively on a cylindrical volume (cylcp: piecewise-constant bounds over "
-            "each piece's (r, y, phi) box, bisected until --tol; quadratures = final pieces)",
-            "cp|pc|aeb|ftb|cylpc|cylcp");
+            "hierarchy of the volume (segments = refinements); cylpc, cylcp, cylaeb: the pc, cp "
+            "and aeb contracts natively on a cylindrical volume (cylcp: each cell piece by Taylor "
+            "models and the certified rules, quadratures = pieces; cylaeb: adaptive error "
+            "bracketing over a hierarchy of the cylindrical cells, segments = refinements)",
+            "cp|pc|aeb|ftb|cylpc|cylcp|cylaeb");
   cl.option("tol", "cp: absolute tolerance of each ray's intensity interval (> 0)", "T");
   cl.option("step", "pc: world step length (> 0; default half the smallest grid spacing)", "S");
   cl.option("rule", "cp: the rule for each cell segment", "pcb|trapezoid|simpson|power|auto",
@@ -163,8 +167,10 @@ int run_ray(const QStringList& args) {
   cl.option("direction", "one ray without --batch: its direction", "x,y,z");
   if (!cl.parse(args)) return 0;
 
-  const std::string method_name = cl.choice("method", {"cp", "pc", "aeb", "ftb", "cylpc", "cylcp"});
-  const bool cylindrical = method_name == "cylpc" || method_name == "cylcp";
+  const std::string method_name =
+      cl.choice("method", {"cp", "pc", "aeb", "ftb", "cylpc", "cylcp", "cylaeb"});
+  const bool cylindrical =
+      method_name == "cylpc" || method_name == "cylcp" || method_name == "cylaeb";
   // aeb and ftb take cp's options (certified, --tol).
   const std::optional<BracketMethod> bracket_method = parse_bracket_method(method_name);
   const Method method = (method_name == "pc" || method_name == "cylpc") ? Method::pc : Method::cp;
@@ -178,7 +184,7 @@ int run_ray(const QStringList& args) {
     cp.tolerance = cl.number("tol");
     if (!(cp.tolerance > 0)) usage("--tol must be > 0");
     if (cylindrical && cl.has("rule"))
-      usage("--rule does not apply to cylcp (it bisects piecewise-constant bounds)");
+      usage("--rule does not apply to " + method_name + " (it chooses its own rules)");
     cp.rule = render::parse_rule(cl.text("rule"));
   } else {
     if (cl.has("tol")) usage("--tol applies to --method cp; pc is uncertified (use --step)");
@@ -206,7 +212,8 @@ int run_ray(const QStringList& args) {
     if (!r.error.empty()) usage(r.error.substr(r.error.find(": ") + 2));
     requests.push_back(r);
   }
-  if (cl.has("coverage") && !cylindrical) usage("--coverage applies to --method cylpc|cylcp");
+  if (cl.has("coverage") && !cylindrical)
+    usage("--coverage applies to --method cylpc|cylcp|cylaeb");
   if (cylindrical) {
     const std::string volume_path = cl.required_text("volume");
     const std::string coverage_path =
@@ -221,6 +228,15 @@ int run_ray(const QStringList& args) {
         const recon::PcResult r = recon::cast_cylpc(field, ray, pc);
         return uncertified_ray_fields(r.intensity, r.transparency);
       });
+    if (method_name == "cylaeb") {
+      const recon::CylHierarchy hierarchy(cyl.volume);
+      const recon::CylAebOptions options{cp.tolerance};
+      return answer_batch(requests, [&](const render::Ray& ray) {
+        const recon::BracketResult r = recon::cast_cylaeb(field, hierarchy, ray, options);
+        return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures,
+                                    r.refinements);
+      });
+    }
     const recon::CylCpOptions cyl_cp{cp.tolerance};
     return answer_batch(requests, [&](const render::Ray& ray) {
       const recon::CylCpResult r = recon::cast_cylcp(field, ray, cyl_cp);

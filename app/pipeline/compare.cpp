@@ -8,11 +8,15 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <map>
 #include <numbers>
 #include <sstream>
 
 #include "acquisition/study.h"
+#include "recon/cyl_aeb.h"
+#include "recon/cyl_hierarchy.h"
+#include "recon/cyl_mip.h"
 #include "recon/cyl_raycast.h"
 #include "recon/cyl_splat.h"
 #include "recon/rect_aeb.h"
@@ -29,7 +33,8 @@ namespace fs = std::filesystem;
 
 const std::vector<std::string>& known_methods() {
   static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc",
-                                                 "splat",       "cylpc",        "cylcp"};
+                                                 "splat",       "cylpc",        "cylcp",
+                                                 "cylaeb",      "cylmip",       "cylmip-steps"};
   return names;
 }
 
@@ -45,8 +50,8 @@ const std::vector<std::string>& knobs_of(const std::string& family) {
   if (family == "resample-cp" || family == "resample-aeb") return resample_cert;
   if (family == "resample-pc") return resample_pc;
   if (family == "splat") return splat;
-  if (family == "cylpc") return step;
-  return tol;  // cylcp
+  if (family == "cylpc" || family == "cylmip-steps") return step;
+  return tol;  // cylcp, cylaeb, cylmip
 }
 
 }  // namespace
@@ -67,7 +72,12 @@ std::string MethodSpec::file_stem() const {
 }
 
 bool MethodSpec::certified() const {
-  return family == "resample-cp" || family == "resample-aeb" || family == "cylcp";
+  return family == "resample-cp" || family == "resample-aeb" || family == "cylcp" ||
+         family == "cylaeb" || family == "cylmip";
+}
+
+bool MethodSpec::mip() const {
+  return family == "cylmip" || family == "cylmip-steps";
 }
 
 MethodSpec parse_method_spec(const std::string& text) {
@@ -163,11 +173,13 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
 // (a certified lower bound of the brightest pixel). A cylpc pass picks candidate pixels, cylcp at
 // a coarse tolerance certifies a lower bound for each, the largest is used; δ is therefore never
 // looser than asked (the true brightest pixel is at least that bright).
-double cyl_relative_tolerance(const recon::CylField& field, const render::Camera& camera, int width,
-                              int height, double relative, double step) {
-  const render::Image coarse =
-      recon::render_cylpc(field, camera, width, height, recon::PcOptions{step});
-  const std::vector<float>& est = coarse.layer("estimate");
+// The absolute tolerance for a relative request: δ = relative · (a certified lower bound of the
+// brightest pixel). A quick uncertified image picks candidate pixels, `certified_lower(ray)`
+// certifies a lower bound for each, the largest is used; δ is therefore never looser than asked
+// (the true brightest pixel is at least that bright).
+double anchored_tolerance(const render::Image& quick, const render::Camera& camera, double relative,
+                          const std::function<double(const render::Ray&)>& certified_lower) {
+  const std::vector<float>& est = quick.layer("estimate");
   std::vector<std::size_t> order(est.size());
   for (std::size_t n = 0; n < order.size(); ++n) order[n] = n;
   const std::size_t candidates = std::min<std::size_t>(16, order.size());
@@ -177,12 +189,9 @@ double cyl_relative_tolerance(const recon::CylField& field, const render::Camera
   for (std::size_t c = 0; c < candidates; ++c) {
     const std::size_t n = order[c];
     if (!(est[n] > 0)) break;
-    const int x = static_cast<int>(n % static_cast<std::size_t>(width));
-    const int y = static_cast<int>(n / static_cast<std::size_t>(width));
-    recon::CylCpOptions o;
-    o.tolerance = 0.01 * est[n];
-    const auto r = recon::cast_cylcp(field, camera.pixel_ray(x, y, width, height), o);
-    lower = std::max(lower, r.intensity.lower);
+    const int x = static_cast<int>(n % static_cast<std::size_t>(quick.width()));
+    const int y = static_cast<int>(n / static_cast<std::size_t>(quick.width()));
+    lower = std::max(lower, certified_lower(camera.pixel_ray(x, y, quick.width(), quick.height())));
   }
   return relative * lower;
 }
@@ -248,6 +257,17 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
     m.unmet_pixels = s.unmet_pixels;
     m.certified_width = s.widest_error;
+  } else if (spec.family == "cylaeb") {
+    // The hierarchy build (once per volume) is part of the time.
+    m.certified_for = "cylindrical";
+    const recon::CylHierarchy hierarchy(*scene.mapped);
+    recon::CylAebOptions o;
+    o.tolerance = tolerance;
+    recon::BracketStats s;
+    m.image = recon::render_cylaeb(*scene.field, hierarchy, *scene.camera, w, h, o, &s);
+    m.memory_bytes = cyl_bytes + hierarchy.memory_bytes();
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
   } else if (spec.family == "resample-cp") {
     m.certified_for = "resampled";
     recon::CpOptions o;
@@ -277,6 +297,19 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     o.hierarchical = spec.knob("hierarchical", o.hierarchical ? 1 : 0) != 0;
     o.merge_sd_px = spec.knob("merge", o.merge_sd_px);
     m.image = recon::render_splat(*scene.mapped, *scene.camera, w, h, o);
+  } else if (spec.family == "cylmip") {
+    m.certified_for = "cylindrical";
+    m.memory_bytes = cyl_bytes;
+    recon::CylMipOptions o;
+    o.tolerance = tolerance;
+    recon::RenderStats s;
+    m.image = recon::render_cylmip(*scene.field, *scene.camera, w, h, o, &s);
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
+  } else if (spec.family == "cylmip-steps") {
+    m.memory_bytes = cyl_bytes;
+    const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
+    m.image = recon::render_cylmip_steps(*scene.field, *scene.camera, w, h, step);
   } else if (spec.family == "cylpc") {
     m.memory_bytes = cyl_bytes;
     const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
@@ -292,15 +325,25 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
 
 PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
                            const CompareOptions& options) {
+  const bool mip = options.mode == "mip";
+  if (!mip && options.mode != "composite")
+    throw InputError("unknown mode '" + options.mode + "' (composite or mip)");
   const MethodSpec reference = parse_method_spec(options.reference);
-  if (reference.family != "cylcp" && reference.family != "resample-cp")
-    throw InputError("the reference must be certified: cylcp or resample-cp, not '" +
+  if (mip ? reference.family != "cylmip"
+          : reference.family != "cylcp" && reference.family != "cylaeb" &&
+                reference.family != "resample-cp")
+    throw InputError(std::string("the reference must be certified: ") +
+                     (mip ? "cylmip" : "cylaeb, cylcp or resample-cp") + ", not '" +
                      options.reference + "'");
   // The reference first, then the other methods in the order asked (the reference's own spec
   // is not rendered twice).
   std::vector<MethodSpec> methods = {reference};
   for (const std::string& m : options.methods)
     if (m != options.reference) methods.push_back(parse_method_spec(m));
+  for (const MethodSpec& m : methods)
+    if (m.mip() != mip)
+      throw InputError("method '" + m.text + "' does not belong to the " + options.mode +
+                       " mode (mip: cylmip, cylmip-steps; composite: the others)");
 
   PhaseOutcome out;
   out.phase = phase;
@@ -317,7 +360,9 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   // Shading for this view (viewer-fixed lights turn with the camera; the specular half vector
   // follows the view either way).
   auto start = Clock::now();
-  const grid::CylindricalVolume mapped = recon::map_echo(echo, options.mapping.for_view(camera));
+  const grid::CylindricalVolume mapped =
+      mip ? recon::mip_volume(echo, options.mapping)
+          : recon::map_echo(echo, options.mapping.for_view(camera));
   out.mapping_seconds = seconds_since(start);
   const recon::CylField field(mapped);
 
@@ -344,13 +389,28 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   // One absolute tolerance for every certified method: the relative request anchored on a
   // certified lower bound of the reference's brightest pixel.
   const grid::CylindricalGrid& g = mapped.grid();
-  scene.tolerance =
-      reference.family == "cylcp"
-          ? cyl_relative_tolerance(field, camera, options.width, options.height, scene.rel_tol,
-                                   std::min(g.dr, g.dy))
-          : recon::relative_tolerance(
-                scene.rect(reference.knob("spacing", scene.default_spacing)).volume, camera,
-                options.width, options.height, scene.rel_tol, render::Rule::automatic);
+  const double step = std::min(g.dr, g.dy);
+  if (mip) {
+    const render::Image quick =
+        recon::render_cylmip_steps(field, camera, options.width, options.height, step);
+    scene.tolerance = anchored_tolerance(quick, camera, scene.rel_tol, [&](const render::Ray& ray) {
+      return recon::cast_cylmip(field, ray, recon::CylMipOptions{0.01 * field.sigma_max()})
+          .maximum.lower;
+    });
+  } else if (reference.family == "cylcp" || reference.family == "cylaeb") {
+    const render::Image quick =
+        recon::render_cylpc(field, camera, options.width, options.height, recon::PcOptions{step});
+    scene.tolerance = anchored_tolerance(quick, camera, scene.rel_tol, [&](const render::Ray& ray) {
+      // A coarse tolerance: 1% of the candidate's own brightness is enough to anchor on.
+      recon::CylCpOptions o;
+      o.tolerance = 0.01 * recon::cast_cylpc(field, ray, recon::PcOptions{step}).intensity;
+      return recon::cast_cylcp(field, ray, o).intensity.lower;
+    });
+  } else {
+    scene.tolerance = recon::relative_tolerance(
+        scene.rect(reference.knob("spacing", scene.default_spacing)).volume, camera, options.width,
+        options.height, scene.rel_tol, render::Rule::automatic);
+  }
   if (!(scene.tolerance > 0)) scene.tolerance = 1e-9;  // an empty image: anything certifies it
 
   for (const MethodSpec& m : methods) out.methods.push_back(render_method(m, scene));
@@ -481,6 +541,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
   root["version"] = 2;
   root["image_size"] = QJsonArray{options.width, options.height};
   root["reference"] = QString::fromStdString(options.reference);
+  root["mode"] = QString::fromStdString(options.mode);
   root["reference_rel_tol"] = options.rel_tol;
   root["pc_step_fraction"] = options.pc_step;
   root["mapping"] = QString::fromStdString(options.mapping.to_string());

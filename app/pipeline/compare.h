@@ -1,15 +1,16 @@
 // The product's reason to exist: render one cardiac phase by several methods and say, per
-// pixel, how far each is from a certified reference. Used by `echo4d demo` and (later)
-// `echo4d compare` and the workstation's side-by-side view.
+// pixel, how far each is from a certified reference. Used by `echo4d demo`, `echo4d compare`
+// and (later) the workstation's side-by-side view.
 //
 // Every method renders the same continuous model: σ and ε from the echo mapping, trilinear in
 // (r, y, φ). `resample-*` first resample it onto a rectilinear grid (cp and aeb are then
 // certified for the resampled model), `splat` is elliptical Gaussian splatting of the
 // cylindrical samples, `cylpc` even steps along the ray with trilinear (r, y, φ) interpolation,
-// and `cylcp` is certified directly on the cylindrical grid: the truth of the model itself.
-// The reference is one of the certified methods: `cylcp` measures every method against the
-// continuous cylindrical model, `resample-cp` (the default, as cylcp is still slow: its bounds
-// converge at first order) against the resampled model.
+// and `cylcp` (per cell) and `cylaeb` (adaptive error bracketing over a hierarchy) are certified
+// directly on the cylindrical grid: the truth of the model itself. The reference is one of the
+// certified methods: `cylaeb`/`cylcp` measure every method against the continuous cylindrical
+// model, `resample-cp` against the resampled model. MIP mode projects the speckle-reduced echo
+// instead (`cylmip` certified, `cylmip-steps`).
 #pragma once
 
 #include <filesystem>
@@ -30,10 +31,15 @@ struct CompareOptions {
   std::string camera;      // --camera string; empty: a side view of the heart, apex at the top
   double rel_tol = 0.002;  // reference tolerance relative to its brightest pixel (½ grey level)
   double pc_step = 0.5;    // pc and cylpc step as a fraction of the smallest grid spacing
-  // Method specs (parse_method_spec): the reference (cylcp or resample-cp, any knobs) is always
-  // rendered first.
-  std::string reference = "resample-cp";
-  std::vector<std::string> methods = {"resample-aeb", "resample-pc", "splat", "cylpc"};
+  // Method specs (parse_method_spec). The reference (cylaeb, cylcp or resample-cp; cylmip in
+  // mip mode; any knobs) is always rendered first.
+  std::string reference = "cylcp";
+  // "composite": the emission-absorption model (σ, ε from the echo mapping); "mip":
+  // maximum-intensity projection of the speckle-reduced echo (methods cylmip, certified, and
+  // cylmip-steps). Each mode accepts only its own methods.
+  std::string mode = "composite";
+  std::vector<std::string> methods = {"cylaeb",      "resample-cp", "resample-aeb",
+                                      "resample-pc", "splat",       "cylpc"};
   recon::EchoMapping mapping;  // light_frame viewer: re-shaded for the camera (for_view)
   recon::ResampleOptions resample;
 };
@@ -51,7 +57,9 @@ const std::vector<std::string>& known_methods();
 //   splat                       overlap (kernel overlap fraction, 0..0.95), hierarchical (0|1),
 //                               merge (hierarchical: largest merged footprint, px)
 //   cylpc                       step (fraction of min(dr, dy); default --pc-step)
-//   cylcp                       rel-tol
+//   cylcp, cylaeb               rel-tol
+//   cylmip (mip mode)           rel-tol
+//   cylmip-steps (mip mode)     step (fraction of min(dr, dy); default --pc-step)
 // The spec text is the method's name in reports and, with ':' → '_' and '=' → '-', its file
 // name.
 struct MethodSpec {
@@ -62,6 +70,7 @@ struct MethodSpec {
   double knob(const std::string& key, double fallback) const;
   std::string file_stem() const;
   bool certified() const;
+  bool mip() const;  // a method of the mip mode
 };
 // Throws InputError naming the spec and the bad family, key or value.
 MethodSpec parse_method_spec(const std::string& text);

@@ -5,11 +5,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 size="${1:-128x128}"
-scripts/build.sh release >/dev/null
+# BUILD_DIR=DIR uses an existing build as it is; otherwise build/ is (re)built first.
+build_dir="${BUILD_DIR:-build}"
+[ -n "${BUILD_DIR:-}" ] || scripts/build.sh release >/dev/null
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
-build/bin/echo4d demo --study sample_data/study --out "$work/demo" --phases 0,2 --size "$size" \
-  --reference cylcp --methods resample-cp,resample-aeb,resample-pc,splat,cylpc >"$work/table.txt"
+"$build_dir/bin/echo4d" demo --study sample_data/study --out "$work/demo" --phases 0,2 --size "$size" \
+  --reference cylcp --methods cylaeb,resample-cp,resample-aeb,resample-pc,splat,cylpc >"$work/table.txt"
 mkdir -p docs/results/compare
 cp "$work/demo/montage.png" docs/results/compare/montage.png
 cp "$work/demo/report.csv" docs/results/compare/report.csv

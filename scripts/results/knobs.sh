@@ -9,7 +9,9 @@ set -euo pipefail
 cd "$(dirname "$0")/../.."
 size="${1:-128x128}"
 phase="${2:-2}"
-scripts/build.sh release >/dev/null
+# BUILD_DIR=DIR uses an existing build as it is; otherwise build/ is (re)built first.
+build_dir="${BUILD_DIR:-build}"
+[ -n "${BUILD_DIR:-}" ] || scripts/build.sh release >/dev/null
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 # The sample study's radial spacing is 0.9 mm (probe.json pixel spacing).
@@ -20,7 +22,7 @@ methods+=",resample-aeb:spacing=0.9:rel-tol=0.02,resample-aeb:spacing=0.9"
 methods+=",splat:overlap=0.3,splat:overlap=0.6,splat:overlap=0.8,splat:overlap=0.6:hierarchical=1"
 methods+=",cylpc:step=2,cylpc:step=1,cylpc:step=0.5,cylpc:step=0.25,cylpc:step=0.1"
 methods+=",cylcp:rel-tol=0.02"
-OMP_NUM_THREADS=2 build/bin/echo4d demo --study sample_data/study --out "$work/demo" \
+OMP_NUM_THREADS=2 "$build_dir/bin/echo4d" demo --study sample_data/study --out "$work/demo" \
   --phases "$phase" --size "$size" --reference cylcp --methods "$methods" >"$work/table.txt"
 mkdir -p docs/results/knobs
 cp "$work/demo/report.csv" docs/results/knobs/report.csv
@@ -40,7 +42,13 @@ cp "$work/demo/report.json" docs/results/knobs/report.json
   echo "\`cylcp\`, certified on the cylindrical grid to half a grey level (--rel-tol 0.002). Errors are"
   echo "in grey levels of the reference's brightest pixel. Time = render + the resampling the method"
   echo "needs (\`setup_seconds\`). \`resample-cp\`/\`resample-aeb\` are certified for the resampled model"
-  echo "only, so their error here is the resampling's."
+  echo "only, so their error here is the resampling's. Errors below the reference's certified width"
+  echo "(the dashed line in the plots) are not resolved: the exact value may lie anywhere in it."
+  echo
+  echo "Reading: the native even-step \`cylpc\` is the best uncertified trade-off on this data at every"
+  echo "time budget; resampling is limited by its grid (the error barely moves with the ray step at a"
+  echo "fixed spacing) and costs memory as the cube of 1/spacing; splatting's error grows with the"
+  echo "kernel overlap (wider kernels blur the surface: see splat_bias.md)."
   echo
   cat "$work/summary.md"
   echo

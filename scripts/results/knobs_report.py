@@ -46,9 +46,11 @@ for key, name, label in (("p99_error_grey", "speed_vs_p99.png", "99th-percentile
         for m, x, y in zip(ms, xs, ys):
             knobs = m["method"].partition(":")[2].replace(":", " ") or "default"
             ax.annotate(knobs, (x, y), fontsize=7, xytext=(3, 3), textcoords="offset points")
-    ax.axvline(reference["seconds"], color="grey", ls=":", lw=1)
-    ax.annotate("cylcp reference", (reference["seconds"], ax.get_ylim()[0] if False else 1e-3),
-                fontsize=7, color="grey", rotation=90, xytext=(2, 2), textcoords="offset points")
+    # The reference's own time, and its certified width: errors below that width are not
+    # resolved (the exact value can be anywhere in the interval).
+    ax.axvline(reference["seconds"], color="grey", ls=":", lw=1, label="reference time")
+    ax.axhline(reference.get("certified_width_grey", 0) or 1e-3, color="grey", ls="--", lw=1,
+               label="reference certified width")
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("time per image, s (render + resampling)")

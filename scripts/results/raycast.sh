@@ -35,6 +35,14 @@ load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
 xvfb-run -a "$bench" vtk_check "$data"
 xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" shaded
 xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" albedo
+# The cp/pc target ratio again, on one thread (with two, this shared machine's other jobs make
+# the threads wait unevenly) and three times per variant: the report quotes the medians.
+rm -f "$data/cp_ratio.jsonl"
+for run in 1 2 3; do
+  for variant in shaded albedo; do
+    OMP_NUM_THREADS=1 "$bench" cp_ratio "$data" "$speed_n" "$speed_w" "$variant" >/dev/null
+  done
+done
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"

@@ -51,6 +51,16 @@ def load(data, name):
 PARAMETERS = {"pc": "step", "cp": "rel_tol", "vtk": "sample_distance"}
 
 
+def cp_ratio_runs(data, variant):
+    """The repeated one-thread cp/pc runs of `raycast_bench cp_ratio` for one variant."""
+    path = os.path.join(data, "cp_ratio.jsonl")
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        runs = [json.loads(line) for line in f if line.strip()]
+    return [r for r in runs if r["variant"] == variant]
+
+
 def speed_table(data, rel, speed):
     runs = speed["runs"]
     variant = speed["variant"]
@@ -74,9 +84,28 @@ def speed_table(data, rel, speed):
         "",
         f"- Certified to half a grey level in at most twice the time of pc at half-voxel steps: "
         f"cp `--rel-tol 0.002` {cp_half['seconds']:.2f} s vs pc step 0.5 "
-        f"{pc_half['seconds']:.2f} s, ratio {ratio:.2f} — "
+        f"{pc_half['seconds']:.2f} s, ratio {ratio:.2f} in this run — "
         f"{'**met**' if ratio <= 2 else '**NOT met**'}.",
     ]
+    repeats = cp_ratio_runs(data, variant)
+    if repeats:
+        ratios = sorted(r["cp_cpu"] / r["pc_cpu"] for r in repeats)
+        walls = sorted(r["cp_seconds"] / r["pc_seconds"] for r in repeats)
+        median = ratios[len(ratios) // 2]
+        L += [f"  Repeated on one thread ({len(ratios)} runs of `raycast_bench cp_ratio`; "
+              f"{repeats[0]['quadratures']} quadratures for {repeats[0]['segments']} cell "
+              "segments, the other non-empty ones bounded from their corners): CPU-time ratios "
+              f"{', '.join(f'{x:.2f}' for x in ratios)}, median {median:.2f} — "
+              f"{'**met**' if median <= 2 else '**NOT met**'} (wall-time ratios "
+              f"{', '.join(f'{x:.2f}' for x in walls)}: other jobs make the wall time of one "
+              "thread wait unevenly, so the CPU-time median is the better verdict here)."]
+    L += ["  cp's per-segment work: segments of nearly constant cells are bounded by PCB from "
+          "their corner extremes when that meets their tolerance share (no quadrature; one "
+          "g(σ, L) and one exp where σ is constant), empty cells (all 16 corners zero) are "
+          "skipped and do not share the tolerance, a ray's traversal stops where the "
+          "corner-minimum transparency bound times the volume's largest emission times the "
+          "path left is ≤ δ/64, and the power rule behind the rest runs its series in plain "
+          "double (docs/results/rules.md)."]
     cp_times = [r["seconds"] for r in runs if r["method"] == "cp"]
     L += [f"  cp's time hardly depends on the tolerance here ({min(cp_times):.2f}–"
           f"{max(cp_times):.2f} s over a 10× range), and wall times on this shared machine "

@@ -31,8 +31,13 @@ def main():
     with open(bench_json) as f:
         doc = json.load(f)
     rows = {}  # (rule, bits) -> dict
+    paths = {}  # ("balls" | "double", bits) -> dict: the power rule's two arithmetics
     for b in doc["benchmarks"]:
         name = b["name"].split("/")
+        if len(name) >= 3 and name[0] == "PowerPath":
+            paths[(name[1], int(name[2].split(":")[1]))] = {
+                "rate": b["items_per_second"], "met": b["met_fraction"], "evals": b["evaluations"]}
+            continue
         if len(name) < 3 or name[0] != "Fig4_10":
             continue
         rule, bits = name[1], int(name[2].split(":")[1])
@@ -84,6 +89,22 @@ def main():
             cells.append("—" if r is None else f"{r['ms']:.1f} ms, met {r['met']:.3f}, {r['evals']:.1f}")
         lines.append(f"| {bits} | " + " | ".join(cells) + " |")
 
+    if paths:
+        lines += ["", "## The power rule: plain double against balls (same run, same cases)", "",
+                  "Both through `restrict_to_segment` and the rule directly (no input validation): "
+                  "`double` is `integrate_power` (plain-double series with an a-priori rounding "
+                  "bound, balls per piece only where that bound does not fit), `balls` is "
+                  "`integrate_power_balls` (a ball per operation, the previous implementation).",
+                  "", "| bits | balls | double | speed-up | met balls / double | terms balls / double |",
+                  "|---:|---:|---:|---:|---:|---:|"]
+        for bits in sorted({b for _, b in paths}):
+            a, d = paths.get(("balls", bits)), paths.get(("double", bits))
+            if not a or not d:
+                continue
+            lines.append(f"| {bits} | {a['rate'] / 1e6:.3f} M/s | {d['rate'] / 1e6:.3f} M/s | "
+                         f"{d['rate'] / a['rate']:.2f}× | {a['met']:.3f} / {d['met']:.3f} | "
+                         f"{a['evals']:.1f} / {d['evals']:.1f} |")
+
     auto8, auto40 = rows.get(("auto", 8)), rows.get(("auto", 40))
     lines += ["", "## Targets (issue 4)", ""]
     if auto8:
@@ -94,10 +115,26 @@ def main():
                      f"(target ≥ 1 M/s: {'met' if auto40['rate'] >= 1e6 else 'NOT met'})")
     lines += [
         "",
-        "Rounding floor: the bounds are computed in double with midpoint-radius (ball) "
-        "arithmetic and worst-case error bounds on the inputs (16 u relative per Bernstein "
-        "coefficient), so widths below ~1e-14 relative to the integral cannot be certified: met "
-        "drops between 44 and 48 bits for these cells (I ≈ 0.2–0.6). The bounds stay valid.",
+        "Before the plain-double series (the previous session's run of this script, all-ball "
+        "power rule, load average 4.5–6.1): auto 2.14 M/s at 8 bits and 0.73 M/s at 40 bits "
+        "(power 2.13 and 0.96 M/s). The same-run comparison of the two arithmetics is the "
+        "table above; on a machine this loaded (see the load average) CPU times move by "
+        "±15 % between runs, e.g. power and auto run the same code.",
+        "",
+        "Rounding: pcb, trapezoid and Simpson compute in midpoint-radius (ball) arithmetic; "
+        "power runs its series in plain double with an a-priori rounding bound "
+        "(render/series_double.h: Higham-style γ_{6n+N+7} weights on the Theorem 4.1 "
+        "majorant that the remainder needs anyway, plus running error bounds of the monomial "
+        "conversion), and redoes a piece with balls where that bound does not fit the piece's "
+        "budget (from about 2^-44 on: the a-priori bound is looser than a ball's radius). "
+        "Worst-case error bounds on the inputs (16 u relative per Bernstein coefficient) mean "
+        "widths below ~1e-14 relative to the integral cannot be certified: met drops between "
+        "44 and 48 bits for these cells (I ≈ 0.2–0.6). The bounds stay valid.",
+        "",
+        "`auto` = power at every tolerance: in this run power is the fastest rule at every "
+        "precision measured (see the first table), so the crossover table of the thesis's "
+        "Fig. 4.10 (trapezoid and Simpson first at low precision) does not appear here: every "
+        "node of those rules costs an exp, a series term none.",
         "",
         "pcb and trapezoid are only run to 12 and 28 bits: they are first and second order, so "
         "their work grows like 2^bits and 2^(bits/2) (they have work caps beyond which they return "

@@ -6,6 +6,7 @@
 #include <QJsonDocument>
 #include <QJsonObject>
 
+#include "render/image_io.h"
 #include "tests/app/cli_harness.h"
 
 namespace echo4d::testing {
@@ -39,11 +40,11 @@ TEST_F(CompareCli, RendersTheChosenPhasesWithTheChosenMethods) {
   EXPECT_EQ(phases[1].toObject()["phase"].toInt(), 1);
   const QJsonArray methods = phases[0].toObject()["methods"].toArray();
   ASSERT_EQ(methods.size(), 3);  // the reference first, then the two asked for
-  EXPECT_EQ(methods[0].toObject()["method"].toString(), "resample-cp");
+  EXPECT_EQ(methods[0].toObject()["method"].toString(), "cylcp");  // the default reference
   EXPECT_EQ(methods[1].toObject()["method"].toString(), "resample-pc");
   EXPECT_EQ(methods[2].toObject()["method"].toString(), "cylpc");
   for (const char* f : {"montage.png", "report.csv", "phase_05/cylpc.exr", "phase_01/cylpc.png",
-                        "phase_01/resample-cp.exr"})
+                        "phase_01/cylcp.exr"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
 }
 
@@ -74,6 +75,38 @@ TEST_F(CompareCli, MethodKnobsGiveVariantsAndFinerStepsAreCloserToTheReference) 
     EXPECT_TRUE(fs::exists(out / f)) << f;
 }
 
+// MIP mode: the certified reference brackets the maximum at every pixel, and an even-step MIP
+// (values at points of the ray) can never exceed the certified upper bound.
+TEST_F(CompareCli, MipModeCertifiesEveryPixelAndEvenStepsStayBelowTheUpperBound) {
+  const fs::path out = dir_ / "mip";
+  const CliRun r = run_echo4d("compare --study " + quoted(dir_ / "study") +
+                                  " --phase 1 --mode mip --methods cylmip-steps:step=0.5 " +
+                                  "--size 32x24 --out " + quoted(out),
+                              dir_.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(out / "report.json"))).object();
+  EXPECT_EQ(report["mode"].toString(), "mip");
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 2);
+  EXPECT_EQ(methods[0].toObject()["method"].toString(), "cylmip");
+  EXPECT_EQ(methods[0].toObject()["unmet_pixels"].toDouble(), 0.0);
+  EXPECT_LE(methods[0].toObject()["certified_width_grey"].toDouble(), 0.002 * 255 * 1.0001);
+  const render::Image ref = render::read_exr(out / "phase_01" / "cylmip.exr");
+  const render::Image steps = render::read_exr(out / "phase_01" / "cylmip-steps_step-0.5.exr");
+  const auto& upper = ref.layer("upper");
+  const auto& lower = ref.layer("lower");
+  const auto& est = steps.layer("estimate");
+  double brightest = 0;
+  for (std::size_t n = 0; n < est.size(); ++n) {
+    EXPECT_LE(lower[n], upper[n]);
+    // The estimate is rounded to the nearest float, the bound up: one float ulp of slack.
+    EXPECT_LE(est[n], upper[n] * (1 + 1.2e-7f)) << "pixel " << n;
+    brightest = std::max(brightest, double(upper[n]));
+  }
+  EXPECT_GT(brightest, 0.1) << "the heart is in the picture";
+}
+
 TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
   const std::string base = "compare --study " + quoted(dir_ / "study") + " --size 8x8 --out " +
                            quoted(dir_ / "cmp") + " ";
@@ -81,14 +114,18 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
            {"--phase 8", "phase 8 does not exist"},
            {"--phase 1 --all-phases", "exclude each other"},
            {"--methods cylpc,bogus", "unknown method 'bogus'"},
-           {"--reference resample-pc", "must be cylcp or resample-cp"},
+           {"--reference resample-pc", "must be cylaeb, cylcp or resample-cp"},
            {"--methods cylpc:spacing=1", "'spacing=1' is not a knob of cylpc"},
            {"--methods splat:overlap=2", "bad value '2' for overlap"},
            {"--methods resample-pc:step=x", "bad value 'x' for step"},
            {"--pc-step 0", "--pc-step must be > 0"},
            {"--preset bone", "unknown preset 'bone'"},
            {"--mapping level=2", "level must be in [0, 1]"},
-           {"--mapping lights=camera", "lights must be object or viewer"}}) {
+           {"--mapping lights=camera", "lights must be object or viewer"},
+           {"--mode mip --methods cylpc", "cylpc does not belong to the mip mode"},
+           {"--methods cylmip-steps", "does not belong to the composite mode"},
+           {"--mode mip --reference cylcp", "must be cylmip in mip mode"},
+           {"--mode xray", "is not one of"}}) {
     const CliRun r = run_echo4d(base + args, dir_.path());
     EXPECT_EQ(r.status, 2) << args;
     EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;

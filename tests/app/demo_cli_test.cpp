@@ -53,8 +53,8 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
   ASSERT_EQ(r.status, 0) << r.err;
   EXPECT_NE(r.out.find(out.string()), std::string::npos) << "says where it wrote: " << r.out;
   for (const char* f :
-       {"montage.png", "report.json", "report.csv", "study/study.json", "phase_00/resample-cp.exr",
-        "phase_00/resample-pc.png", "phase_05/resample-pc.exr"})
+       {"montage.png", "report.json", "report.csv", "study/study.json", "phase_00/cylcp.exr",
+        "phase_00/resample-cp.exr", "phase_00/cylaeb.png", "phase_05/resample-pc.exr"})
     EXPECT_TRUE(fs::exists(out / f)) << f;
 
   const QJsonObject report = read_json(out / "report.json");
@@ -66,7 +66,9 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
     char name[16];
     std::snprintf(name, sizeof name, "phase_%02d", phase["phase"].toInt());
     int w = 0, h = 0;
-    auto ref = read_exr_layers(out / name / "resample-cp.exr", w, h);
+    // The default reference: certified on the cylindrical grid itself.
+    EXPECT_EQ(phase["reference"].toString(), "cylcp");
+    auto ref = read_exr_layers(out / name / "cylcp.exr", w, h);
     ASSERT_EQ(w, 40);
     ASSERT_EQ(h, 32);
     // The reference is certified: lower <= estimate <= upper and error = upper - lower.
@@ -88,7 +90,7 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
     for (const auto& mv : phase["methods"].toArray()) {
       const QJsonObject m = mv.toObject();
       const std::string method = m["method"].toString().toStdString();
-      auto img = read_exr_layers(out / name / (method + ".exr"), w, h);
+      auto img = read_exr_layers(out / name / (m["file"].toString().toStdString() + ".exr"), w, h);
       double max_err = 0, bound = 0;
       for (std::size_t n = 0; n < img["estimate"].size(); ++n) {
         const double e = img["estimate"][n];
@@ -110,7 +112,7 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
           ASSERT_LE(ref["lower"][n], img["upper"][n]) << method << " pixel " << n;
         }
       }
-      if (method == "resample-cp") {
+      if (method == "cylcp") {
         EXPECT_EQ(m["max_error_grey"].toDouble(), 0.0);
       }
       if (m["certified"].toBool()) {
@@ -122,7 +124,7 @@ TEST(DemoCli, WritesEveryOutputAndItsReportMatchesItsOwnExrFiles) {
   }
   long rows = 1;  // header
   for (const auto& pv : phases) rows += pv.toObject()["methods"].toArray().size();
-  EXPECT_GE(rows, 1 + 2 * 3) << "cp, aeb and pc at least, for both phases";
+  EXPECT_GE(rows, 1 + 2 * 7) << "the reference and six methods, for both phases";
   const std::string csv = read_file(out / "report.csv");
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), rows) << csv;
 }

@@ -1,5 +1,5 @@
-// `echo4d ray --method cylpc|cylcp` on cylindrical NRRD volumes through the real binary: the same
-// JSON contract as for .vti volumes, with certified bounds containing closed forms (a constant
+// `echo4d ray --method cylpc|cylcp|cylaeb` on cylindrical NRRD volumes through the real binary: the
+// same JSON contract as for .vti volumes, with certified bounds containing closed forms (a constant
 // medium: I = ε/σ·(1 − e^{−σL}) over the chord; an emission linear in y with σ = 0: I = L·ε at
 // the chord's midpoint), the coverage file found by the study's naming or given explicitly, and
 // bad invocations answered with exit status 2 and a message.
@@ -97,25 +97,28 @@ TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
     batch += ray_line(static_cast<int>(n), kRays[n].o, kRays[n].d);
   std::ofstream(dir / "rays.jsonl") << batch;
   const double tol = 1e-6;
-  const JsonCliRun r =
-      run_echo4d_json("ray --volume '" + volume.string() + "' --method cylcp --tol 1e-6 --batch '" +
-                          (dir / "rays.jsonl").string() + "'",
-                      dir.path());
-  ASSERT_EQ(r.status, 0) << r.err;
-  ASSERT_EQ(r.objects.size(), kRays.size());
-  for (std::size_t n = 0; n < kRays.size(); ++n) {
-    SCOPED_TRACE("ray " + std::to_string(n));
-    const QJsonObject& line = r.objects[n];
-    EXPECT_EQ(line.value("id").toInt(), static_cast<int>(n));
-    double t0, t1;
-    chord(kRays[n].o, kRays[n].d, t0, t1);
-    const double exact = kEmission / kSigma * -std::expm1(-kSigma * (t1 - t0));
-    EXPECT_LE(line.value("lower").toDouble(), exact);
-    EXPECT_GE(line.value("upper").toDouble(), exact);
-    EXPECT_LE(line.value("upper").toDouble() - line.value("lower").toDouble(), tol);
-    EXPECT_TRUE(line.value("met").toBool());
-    EXPECT_NEAR(line.value("transparency").toDouble(), std::exp(-kSigma * (t1 - t0)), 1e-9);
-    EXPECT_GE(line.value("segments").toInt(), 1);
+  for (const std::string method : {"cylcp", "cylaeb"}) {
+    const JsonCliRun r =
+        run_echo4d_json("ray --volume '" + volume.string() + "' --method " + method +
+                            " --tol 1e-6 --batch '" + (dir / "rays.jsonl").string() + "'",
+                        dir.path());
+    ASSERT_EQ(r.status, 0) << r.err;
+    ASSERT_EQ(r.objects.size(), kRays.size());
+    for (std::size_t n = 0; n < kRays.size(); ++n) {
+      SCOPED_TRACE(method + " ray " + std::to_string(n));
+      const QJsonObject& line = r.objects[n];
+      EXPECT_EQ(line.value("id").toInt(), static_cast<int>(n));
+      double t0, t1;
+      chord(kRays[n].o, kRays[n].d, t0, t1);
+      const double exact = kEmission / kSigma * -std::expm1(-kSigma * (t1 - t0));
+      EXPECT_LE(line.value("lower").toDouble(), exact);
+      EXPECT_GE(line.value("upper").toDouble(), exact);
+      EXPECT_LE(line.value("upper").toDouble() - line.value("lower").toDouble(), tol);
+      EXPECT_TRUE(line.value("met").toBool());
+      EXPECT_NEAR(line.value("transparency").toDouble(), std::exp(-kSigma * (t1 - t0)), 1e-9);
+      // A constant medium needs no refinement in cylaeb: the root's bounds are already exact.
+    EXPECT_GE(line.value("segments").toInt(), method == "cylcp" ? 1 : 0);
+    }
   }
 
   // cylpc: a constant medium is integrated exactly by constant pieces (up to rounding).

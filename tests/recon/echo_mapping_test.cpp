@@ -167,6 +167,67 @@ TEST(EchoMapping, ViewerFixedLightsTurnWithTheCameraObjectLightsDoNot) {
   EXPECT_NEAR(ratio(m.for_view(side)), 0.25 + 0.5 * std::pow(std::sqrt(0.5), 3), 1e-6);
 }
 
+// Speckle reduction keeps its width in millimetres: n passes of [1 2 1]/4 spread a single
+// bright sample into a binomial of variance n/2 samples², so on a grid twice as fine along y the
+// scaled passes give the same variance in mm² (exactly, away from the ends), and along φ (index
+// space) the pass count is as given.
+TEST(EchoMapping, SpeckleReductionHasTheSameWidthInMillimetresOnEveryGrid) {
+  for (const double dy : {0.9, 0.45, 0.225}) {
+    grid::CylindricalGrid g = test_grid(8);
+    g.ny = 81;
+    g.dy = dy;
+    g.dr = 2 * dy;  // r passes scale too: (0.9 / dr)² · passes
+    const auto n = speckle_passes(g, 2);
+    EXPECT_EQ(n[1], static_cast<int>(std::lround(2 * (0.9 / dy) * (0.9 / dy)))) << dy;
+    EXPECT_EQ(n[0], static_cast<int>(std::lround(2 * (0.9 / (2 * dy)) * (0.9 / (2 * dy)))));
+    EXPECT_EQ(n[2], 2);
+    grid::CylindricalVolume echo(g, {"intensity"});
+    const int jc = g.ny / 2;
+    for (int k = 0; k < g.nphi; ++k)
+      for (int i = 0; i < g.nr; ++i) echo.at(0, i, jc, k) = 1.0f;  // a bright y plane
+    const std::vector<float> out = speckle_reduced(echo, 2);
+    double mass = 0, second = 0;
+    for (int j = 0; j < g.ny; ++j) {
+      const double w = out[g.index(3, j, 0)], y = (j - jc) * dy;
+      mass += w;
+      second += w * y * y;
+    }
+    EXPECT_NEAR(mass, 1.0, 1e-5) << dy;
+    EXPECT_NEAR(second / mass, 2 / 2.0 * 0.81, 1e-5) << "variance in mm², dy " << dy;
+  }
+}
+
+// Along φ each ring is smoothed by a Gaussian of the same width in millimetres of arc: a single
+// bright sample on a ring whose arc spacing is 0.3 mm spreads with variance ≈ 0.81 mm² (0.9 mm
+// sd; ~3% less from the truncation at 3 sd), and near the axis, where 0.9 mm is most of the
+// circumference, the ring becomes almost uniform.
+TEST(EchoMapping, SpeckleReductionAlongPhiIsInMillimetresOfArc) {
+  grid::CylindricalGrid g = test_grid(64);
+  g.dr = 0.3 / g.dphi() / 10;  // ring i = 10 has arc spacing 0.3 mm
+  g.nr = 12;
+  g.ny = 3;
+  grid::CylindricalVolume echo(g, {"intensity"});
+  for (int i = 1; i < g.nr; ++i) echo.at(0, i, 1, 5) = 1.0f;
+  const std::vector<float> out = speckle_reduced(echo, 2);
+  auto ring = [&](int i) {
+    std::vector<double> w;
+    for (int k = 0; k < g.nphi; ++k) w.push_back(out[g.index(i, 1, k)]);
+    return w;
+  };
+  // The y filter spreads the plane j = 1 over j = 0..2; normalise by the ring's own total.
+  const std::vector<double> w = ring(10);
+  double mass = 0, second = 0;
+  for (int k = 0; k < g.nphi; ++k) {
+    const int m = ((k - 5 + g.nphi / 2) % g.nphi) - g.nphi / 2;  // offset from k = 5
+    mass += w[k];
+    second += w[k] * (m * 0.3) * (m * 0.3);
+  }
+  EXPECT_NEAR(second / mass, 0.81, 0.04);
+  const std::vector<double> inner = ring(1);  // arc spacing 0.03 mm: sd = 30 samples
+  const auto [lo, hi] = std::minmax_element(inner.begin(), inner.end());
+  EXPECT_GT(*lo, 0.5 * *hi);
+}
+
 TEST(EchoMapping, PresetsAndOverrides) {
   for (const std::string& name : EchoMapping::preset_names())
     EXPECT_NO_THROW(EchoMapping::preset(name).validate()) << name;

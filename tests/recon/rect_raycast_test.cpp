@@ -222,6 +222,71 @@ TEST(CpRaycast, OpaqueRaysTerminateEarlyWithValidBounds) {
   EXPECT_EQ(r.segments, 39);
 }
 
+// A stopped traversal (CpOptions::emission_bound): behind an opaque front slab the rest of the
+// ray is bounded by T̄·ε̄·(path left) instead of visited. Bright random cells behind the slab
+// and random cells in front; both settings must contain the independent reference and meet δ.
+TEST(CpRaycast, EmissionBoundStopsTheTraversalWithValidBounds) {
+  const unsigned seed = 2024;
+  int stopped = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    RectVolume v = random_volume(seed + trial, {24, 4, 4}, 1.0, 1.0);
+    // Samples x = 3..6 opaque (σ = 40: cells 3-5 have depth ≥ 40 each), emission ≤ 1.
+    for (int k = 0; k < 4; ++k)
+      for (int j = 0; j < 4; ++j)
+        for (int i = 3; i < 7; ++i) v.sigma_values()[v.index(i, j, k)] = 40.0;
+    const auto& e = v.emission_values();
+    const double bound = *std::max_element(e.begin(), e.end());
+    for (const Ray& ray :
+         {make_ray({-1, 1.5, 1.2}, {1, 0.01, 0.02}), make_ray({-2, 0.3, 2.9}, {1, 0.1, -0.05})}) {
+      const auto ref = testing::reference_integral(v, ray);
+      for (double tol : {1e-3, 1e-8}) {
+        CpOptions options{tol};
+        const CpResult full = cast_cp(v, ray, options);
+        options.emission_bound = bound;
+        const CpResult r = cast_cp(v, ray, options);
+        const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
+                                " tol " + std::to_string(tol);
+        expect_contains(full.intensity, ref.intensity, ref.intensity, ctx);
+        expect_contains(r.intensity, ref.intensity, ref.intensity, ctx + " (bound)");
+        expect_contains(r.transparency, ref.transparency, 1, ctx + " (bound)");
+        EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
+        EXPECT_LE(r.segments, full.segments) << ctx;
+        stopped += r.segments < full.segments;
+      }
+    }
+  }
+  EXPECT_GT(stopped, 12);  // the opaque slab stops most traversals
+}
+
+// Nearly constant cells are bounded by PCB from their corner extremes (no quadrature) when
+// that meets the segment's tolerance: exactly constant σ (its own fast path) and σ with a
+// relative ripple of 1e-9; the bounds must contain the reference.
+TEST(CpRaycast, CornerBoundedSegmentsContainTheReference) {
+  const unsigned seed = 31;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  long corner_bounded = 0;
+  for (int trial = 0; trial < 8; ++trial) {
+    RectVolume v = constant_volume({6, 5, 4}, {0, 0, 0}, {1, 1, 1}, 0.3 + trial, 0.7);
+    for (double& x : v.emission_values()) x *= 1 + 1e-9 * u(rng);
+    if (trial % 2)
+      for (double& x : v.sigma_values()) x *= 1 + 1e-9 * u(rng);
+    for (const Ray& ray : probe_rays(v, seed + trial, 8)) {
+      const auto ref = testing::reference_integral(v, ray);
+      for (double tol : {1e-3, 1e-7}) {
+        const CpResult r = cast_cp(v, ray, CpOptions{tol});
+        const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
+                                " tol " + std::to_string(tol);
+        expect_contains(r.intensity, ref.intensity, ref.intensity, ctx);
+        expect_contains(r.transparency, ref.transparency, 1, ctx);
+        EXPECT_TRUE(r.met) << ctx;
+        corner_bounded += r.corner_bounded;
+      }
+    }
+  }
+  EXPECT_GT(corner_bounded, 100);
+}
+
 TEST(CpRaycast, MissingRayIsExactlyEmpty) {
   const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 1.0, 1.0);
   const CpResult r = cast_cp(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), CpOptions{1e-9});

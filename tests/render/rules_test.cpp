@@ -10,6 +10,8 @@
 #include <vector>
 
 #include "render/segment.h"
+#include "render/series_double.h"
+#include "render/trilinear_line.h"
 #include "render/util/error.h"
 #include "tests/render/reference_cases.h"
 #include "tests/render/reference_integral.h"
@@ -497,6 +499,160 @@ TEST(Rules, AbsoluteErrorOfAnApproximatedFieldIsEnclosed) {
       }
     }
   }
+}
+
+// ---- the plain-double power series and its a-priori rounding bound ----
+
+// ∫_0^1 q(u) e^{-τ(u)} du for exact double monomial coefficients, τ = ∫σ, in quad precision:
+// composite 24-point Gauss–Legendre on panels across which τ changes by ≤ 1/2 (τ in closed
+// form from the coefficients).
+Quad series_reference(const std::array<double, 4>& sigma, const std::array<double, 4>& q) {
+  static const test::GaussLegendre gl(24);
+  auto tau = [&](Quad u) {
+    return u * (Quad(sigma[0]) +
+                u * (Quad(sigma[1]) / 2 + u * (Quad(sigma[2]) / 3 + u * Quad(sigma[3]) / 4)));
+  };
+  auto poly = [&](Quad u) {
+    return Quad(q[0]) + u * (Quad(q[1]) + u * (Quad(q[2]) + u * Quad(q[3])));
+  };
+  Quad spread = 0;
+  for (double s : sigma) spread += fabsq(Quad(s));
+  const int panels = std::max(4, int(4 * double(spread)) + 1);
+  Quad sum = 0;
+  for (int p = 0; p < panels; ++p)
+    for (std::size_t g = 0; g < gl.nodes.size(); ++g) {
+      const Quad u = (p + gl.nodes[g]) / panels;
+      sum += gl.weights[g] / panels * poly(u) * expq(-tau(u));
+    }
+  return sum;
+}
+
+// Random pieces as the power rule builds them (σ ≥ 0 Bernstein → monomial; the conversion's
+// doubles are the exact input here), from thin to the depth cap 40 of Σ|σ_j|/(j+1), bright,
+// tiny and denormal emission, zero fields; every budget from loose to 0 (which leaves only the
+// rounding bound between value and reference).
+TEST(Series, DoublePowerSeriesEnclosesTheQuadReference) {
+  constexpr std::uint64_t kSeed = 77;
+  std::mt19937_64 rng(kSeed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int failures = 0;
+  for (int i = 0; i < 400 && failures < 5; ++i) {
+    const double sigma_scale = std::array<double, 6>{0.0, 1e-3, 0.5, 2.0, 4.0, 9.0}[i % 6];
+    const double q_scale = std::array<double, 5>{1.0, 1e6, 1e-12, 1e-310, 3.0}[i % 5];
+    std::array<double, 4> bs, bq;
+    for (int k = 0; k < 4; ++k) {
+      bs[k] = sigma_scale * unit(rng) * (rng() % 5 == 0 ? 0.0 : 1.0);
+      bq[k] = q_scale * unit(rng) * (rng() % 6 == 0 ? 0.0 : 1.0);
+    }
+    auto monomial = [](const std::array<double, 4>& b) {
+      return std::array<double, 4>{b[0], 3 * (b[1] - b[0]), 3 * ((b[2] - 2 * b[1]) + b[0]),
+                                   ((b[3] - 3 * b[2]) + 3 * b[1]) - b[0]};
+    };
+    const auto sigma = monomial(bs), q = monomial(bq);
+    // The computed σ may dip below 0 by rounding: a0 = 1 + 1e-12 bounds e^{-τ} (checked).
+    const double a0 = 1 + 1e-12;
+    const Quad exact = series_reference(sigma, q);
+    for (double budget : {0x1p-6, 0x1p-20, 0x1p-40, 1e-300, 0.0}) {
+      const double scaled = budget * std::max(q_scale, 1e-300);
+      const SeriesEnclosure s = power_series_double(sigma, q, a0, scaled);
+      if (!std::isfinite(s.rounding)) {
+        // Refused (the majorant's depth is beyond the underflow allowance): only thick pieces,
+        // which the rules never build (their pieces have depth ≤ 2).
+        EXPECT_GE(sigma_scale, 4.0) << "case " << i;
+        continue;
+      }
+      const Quad error = fabsq(Quad(s.value) - exact);
+      const bool ok =
+          error <= Quad(s.rounding) + Quad(s.remainder) && s.radius() >= s.rounding + s.remainder;
+      if (!ok) {
+        ++failures;
+        ADD_FAILURE() << "case " << i << " (seed " << kSeed << ") budget " << scaled << ": value "
+                      << s.value << " rounding " << s.rounding << " remainder " << s.remainder
+                      << " terms " << s.terms << ", error " << quad_to_string(error)
+                      << "; replay: render_tests "
+                         "--gtest_filter=Series.DoublePowerSeriesEnclosesTheQuadReference";
+      }
+      // The bound is useful for pieces as thin as the rules cut them (depth ≤ 2): within 2^-34
+      // of the emission scale (measured up to 2^-36.7 here: the sup bounds of the majorant
+      // are loose, which is why the rules fall back to balls at tight tolerances).
+      if (sigma_scale <= 2.0) {
+        EXPECT_LE(s.rounding, 0x1p-34 * 4 * q_scale + 1e-280) << "case " << i;
+      }
+      // Reachable (met) for thin pieces (the remainder's majorant from sup bounds of all σ
+      // derivatives converges slowly for wiggly depth-2 pieces, in the ball rule as well).
+      if (budget == 0x1p-20 && q_scale >= 1e-12 && sigma_scale <= 0.5) {
+        EXPECT_LE(s.radius(), scaled) << "case " << i;  // reachable: met
+      }
+    }
+  }
+}
+
+TEST(Series, DoublePowerSeriesRefusesWhatItsUnderflowAllowanceDoesNotCover) {
+  const SeriesEnclosure s = power_series_double({90.0, 0, 0, 0}, {1, 0, 0, 0}, 1.0, 1e-6);
+  EXPECT_TRUE(std::isinf(s.rounding));
+  EXPECT_TRUE(std::isinf(s.radius()));
+}
+
+// The power rule (plain double, falling back to balls per piece) and the all-ball power rule on
+// hard cells: σ = 0, σL up to 1e4, ε up to 1e6, segments down to 1e-12, denormal corners, against
+// the independent quad reference, at tolerances from loose to below the rounding floor.
+TEST(Rules, PowerDoubleAndBallPathsEncloseHardCells) {
+  constexpr std::uint64_t kSeed = 4111;
+  std::mt19937_64 rng(kSeed);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  int failures = 0;
+  for (int i = 0; i < 120 && failures < 5; ++i) {
+    test::ReferenceCell c = random_cell(rng, 1.0);
+    const double sigma_scale = std::array<double, 6>{0.0, 1.0,   30.0, 1e4 / std::sqrt(3.0),
+                                                     1.0, 3e-320}[i % 6];  // 3e-320: denormal
+    const double emission_scale = std::array<double, 4>{1.0, 1e6, 1.0, 1e-310}[i % 4];
+    for (double& v : c.sigma) v *= sigma_scale;
+    for (double& v : c.emission) v *= emission_scale;
+    if (i % 5 == 2) {  // a segment of 1e-12 (or 1e-9) inside the cell
+      const double len = i % 2 ? 1e-12 : 1e-9;
+      for (int k = 0; k < 3; ++k) c.from[k] = 0.25 + 0.5 * unit(rng);
+      c.to = {c.from[0] + len, c.from[1] - len / 3, c.from[2] + len / 2};
+    }
+    const test::ReferenceValue ref = test::reference_integral(c);
+    const SegmentPolynomials seg = restrict_to_segment(cell_of(c), vec(c.from), vec(c.to),
+                                                       euclidean_length(vec(c.from), vec(c.to)));
+    for (int bits : {4, 12, 24, 36, 40, 44, 48, 60}) {
+      const double tol = std::ldexp(1.0, -bits) * std::max(1.0, emission_scale);
+      for (const bool balls : {false, true}) {
+        const SegmentResult r = balls ? integrate_power_balls(seg, tol) : integrate_power(seg, tol);
+        const bool ok = contains(r.intensity, ref.intensity, "I") &&
+                        contains(r.transparency, ref.transparency, "T") &&
+                        (!r.met || r.intensity.width() <= tol);
+        if (!ok) {
+          ++failures;
+          ADD_FAILURE() << "cell " << i << " (seed " << kSeed << ", sigma x" << sigma_scale
+                        << ", emission x" << emission_scale << ") " << (balls ? "balls" : "double")
+                        << " tol " << tol << ": I [" << r.intensity.lower << ", "
+                        << r.intensity.upper << "] ref " << quad_to_string(ref.intensity)
+                        << "; replay: render_tests "
+                           "--gtest_filter=Rules.PowerDoubleAndBallPathsEncloseHardCells";
+        }
+        if (bits <= 36 && !balls) {
+          EXPECT_TRUE(r.met) << "cell " << i << " tol " << tol << " width " << r.intensity.width();
+        }
+      }
+    }
+  }
+}
+
+// σ = 0 exactly has the closed form ∫ε (the Bernstein mean): exact up to the coefficients'
+// rounding (24u relative: 2.7e-15 wide here), so 2^-47 of a unit value is met.
+TEST(Rules, TransparentCellIsClosedForm) {
+  test::ReferenceCell c;
+  c.emission = {0.1, 0.9, 0.4, 0.3, 0.8, 0.05, 0.6, 0.7};
+  c.from = {0.0, 0.2, 0.3};
+  c.to = {1.0, 0.7, 0.9};
+  const test::ReferenceValue ref = test::reference_integral(c);
+  const SegmentResult r = run(c, Rule::power, 0x1p-47);
+  EXPECT_TRUE(contains(r.intensity, ref.intensity, "I"));
+  EXPECT_EQ(r.transparency.lower, 1.0);
+  EXPECT_TRUE(r.met) << r.intensity.width();
+  EXPECT_EQ(r.evaluations, 0);
 }
 
 }  // namespace
