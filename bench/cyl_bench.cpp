@@ -27,6 +27,7 @@
 #include <string>
 #include <vector>
 
+#include "bench/cyl_scene.h"
 #include "recon/cyl_raycast.h"
 #include "recon/cyl_traversal.h"
 #include "recon/echo_mapping.h"
@@ -42,55 +43,16 @@ int g_size = 128;
 int g_thesis_size = 0;
 std::string g_figures;
 
-// Echo intensity of a thick ellipsoidal shell (semi-axes 14, 22, 12 mm, wall ~4 mm) with a little
-// smooth texture, at Cartesian point p; background 0.05.
-double shell_intensity(const Eigen::Vector3d& p) {
-  const Eigen::Vector3d c(1.5, 30, -1.0);
-  const Eigen::Vector3d q((p.x() - c.x()) / 14, (p.y() - c.y()) / 22, (p.z() - c.z()) / 12);
-  const double distance_mm = (q.norm() - 1) * 14;
-  const double wall = std::exp(-0.5 * (distance_mm / 2.0) * (distance_mm / 2.0));
-  const double texture = 0.1 * std::sin(0.7 * p.x()) * std::cos(0.5 * p.z() + 0.3 * p.y());
-  return std::clamp(0.05 + 0.6 * wall + texture * wall, 0.0, 1.0);
-}
+using Scene = bench::CylScene;
 
-struct Scene {
-  grid::CylindricalVolume mapped;
-  std::unique_ptr<recon::CylField> field;
-  render::Camera camera = render::Camera::perspective({0, 0, 10}, {0, 0, 0}, {0, 1, 0}, 30);
-};
-
-// The shell sampled on nr × ny × 124 over the same 32 mm × 64 mm cylinder, then mapped.
-Scene* make_scene(int nr, int ny) {
-  auto* sc = new Scene;
-  grid::CylindricalGrid g;
-  g.nr = nr;
-  g.ny = ny;
-  g.nphi = 124;  // the thesis's 62 slices × 2 half-planes
-  g.dr = 32.0 / nr;
-  g.y0 = 0;
-  g.dy = 64.0 / ny;
-  g.phi0 = 0;
-  grid::CylindricalVolume echo(g, {"intensity"});
-  for (int k = 0; k < g.nphi; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nr; ++i)
-        echo.at(0, i, j, k) = static_cast<float>(shell_intensity(g.cartesian(i, j, k)));
-  for (auto& c : echo.coverage()) c = grid::kMeasured;
-  echo.unify_axis();
-  sc->mapped = recon::map_echo(echo, recon::EchoMapping{});
-  sc->field = std::make_unique<recon::CylField>(sc->mapped);
-  const Eigen::AlignedBox3d box = recon::cylindrical_bounds(g);
-  sc->camera = render::Camera::parse("eye=60,70,80", box, 1.0);
-  return sc;
-}
-
+// The shell of bench/cyl_scene.h on 64 × 128 × 124 (0.5 mm) and at the thesis's 256 × 512 × 124.
 Scene& scene() {
-  static Scene* s = make_scene(64, 128);
+  static Scene* s = bench::make_shell_scene(64, 128, 124).release();
   return *s;
 }
 
 Scene& thesis_scene() {
-  static Scene* s = make_scene(256, 512);
+  static Scene* s = bench::make_shell_scene(256, 512, 124).release();
   return *s;
 }
 

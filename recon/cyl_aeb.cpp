@@ -402,52 +402,29 @@ std::vector<CylAebPiece> cylaeb_partition(const CylHierarchy& hierarchy, const r
 render::Image render_cylaeb(const CylField& field, const CylHierarchy& hierarchy,
                             const render::Camera& camera, int width, int height,
                             const CylAebOptions& options, BracketStats* stats, bool show_progress) {
-  render::Image image(width, height);
-  render::CertifiedLayers layers(image);
-  auto& quadratures = image.add_layer("quadratures");
-  std::vector<BracketResult> results(image.pixel_count());
+  std::vector<BracketResult> results(static_cast<std::size_t>(width) *
+                                     static_cast<std::size_t>(height));
   render::for_each_pixel(width, height, show_progress, "cylaeb render", [&](int x, int y) {
-    results[image.index(x, y)] =
+    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+            static_cast<std::size_t>(x)] =
         cast_cylaeb(field, hierarchy, camera.pixel_ray(x, y, width, height), options);
   });
-  BracketStats s;
-  for (std::size_t n = 0; n < results.size(); ++n) {
-    const BracketResult& r = results[n];
-    layers.store(n, r.intensity);
-    quadratures[n] = static_cast<float>(r.quadratures);
-    s.add(r);
-  }
-  if (stats) *stats = s;
-  return image;
+  return bracketed_image(width, height, results, stats);
 }
 
 double cyl_relative_tolerance(const CylField& field, const CylHierarchy& hierarchy,
                               const render::Camera& camera, int width, int height, double relative,
                               int candidates) {
   ECHO4D_CHECK(relative > 0 && std::isfinite(relative) && candidates > 0);
-  // 1. Cheap, uncertified: which pixels are probably the brightest.
+  // Candidates from a cheap cylpc pass; each certified by cylaeb at 1% of its cylpc value.
   const render::Image coarse =
       render_cylpc(field, camera, width, height, PcOptions{field.grid().dr});
-  const std::vector<float>& values = coarse.layer("estimate");
-  std::vector<std::size_t> order(values.size());
-  std::iota(order.begin(), order.end(), 0);
-  const std::size_t keep =
-      std::min<std::size_t>(static_cast<std::size_t>(candidates), order.size());
-  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(keep), order.end(),
-                    [&](std::size_t a, std::size_t b) { return values[a] > values[b]; });
-  // 2. Certified: a lower bound for each candidate at 1% of its cylpc value; the largest lower
-  //    bound is <= the true brightest pixel's intensity.
-  double best_lower = 0;
-  for (std::size_t c = 0; c < keep; ++c) {
-    const std::size_t n = order[c];
-    if (!(values[n] > 0)) break;
-    const int x = static_cast<int>(n % static_cast<std::size_t>(width));
-    const int y = static_cast<int>(n / static_cast<std::size_t>(width));
-    const BracketResult r = cast_cylaeb(field, hierarchy, camera.pixel_ray(x, y, width, height),
-                                        CylAebOptions{0.01 * values[n]});
-    best_lower = std::max(best_lower, r.intensity.lower);
-  }
-  return relative * best_lower;
+  return render::anchored_tolerance(
+      coarse, camera, relative,
+      [&](const render::Ray& ray, double quick) {
+        return cast_cylaeb(field, hierarchy, ray, CylAebOptions{0.01 * quick}).intensity.lower;
+      },
+      candidates);
 }
 
 }  // namespace echo4d::recon

@@ -537,8 +537,10 @@ void for_each_row(int width, int height, bool show_progress, const char* label, 
   if (draw) progress.finish();
 }
 
-render::Image image_of(int width, int height, const std::vector<BracketResult>& results,
-                       BracketStats* stats) {
+}  // namespace
+
+render::Image bracketed_image(int width, int height, const std::vector<BracketResult>& results,
+                              BracketStats* stats) {
   render::Image image(width, height);
   render::CertifiedLayers layers(image);
   auto& quadratures = image.add_layer("quadratures");
@@ -553,8 +555,6 @@ render::Image image_of(int width, int height, const std::vector<BracketResult>& 
   return image;
 }
 
-}  // namespace
-
 render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
                          int height, const AebOptions& options, BracketStats* stats,
                          bool show_progress) {
@@ -567,7 +567,7 @@ render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& c
                      cast_aeb(hierarchy, camera.pixel_ray(x, y, width, height), options, nullptr,
                               options.reuse_pattern ? &pattern : nullptr);
                });
-  return image_of(width, height, results, stats);
+  return bracketed_image(width, height, results, stats);
 }
 
 render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
@@ -580,7 +580,7 @@ render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& c
             static_cast<std::size_t>(x)] =
         cast_ftb(hierarchy, camera.pixel_ray(x, y, width, height), options);
   });
-  return image_of(width, height, results, stats);
+  return bracketed_image(width, height, results, stats);
 }
 
 render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
@@ -645,7 +645,7 @@ render::Image render_progressive(const RectHierarchy& hierarchy, const render::C
         }
       }
     }
-    image = image_of(width, height, results, &pass_stats);
+    image = bracketed_image(width, height, results, &pass_stats);
     // This pass's work (the image's statistics describe the current results).
     pass_stats.rays = recomputed;
     pass_stats.resumed = resumed;

@@ -140,6 +140,12 @@ struct BracketStats {
   }
 };
 
+// The image of per-pixel results (row-major, width × height): layers `estimate`, `lower`,
+// `upper`, `error` (render::CertifiedLayers) and `quadratures`, and their statistics (`stats`
+// may be null). Shared by every bracketing renderer (render_aeb, render_ftb, render_cylaeb).
+render::Image bracketed_image(int width, int height, const std::vector<BracketResult>& results,
+                              BracketStats* stats);
+
 render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& camera, int width,
                          int height, const AebOptions& options, BracketStats* stats = nullptr,
                          bool show_progress = false);

@@ -325,32 +325,19 @@ render::Image render_pc(const grid::RectVolume& volume, const render::Camera& ca
 double relative_tolerance(const grid::RectVolume& volume, const render::Camera& camera, int width,
                           int height, double relative, render::Rule rule, int candidates) {
   ECHO4D_CHECK(relative > 0 && std::isfinite(relative) && candidates > 0);
-  // 1. Cheap, uncertified: which pixels are probably the brightest.
+  // Candidates from a cheap pc pass; each certified by cp at 1% of its pc value (the lower bound
+  // is then within about 1% of the pixel's true intensity, so δ is at most ~1% tighter than asked).
   const double coarse_step = volume.spacing().minCoeff();
   const render::Image coarse = render_pc(volume, camera, width, height, PcOptions{coarse_step});
-  const std::vector<float>& values = coarse.layer("estimate");
-  std::vector<std::size_t> order(values.size());
-  std::iota(order.begin(), order.end(), 0);
-  const std::size_t keep =
-      std::min<std::size_t>(static_cast<std::size_t>(candidates), order.size());
-  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(keep), order.end(),
-                    [&](std::size_t a, std::size_t b) { return values[a] > values[b]; });
-  // 2. Certified: a lower bound for each candidate, at 1% of its pc value (the lower bound is
-  //    then within about 1% of the pixel's true intensity, so δ is at most ~1% tighter than
-  //    asked). The largest lower bound is <= the true brightest pixel's intensity.
-  double best_lower = 0;
   const CpOptions bound = with_emission_bound(volume, CpOptions{1.0, rule});
-  for (std::size_t c = 0; c < keep; ++c) {
-    const std::size_t n = order[c];
-    if (!(values[n] > 0)) break;
-    const int x = static_cast<int>(n % static_cast<std::size_t>(width));
-    const int y = static_cast<int>(n / static_cast<std::size_t>(width));
-    CpOptions candidate = bound;
-    candidate.tolerance = 0.01 * values[n];
-    const CpResult r = cast_cp(volume, camera.pixel_ray(x, y, width, height), candidate);
-    best_lower = std::max(best_lower, r.intensity.lower);
-  }
-  return relative * best_lower;
+  return render::anchored_tolerance(
+      coarse, camera, relative,
+      [&](const render::Ray& ray, double quick) {
+        CpOptions candidate = bound;
+        candidate.tolerance = 0.01 * quick;
+        return cast_cp(volume, ray, candidate).intensity.lower;
+      },
+      candidates);
 }
 
 }  // namespace echo4d::recon

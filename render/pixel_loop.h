@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "render/amended.h"
+#include "render/camera.h"
 #include "render/image.h"
 
 namespace echo4d::render {
@@ -29,5 +30,15 @@ struct CertifiedLayers {
   std::vector<float>& upper;
   std::vector<float>& error;
 };
+
+// The absolute tolerance for a relative request (--rel-tol): relative × a certified lower bound
+// of the brightest pixel. `quick` (an uncertified image of the same camera and size, layer
+// `estimate`) picks the `candidates` brightest pixels; certified_lower(ray, quick value) returns
+// a certified lower bound for each (at a coarse tolerance: ~1% of the quick value is enough);
+// the largest is used. Every lower bound is below the true brightest pixel, so the result is
+// never looser than asked. 0 if no candidate is certifiably positive.
+double anchored_tolerance(const Image& quick, const Camera& camera, double relative,
+                          const std::function<double(const Ray&, double)>& certified_lower,
+                          int candidates = 16);
 
 }  // namespace echo4d::render

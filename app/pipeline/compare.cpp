@@ -24,6 +24,7 @@
 #include "recon/rect_raycast.h"
 #include "render/image_io.h"
 #include "render/montage.h"
+#include "render/pixel_loop.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -173,29 +174,6 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
 // (a certified lower bound of the brightest pixel). A cylpc pass picks candidate pixels, cylcp at
 // a coarse tolerance certifies a lower bound for each, the largest is used; δ is therefore never
 // looser than asked (the true brightest pixel is at least that bright).
-// The absolute tolerance for a relative request: δ = relative · (a certified lower bound of the
-// brightest pixel). A quick uncertified image picks candidate pixels, `certified_lower(ray)`
-// certifies a lower bound for each, the largest is used; δ is therefore never looser than asked
-// (the true brightest pixel is at least that bright).
-double anchored_tolerance(const render::Image& quick, const render::Camera& camera, double relative,
-                          const std::function<double(const render::Ray&)>& certified_lower) {
-  const std::vector<float>& est = quick.layer("estimate");
-  std::vector<std::size_t> order(est.size());
-  for (std::size_t n = 0; n < order.size(); ++n) order[n] = n;
-  const std::size_t candidates = std::min<std::size_t>(16, order.size());
-  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(candidates),
-                    order.end(), [&](std::size_t a, std::size_t b) { return est[a] > est[b]; });
-  double lower = 0;
-  for (std::size_t c = 0; c < candidates; ++c) {
-    const std::size_t n = order[c];
-    if (!(est[n] > 0)) break;
-    const int x = static_cast<int>(n % static_cast<std::size_t>(quick.width()));
-    const int y = static_cast<int>(n / static_cast<std::size_t>(quick.width()));
-    lower = std::max(lower, certified_lower(camera.pixel_ray(x, y, quick.width(), quick.height())));
-  }
-  return relative * lower;
-}
-
 }  // namespace
 
 namespace {
@@ -393,19 +371,20 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   if (mip) {
     const render::Image quick =
         recon::render_cylmip_steps(field, camera, options.width, options.height, step);
-    scene.tolerance = anchored_tolerance(quick, camera, scene.rel_tol, [&](const render::Ray& ray) {
-      return recon::cast_cylmip(field, ray, recon::CylMipOptions{0.01 * field.sigma_max()})
-          .maximum.lower;
-    });
+    scene.tolerance = render::anchored_tolerance(
+        quick, camera, scene.rel_tol, [&](const render::Ray& ray, double quick_value) {
+          return recon::cast_cylmip(field, ray, recon::CylMipOptions{0.01 * quick_value})
+              .maximum.lower;
+        });
   } else if (reference.family == "cylcp" || reference.family == "cylaeb") {
     const render::Image quick =
         recon::render_cylpc(field, camera, options.width, options.height, recon::PcOptions{step});
-    scene.tolerance = anchored_tolerance(quick, camera, scene.rel_tol, [&](const render::Ray& ray) {
-      // A coarse tolerance: 1% of the candidate's own brightness is enough to anchor on.
-      recon::CylCpOptions o;
-      o.tolerance = 0.01 * recon::cast_cylpc(field, ray, recon::PcOptions{step}).intensity;
-      return recon::cast_cylcp(field, ray, o).intensity.lower;
-    });
+    scene.tolerance = render::anchored_tolerance(
+        quick, camera, scene.rel_tol, [&](const render::Ray& ray, double quick_value) {
+          // A coarse tolerance: 1% of the candidate's own brightness is enough to anchor on.
+          return recon::cast_cylcp(field, ray, recon::CylCpOptions{0.01 * quick_value})
+              .intensity.lower;
+        });
   } else {
     scene.tolerance = recon::relative_tolerance(
         scene.rect(reference.knob("spacing", scene.default_spacing)).volume, camera, options.width,

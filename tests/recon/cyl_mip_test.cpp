@@ -16,12 +16,12 @@
 #include <random>
 
 #include "recon/cyl_traversal.h"
+#include "tests/recon/cyl_reference.h"
 
 namespace echo4d::recon {
 namespace {
 
-using Real = long double;
-constexpr Real kPi = 3.141592653589793238462643383279502884L;
+using cyl_reference::Real;
 constexpr unsigned kSeed = 51213;
 
 grid::CylindricalGrid test_grid() {
@@ -109,25 +109,13 @@ TEST(CylMip, LinearRadialDepthFieldMaximumIsAtTheEndsClosedForm) {
   EXPECT_GT(hits, 100);
 }
 
-// An independent long-double interpolant of the samples (hypotl/atan2l → index → trilinear).
-Real interpolate(const grid::CylindricalVolume& v, const Eigen::Vector3d& o,
-                 const Eigen::Vector3d& d, Real t) {
-  const auto& g = v.grid();
-  const Real x = o.x() + t * d.x(), y = o.y() + t * d.y(), z = o.z() + t * d.z();
-  Real ri = std::clamp<Real>(std::hypot(x, z) / g.dr, 0, g.nr - 1);
-  Real yj = std::clamp<Real>((y - g.y0) / g.dy, 0, g.ny - 1);
-  Real p = std::fmod((std::atan2(z, x) - g.phi0) / (2 * kPi / g.nphi), Real(g.nphi));
-  if (p < 0) p += g.nphi;
-  const int i0 = std::min(int(ri), g.nr - 2), j0 = std::min(int(yj), g.ny - 2);
-  const int k0 = int(p) % g.nphi;
-  const Real wr = ri - i0, wy = yj - j0, wp = p - std::floor(p);
-  Real out = 0;
-  for (int c = 0; c < 8; ++c) {
-    const int di = c & 1, dj = (c >> 1) & 1, dk = (c >> 2) & 1;
-    out += (di ? wr : 1 - wr) * (dj ? wy : 1 - wy) * (dk ? wp : 1 - wp) *
-           Real(v.at(0, i0 + di, j0 + dj, (k0 + dk) % g.nphi));
-  }
-  return out;
+// The independent long-double interpolant of tests/recon/cyl_reference.h at the exact point o +
+// t·d.
+Real interpolate(const grid::CylindricalVolume& v, const render::Ray& ray, Real t) {
+  Real ri, yj, p, sigma, emission;
+  cyl_reference::index_of(v.grid(), ray, t, ri, yj, p);
+  cyl_reference::interpolate(v, ri, yj, p, sigma, emission);
+  return sigma;
 }
 
 TEST(CylMip, RandomFieldsBracketTheDenselySampledMaximum) {
@@ -155,7 +143,7 @@ TEST(CylMip, RandomFieldsBracketTheDenselySampledMaximum) {
     Real dense = 0;
     for (int s = 0; s <= samples; ++s)
       dense = std::max(
-          dense, interpolate(volume, ray.origin, ray.direction,
+          dense, interpolate(volume, ray,
                              clip.t_enter + (clip.t_exit - clip.t_enter) * s / Real(samples)));
     const Real dt = (clip.t_exit - clip.t_enter) / Real(samples);
     // |Δindex| per unit t: 1/dr radially, 1/dy along y, r·Δφ-scaled tangentially (≤ 1/(ρ·Δφ)).

@@ -20,6 +20,7 @@
 #include <vector>
 
 #include "recon/cyl_traversal.h"
+#include "tests/recon/cyl_reference.h"
 #include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon {
@@ -32,27 +33,8 @@ constexpr Real kSlack = 64 * LDBL_EPSILON;
 
 grid::CylindricalVolume random_volume(unsigned seed, double sigma_scale, double emission_scale,
                                       double phi0 = 0.3, double sparsity = 0) {
-  grid::CylindricalGrid g;
-  g.nr = 6;
-  g.ny = 5;
-  g.nphi = 12;
-  g.dr = 1.3;
-  g.y0 = -2.0;
-  g.dy = 0.9;
-  g.phi0 = phi0;
-  grid::CylindricalVolume v(g, {"absorption", "emission"});
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
-  for (int k = 0; k < g.nphi; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nr; ++i) {
-        const bool zero = u(rng) < sparsity;
-        v.at(0, i, j, k) = zero ? 0.0f : static_cast<float>(sigma_scale * u(rng));
-        v.at(1, i, j, k) = zero ? 0.0f : static_cast<float>(emission_scale * u(rng));
-      }
-  for (auto& c : v.coverage()) c = grid::kMeasured;
-  v.unify_axis();
-  return v;
+  return cyl_reference::random_volume(cyl_reference::small_grid(phi0), seed, sigma_scale,
+                                      emission_scale, true, sparsity);
 }
 
 // Exact index coordinates of the point at t (long double).

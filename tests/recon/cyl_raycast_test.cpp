@@ -1,13 +1,7 @@
-// Certified cylindrical ray integrals (cylcp) against an independent long-double reference, and
-// the cylpc baseline converging to it as its step shrinks.
-//
-// The reference shares no code with recon/cyl_raycast: σ and ε are its own trilinear-cylindrical
-// interpolant of the raw samples in long double (point → hypotl/atan2l → index coordinates →
-// trilinear), and the emission-absorption integral is composite Gauss–Legendre in long double over
-// pieces split at the traversal's crossings and at the closest approach to the axis (where r(t)
-// has its kink or near-singularity), with the optical depth integrated by a nested Gauss–Legendre
-// rule from each piece's start. Its own error is estimated by halving the sub-intervals; the
-// certified interval must contain the reference within that estimate.
+// Certified cylindrical ray integrals (cylcp) against the independent long-double reference of
+// tests/recon/cyl_reference.h (shares no code with recon/cyl_raycast), and the cylpc baseline
+// converging to it as its step shrinks. The reference's own error is estimated by halving its
+// sub-intervals; the certified interval must contain it within that estimate.
 #include "recon/cyl_raycast.h"
 
 #include <gtest/gtest.h>
@@ -21,157 +15,22 @@
 
 #include "recon/cyl_traversal.h"
 #include "render/util/error.h"
+#include "tests/recon/cyl_reference.h"
 
 namespace echo4d::recon {
 namespace {
 
-using Real = long double;
-constexpr Real kPi = 3.141592653589793238462643383279502884L;
 constexpr unsigned kSeed = 61213;
 
-// sparsity: the probability that a sample is zero in both fields (exercises the exact skipping of
-// clear cells).
+using cyl_reference::describe;
+using cyl_reference::Real;
+using cyl_reference::reference_integral;
+using cyl_reference::RefResult;
+
 grid::CylindricalVolume random_volume(unsigned seed, double sigma_scale, double emission_scale,
                                       double sparsity = 0) {
-  grid::CylindricalGrid g;
-  g.nr = 6;
-  g.ny = 5;
-  g.nphi = 12;
-  g.dr = 1.3;
-  g.y0 = -2.0;
-  g.dy = 0.9;
-  g.phi0 = 0.3;
-  grid::CylindricalVolume v(g, {"absorption", "emission"});
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
-  for (int k = 0; k < g.nphi; ++k)
-    for (int j = 0; j < g.ny; ++j)
-      for (int i = 0; i < g.nr; ++i) {
-        const bool zero = sparsity > 0 && u(rng) < sparsity;
-        v.at(0, i, j, k) = zero ? 0.0f : static_cast<float>(sigma_scale * u(rng));
-        v.at(1, i, j, k) = zero ? 0.0f : static_cast<float>(emission_scale * u(rng));
-      }
-  for (auto& c : v.coverage()) c = grid::kMeasured;
-  v.unify_axis();  // the axis is one point per j
-  return v;
-}
-
-// ---- the independent reference ----
-
-struct Reference {
-  const grid::CylindricalVolume& v;
-
-  void fields(const render::Ray& ray, Real t, Real& sigma, Real& emission) const {
-    const auto& g = v.grid();
-    const Real x = ray.origin.x() + t * static_cast<Real>(ray.direction.x());
-    const Real y = ray.origin.y() + t * static_cast<Real>(ray.direction.y());
-    const Real z = ray.origin.z() + t * static_cast<Real>(ray.direction.z());
-    Real ri = std::hypot(x, z) / static_cast<Real>(g.dr);
-    Real yj = (y - static_cast<Real>(g.y0)) / static_cast<Real>(g.dy);
-    Real p = (std::atan2(z, x) - static_cast<Real>(g.phi0)) / (2 * kPi / g.nphi);
-    p = std::fmod(p, static_cast<Real>(g.nphi));
-    if (p < 0) p += g.nphi;
-    ri = std::clamp<Real>(ri, 0, g.nr - 1);  // the clip's rounding: nearest point inside
-    yj = std::clamp<Real>(yj, 0, g.ny - 1);
-    const int i0 = std::min(static_cast<int>(ri), g.nr - 2);
-    const int j0 = std::min(static_cast<int>(yj), g.ny - 2);
-    const int k0 = static_cast<int>(p) % g.nphi;
-    const Real wr = ri - i0, wy = yj - j0, wp = p - std::floor(p);
-    Real out[2] = {0, 0};
-    for (int f = 0; f < 2; ++f)
-      for (int c = 0; c < 8; ++c) {
-        const int di = c & 1, dj = (c >> 1) & 1, dk = (c >> 2) & 1;
-        const Real w = (di ? wr : 1 - wr) * (dj ? wy : 1 - wy) * (dk ? wp : 1 - wp);
-        out[f] += w * v.at(f, i0 + di, j0 + dj, (k0 + dk) % g.nphi);
-      }
-    sigma = out[0];
-    emission = out[1];
-  }
-};
-
-void gauss_legendre(int n, std::vector<Real>& x, std::vector<Real>& w) {
-  x.assign(n, 0);
-  w.assign(n, 0);
-  for (int i = 0; i < n; ++i) {
-    Real r = std::cos(kPi * (i + 0.75L) / (n + 0.5L)), dp = 0;
-    for (int it = 0; it < 100; ++it) {
-      Real p0 = 1, p1 = r;
-      for (int k = 2; k <= n; ++k) {
-        const Real p2 = ((2 * k - 1) * r * p1 - (k - 1) * p0) / k;
-        p0 = p1;
-        p1 = p2;
-      }
-      dp = n * (r * p1 - p0) / (r * r - 1);
-      const Real dx = p1 / dp;
-      r -= dx;
-      if (std::fabs(dx) < 1e-19L) break;
-    }
-    x[i] = r;
-    w[i] = 2 / ((1 - r * r) * dp * dp);
-  }
-}
-
-struct RefResult {
-  Real intensity = 0, transparency = 1;
-};
-
-// I and T with `sub` equal sub-intervals per piece, 10-point Gauss–Legendre (nested for τ).
-RefResult reference_integral(const grid::CylindricalVolume& v, const render::Ray& ray, int sub) {
-  const Reference ref{v};
-  std::vector<Real> cuts;
-  CylTraversal walk(v.grid(), ray);
-  CylSegment s;
-  while (walk.next(s)) {
-    if (cuts.empty()) cuts.push_back(s.t_enter);
-    cuts.push_back(s.t_exit);
-  }
-  RefResult out;
-  if (cuts.empty()) return out;
-  const Real a =
-      Real(ray.direction.x()) * ray.direction.x() + Real(ray.direction.z()) * ray.direction.z();
-  if (a > 0) {
-    const Real ts =
-        -(Real(ray.origin.x()) * ray.direction.x() + Real(ray.origin.z()) * ray.direction.z()) / a;
-    if (ts > cuts.front() && ts < cuts.back()) cuts.push_back(ts);
-    std::sort(cuts.begin(), cuts.end());
-  }
-  std::vector<Real> x, w;
-  gauss_legendre(10, x, w);
-  Real tau = 0;  // optical depth from the entry
-  auto depth = [&](Real from, Real to) {
-    Real sum = 0;
-    for (std::size_t q = 0; q < x.size(); ++q) {
-      const Real t = 0.5L * (from + to) + 0.5L * (to - from) * x[q];
-      Real sg, em;
-      ref.fields(ray, t, sg, em);
-      sum += w[q] * sg;
-    }
-    return 0.5L * (to - from) * sum;
-  };
-  for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
-    for (int m = 0; m < sub; ++m) {
-      const Real u0 = cuts[c] + (cuts[c + 1] - cuts[c]) * m / sub;
-      const Real u1 = cuts[c] + (cuts[c + 1] - cuts[c]) * (m + 1) / sub;
-      Real sum = 0;
-      for (std::size_t q = 0; q < x.size(); ++q) {
-        const Real t = 0.5L * (u0 + u1) + 0.5L * (u1 - u0) * x[q];
-        Real sg, em;
-        ref.fields(ray, t, sg, em);
-        sum += w[q] * em * std::exp(-(tau + depth(u0, t)));
-      }
-      out.intensity += 0.5L * (u1 - u0) * sum;
-      tau += depth(u0, u1);
-    }
-  }
-  out.transparency = std::exp(-tau);
-  return out;
-}
-
-std::string describe(const render::Ray& ray) {
-  std::ostringstream os;
-  os.precision(17);
-  os << "origin (" << ray.origin.transpose() << ") direction (" << ray.direction.transpose() << ")";
-  return os.str();
+  return cyl_reference::random_volume(cyl_reference::small_grid(), seed, sigma_scale,
+                                      emission_scale, true, sparsity);
 }
 
 void expect_contains(const grid::CylindricalVolume& v, const CylField& field,

@@ -20,6 +20,7 @@
 #include "recon/cyl_traversal.h"
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
+#include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon::cyl_reference {
 
@@ -41,17 +42,20 @@ inline grid::CylindricalGrid small_grid(double phi0 = 0.3) {
 
 // Fields `absorption` (σ) and `emission` (ε), uniform random in [0, scale) per sample (seeded;
 // per sample σ then ε), all covered; the axis samples unified (one point per j) if asked.
+// `sparsity`: the probability that a sample is zero in both fields (exercises the exact skipping
+// of clear cells; 0 draws nothing extra, so the values are those of a dense volume).
 inline grid::CylindricalVolume random_volume(const grid::CylindricalGrid& g, unsigned seed,
                                              double sigma_scale, double emission_scale,
-                                             bool unify_axis = true) {
+                                             bool unify_axis = true, double sparsity = 0) {
   grid::CylindricalVolume v(g, {"absorption", "emission"});
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
   for (int k = 0; k < g.nphi; ++k)
     for (int j = 0; j < g.ny; ++j)
       for (int i = 0; i < g.nr; ++i) {
-        v.at(0, i, j, k) = static_cast<float>(sigma_scale * u(rng));
-        v.at(1, i, j, k) = static_cast<float>(emission_scale * u(rng));
+        const bool zero = sparsity > 0 && u(rng) < sparsity;
+        v.at(0, i, j, k) = zero ? 0.0f : static_cast<float>(sigma_scale * u(rng));
+        v.at(1, i, j, k) = zero ? 0.0f : static_cast<float>(emission_scale * u(rng));
       }
   for (auto& c : v.coverage()) c = grid::kMeasured;
   if (unify_axis) v.unify_axis();
@@ -105,27 +109,9 @@ struct Reference {
   }
 };
 
-inline void gauss_legendre(int n, std::vector<Real>& x, std::vector<Real>& w) {
-  x.assign(n, 0);
-  w.assign(n, 0);
-  for (int i = 0; i < n; ++i) {
-    Real r = std::cos(kPi * (i + 0.75L) / (n + 0.5L)), dp = 0;
-    for (int it = 0; it < 100; ++it) {
-      Real p0 = 1, p1 = r;
-      for (int k = 2; k <= n; ++k) {
-        const Real p2 = ((2 * k - 1) * r * p1 - (k - 1) * p0) / k;
-        p0 = p1;
-        p1 = p2;
-      }
-      dp = n * (r * p1 - p0) / (r * r - 1);
-      const Real dx = p1 / dp;
-      r -= dx;
-      if (std::fabs(dx) < 1e-19L) break;
-    }
-    x[i] = r;
-    w[i] = 2 / ((1 - r * r) * dp * dp);
-  }
-}
+// Gauss–Legendre nodes and weights on [−1, 1] (long double), shared with the rectilinear
+// reference.
+using echo4d::testing::gauss_legendre;
 
 struct RefResult {
   Real intensity = 0, transparency = 1;
