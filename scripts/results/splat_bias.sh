@@ -6,18 +6,14 @@
 # whether the excess is a global bias or an edge effect.
 #   scripts/results/splat_bias.sh [SIZE] [PHASE]      (defaults 128x128, 2)
 set -euo pipefail
-cd "$(dirname "$0")/../.."
 size="${1:-128x128}"
 phase="${2:-2}"
-# BUILD_DIR=DIR uses an existing build as it is; otherwise build/ is (re)built first.
-build_dir="${BUILD_DIR:-build}"
-[ -n "${BUILD_DIR:-}" ] || scripts/build.sh release >/dev/null
-work="$(mktemp -d)"
-trap 'rm -rf "$work"' EXIT
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 methods="splat:overlap=0.3,splat,splat:overlap=0.8"
-"$build_dir/bin/echo4d" demo --study sample_data/study --out "$work/opaque" --phases "$phase" \
+"$echo4d" demo --study sample_data/study --out "$work/opaque" --phases "$phase" \
   --size "$size" --reference cylcp --methods "$methods" >/dev/null
-"$build_dir/bin/echo4d" demo --study sample_data/study --out "$work/thin" --phases "$phase" \
+"$echo4d" demo --study sample_data/study --out "$work/thin" --phases "$phase" \
   --size "$size" --reference cylcp --methods "$methods" \
   --mapping "transparency=0.97;thickness=3" >/dev/null
 {
