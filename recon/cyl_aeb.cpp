@@ -219,15 +219,6 @@ struct ClipMargin {
   }
 };
 
-void finish(BracketResult& r, const Composite& c, double tolerance) {
-  r.intensity = c.intensity;
-  r.transparency = c.transparency;
-  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
-  r.transparency.estimate =
-      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
-  r.met = r.intensity.upper - r.intensity.lower <= tolerance;
-}
-
 // Intersection of two enclosures of the same value (both certified); the estimate from `best`.
 render::Amended intersect(const render::Amended& best, const render::Amended& other) {
   render::Amended a = best;
@@ -350,7 +341,7 @@ BracketResult cast_cylaeb(const CylField& field, const CylHierarchy& hierarchy,
     // Nothing certainly inside; a sliver of at most `slack` may be.
     const Composite c = margin.widen(Composite{});
     if (observer) (*observer)(c);
-    finish(r, c, options.tolerance);
+    finish_bracket(r, c, options.tolerance);
     r.met = r.met || c.intensity.upper == 0;
     return r;
   }
@@ -366,7 +357,7 @@ BracketResult cast_cylaeb(const CylField& field, const CylHierarchy& hierarchy,
     if (observer) (*observer)(margin.widen(tree.total()));
   }
   r = state.result();
-  finish(r, margin.widen(tree.total()), options.tolerance);
+  finish_bracket(r, margin.widen(tree.total()), options.tolerance);
   long leaves = 0;
   for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
   r.leaves = leaves;

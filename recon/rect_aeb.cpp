@@ -253,15 +253,6 @@ Composite miss() {
   return Composite{};
 }
 
-void finish(BracketResult& r, const Composite& c, double tolerance) {
-  r.intensity = c.intensity;
-  r.transparency = c.transparency;
-  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
-  r.transparency.estimate =
-      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
-  r.met = r.intensity.upper - r.intensity.lower <= tolerance;
-}
-
 // What one ray's refinement needs to continue later: its segments (span-tree payloads index
 // them), the span tree, and the work counted so far.
 struct RayState {
@@ -418,7 +409,7 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
   if (!clip.hit) {
     if (pattern) pattern->split_nodes.clear();
-    finish(none, miss(), options.tolerance);
+    finish_bracket(none, miss(), options.tolerance);
     return none;
   }
   AebRay state(hierarchy, line_of(hierarchy, ray), options, clip.t_enter, clip.t_exit, storage,
@@ -433,7 +424,7 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
     if (observer) (*observer)(tree.total());
   }
   BracketResult r = state.result();
-  finish(r, tree.total(), options.tolerance);
+  finish_bracket(r, tree.total(), options.tolerance);
   int leaves = 0;
   for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
   r.leaves = leaves;
@@ -469,7 +460,7 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
   BracketResult r;
   const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
   if (!clip.hit) {
-    finish(r, miss(), options.tolerance);
+    finish_bracket(r, miss(), options.tolerance);
     return r;
   }
   const Geometry geo(hierarchy, line_of(hierarchy, ray), options.first_order);
@@ -516,7 +507,7 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
     }
     if (observer) (*observer)(current());
   }
-  finish(r, current(), options.tolerance);
+  finish_bracket(r, current(), options.tolerance);
   return r;
 }
 
@@ -538,6 +529,15 @@ void for_each_row(int width, int height, bool show_progress, const char* label, 
 }
 
 }  // namespace
+
+void finish_bracket(BracketResult& r, const Composite& c, double tolerance) {
+  r.intensity = c.intensity;
+  r.transparency = c.transparency;
+  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
+  r.transparency.estimate =
+      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
+  r.met = r.intensity.upper - r.intensity.lower <= tolerance;
+}
 
 render::Image bracketed_image(int width, int height, const std::vector<BracketResult>& results,
                               BracketStats* stats) {

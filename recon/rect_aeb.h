@@ -140,6 +140,10 @@ struct BracketStats {
   }
 };
 
+// Fills r's intervals from the ray's final composite (estimates clamped into their intervals)
+// and `met` (intensity width <= tolerance). Shared by every bracketing caster.
+void finish_bracket(BracketResult& r, const render::Composite& c, double tolerance);
+
 // The image of per-pixel results (row-major, width × height): layers `estimate`, `lower`,
 // `upper`, `error` (render::CertifiedLayers) and `quadratures`, and their statistics (`stats`
 // may be null). Shared by every bracketing renderer (render_aeb, render_ftb, render_cylaeb).

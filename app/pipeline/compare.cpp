@@ -225,6 +225,11 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.setup_seconds = r.seconds;
     m.memory_bytes = rect->sample_count() * 2 * sizeof(double);
   }
+  // RenderStats and BracketStats both say how many pixels missed and the widest interval.
+  auto take_stats = [&m](const auto& s) {
+    m.unmet_pixels = s.unmet_pixels;
+    m.certified_width = s.widest_error;
+  };
   const auto start = Clock::now();
   if (spec.family == "cylcp") {
     m.certified_for = "cylindrical";
@@ -233,8 +238,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     o.tolerance = tolerance;
     recon::RenderStats s;
     m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
+    take_stats(s);
   } else if (spec.family == "cylaeb") {
     // The hierarchy build (once per volume) is part of the time.
     m.certified_for = "cylindrical";
@@ -244,16 +248,14 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     recon::BracketStats s;
     m.image = recon::render_cylaeb(*scene.field, hierarchy, *scene.camera, w, h, o, &s);
     m.memory_bytes = cyl_bytes + hierarchy.memory_bytes();
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
+    take_stats(s);
   } else if (spec.family == "resample-cp") {
     m.certified_for = "resampled";
     recon::CpOptions o;
     o.tolerance = tolerance;
     recon::RenderStats s;
     m.image = recon::render_cp(*rect, *scene.camera, w, h, o, &s);
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
+    take_stats(s);
   } else if (spec.family == "resample-aeb") {
     // The hierarchy build (once per volume) is part of the time.
     m.certified_for = "resampled";
@@ -263,8 +265,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     recon::BracketStats s;
     m.image = recon::render_aeb(hierarchy, *scene.camera, w, h, o, &s);
     m.memory_bytes += hierarchy.memory_bytes();
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
+    take_stats(s);
   } else if (spec.family == "resample-pc") {
     const double step = spec.knob("step", scene.pc_step) * rect->spacing().minCoeff();
     m.image = recon::render_pc(*rect, *scene.camera, w, h, recon::PcOptions{step});
@@ -282,8 +283,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     o.tolerance = tolerance;
     recon::RenderStats s;
     m.image = recon::render_cylmip(*scene.field, *scene.camera, w, h, o, &s);
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
+    take_stats(s);
   } else if (spec.family == "cylmip-steps") {
     m.memory_bytes = cyl_bytes;
     const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);

@@ -5,24 +5,15 @@
 #   scripts/results/aeb.sh                 128×128 images, build dir build/
 #   SIZE=64 BUILD_DIR=build-x scripts/results/aeb.sh
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-build_dir="${BUILD_DIR:-build}"
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 size="${SIZE:-128}"
 out=docs/results
 mkdir -p "$out/aeb"
 
-if ! /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
-  echo "aeb.sh: installing python3-matplotlib" >&2
-  sudo_cmd=()
-  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
-  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends \
-    python3-matplotlib >/dev/null
-fi
+need_matplotlib
 
-if [ ! -d "$build_dir" ]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
-fi
-cmake --build "$build_dir" -j "$(nproc)" --target aeb_bench >/dev/null
+build_targets aeb_bench
 
 json="$out/aeb/aeb_bench.json"
 OMP_NUM_THREADS=1 "$build_dir/bin/aeb_bench" --size="$size" --figures="$out/aeb" \

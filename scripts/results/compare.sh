@@ -6,6 +6,7 @@ set -euo pipefail
 size="${1:-128x128}"
 # shellcheck source=scripts/results/common.sh
 source "$(dirname "$0")/common.sh"
+use_echo4d
 "$echo4d" demo --study sample_data/study --out "$work/demo" --phases 0,2 --size "$size" \
   --reference cylcp --methods cylaeb,resample-cp,resample-aeb,resample-pc,splat,cylpc >"$work/table.txt"
 mkdir -p docs/results/compare

@@ -6,17 +6,14 @@
 #   SIZE=64 THESIS_SIZE=128 BUILD_DIR=build-x scripts/results/cylaeb.sh
 #   THESIS=0 scripts/results/cylaeb.sh                 without the thesis-scale grid
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-build_dir="${BUILD_DIR:-build}"
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 size="${SIZE:-128}"
 thesis_size="${THESIS_SIZE:-256}"
 out=docs/results
 mkdir -p "$out"
 
-if [ ! -d "$build_dir" ]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
-fi
-cmake --build "$build_dir" -j "$(nproc)" --target cylaeb_bench >/dev/null
+build_targets cylaeb_bench
 
 flags=(--size="$size")
 [ "${THESIS:-1}" = 1 ] && flags+=(--thesis --thesis-size="$thesis_size")

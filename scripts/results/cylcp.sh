@@ -9,17 +9,14 @@
 #   scripts/results/cylcp.sh
 #   SIZE=64 THESIS_SIZE=128 BUILD_DIR=build-x scripts/results/cylcp.sh
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-build_dir="${BUILD_DIR:-build}"
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 size="${SIZE:-128}"
 thesis_size="${THESIS_SIZE:-256}"
 out=docs/results/cylcp
 mkdir -p "$out"
 
-if [ ! -d "$build_dir" ]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
-fi
-cmake --build "$build_dir" -j "$(nproc)" --target cyl_bench >/dev/null
+build_targets cyl_bench
 
 uptime | tee "$out/load.txt"
 filter='BM_CylCp/pcb:0'

@@ -10,6 +10,7 @@ size="${1:-128x128}"
 phase="${2:-2}"
 # shellcheck source=scripts/results/common.sh
 source "$(dirname "$0")/common.sh"
+use_echo4d
 # The sample study's radial spacing is 0.9 mm (probe.json pixel spacing).
 methods="resample-pc:spacing=1.8:step=0.5,resample-pc:spacing=0.9:step=1,resample-pc:spacing=0.9:step=0.5"
 methods+=",resample-pc:spacing=0.9:step=0.25,resample-pc:spacing=0.45:step=0.5"

@@ -7,26 +7,17 @@
 #   scripts/results/raycast.sh                       build dir build/, 256³ at 512×512
 #   BUILD_DIR=build-x SPEED_N=128 SPEED_W=256 scripts/results/raycast.sh
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-build_dir="${BUILD_DIR:-build}"
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 speed_n="${SPEED_N:-256}"
 speed_w="${SPEED_W:-512}"
 out=docs/results
 data="$out/raycast"
 mkdir -p "$data"
 
-if ! /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
-  echo "raycast.sh: installing python3-matplotlib" >&2
-  sudo_cmd=()
-  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
-  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends \
-    python3-matplotlib >/dev/null
-fi
+need_matplotlib
 
-if [ ! -d "$build_dir" ]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
-fi
-cmake --build "$build_dir" -j "$(nproc)" --target raycast_bench >/dev/null
+build_targets raycast_bench
 bench="$build_dir/bin/raycast_bench"
 
 load_before="$(cut -d' ' -f1-3 /proc/loadavg)"

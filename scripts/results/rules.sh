@@ -6,24 +6,15 @@
 #   scripts/results/rules.sh                   build dir build/
 #   BUILD_DIR=build-x MIN_TIME=0.5 scripts/results/rules.sh
 set -euo pipefail
-cd "$(dirname "$0")/../.."
-build_dir="${BUILD_DIR:-build}"
+# shellcheck source=scripts/results/common.sh
+source "$(dirname "$0")/common.sh"
 min_time="${MIN_TIME:-0.2}"
 out=docs/results
 mkdir -p "$out/rules"
 
-if ! /usr/bin/python3 -c "import matplotlib" 2>/dev/null; then
-  echo "rules.sh: installing python3-matplotlib" >&2
-  sudo_cmd=()
-  [ "$(id -u)" -eq 0 ] || sudo_cmd=(sudo)
-  DEBIAN_FRONTEND=noninteractive "${sudo_cmd[@]}" apt-get install -y -qq --no-install-recommends \
-    python3-matplotlib >/dev/null
-fi
+need_matplotlib
 
-if [ ! -d "$build_dir" ]; then
-  cmake -S . -B "$build_dir" -DCMAKE_BUILD_TYPE=Release >/dev/null
-fi
-cmake --build "$build_dir" -j "$(nproc)" --target rules_bench >/dev/null
+build_targets rules_bench
 
 json="$out/rules/rules_bench.json"
 OMP_NUM_THREADS=1 "$build_dir/bin/rules_bench" --benchmark_min_time="$min_time" \

@@ -10,6 +10,7 @@ size="${1:-128x128}"
 phase="${2:-2}"
 # shellcheck source=scripts/results/common.sh
 source "$(dirname "$0")/common.sh"
+use_echo4d
 methods="splat:overlap=0.3,splat,splat:overlap=0.8"
 "$echo4d" demo --study sample_data/study --out "$work/opaque" --phases "$phase" \
   --size "$size" --reference cylcp --methods "$methods" >/dev/null

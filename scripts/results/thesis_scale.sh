@@ -10,6 +10,7 @@ reference="${1:-cylcp}"
 size="${2:-256x256}"
 # shellcheck source=scripts/results/common.sh
 source "$(dirname "$0")/common.sh"
+use_echo4d
 "$echo4d" phantom --out "$work/raw" --size 512 --angles 62 --phases 1 >/dev/null
 "$echo4d" sort --manifest "$work/raw/manifest.csv" --probe "$work/raw/probe.json" \
   --out "$work/study" >"$work/sort.txt"

@@ -14,6 +14,8 @@
 #include <sstream>
 #include <vector>
 
+#include "tests/recon/cyl_reference.h"
+
 namespace echo4d::recon {
 namespace {
 
@@ -21,15 +23,7 @@ using Real = long double;
 constexpr Real kPi = 3.141592653589793238462643383279502884L;
 
 grid::CylindricalGrid test_grid() {
-  grid::CylindricalGrid g;
-  g.nr = 6;
-  g.ny = 5;
-  g.nphi = 12;
-  g.dr = 1.3;
-  g.y0 = -2.0;
-  g.dy = 0.9;
-  g.phi0 = 0.3;
-  return g;
+  return cyl_reference::small_grid();
 }
 
 struct LongRay {
