@@ -4,6 +4,7 @@
 // these; the hierarchy over the volume is built once per invocation.
 #pragma once
 
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -43,5 +44,16 @@ class BracketCaster {
 render::Image render_bracketed(const grid::RectVolume& volume, const render::Camera& camera,
                                int width, int height, BracketMethod method, double tolerance,
                                double relative, render::Rule rule);
+
+// Progressive aeb (recon::render_progressive, the interactive preview): pass 0 certifies every
+// pixel to start_relative × the brightest pixel, each later pass divides the tolerance by
+// `factor` and refines only the pixels still too wide, down to `relative`. After each pass
+// `on_pass(image, pass, absolute tolerance)` gets the complete certified image; progress lines
+// go to stderr. Returns the last pass's image. Throws InputError as render_bracketed.
+using ProgressivePass = std::function<void(const render::Image&, int pass, double tolerance)>;
+render::Image render_bracketed_progressive(const grid::RectVolume& volume,
+                                           const render::Camera& camera, int width, int height,
+                                           double relative, double start_relative, double factor,
+                                           render::Rule rule, const ProgressivePass& on_pass);
 
 }  // namespace echo4d::cli

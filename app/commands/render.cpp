@@ -67,6 +67,14 @@ int run_render(const QStringList& args) {
             "IMAGE.exr|.png");
   cl.option("png-scale", "PNG only: the intensity shown as white (default: the brightest pixel)",
             "S");
+  cl.option("progressive",
+            "aeb with --rel-tol only: refine the whole image in passes (the interactive preview): "
+            "pass 0 certifies every pixel to --start-rel-tol of the brightest pixel, each later "
+            "pass divides the tolerance by --factor and refines only the pixels still too wide, "
+            "down to --rel-tol. Every pass's certified image is written next to --out as "
+            "NAME.passK.EXT (K = 0, 1, ...); --out gets the last");
+  cl.option("start-rel-tol", "--progressive: the first pass's relative tolerance", "R0", "1");
+  cl.option("factor", "--progressive: tolerance divisor between passes (> 1)", "F", "4");
   if (!cl.parse(args)) return 0;
   const auto usage = [&](const std::string& message) {
     throw UsageError(message + "\n(see 'echo4d render --help')");
@@ -95,6 +103,11 @@ int run_render(const QStringList& args) {
       usage("--tol/--rel-tol apply to --method cp; pc is uncertified (use --step)");
     if (cl.has("rule")) usage("--rule applies to --method cp");
   }
+  const bool progressive = cl.has("progressive");
+  if (progressive && (method_name != "aeb" || !cl.has("rel-tol")))
+    usage("--progressive needs --method aeb and --rel-tol");
+  if (!progressive && (cl.has("start-rel-tol") || cl.has("factor")))
+    usage("--start-rel-tol and --factor apply to --progressive");
   const render::Rule rule = render::parse_rule(cl.text("rule"));
   double tolerance = 0, relative = 0;
   if (cp && cl.has("tol")) {
@@ -106,12 +119,28 @@ int run_render(const QStringList& args) {
     if (!(relative > 0)) usage("--rel-tol must be > 0");
   }
 
+  double start_relative = 0, factor = 0;
+  if (progressive) {
+    start_relative = cl.number("start-rel-tol");
+    factor = cl.number("factor");
+    if (!(start_relative >= relative)) usage("--start-rel-tol must be >= --rel-tol");
+    if (!(factor > 1)) usage("--factor must be > 1");
+  }
+
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
   const render::Camera camera = render::Camera::parse(cl.text("camera"), volume.bounds(),
                                                       static_cast<double>(size[0]) / size[1]);
   const auto start = std::chrono::steady_clock::now();
   render::Image image;
-  if (bracket) {
+  if (progressive) {
+    image = render_bracketed_progressive(
+        volume, camera, size[0], size[1], relative, start_relative, factor, rule,
+        [&](const render::Image& pass_image, int pass, double) {
+          std::filesystem::path pass_path = out;
+          pass_path.replace_extension(".pass" + std::to_string(pass) + out.extension().string());
+          render::write_image(pass_path, pass_image, png_scale);
+        });
+  } else if (bracket) {
     image = render_bracketed(volume, camera, size[0], size[1], *bracket, tolerance, relative, rule);
   } else if (cp) {
     if (relative > 0) {

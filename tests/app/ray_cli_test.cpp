@@ -16,6 +16,7 @@
 
 #include "recon/grid/rect_volume.h"
 #include "recon/synthetic_volumes.h"
+#include "render/image_io.h"
 #include "tests/app/cli_harness.h"
 
 namespace echo4d::testing {
@@ -226,6 +227,100 @@ TEST(RenderCli, WritesExrLayersAndPngCertifiedToTheTolerance) {
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("zoom"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir / "b.png"));
+}
+
+// `render --method aeb|ftb` through the binary: every pixel's certified interval is at most the
+// tolerance wide and intersects the interval of a cp render certified 100× tighter (both contain
+// the exact value, so they must meet), read back from the EXR files the commands wrote.
+TEST(RenderCli, AebAndFtbImagesAreCertifiedAgainstATighterCpImage) {
+  ScratchDir dir{"ray"};
+  const fs::path volume = dir / "ct.vti";
+  echo4d::grid::write_vti(volume, echo4d::recon::ct_phantom({40, 30, 24}));
+  const std::string base = "render --volume '" + volume.string() + "' --size 40x28 ";
+  const double tol = 2e-3;
+  const auto render = [&](const std::string& method, double t) {
+    const fs::path out = dir / (method + ".exr");
+    const JsonCliRun r = run_echo4d_json(base + "--method " + method + " --tol " +
+                                             std::to_string(t) + " --out '" + out.string() + "'",
+                                         dir.path());
+    EXPECT_EQ(r.status, 0) << method << ": " << r.err;
+    return render::read_exr(out);
+  };
+  const render::Image cp = render("cp", tol / 100);
+  for (const std::string method : {"aeb", "ftb"}) {
+    const render::Image img = render(method, tol);
+    ASSERT_EQ(img.width(), cp.width());
+    ASSERT_EQ(img.height(), cp.height());
+    int lit = 0;
+    for (int y = 0; y < img.height(); ++y)
+      for (int x = 0; x < img.width(); ++x) {
+        const float lo = img.at("lower", x, y), hi = img.at("upper", x, y);
+        ASSERT_LE(lo, img.at("estimate", x, y)) << method << " pixel " << x << "," << y;
+        ASSERT_GE(hi, img.at("estimate", x, y)) << method << " pixel " << x << "," << y;
+        // float storage rounds each bound outward by at most one float ulp of the value.
+        ASSERT_LE(hi - lo, tol + 4e-7 * std::max(1.0f, std::fabs(hi)))
+            << method << " pixel " << x << "," << y;
+        ASSERT_LE(lo, cp.at("upper", x, y)) << method << " pixel " << x << "," << y;
+        ASSERT_GE(hi, cp.at("lower", x, y)) << method << " pixel " << x << "," << y;
+        if (cp.at("lower", x, y) > 10 * tol) ++lit;
+      }
+    EXPECT_GT(lit, img.width() * img.height() / 10) << "the phantom should fill the view";
+  }
+}
+
+// `render --method aeb --progressive`: one certified image per pass, each at most its pass's
+// tolerance (printed on stderr) wide and intersecting a cp image certified far tighter; the
+// tolerances fall by --factor down to the relative target and --out is the last pass.
+TEST(RenderCli, ProgressiveAebWritesEveryPassCertified) {
+  ScratchDir dir{"ray"};
+  const fs::path volume = dir / "ct.vti";
+  echo4d::grid::write_vti(volume, echo4d::recon::ct_phantom({40, 30, 24}));
+  const std::string base = "render --volume '" + volume.string() + "' --size 40x28 ";
+  JsonCliRun r = run_echo4d_json(
+      base + "--method aeb --rel-tol 0.01 --progressive --start-rel-tol 0.64 --factor 4 --out '" +
+          (dir / "p.exr").string() + "'",
+      dir.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  // From the lines "render: aeb pass K tolerance X: ...", X in round-trip precision.
+  std::vector<double> tolerances;
+  std::istringstream lines(r.err);
+  for (std::string line; std::getline(lines, line);) {
+    const std::size_t at = line.find(" tolerance ");
+    if (line.find("aeb pass ") != std::string::npos && at != std::string::npos)
+      tolerances.push_back(std::stod(line.substr(at + 11)));
+  }
+  ASSERT_EQ(tolerances.size(), 4u) << r.err;  // 0.64, 0.16, 0.04, 0.01 of the brightest pixel
+  for (std::size_t k = 1; k < tolerances.size(); ++k)
+    EXPECT_NEAR(tolerances[k - 1] / tolerances[k], 4, 1e-9) << r.err;
+  r = run_echo4d_json(base + "--method cp --tol " + std::to_string(tolerances.back() / 100) +
+                          " --out '" + (dir / "cp.exr").string() + "'",
+                      dir.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const render::Image cp = render::read_exr(dir / "cp.exr");
+  for (std::size_t k = 0; k < tolerances.size(); ++k) {
+    const fs::path pass = dir / ("p.pass" + std::to_string(k) + ".exr");
+    ASSERT_TRUE(fs::exists(pass)) << pass;
+    const render::Image img = render::read_exr(pass);
+    for (int y = 0; y < img.height(); ++y)
+      for (int x = 0; x < img.width(); ++x) {
+        const float lo = img.at("lower", x, y), hi = img.at("upper", x, y);
+        ASSERT_LE(hi - lo, tolerances[k] + 4e-7 * std::max(1.0f, std::fabs(hi)))
+            << "pass " << k << " pixel " << x << "," << y;
+        ASSERT_LE(lo, cp.at("upper", x, y)) << "pass " << k << " pixel " << x << "," << y;
+        ASSERT_GE(hi, cp.at("lower", x, y)) << "pass " << k << " pixel " << x << "," << y;
+      }
+  }
+  EXPECT_EQ(read_file(dir / "p.exr"), read_file(dir / "p.pass3.exr"));
+  // Progressive without aeb or without --rel-tol, and pass options without --progressive.
+  for (const std::string bad :
+       {"--method cp --rel-tol 0.01 --progressive", "--method aeb --tol 0.01 --progressive",
+        "--method aeb --rel-tol 0.01 --factor 2",
+        "--method aeb --rel-tol 0.01 --progressive --factor 1",
+        "--method aeb --rel-tol 0.01 --progressive --start-rel-tol 0.001"}) {
+    r = run_echo4d_json(base + bad + " --out '" + (dir / "bad.exr").string() + "'", dir.path());
+    EXPECT_EQ(r.status, 2) << bad;
+    EXPECT_FALSE(fs::exists(dir / "bad.exr")) << bad;
+  }
 }
 
 }  // namespace
