@@ -176,6 +176,30 @@ inline std::array<double, 4> taylor_coefficient_bounds(const std::array<Ball, 4>
   return out;
 }
 
+// The same for exact double coefficients (the plain-double power series): no radii, so the slack
+// is only the conversion's rounding, 8u Σ C(i,k)|c_i| (the products by 8u are exact but for
+// underflow, which kTiny covers).
+inline std::array<double, 4> taylor_coefficient_bounds(const std::array<double, 4>& c) {
+  constexpr double u8 = 8 * ball_detail::kUnitRoundoff;
+  const double m0 = c[0], m1 = c[1], m2 = c[2], m3 = c[3];
+  const double a0 = std::fabs(m0), a1 = std::fabs(m1), a2 = std::fabs(m2), a3 = std::fabs(m3);
+  auto max_abs = [](double a, double b) { return std::max(std::fabs(a), std::fabs(b)); };
+  constexpr double kUp = 1 + 0x1p-48;
+  constexpr double kTiny = 0x1p-1000;
+  std::array<double, 4> out;
+  out[0] = (std::max(max_abs(m0, m0 + m1 / 3), max_abs(m0 + (2 * m1 + m2) / 3, m0 + m1 + m2 + m3)) +
+            u8 * ((a0 + a1) + (a2 + a3))) *
+               kUp +
+           kTiny;
+  out[1] = (std::max(max_abs(m1, m1 + m2), std::fabs(m1 + 2 * m2 + 3 * m3)) +
+            u8 * ((a1 + 2 * a2) + 3 * a3)) *
+               kUp +
+           kTiny;
+  out[2] = (max_abs(m2, m2 + 3 * m3) + u8 * (a2 + 3 * a3)) * kUp + kTiny;
+  out[3] = (a3 + u8 * a3) * kUp + kTiny;
+  return out;
+}
+
 // The thesis's cheap bound (method notes §2): sup |p^{(k)}/k!| ≤ Σ_{i≥k} C(i,k) |c_i| on [0,1].
 template <class S, std::size_t N>
 std::array<double, N> taylor_coefficient_bounds_naive(const std::array<S, N>& c) {

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
-#include <optional>
 
 #include "render/polynomial.h"
 #include "render/series_double.h"
@@ -35,9 +34,19 @@ constexpr int kMaxSeriesTerms = 90;
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+// ≥ next_up(x) for x ≥ 0 (every caller passes a magnitude, bound or sum of them) without
+// next_up's branches, which the hot path would take a dozen times per integral: for x = m·2^e,
+// m ∈ [1,2), x·2^-52 = m·ulp(x) ≥ ulp(x), so the rounded product is at least x + ulp(x); below
+// the normal range the added 2^-1074 is the step. At most one ulp looser than next_up.
 double round_up_positive(double x) {
-  return next_up(x);
+  return x * (1 + 0x1p-52) + 0x1p-1074;
 }
+
+// ≥ |x| for every x in the ball: Ball::magnitude() with the cheaper rounding above.
+double magnitude_up(Ball b) {
+  return round_up_positive(std::fabs(b.mid) + b.rad);
+}
+
 double round_down_positive(double x) {
   return std::max(0.0, next_down(x));
 }
@@ -77,9 +86,15 @@ Cubic as_balls(const std::array<double, 4>& c) {
   return {Ball(c[0]), Ball(c[1]), Ball(c[2]), Ball(c[3])};
 }
 
-// ∫_0^1 of a Bernstein cubic is the mean of its coefficients.
+// ∫_0^1 of a Bernstein cubic is the mean of its coefficients. Summed in pairs, every term goes
+// through two roundings: |computed - exact| ≤ γ_2 Σ|b_k| (Higham (4.4)), and 2.01u of the
+// computed magnitude (itself within γ_2 below the exact one) covers γ_2; the product by 0.25 is
+// exact but for underflow, which `up`'s absolute term covers.
 Ball bernstein_integral(const std::array<double, 4>& b) {
-  return (Ball(b[0]) + Ball(b[1]) + Ball(b[2]) + Ball(b[3])) * 0.25;
+  const double mean = ((b[0] + b[1]) + (b[2] + b[3])) * 0.25;
+  const double magnitude =
+      ((std::fabs(b[0]) + std::fabs(b[1])) + (std::fabs(b[2]) + std::fabs(b[3]))) * 0.25;
+  return {mean, ball_detail::up(2.01 * ball_detail::kUnitRoundoff * magnitude)};
 }
 
 FieldBounds field_bounds(const SegmentPolynomials& segment) {
@@ -91,7 +106,7 @@ FieldBounds field_bounds(const SegmentPolynomials& segment) {
   s.emission_absolute_error = segment.emission_absolute_error;
   s.emission_max = exact_upper(*std::max_element(segment.emission.begin(), segment.emission.end()),
                                s.emission_relative_error, s.emission_absolute_error);
-  s.emission_integral = exact_upper(bernstein_integral(segment.emission).hi(),
+  s.emission_integral = exact_upper(magnitude_up(bernstein_integral(segment.emission)),
                                     s.emission_relative_error, s.emission_absolute_error);
   return s;
 }
@@ -107,8 +122,8 @@ Setup make_setup(const SegmentPolynomials& segment) {
 // A nominal optical depth (ball) widened to enclose the exact one: τ(1 ± g) ± α.
 // (α bounds the rate's error per unit s, so it bounds the depth's over any s ≤ 1.)
 Ball exact_depth(Ball nominal, double relative_error, double absolute_error) {
-  return {nominal.mid, round_up_positive(nominal.rad + relative_error * std::fabs(nominal.hi()) +
-                                         absolute_error)};
+  return {nominal.mid,
+          round_up_positive(nominal.rad + relative_error * magnitude_up(nominal) + absolute_error)};
 }
 
 // [e^{-x}, e^{x}] ⊂ 1 ± (e^x - 1) for x ≥ 0: the factor by which an uncertain depth scales.
@@ -192,15 +207,18 @@ struct LocalIntegrand {
 // The transparency in front of a piece at a (exact depth: the nominal one widened by the
 // field's errors) and the bound front·ε_max·(1 - a) of everything behind it.
 struct PieceFront {
-  Ball front;
+  Ball front{1.0};
   double front_hi = 1;
   double rest = 0;
 };
 PieceFront piece_front(const FieldBounds& fields, Ball nominal_depth, double a) {
   PieceFront f;
-  f.front = a == 0 ? Ball(1.0)
-                   : exp(-exact_depth(nominal_depth, fields.sigma_relative_error,
-                                      fields.sigma_absolute_error));
+  if (a == 0) {  // the first piece (the only one for most low-precision segments): nothing in front
+    f.rest = fields.emission_max;
+    return f;
+  }
+  f.front =
+      exp(-exact_depth(nominal_depth, fields.sigma_relative_error, fields.sigma_absolute_error));
   f.front_hi = std::min(1.0, f.front.hi());
   f.rest = round_up_positive(round_up_positive(f.front_hi * fields.emission_max) * (1.0 - a));
   return f;
@@ -383,6 +401,16 @@ Ball depth_double(const DoubleCubic& s) {
   return {d, (s.error + 4.01 * kU * magnitude) * kPositiveUp + 0x1p-1070};
 }
 
+// One piece by the ball series (the fallback of the double path), out of line and without state
+// carried across pieces: holding the ball monomials for the rare fallback cost every integral a
+// 192-byte zero fill; converting per fallback piece costs ~5 % of that piece's ball series.
+[[gnu::noinline]] Ball power_piece_balls(const SegmentPolynomials& segment, double a, double h,
+                                         double budget, long& evaluations) {
+  const Cubic sigma = local_piece(monomial_from_bernstein(as_balls(segment.absorption)), a, h);
+  const Cubic emission = local_piece(monomial_from_bernstein(as_balls(segment.emission)), a, h);
+  return power_piece(sigma, emission, budget, evaluations);
+}
+
 SegmentResult integrate_power_double(const SegmentPolynomials& segment, double tolerance) {
   SegmentResult r;
   r.transparency = transparency_of(segment);
@@ -392,7 +420,6 @@ SegmentResult integrate_power_double(const SegmentPolynomials& segment, double t
   const double h = piece_length(fields.sigma_nominal_max, power_piece_depth(tolerance));
   const double double_budget = (kTruncationShare + kSeriesRoundingShare) * tolerance;
   const double tail_budget = kTailShare * tolerance;
-  std::optional<Setup> balls;  // only built if a piece falls back
 
   PieceSum sum;
   for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
@@ -405,10 +432,10 @@ SegmentResult integrate_power_double(const SegmentPolynomials& segment, double t
     const DoubleCubic emission = local_piece_double(emission_monomial, a, h);
     const Ball depth_across = depth_double(sigma);
     // The computed σ may dip below 0 by its error: e^{-τ} ≤ e^{error} ≤ 1 + 2·error.
-    const double a0 = next_up(1 + 2 * sigma.error);
+    const double a0 = round_up_positive(1 + 2 * sigma.error);
     const double budget = double_budget * h / f.front_hi;
     const double depth_uncertainty =
-        fields.sigma_relative_error * depth_across.hi() + fields.sigma_absolute_error;
+        fields.sigma_relative_error * magnitude_up(depth_across) + fields.sigma_absolute_error;
     // The a-priori bound is at least ~N·u·sup q with N ≥ 20 terms at such tolerances: below
     // that, go to balls directly rather than pay for both.
     if (budget > 32 * kU * fields.emission_max * h) {
@@ -422,11 +449,8 @@ SegmentResult integrate_power_double(const SegmentPolynomials& segment, double t
         continue;
       }
     }
-    if (!balls) balls = make_setup(segment);
-    const Cubic sigma_ball = local_piece(balls->sigma_monomial, a, h);
-    const Cubic emission_ball = local_piece(balls->emission_monomial, a, h);
-    const Ball local = power_piece(sigma_ball, emission_ball,
-                                   kTruncationShare * tolerance * h / f.front_hi, r.evaluations);
+    const Ball local = power_piece_balls(
+        segment, a, h, kTruncationShare * tolerance * h / f.front_hi, r.evaluations);
     sum.add(f.front, local, depth_uncertainty, depth_across);
   }
   finish(sum, fields, tolerance, r);
@@ -634,13 +658,14 @@ SegmentResult integrate_power(const SegmentPolynomials& segment, double toleranc
 
 Rule automatic_rule(double tolerance) {
   // Measured with bench/rules_bench (docs/results/rules.md: 10,000 random unit cells, one core):
-  // the power series is the fastest rule at every precision from 2^-4 to 2^-52; with its series
-  // in plain double (series_double.h) it is 1.3-1.6x faster than the ball-arithmetic trapezoid and
-  // Simpson rules at 2^-4 and 2^-8, where they had tied with the ball series. Unlike the
-  // thesis's Fig. 4.10, where trapezoid and Simpson win at low precision, here every node of
-  // those rules costs an exp while the series costs none per term, and the series' work grows
-  // only linearly in the bits. Kept as a function of the tolerance so a re-measurement can move
-  // the crossovers.
+  // the power series is the fastest rule at every precision from 2^-4 to 2^-52. With its series
+  // in plain double (series_double.h) and the shared setup lean (validation two values per
+  // comparison, both fields restricted at once, no ball arithmetic before the series) it is
+  // about 2x faster than the ball-arithmetic trapezoid and Simpson rules at 2^-4 and 2^-8, which
+  // share that setup. Unlike the thesis's Fig. 4.10, where trapezoid and Simpson win at low
+  // precision, here every node of those rules costs an exp while the series costs none per
+  // term, and the series' work grows only linearly in the bits. Kept as a function of the
+  // tolerance so a re-measurement can move the crossovers.
   (void)tolerance;
   return Rule::power;
 }

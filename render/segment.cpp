@@ -1,6 +1,7 @@
 #include "render/segment.h"
 
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <string>
 
@@ -46,14 +47,20 @@ void validate_point(const Eigen::Vector3d& p, const char* name) {
 // negatives alike.
 bool all_valid(const CellValues& cell, const Eigen::Vector3d& from, const Eigen::Vector3d& to,
                double tolerance) {
+  using Pair = double __attribute__((vector_size(16)));
+  using Mask = long long __attribute__((vector_size(16)));
   constexpr double kMax = std::numeric_limits<double>::max();
-  bool ok = tolerance >= 0 && tolerance <= kMax;
-  for (int i = 0; i < 8; ++i) {
-    ok &= cell.sigma[i] >= 0 && cell.sigma[i] <= kMax;
-    ok &= cell.emission[i] >= 0 && cell.emission[i] <= kMax;
+  // Two values per comparison (lane masks are all ones where true), no branches.
+  Mask ok = {-1, -1};
+  for (int i = 0; i < 8; i += 2) {
+    Pair s, e;
+    std::memcpy(&s, &cell.sigma[i], sizeof s);
+    std::memcpy(&e, &cell.emission[i], sizeof e);
+    ok &= (s >= 0) & (s <= kMax) & (e >= 0) & (e <= kMax);
   }
-  for (int i = 0; i < 3; ++i) ok &= from[i] >= 0 && from[i] <= 1 && to[i] >= 0 && to[i] <= 1;
-  return ok;
+  const Pair p = {from[0], from[1]}, q = {from[2], to[0]}, r = {to[1], to[2]};
+  ok &= (p >= 0) & (p <= 1) & (q >= 0) & (q <= 1) & (r >= 0) & (r <= 1);
+  return (ok[0] & ok[1]) != 0 && tolerance >= 0 && tolerance <= kMax;
 }
 
 void validate(const CellValues& cell, const Eigen::Vector3d& from, const Eigen::Vector3d& to,

@@ -20,14 +20,20 @@ constexpr double kPositiveUp = 1 + 0x1p-48;
 // 2^-43) and the accumulation loses ≤ 100u relative, both inside 1 + 2^-40.
 constexpr double kBoundUp = 1 + 0x1p-40;
 
+using Pair = double __attribute__((vector_size(16)));  // two lanes: â (0), its majorant Ā (1)
+
 struct Reciprocals {
   std::array<double, kMaxTerms + 3> of{};  // fl(1/n): within u·(1/n) of 1/n
   std::array<double, kMaxTerms + 3> up{};  // fl(fl(1/n)·(1 + 2^-48)) ≥ (1/n)(1 + 29u)
+  std::array<Pair, kMaxTerms + 3> step{};  // {-of[n], up[n]}: the two recurrences' factors
+  std::array<double, kMaxTerms + 3> rounding_weight{};  // 6n + 7, exact
   constexpr Reciprocals() {
     for (int n = 1; n < kMaxTerms + 3; ++n) {
       of[n] = 1.0 / n;
       up[n] = of[n] * kPositiveUp;
+      step[n] = Pair{-of[n], up[n]};
     }
+    for (int n = 0; n < kMaxTerms + 3; ++n) rounding_weight[n] = 6.0 * n + 7;
   }
 };
 constexpr Reciprocals kRecip;
@@ -44,10 +50,8 @@ SeriesEnclosure power_series_double(const std::array<double, 4>& sigma,
   SeriesEnclosure out;
   const double s0 = sigma[0], s1 = sigma[1], s2 = sigma[2], s3 = sigma[3];
   const double q0 = emission[0], q1 = emission[1], q2 = emission[2], q3 = emission[3];
-  const std::array<double, 4> sb =
-      taylor_coefficient_bounds(std::array<Ball, 4>{Ball(s0), Ball(s1), Ball(s2), Ball(s3)});
-  const std::array<double, 4> eb =
-      taylor_coefficient_bounds(std::array<Ball, 4>{Ball(q0), Ball(q1), Ball(q2), Ball(q3)});
+  const std::array<double, 4> sb = taylor_coefficient_bounds(sigma);
+  const std::array<double, 4> eb = taylor_coefficient_bounds(emission);
   // Underflow: results in the subnormal range round absolutely, by ≤ 2^-1075 per operation
   // (< 2^11 of them). An error in â_m or in the majorant Ā_m reaches the sums amplified at most
   // by e^{Σ sb_k/(k+1)} ≤ e^40 < 2^58 (sb_k ≥ |σ_k|: the generating function of either
@@ -63,40 +67,39 @@ SeriesEnclosure power_series_double(const std::array<double, 4>& sigma,
   const double underflow = 0x1p-960 * (1 + q_sum);
 
   // Windows of the last four values, zero before n = 0 (exact zeros: they add no rounding).
-  double a1 = 1, a2 = 0, a3 = 0, a4 = 0;    // â_n, â_{n-1}, â_{n-2}, â_{n-3}
-  double m1 = a0, m2 = 0, m3 = 0, m4 = 0;   // Ā_n, ... (majorant, rounded up)
-  double b = eb[0] * a0 * kPositiveUp;      // B_n
+  // Each window entry pairs â_m (lane 0) with Ā_m (lane 1, the majorant, rounded up): the two
+  // recurrences have the same shape, so one vector operation does both (SSE2 lanes round exactly
+  // like scalar doubles; -ffp-contract=off keeps the products unfused).
+  Pair w1 = {1, a0}, w2 = {0, 0}, w3 = {0, 0}, w4 = {0, 0};  // index n, n-1, n-2, n-3
+  const Pair s_0 = {s0, sb[0]}, s_1 = {s1, sb[1]}, s_2 = {s2, sb[2]}, s_3 = {s3, sb[3]};
+  const Pair q_0 = {q0, eb[0]}, q_1 = {q1, eb[1]}, q_2 = {q2, eb[2]}, q_3 = {q3, eb[3]};
+  // Lane 0: t̂_n = Σ q_j â_{n-j}; lane 1: B_n/(1 + 2^-48) = Σ eb_j Ā_{n-j}. Sums of four
+  // products as pairs of pairs: ≤ 3 roundings per term (inside γ_4), short dependency chains.
+  Pair tb = (q_0 * w1 + q_1 * w2) + (q_2 * w3 + q_3 * w4);
   double sum = 0, weighted = 0, plain = 0;  // Σ t̂_n/(n+1), Σ (6n+7) w_n, Σ w_n
   double remainder = std::numeric_limits<double>::infinity(), rounding = 0;
   int n = 0;
   for (;;) {
-    // Term n (â_n is a1), the exact double weights and the rounding weight w_n = B_n/(n+1).
-    // Sums of four products as pairs of pairs: ≤ 3 roundings per term (inside γ_4), shorter
-    // dependency chains than left to right.
-    const double t = (q0 * a1 + q1 * a2) + (q2 * a3 + q3 * a4);
-    sum += t * kRecip.of[n + 1];
+    // Term n, the exact double weights and the rounding weight w_n = B_n/(n+1).
+    const double b = tb[1] * kPositiveUp;  // B_n
+    sum += tb[0] * kRecip.of[n + 1];
     const double w = b * kRecip.of[n + 1];
-    weighted += double(6 * n + 7) * w;
+    weighted += kRecip.rounding_weight[n] * w;
     plain += w;
-    // Majorant one step on: Ā_{n+1}, B_{n+1}, and the Lagrange remainder B_{n+1}/(n+2).
+    // One step on: â_{n+1} = -(Σ σ_{k-1} â_{n+1-k})·fl(1/(n+1)) and the majorant Ā_{n+1} with
     // ≤ 4 roundings down (products, pairs, the product by up[n+1]), which up[] outweighs.
-    const double m_next =
-        ((sb[0] * m1 + sb[1] * m2) + (sb[2] * m3 + sb[3] * m4)) * kRecip.up[n + 1];
-    m4 = m3;
-    m3 = m2;
-    m2 = m1;
-    m1 = m_next;
-    b = ((eb[0] * m1 + eb[1] * m2) + (eb[2] * m3 + eb[3] * m4)) * kPositiveUp;
-    remainder = b * kRecip.up[n + 2] + underflow;
+    // (â_{n+1} is wasted on the last term: cheaper than a branch.)
+    const Pair next = ((s_0 * w1 + s_1 * w2) + (s_2 * w3 + s_3 * w4)) * kRecip.step[n + 1];
+    w4 = w3;
+    w3 = w2;
+    w2 = w1;
+    w1 = next;
+    tb = (q_0 * w1 + q_1 * w2) + (q_2 * w3 + q_3 * w4);
+    // The Lagrange remainder B_{n+1}/(n+2).
+    remainder = tb[1] * kPositiveUp * kRecip.up[n + 2] + underflow;
     ++n;
     rounding = (u * (weighted + double(n) * plain) * kBoundUp + underflow) * kPositiveUp;
     if (remainder + rounding <= budget || remainder <= 0x1p-8 * rounding || n >= kMaxTerms) break;
-    // â_{n} from the window (the new n).
-    const double a_next = -((s0 * a1 + s1 * a2) + (s2 * a3 + s3 * a4)) * kRecip.of[n];
-    a4 = a3;
-    a3 = a2;
-    a2 = a1;
-    a1 = a_next;
   }
   out.value = sum;
   out.rounding = std::isfinite(sum) ? rounding : std::numeric_limits<double>::infinity();

@@ -13,32 +13,45 @@ namespace {
 // |computed - exact| <= γ_9 exact <= 10u computed (Higham, Thm 3.1). `up` adds the underflow slack.
 constexpr double kTrilinearRelativeError = 10 * ball_detail::kUnitRoundoff;
 
-inline double lerp_nonnegative(double a, double b, double w) {
+template <class T>
+T lerp_nonnegative(T a, T b, double w) {
   return (1.0 - w) * a + w * b;
+}
+
+// Two lanes (σ, ε): restrict_to_segment computes both fields with the same weights in one
+// vector operation; each lane rounds exactly like the scalar code.
+using Pair = double __attribute__((vector_size(16)));
+
+// Box-corner values by nested linear interpolation, for T = double or Pair (see the bound above).
+template <class T>
+std::array<T, 8> box_corners(const std::array<T, 8>& c, const Eigen::Vector3d& p0,
+                             const Eigen::Vector3d& p1) {
+  const double xs[2] = {p0.x(), p1.x()}, ys[2] = {p0.y(), p1.y()}, zs[2] = {p0.z(), p1.z()};
+  // Along x: edge (j,k) at both x choices.
+  T ex[2][2][2];  // [k][j][a]
+  for (int k = 0; k < 2; ++k)
+    for (int j = 0; j < 2; ++j)
+      for (int a = 0; a < 2; ++a)
+        ex[k][j][a] = lerp_nonnegative(c[2 * j + 4 * k], c[1 + 2 * j + 4 * k], xs[a]);
+  T ey[2][2][2];  // [k][b][a]
+  for (int k = 0; k < 2; ++k)
+    for (int b = 0; b < 2; ++b)
+      for (int a = 0; a < 2; ++a) ey[k][b][a] = lerp_nonnegative(ex[k][0][a], ex[k][1][a], ys[b]);
+  std::array<T, 8> out;
+  for (int cz = 0; cz < 2; ++cz)
+    for (int b = 0; b < 2; ++b)
+      for (int a = 0; a < 2; ++a)
+        out[a + 2 * b + 4 * cz] = lerp_nonnegative(ey[0][b][a], ey[1][b][a], zs[cz]);
+  return out;
 }
 
 }  // namespace
 
 std::array<Ball, 8> box_corner_values(const std::array<double, 8>& c, const Eigen::Vector3d& p0,
                                       const Eigen::Vector3d& p1) {
-  const double xs[2] = {p0.x(), p1.x()}, ys[2] = {p0.y(), p1.y()}, zs[2] = {p0.z(), p1.z()};
-  // Along x: edge (j,k) at both x choices.
-  double ex[2][2][2];  // [k][j][a]
-  for (int k = 0; k < 2; ++k)
-    for (int j = 0; j < 2; ++j)
-      for (int a = 0; a < 2; ++a)
-        ex[k][j][a] = lerp_nonnegative(c[2 * j + 4 * k], c[1 + 2 * j + 4 * k], xs[a]);
-  double ey[2][2][2];  // [k][b][a]
-  for (int k = 0; k < 2; ++k)
-    for (int b = 0; b < 2; ++b)
-      for (int a = 0; a < 2; ++a) ey[k][b][a] = lerp_nonnegative(ex[k][0][a], ex[k][1][a], ys[b]);
+  const std::array<double, 8> v = box_corners(c, p0, p1);
   std::array<Ball, 8> out;
-  for (int cz = 0; cz < 2; ++cz)
-    for (int b = 0; b < 2; ++b)
-      for (int a = 0; a < 2; ++a) {
-        const double v = lerp_nonnegative(ey[0][b][a], ey[1][b][a], zs[cz]);
-        out[a + 2 * b + 4 * cz] = Ball(v, ball_detail::up(kTrilinearRelativeError * v));
-      }
+  for (int i = 0; i < 8; ++i) out[i] = Ball(v[i], ball_detail::up(kTrilinearRelativeError * v[i]));
   return out;
 }
 
@@ -48,12 +61,11 @@ namespace {
 // the box corners with k coordinates taken from p1). Relative error of each, on top of the box
 // values' 10u: two sums, a division by 3 and the product with the nominal length (Higham's
 // θ-algebra: at most γ_14 in total) plus the length's own relative uncertainty.
-std::array<double, 4> bernstein_along_segment(const std::array<Ball, 8>& box, double length) {
-  const double b0 = box[0].mid;
-  const double b1 = ((box[1].mid + box[2].mid) + box[4].mid) / 3.0;
-  const double b2 = ((box[6].mid + box[5].mid) + box[3].mid) / 3.0;
-  const double b3 = box[7].mid;
-  return {b0 * length, b1 * length, b2 * length, b3 * length};
+template <class T>
+std::array<T, 4> bernstein_along_segment(const std::array<T, 8>& box, double length) {
+  const T b1 = ((box[1] + box[2]) + box[4]) / 3.0;
+  const T b2 = ((box[6] + box[5]) + box[3]) / 3.0;
+  return {box[0] * length, b1 * length, b2 * length, box[7] * length};
 }
 
 double coefficient_relative_error(const Ball& length) {
@@ -73,15 +85,24 @@ SegmentPolynomials restrict_to_segment(const CellValues& cell, const Eigen::Vect
   SegmentPolynomials out;
   out.absorption_zero = all_zero(cell.sigma);
   out.emission_zero = all_zero(cell.emission);
+  // Both fields at once (a zero field gives exact zero coefficients, as it would alone).
+  std::array<Pair, 8> corners;
+  for (int i = 0; i < 8; ++i) corners[i] = Pair{cell.sigma[i], cell.emission[i]};
+  const std::array<Pair, 4> b = bernstein_along_segment(box_corners(corners, p0, p1), length.mid);
+  for (int k = 0; k < 4; ++k) {
+    out.absorption[k] = b[k][0];
+    out.emission[k] = b[k][1];
+  }
   const double g = coefficient_relative_error(length);
-  if (!out.absorption_zero) {
-    out.absorption = bernstein_along_segment(box_corner_values(cell.sigma, p0, p1), length.mid);
+  // A zero field (corners ±0) keeps exact +0 coefficients and no error.
+  if (out.absorption_zero)
+    out.absorption = {};
+  else
     out.absorption_relative_error = g;
-  }
-  if (!out.emission_zero) {
-    out.emission = bernstein_along_segment(box_corner_values(cell.emission, p0, p1), length.mid);
+  if (out.emission_zero)
+    out.emission = {};
+  else
     out.emission_relative_error = g;
-  }
   return out;
 }
 

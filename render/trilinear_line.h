@@ -5,7 +5,7 @@
 //   b0 = f(P0),  b1 = mean of the 3 box corners one coordinate away from P0,
 //   b2 = mean of the 3 box corners one coordinate away from P1,  b3 = f(P1).
 // Every term is a non-negative combination of non-negative corner values, so the coefficients
-// are computed without cancellation and with a small relative error bound, carried as balls.
+// are computed without cancellation and with a small relative error bound (SegmentPolynomials).
 //
 // The segment's world length L is folded into the coefficients (L·σ, L·ε per unit s), so that
 // I = ∫_0^1 ε̂(s) e^{-τ(s)} ds with τ(s) = ∫_0^s σ̂. Parametrising by s rather than world

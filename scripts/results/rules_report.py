@@ -2,10 +2,17 @@
 """Turns bench/rules_bench's Google Benchmark JSON into docs/results/rules.md (table) and
 docs/results/rules_fig4_10.png (time for 10,000 integrals against bits, one line per rule).
 
-usage: rules_report.py BENCH.json OUT_DIR
+usage: rules_report.py BENCH.json OUT_DIR [SIDE_DIR]
+
+SIDE_DIR (rules.sh with BASELINE): baseline.N.json and current.N.json, alternate runs of auto at
+8 and 40 bits by the same benchmark compiled against a baseline revision and the working tree, and
+`baseline` naming the revision; summarised (medians, ratio) into OUT_DIR/rules/side_by_side.json
+and a table.
 """
+import glob
 import json
 import os
+import statistics
 import sys
 import tempfile
 
@@ -26,8 +33,45 @@ def write_atomically(path, data, mode="w"):
     os.replace(tmp, path)
 
 
+def side_by_side(side_dir):
+    """{"baseline": name, "runs": {tree: {bits: [rate, ...]}}} from the alternate runs."""
+    with open(os.path.join(side_dir, "baseline")) as f:
+        summary = {"baseline": f.read().strip(), "runs": {}}
+    for tree in ("baseline", "current"):
+        rates = {}
+        for path in sorted(glob.glob(os.path.join(side_dir, f"{tree}.*.json"))):
+            with open(path) as f:
+                for b in json.load(f)["benchmarks"]:
+                    bits = int(b["name"].split("/")[2].split(":")[1])
+                    rates.setdefault(bits, []).append(b["items_per_second"])
+        summary["runs"][tree] = rates
+    return summary
+
+
+def side_by_side_lines(summary):
+    base, cur = summary["runs"]["baseline"], summary["runs"]["current"]
+    lines = ["", f"## auto against {summary['baseline']}, alternate runs (same compiler line)", "",
+             "`BASELINE` in `scripts/results/rules.sh`: the same benchmark compiled against the "
+             "baseline's render/ and the working tree's, auto at 8 and 40 bits run alternately; "
+             "medians of the runs, ratio of the medians, and the range of the per-pair ratios.",
+             "", "| bits | runs | baseline median | current median | ratio | pair ratios |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for bits in sorted(set(base) & set(cur)):
+        b, c = base[bits], cur[bits]
+        pairs = [y / x for x, y in zip(b, c)]
+        lines.append(f"| {bits} | {len(c)} | {statistics.median(b) / 1e6:.3f} M/s | "
+                     f"{statistics.median(c) / 1e6:.3f} M/s | "
+                     f"{statistics.median(c) / statistics.median(b):.2f}× | "
+                     f"{min(pairs):.2f}–{max(pairs):.2f}× |")
+    return lines
+
+
 def main():
     bench_json, out_dir = sys.argv[1], sys.argv[2]
+    side = side_by_side(sys.argv[3]) if len(sys.argv) > 3 else None
+    if side:
+        write_atomically(os.path.join(out_dir, "rules", "side_by_side.json"),
+                         json.dumps(side, indent=1) + "\n")
     with open(bench_json) as f:
         doc = json.load(f)
     rows = {}  # (rule, bits) -> dict
@@ -105,6 +149,9 @@ def main():
                          f"{d['rate'] / a['rate']:.2f}× | {a['met']:.3f} / {d['met']:.3f} | "
                          f"{a['evals']:.1f} / {d['evals']:.1f} |")
 
+    if side:
+        lines += side_by_side_lines(side)
+
     auto8, auto40 = rows.get(("auto", 8)), rows.get(("auto", 40))
     lines += ["", "## Targets (issue 4)", ""]
     if auto8:
@@ -115,11 +162,16 @@ def main():
                      f"(target ≥ 1 M/s: {'met' if auto40['rate'] >= 1e6 else 'NOT met'})")
     lines += [
         "",
-        "Before the plain-double series (the previous session's run of this script, all-ball "
-        "power rule, load average 4.5–6.1): auto 2.14 M/s at 8 bits and 0.73 M/s at 40 bits "
-        "(power 2.13 and 0.96 M/s). The same-run comparison of the two arithmetics is the "
-        "table above; on a machine this loaded (see the load average) CPU times move by "
-        "±15 % between runs, e.g. power and auto run the same code.",
+        "History (earlier runs of this script, same cases): the all-ball power rule ran auto at "
+        "2.14 M/s at 8 bits and 0.73 M/s at 40 bits (load 4.5–6.1); the plain-double series "
+        "brought that to 4.05 and 2.39 M/s (load 9.1). The lean low-precision path after it "
+        "(validation two values per comparison, σ and ε restricted to the chord in one pass, "
+        "the series' recurrence and its majorant in one two-lane vector operation, no ball "
+        "arithmetic or 192-byte fallback state before the series, branch-free upward "
+        "rounding) changes no bound: the series and the restriction compute bit-identical "
+        "values, the rest rounds up at most one ulp more. Its same-run ratio is the side-by-"
+        "side table above when the script ran with BASELINE; on a machine this loaded CPU "
+        "times move by ±15 % between runs (power and auto run the same code).",
         "",
         "Rounding: pcb, trapezoid and Simpson compute in midpoint-radius (ball) arithmetic; "
         "power runs its series in plain double with an a-priori rounding bound "
@@ -134,7 +186,8 @@ def main():
         "`auto` = power at every tolerance: in this run power is the fastest rule at every "
         "precision measured (see the first table), so the crossover table of the thesis's "
         "Fig. 4.10 (trapezoid and Simpson first at low precision) does not appear here: every "
-        "node of those rules costs an exp, a series term none.",
+        "node of those rules costs an exp, a series term none (trapezoid and Simpson share "
+        "the validation and restriction, so the lean setup sped them up as well).",
         "",
         "pcb and trapezoid are only run to 12 and 28 bits: they are first and second order, so "
         "their work grows like 2^bits and 2^(bits/2) (they have work caps beyond which they return "

@@ -122,6 +122,46 @@ TEST(Polynomial, ShiftedExpansionIsTightOnShortPieces) {
   EXPECT_LE(shifted.p95(), 1.3);
 }
 
+// The exact-double overload (the plain-double power series' derivative bounds) must cover the
+// hull of the Bernstein coefficients of every derivative, computed exactly in quad precision from
+// the same coefficients (the hull contains the range, so this is stronger than sampling), and
+// stay within rounding of it. Scales from denormal to 1e6, mixed signs, zeros.
+TEST(Polynomial, ExactDoubleTaylorBoundsCoverTheBernsteinHull) {
+  using Quad = __float128;
+  constexpr std::uint64_t kHullSeed = kSeed + 5;
+  std::mt19937_64 rng(kHullSeed);
+  std::uniform_real_distribution<double> d(-1, 1);
+  const double scales[] = {1.0, 1e6, 1e-12, 3e-310, 1e-320, 40.0};
+  for (int i = 0; i < 6000; ++i) {
+    Coefficients<4> c;
+    for (double& v : c) v = scales[i % 6] * d(rng) * (rng() % 5 == 0 ? 0.0 : 1.0);
+    const auto bound = taylor_coefficient_bounds(c);
+    for (int k = 0; k < 4; ++k) {
+      // p^{(k)}/k! has monomial coefficients C(j,k) c_j; its Bernstein coefficients on [0,1]
+      // are b_i = Σ_{j≤i} C(i,j)/C(n,j) d_j (n = 3 - k), exact in quad for these inputs.
+      const int n = 3 - k;
+      Quad dk[4] = {};
+      for (int j = k; j < 4; ++j) dk[j - k] = Quad(c[j]) * poly_detail::binomial(j, k);
+      Quad hull = 0;
+      for (int b = 0; b <= n; ++b) {
+        Quad acc = 0;
+        for (int j = 0; j <= b; ++j)
+          acc += Quad(poly_detail::binomial(b, j)) / Quad(poly_detail::binomial(n, j)) * dk[j];
+        hull = std::max(hull, acc < 0 ? -acc : acc);
+      }
+      ASSERT_GE(Quad(bound[k]), hull)
+          << "k " << k << " case " << i << " (seed " << kHullSeed
+          << "); replay: render_tests "
+             "--gtest_filter=Polynomial.ExactDoubleTaylorBoundsCoverTheBernsteinHull";
+      // Tight: only the conversion's rounding slack (≤ 8u·Σ C(j,k)|c_j| ≤ 64u·max|c|) on top.
+      Quad magnitude = 0;
+      for (int j = k; j < 4; ++j) magnitude += Quad(std::fabs(c[j])) * poly_detail::binomial(j, k);
+      EXPECT_LE(Quad(bound[k]), hull * (1 + 0x1p-46) + magnitude * 0x1p-49 + 0x1p-999)
+          << "k " << k << " case " << i;
+    }
+  }
+}
+
 TEST(Polynomial, TaylorCoefficientBoundsContainAndAreTight) {
   std::mt19937_64 rng(kSeed + 2);
   RatioStats ratio[4], naive_ratio[4];

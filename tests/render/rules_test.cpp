@@ -355,6 +355,53 @@ TEST(Rules, RejectsBadInput) {
   for (Rule rule : kAllRules) EXPECT_EQ(parse_rule(rule_name(rule)), rule);
 }
 
+// The all-valid check runs two values per comparison: every one of the 16 corner values and 6
+// coordinates must still be checked on its own (each bad value in each position is rejected,
+// with its name in the message), and ±0 are valid.
+TEST(Rules, ValidationChecksEveryCornerAndCoordinate) {
+  CellValues good;
+  good.sigma.fill(0.5);
+  good.emission.fill(0.25);
+  const Eigen::Vector3d a(0.1, 0.2, 0.3), b(0.9, 0.8, 0.7);
+  const double bad_values[] = {std::nan(""), std::numeric_limits<double>::infinity(),
+                               -std::numeric_limits<double>::infinity(), -1e-300, -5e-324};
+  for (double v : bad_values) {
+    for (int field = 0; field < 2; ++field)
+      for (int i = 0; i < 8; ++i) {
+        CellValues bad = good;
+        (field ? bad.emission : bad.sigma)[i] = v;
+        const std::string name = std::string(field ? "emission[" : "sigma[") + std::to_string(i);
+        try {
+          integrate_chord(bad, a, b, Rule::automatic, 1e-3);
+          ADD_FAILURE() << name << "] = " << v << " accepted";
+        } catch (const InputError& e) {
+          EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+        }
+      }
+    for (int end = 0; end < 2; ++end)
+      for (int k = 0; k < 3; ++k) {
+        Eigen::Vector3d from = a, to = b;
+        (end ? to : from)[k] = v;
+        EXPECT_THROW(integrate_chord(good, from, to, Rule::automatic, 1e-3), InputError)
+            << (end ? "to" : "from") << "[" << k << "] = " << v;
+      }
+  }
+  for (int end = 0; end < 2; ++end)
+    for (int k = 0; k < 3; ++k) {
+      Eigen::Vector3d from = a, to = b;
+      (end ? to : from)[k] = std::nextafter(1.0, 2.0);
+      EXPECT_THROW(integrate_chord(good, from, to, Rule::automatic, 1e-3), InputError);
+    }
+  CellValues zeros = good;
+  zeros.sigma[2] = -0.0;
+  zeros.emission[7] = -0.0;
+  const Eigen::Vector3d corner0(-0.0, 0.0, 1.0), corner1(1.0, -0.0, 0.0);
+  const SegmentResult r = integrate_chord(zeros, corner0, corner1, Rule::automatic, 1e-3);
+  EXPECT_TRUE(r.met);
+  EXPECT_THROW(integrate_chord(good, a, b, Rule::automatic, std::nan("")), InputError);
+  EXPECT_THROW(integrate_chord(good, a, b, Rule::automatic, -0x1p-1074), InputError);
+}
+
 // integrate_segment takes the world length as given (the ray caster's cell spacing).
 TEST(Rules, WorldLengthScalesTheCell) {
   test::ReferenceCell c;
@@ -426,6 +473,39 @@ TEST(Rules, RandomCellsAgainstQuadReference) {
         if (bits <= 33 && rule != Rule::pcb) {
           EXPECT_TRUE(r.met) << "random cell " << i << " " << rule_name(rule);
         }
+      }
+    }
+  }
+}
+
+// The low-precision path the benchmark measures (one piece, plain-double series, the cheap
+// upward roundings) on many more cells than above: the thesis's cells (σ, ε ≤ 1), chords between
+// faces, inside a face, along an edge and interior, plus σ = 0, dense and bright cells.
+TEST(Rules, LowPrecisionAutoEnclosesManyRandomChords) {
+  constexpr std::uint64_t kSeed = kRandomSeed + 11;
+  std::mt19937_64 rng(kSeed);
+  int failures = 0;
+  for (int i = 0; i < 1500 && failures < 5; ++i) {
+    test::ReferenceCell c = random_cell(rng, i % 10 == 7 ? 0.0 : (i % 10 == 8 ? 6.0 : 1.0));
+    if (i % 10 == 9)
+      for (double& v : c.emission) v *= 1e6;
+    if (i % 7 == 1) c.from[2] = c.to[2] = 1.0;                        // in the face z = 1
+    if (i % 7 == 2) c.from[0] = c.to[0] = c.from[1] = c.to[1] = 0.0;  // along an edge
+    const test::ReferenceValue ref = test::reference_integral(c);
+    const double scale = i % 10 == 9 ? 1e6 : 1.0;
+    for (int bits : {4, 8, 12}) {
+      const double tol = std::ldexp(scale, -bits);
+      const SegmentResult r = run(c, Rule::automatic, tol);
+      const bool ok = contains(r.intensity, ref.intensity, "I") &&
+                      contains(r.transparency, ref.transparency, "T") && r.met &&
+                      r.intensity.width() <= tol;
+      if (!ok) {
+        ++failures;
+        ADD_FAILURE() << "cell " << i << " (seed " << kSeed << ") tol " << tol << ": I ["
+                      << r.intensity.lower << ", " << r.intensity.upper << "] ref "
+                      << quad_to_string(ref.intensity) << " met " << r.met
+                      << "; replay: render_tests "
+                         "--gtest_filter=Rules.LowPrecisionAutoEnclosesManyRandomChords";
       }
     }
   }
