@@ -112,6 +112,15 @@ long sampled_work(const Scene& s, int size, const recon::CylCpOptions& options) 
   return work * 16;
 }
 
+// Skips a thesis-scale benchmark unless --thesis-size=N was given.
+bool skipped_without_thesis_size(benchmark::State& state) {
+  if (g_thesis_size > 0) return false;
+  state.SkipWithError("pass --thesis-size=N to run the thesis-scale phase");
+  for (auto _ : state) {
+  }
+  return true;
+}
+
 void BM_CylCp(benchmark::State& state) {
   Scene& s = scene();
   Reference& ref = reference_scale();
@@ -128,12 +137,7 @@ void BM_CylCp(benchmark::State& state) {
 }
 
 void BM_CylCpThesis(benchmark::State& state) {
-  if (g_thesis_size <= 0) {
-    state.SkipWithError("pass --thesis-size=N to run the thesis-scale phase");
-    for (auto _ : state) {
-    }
-    return;
-  }
+  if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();
   static Reference* ref = make_reference(s, g_thesis_size);
   recon::CylCpOptions options{ref->tolerance};
@@ -149,12 +153,7 @@ void BM_CylCpThesis(benchmark::State& state) {
 // The traversal alone on the thesis-scale phase (every pixel's cell sequence and the clear-cell
 // test, nothing integrated): the floor under cylcp's time there.
 void BM_CylTraversalThesis(benchmark::State& state) {
-  if (g_thesis_size <= 0) {
-    state.SkipWithError("pass --thesis-size=N to run the thesis-scale phase");
-    for (auto _ : state) {
-    }
-    return;
-  }
+  if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();
   const int n = g_thesis_size;
   std::vector<long> segments(static_cast<std::size_t>(n) * n), clear(segments.size());
@@ -199,8 +198,71 @@ void BM_CylPc(benchmark::State& state) {
   state.counters["mean_error_grey"] = sum / static_cast<double>(e.size()) / ref.grey;
 }
 
+// cylpc's exact empty-space skipping on the thesis-scale phase (--thesis-size=N): step in units of
+// dr / 100, finest occupancy block (0: the plain march, no skipping), a coarser level's block (0:
+// one level), cutoff in units of 1e−4 (0: off).
+// Counters: steps sampled per pixel, the share of coarse cells clear, and (cutoff only) the
+// largest change against the plain march in grey levels of the brightest plain pixel.
+void BM_CylPcSkipThesis(benchmark::State& state) {
+  if (skipped_without_thesis_size(state)) return;
+  Scene& s = thesis_scene();
+  const int n = g_thesis_size;
+  recon::CylPcOptions options;
+  options.step = s.mapped.grid().dr * static_cast<double>(state.range(0)) / 100.0;
+  const int block = static_cast<int>(state.range(1)), coarse = static_cast<int>(state.range(2));
+  options.skip_empty = block > 0;
+  options.cutoff = 1e-4 * static_cast<double>(state.range(3));
+  std::vector<recon::CylOccupancy> occupancy;
+  for (int b : {block, coarse})
+    if (b > 0)
+      occupancy.emplace_back(s.field->grid(), b,
+                             [&](int i, int j, int k) { return s.field->clear(i, j, k); });
+  std::vector<double> intensity(static_cast<std::size_t>(n) * n);
+  std::vector<long> samples(intensity.size());
+  for (auto _ : state) {
+    render::for_each_pixel(n, n, false, "cylpc skip", [&](int x, int y) {
+      const std::size_t p = static_cast<std::size_t>(y) * n + x;
+      const recon::PcResult r =
+          recon::cast_cylpc(*s.field, s.camera.pixel_ray(x, y, n, n), options, &occupancy);
+      intensity[p] = r.intensity;
+      samples[p] = r.samples;
+    });
+  }
+  state.counters["samples_per_pixel"] =
+      static_cast<double>(std::accumulate(samples.begin(), samples.end(), 0L)) /
+      static_cast<double>(samples.size());
+  if (!occupancy.empty()) state.counters["clear_share"] = occupancy.front().clear_fraction();
+  if (options.cutoff > 0) {
+    recon::CylPcOptions plain = options;
+    plain.cutoff = 0;
+    const render::Image full = recon::render_cylpc(*s.field, s.camera, n, n, plain);
+    const auto& e = full.layer("estimate");
+    const double grey = *std::max_element(e.begin(), e.end()) / 255;
+    double worst = 0;
+    for (std::size_t p = 0; p < e.size(); ++p)
+      worst = std::max(worst, std::fabs(static_cast<double>(e[p]) - intensity[p]));
+    state.counters["cutoff_change_grey"] = worst / grey;
+  }
+}
+
 }  // namespace
 
+BENCHMARK(BM_CylPcSkipThesis)
+    ->ArgNames({"step", "block", "coarse", "cutoff"})
+    ->Args({100, 0, 0, 0})
+    ->Args({100, 32, 0, 0})
+    ->Args({100, 8, 32, 0})
+    ->Args({100, 8, 32, 20})
+    ->Args({400, 0, 0, 0})
+    ->Args({400, 32, 0, 0})
+    ->Args({400, 8, 32, 0})
+    ->Args({400, 8, 32, 20})
+    ->Unit(benchmark::kMillisecond)
+    ->Iterations(1)
+    ->Repetitions(3)
+    ->ReportAggregatesOnly(true)
+    ->MeasureProcessCPUTime()
+    ->UseRealTime();
 BENCHMARK(BM_CylCp)
     ->ArgName("pcb")
     ->Arg(0)

@@ -44,6 +44,8 @@ CylField::CylField(const grid::CylindricalVolume& volume) : volume_(&volume) {
   check(sigma_, "absorption", sigma_max_);
   check(emission_, "emission", emission_max_);
   compute_clear();
+  for (int block : kCylPcSkipBlocks)
+    occupancy_.emplace_back(g, block, [this](int i, int j, int k) { return clear(i, j, k); });
 }
 
 // clear_ by separable dilation of the non-zero samples: a cell's corners and its neighbours'
@@ -116,14 +118,21 @@ void CylField::sample(double ri, double yj, double pk, double& sigma, double& em
   const int k0 = g.wrap_k(static_cast<int>(static_cast<long>(kf) % g.nphi));
   const int k1 = g.wrap_k(k0 + 1);
   const int i1 = std::min(i0 + 1, g.nr - 1), j1 = std::min(j0 + 1, g.ny - 1);
+  // The 8 linear indices (CylindricalGrid::index, computed once for both fields: sampling is
+  // cylpc's inner loop).
+  const std::size_t nr = static_cast<std::size_t>(g.nr);
+  const std::size_t row0 = nr * static_cast<std::size_t>(j0),
+                    row1 = nr * static_cast<std::size_t>(j1);
+  const std::size_t plane = nr * static_cast<std::size_t>(g.ny);
+  const std::size_t base[2] = {plane * static_cast<std::size_t>(k0),
+                               plane * static_cast<std::size_t>(k1)};
   auto lerp = [](double p, double q, double w) { return p + w * (q - p); };
   auto value = [&](const float* v) {
-    auto at = [&](int i, int j, int k) { return static_cast<double>(v[g.index(i, j, k)]); };
-    auto plane = [&](int k) {
-      return lerp(lerp(at(i0, j0, k), at(i1, j0, k), wr), lerp(at(i0, j1, k), at(i1, j1, k), wr),
-                  wy);
+    auto plane_value = [&](std::size_t b) {
+      const float* q = v + b;
+      return lerp(lerp(q[row0 + i0], q[row0 + i1], wr), lerp(q[row1 + i0], q[row1 + i1], wr), wy);
     };
-    return lerp(plane(k0), plane(k1), wp);
+    return lerp(plane_value(base[0]), plane_value(base[1]), wp);
   };
   sigma = value(sigma_);
   emission = value(emission_);
@@ -314,13 +323,11 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
         // is within an ulp; two steps down cover it). σ_max = 0 keeps T exact.
         const double depth_rest = next_up(field.sigma_max() * p.rest_length);
         front.transparency.lower =
-            depth_rest == 0
-                ? front.transparency.lower
-                : std::max(0.0, next_down(front.transparency.lower *
-                                          next_down(next_down(std::exp(-depth_rest)))));
-        front.transparency.estimate =
-            std::clamp(front.transparency.estimate, front.transparency.lower,
-                       front.transparency.upper);
+            depth_rest == 0 ? front.transparency.lower
+                            : std::max(0.0, next_down(front.transparency.lower *
+                                                      next_down(next_down(std::exp(-depth_rest)))));
+        front.transparency.estimate = std::clamp(
+            front.transparency.estimate, front.transparency.lower, front.transparency.upper);
         result.terminated_early = true;
         break;
       }
@@ -398,19 +405,150 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
   return result;
 }
 
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options) {
-  ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
-  PcResult result;
+namespace {
+
+// σ and ε at o + t·d (cylpc's sample, the same for the plain and the skipping march).
+void sample_on_ray(const CylField& field, const render::Ray& ray, double t, double& sigma,
+                   double& emission) {
   const grid::CylindricalGrid& grid = field.grid();
-  const CylClip clip = clip_to_cylinder(grid, ray);
-  if (!clip.hit) return result;
-  return march_piecewise_constant(
-      clip.t_enter, clip.t_exit, options.step, [&](double t, double& sigma, double& emission) {
-        const Eigen::Vector3d cyl =
-            grid::cylindrical_from_cartesian(ray.origin + t * ray.direction);
-        const Eigen::Vector3d index = grid.to_index(cyl.x(), cyl.y(), cyl.z());
-        field.sample(index.x(), index.y(), index.z(), sigma, emission);
-      });
+  const Eigen::Vector3d cyl = grid::cylindrical_from_cartesian(ray.origin + t * ray.direction);
+  const Eigen::Vector3d index = grid.to_index(cyl.x(), cyl.y(), cyl.z());
+  field.sample(index.x(), index.y(), index.z(), sigma, emission);
+}
+
+// cylpc's march over a subset of march_piecewise_constant's steps: its lattice and its per-step
+// arithmetic (the tests check the two agree bit for bit), the steps chosen by walking the
+// occupancy levels.
+class SkipMarch {
+ public:
+  SkipMarch(const CylField& field, const render::Ray& ray, const CylClip& clip,
+            const CylPcOptions& options)
+      : field_(field),
+        ray_(ray),
+        t_enter_(clip.t_enter),
+        t_exit_(clip.t_exit),
+        step_(options.step),
+        cutoff_(options.cutoff),
+        steps_(std::max(1L, static_cast<long>(std::ceil((clip.t_exit - clip.t_enter) / step_)))) {}
+
+  // Steps next_ .. end−1.
+  void march_until(long end) {
+    for (; next_ < end && !stopped_; ++next_) {
+      const double a = t_enter_ + static_cast<double>(next_) * step_;
+      const double b = next_ + 1 == steps_ ? t_exit_ : std::min(a + step_, t_exit_);
+      if (!(b > a)) continue;
+      double sigma = 0, emission = 0;
+      sample(0.5 * (a + b), sigma, emission);
+      ++sampled_;
+      const double length = b - a;
+      intensity_ += transparency_ * constant_piece_intensity(sigma, emission, length);
+      transparency_ *= std::exp(-sigma * length);
+      stopped_ = transparency_ < cutoff_;
+    }
+  }
+  long steps() const { return steps_; }
+
+  // Marches every step overlapping the parts of [lo, hi] not clear on levels[level] (finest
+  // first), each such part walked again on the next finer level first.
+  void walk(const std::vector<CylOccupancy>& levels, std::size_t level, double lo, double hi) {
+    const CylOccupancy& occ = levels[level];
+    // The walk starts at lo (parameters relative to it): a coarse level's non-clear span is
+    // walked on the finer level only there. The shifted origin's rounding is far inside the
+    // one-cell halo of the clear cells.
+    CylTraversal dda(occ.grid(), render::Ray{ray_.origin + lo * ray_.direction, ray_.direction});
+    CylSegment segment;
+    // Parts of [lo, hi] the walk does not cover (outside the level's cylinder: only by
+    // rounding, or a finer level's smaller cylinder) count as non-clear.
+    double covered = lo;
+    bool pending = false;
+    double span_lo = 0, span_hi = 0;
+    auto add_non_clear = [&](double a, double b) {
+      if (!pending) span_lo = a;
+      span_hi = b;
+      pending = true;
+    };
+    auto flush = [&] {
+      if (!pending || stopped_) return;
+      pending = false;
+      if (level == 0) {
+        march_span(span_lo, span_hi);
+      } else {
+        walk(levels, level - 1, span_lo, span_hi);
+      }
+    };
+    while (!stopped_ && dda.next(segment)) {
+      const double a = lo + segment.t_enter, b = lo + segment.t_exit;
+      if (a > covered) add_non_clear(covered, a);
+      covered = std::max(covered, b);
+      if (a > hi) break;  // past the span (and past every step when hi is the exit)
+      const auto& c = segment.cell;
+      if (!occ.clear(c[0], c[1], c[2])) {
+        add_non_clear(a, b);
+      } else {
+        flush();
+      }
+    }
+    if (covered < hi) add_non_clear(covered, hi);
+    flush();
+  }
+
+  PcResult result() const {
+    PcResult r;
+    r.intensity = intensity_;
+    r.transparency = transparency_;
+    r.samples = sampled_;
+    return r;
+  }
+
+ private:
+  void sample(double t, double& sigma, double& emission) const {
+    sample_on_ray(field_, ray_, t, sigma, emission);
+  }
+  // The step index of parameter t on the lattice, clamped into [0, steps] before conversion.
+  long step_of(double t) const {
+    const double s = std::floor((t - t_enter_) / step_);
+    return s <= 0 ? 0L : s >= static_cast<double>(steps_) ? steps_ : static_cast<long>(s);
+  }
+  // A non-clear span [lo, hi]: every step overlapping it. A skipped step then has its midpoint
+  // in clear cells, up to the rounding of lo, hi and the step ends, which the clear cells'
+  // one-fine-cell halo covers (a step judged not to overlap by rounding ends within rounding of
+  // the span, so its midpoint is half a step away from it).
+  void march_span(double lo, double hi) {
+    next_ = std::max(next_, step_of(lo));
+    march_until(std::min(steps_, step_of(hi) + 1));
+  }
+
+  const CylField& field_;
+  const render::Ray& ray_;
+  const double t_enter_, t_exit_, step_, cutoff_;
+  const long steps_;
+  double intensity_ = 0, transparency_ = 1;
+  long next_ = 0, sampled_ = 0;
+  bool stopped_ = false;
+};
+
+}  // namespace
+
+PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const CylPcOptions& options,
+                    const std::vector<CylOccupancy>* levels) {
+  ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
+  ECHO4D_CHECK_MSG(options.cutoff >= 0 && options.cutoff < 1, "cutoff " << options.cutoff);
+  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  if (!clip.hit) return PcResult{};
+  if (!options.skip_empty && options.cutoff == 0) {
+    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step,
+                                    [&](double t, double& sigma, double& emission) {
+                                      sample_on_ray(field, ray, t, sigma, emission);
+                                    });
+  }
+  SkipMarch march(field, ray, clip, options);
+  const std::vector<CylOccupancy>& occ = levels ? *levels : field.occupancy();
+  if (!options.skip_empty || occ.empty()) {
+    march.march_until(march.steps());
+  } else {
+    march.walk(occ, occ.size() - 1, clip.t_enter, clip.t_exit);
+  }
+  return march.result();
 }
 
 render::Image render_cylcp(const CylField& field, const render::Camera& camera, int width,
@@ -433,7 +571,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
 }
 
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const PcOptions& options, bool show_progress) {
+                           int height, const CylPcOptions& options, bool show_progress) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");

@@ -2,6 +2,9 @@
 // - `cylpc`, the thesis's baseline: even world steps along the ray, each step's midpoint converted
 //   to (r, y, φ), σ and ε trilinear on the cylindrical axes, piecewise-constant integration
 //   (ε/σ)(1 − e^{−σS}) composited front to back. Uncertified: an even step misses core cells.
+//   Empty space is skipped exactly (the steps whose midpoints lie in coarse cells that are clear
+//   in the sense of CylField::clear are never sampled; same result bit for bit), and an optional
+//   early ray termination (CylPcOptions::cutoff) trades a bounded error for time.
 // - `cylcp`, certified: the ray is cut at its cell crossings (recon/cyl_traversal.h). Default
 //   method (taylor): cells whose neighbourhood is all zero are skipped exactly (CylField::clear);
 //   every other piece is integrated by integrate_cyl_piece (recon/cyl_piece.h: Taylor models of
@@ -18,9 +21,11 @@
 // interval.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <vector>
 
+#include "recon/cyl_occupancy.h"
 #include "recon/grid/cylindrical.h"
 #include "recon/rect_raycast.h"
 #include "render/camera.h"
@@ -54,6 +59,9 @@ class CylField {
                       (static_cast<std::size_t>(j) +
                        static_cast<std::size_t>(grid().ny) * static_cast<std::size_t>(k))] != 0;
   }
+  // The coarse occupancy levels over clear() that cylpc skips empty space with (blocks
+  // kCylPcSkipBlocks, finest first).
+  const std::vector<CylOccupancy>& occupancy() const { return occupancy_; }
 
  private:
   const grid::CylindricalVolume* volume_;
@@ -61,6 +69,7 @@ class CylField {
   const float* emission_ = nullptr;
   double sigma_max_ = 0, emission_max_ = 0;
   std::vector<std::uint8_t> clear_;  // per sample index (i, j, k) of the cell's first corner
+  std::vector<CylOccupancy> occupancy_;
   void compute_clear();
 };
 
@@ -87,9 +96,42 @@ struct CylCpResult {
 // Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
 CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylCpOptions& options);
 
+// Fine cells per coarse occupancy cell along r and y (and along φ the largest divisor of nphi not
+// above it), per level, finest first. Chosen by measurement on the thesis-scale phase (256 × 481
+// × 124, docs/results/thesis_scale.md): the walk of a level costs about as much per segment as
+// a step costs per sample, so a single fine level (4) walks too long and a single coarse one
+// (32) samples too much; {8, 32} beat {16}, {32}, {4, 16}, {4, 32}, {16, 64} and three-level
+// {2, 8, 32}. On 124 half-planes the 32-level groups 31 of them (4 coarse half-planes: few φ
+// crossings), the 8-level 4.
+inline constexpr std::array<int, 2> kCylPcSkipBlocks = {8, 32};
+
+struct CylPcOptions {
+  double step = 0.5;  // world units, > 0
+  // Early ray termination: stop once the accumulated transparency is below `cutoff` (0: never,
+  // the plain march's result). It changes the result: the intensity can only drop, by at most
+  // T_stop·ε_max·(length left), T_stop < cutoff the transparency where the march stopped (the
+  // transparency reported then). Off by default so results never change silently.
+  double cutoff = 0;
+  // Empty-space skipping (exact, see cast_cylpc); false runs the plain march, for tests and
+  // benchmarks only.
+  bool skip_empty = true;
+};
+
 // Uncertified piecewise-constant integral: steps of options.step from the entry point, the last
-// one shortened to end exactly at the exit.
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options);
+// one shortened to end exactly at the exit (march_piecewise_constant's lattice and arithmetic).
+// Empty-space skipping: the ray walks the coarsest occupancy level (`levels`, finest first;
+// default the field's) with the cylindrical DDA, its non-clear spans are walked again on the
+// next finer level, and only the steps overlapping the finest level's non-clear spans are
+// sampled. A skipped step's midpoint lies in clear coarse cells, where σ = ε = 0 exactly, so
+// it would have added exactly 0 to the intensity and multiplied the transparency by exactly 1:
+// the result is bit-for-bit the plain march's (with cutoff = 0). `samples` counts the steps
+// sampled. Thread-safe.
+PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const CylPcOptions& options,
+                    const std::vector<CylOccupancy>* levels = nullptr);
+inline PcResult cast_cylpc(const CylField& field, const render::Ray& ray,
+                           const PcOptions& options) {
+  return cast_cylpc(field, ray, CylPcOptions{options.step});
+}
 
 // Whole images, OpenMP over rows (dynamic schedule); every pixel from its own ray, so the image
 // does not depend on the thread count. Layers as render_cp / render_pc: cylcp `estimate`,
@@ -98,7 +140,12 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
                            int height, const CylCpOptions& options, RenderStats* stats = nullptr,
                            bool show_progress = false);
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const PcOptions& options, bool show_progress = false);
+                           int height, const CylPcOptions& options, bool show_progress = false);
+inline render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
+                                  int height, const PcOptions& options,
+                                  bool show_progress = false) {
+  return render_cylpc(field, camera, width, height, CylPcOptions{options.step}, show_progress);
+}
 
 // The world box of the volume (for Camera::framing / parse).
 Eigen::AlignedBox3d cylindrical_bounds(const grid::CylindricalGrid& grid);

@@ -47,11 +47,13 @@ const std::vector<std::string>& knobs_of(const std::string& family) {
   static const std::vector<std::string> resample_pc = {"spacing", "step"};
   static const std::vector<std::string> splat = {"overlap", "hierarchical", "merge"};
   static const std::vector<std::string> step = {"step"};
+  static const std::vector<std::string> cylpc = {"step", "cutoff"};
   static const std::vector<std::string> tol = {"rel-tol"};
   if (family == "resample-cp" || family == "resample-aeb") return resample_cert;
   if (family == "resample-pc") return resample_pc;
   if (family == "splat") return splat;
-  if (family == "cylpc" || family == "cylmip-steps") return step;
+  if (family == "cylpc") return cylpc;
+  if (family == "cylmip-steps") return step;
   return tol;  // cylcp, cylaeb, cylmip
 }
 
@@ -114,6 +116,8 @@ MethodSpec parse_method_spec(const std::string& text) {
       ok = ok && v >= 0 && v <= 0.95;
     else if (key == "rel-tol")
       ok = ok && v > 0 && v < 1;
+    else if (key == "cutoff")
+      ok = ok && v >= 0 && v < 1;
     else
       ok = ok && v > 0;
     if (!ok)
@@ -121,6 +125,7 @@ MethodSpec parse_method_spec(const std::string& text) {
                        (key == "hierarchical" ? " (0 or 1)"
                         : key == "overlap"    ? " (0 to 0.95)"
                         : key == "rel-tol"    ? " (in (0, 1))"
+                        : key == "cutoff"     ? " (in [0, 1))"
                                               : " (a number > 0)"));
     spec.knobs.emplace_back(key, v);
   }
@@ -290,8 +295,10 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.image = recon::render_cylmip_steps(*scene.field, *scene.camera, w, h, step);
   } else if (spec.family == "cylpc") {
     m.memory_bytes = cyl_bytes;
-    const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
-    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h, recon::PcOptions{step});
+    recon::CylPcOptions o;
+    o.step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
+    o.cutoff = spec.knob("cutoff", o.cutoff);
+    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h, o);
   } else {
     throw InternalError("render_method: no method " + spec.family);
   }

@@ -56,7 +56,9 @@ const std::vector<std::string>& known_methods();
 //   resample-pc                 spacing, step (fraction of the spacing; default --pc-step)
 //   splat                       overlap (kernel overlap fraction, 0..0.95), hierarchical (0|1),
 //                               merge (hierarchical: largest merged footprint, px)
-//   cylpc                       step (fraction of min(dr, dy); default --pc-step)
+//   cylpc                       step (fraction of min(dr, dy); default --pc-step), cutoff
+//                               (early ray termination below this transparency, [0, 1); 0,
+//                               the default, never: see recon::CylPcOptions)
 //   cylcp, cylaeb               rel-tol
 //   cylmip (mip mode)           rel-tol
 //   cylmip-steps (mip mode)     step (fraction of min(dr, dy); default --pc-step)

@@ -15,6 +15,8 @@ use_echo4d
 "$echo4d" sort --manifest "$work/raw/manifest.csv" --probe "$work/raw/probe.json" \
   --out "$work/study" >"$work/sort.txt"
 methods="cylpc:step=8,cylpc:step=4,cylpc:step=2,cylpc:step=1,cylpc:step=0.5"
+# Early ray termination (cylpc's empty-space skipping is always on: it is exact).
+methods+=",cylpc:step=2:cutoff=0.001,cylpc:step=1:cutoff=0.001"
 methods+=",resample-pc:spacing=1.8,resample-pc:spacing=0.9,resample-pc:spacing=0.45"
 methods+=",splat,splat:hierarchical=1,cylaeb"
 OMP_NUM_THREADS=2 "$echo4d" compare --study "$work/study" --phase 0 --size "$size" \
@@ -60,6 +62,13 @@ print(f"Reference: {ref['seconds']:.2f} s ({'meets' if ref['seconds'] <= 2 else 
       f"{int(ref.get('unmet_pixels', 0))} pixels unmet. Fastest uncertified: `{fast['method']}`, {t:.2f} s, "
       f"{ref['seconds'] / t:.1f}× faster ({'meets' if ref['seconds'] / t >= 10 else 'misses'} the 10× target), "
       f"max error {fast['max_error_grey']:.1f} grey levels, p99 {fast['p99_error_grey']:.2f}.")
+good = [m for m in p["methods"][1:] if m["max_error_grey"] <= 1.0]
+if good:
+    best = min(good, key=lambda m: m["seconds"] + m["setup_seconds"])
+    t = best["seconds"] + best["setup_seconds"]
+    print(f"Fastest uncertified within 1 grey level everywhere: `{best['method']}`, {t:.2f} s, "
+          f"{ref['seconds'] / t:.1f}× faster, max error {best['max_error_grey']:.2f}, "
+          f"p99 {best['p99_error_grey']:.2f}.")
 PY
   echo
   echo "![montage](thesis_scale/montage.png)"

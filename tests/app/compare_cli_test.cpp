@@ -118,6 +118,7 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
            {"--methods cylpc:spacing=1", "'spacing=1' is not a knob of cylpc"},
            {"--methods splat:overlap=2", "bad value '2' for overlap"},
            {"--methods resample-pc:step=x", "bad value 'x' for step"},
+           {"--methods cylpc:cutoff=1", "bad value '1' for cutoff (in [0, 1))"},
            {"--pc-step 0", "--pc-step must be > 0"},
            {"--preset bone", "unknown preset 'bone'"},
            {"--mapping level=2", "level must be in [0, 1]"},
