@@ -26,14 +26,17 @@
 #include <omp.h>
 #include <vtkCamera.h>
 #include <vtkColorTransferFunction.h>
+#include <vtkFixedPointRayCastImage.h>
 #include <vtkFixedPointVolumeRayCastMapper.h>
 #include <vtkFloatArray.h>
 #include <vtkImageData.h>
+#include <vtkMultiThreader.h>
 #include <vtkNew.h>
 #include <vtkPiecewiseFunction.h>
 #include <vtkPointData.h>
 #include <vtkRenderWindow.h>
 #include <vtkRenderer.h>
+#include <vtkThreadedImageAlgorithm.h>
 #include <vtkUnsignedCharArray.h>
 #include <vtkVolume.h>
 #include <vtkVolumeProperty.h>
@@ -299,15 +302,20 @@ int convergence(const fs::path& out) {
 //                 so each VTK sample composites (ε/σ)(1 − e^{−σd}), exactly pc's per-step term.
 // What still differs: ε/σ is interpolated (VTK interpolates components, then looks up) where
 // pc and cp interpolate ε and σ separately; α(σ) is a piecewise-linear function (512 nodes) and
-// both functions are tabulated by the mapper (scalars quantised to 16 bits, 15-bit fixed-point
-// colour and opacity); its early ray termination near full opacity; its 8-bit frame buffer
-// (the image read back is 8 bits per channel, so its error floor is ±0.5 grey level).
+// both functions are tabulated by the mapper (float scalars truncated to 15-bit table indices,
+// 15-bit fixed-point colour and opacity, each composited term rounded up); its samples lie on
+// a lattice anchored at the near clipping plane, not at the box entry; its early ray
+// termination near full opacity. See VtkScene for the two set-up problems that used to hide
+// all of this behind tens of grey levels (VTK's display step and its space-leaping table).
 // ε/σ per sample for VTK's colour component. Where σ = 0 (and so ε = 0 in the volumes used
 // here) the ratio is undefined and does not enter the model; taking 0 there would make VTK's
 // interpolated ratio fall towards 0 across every cell at the edge of absorbing matter, so
 // emission there would scale like (fraction)² instead of linearly — grazing rays along the
 // body's surface then lose tens of grey levels. Instead such a sample takes the mean ratio of
-// its absorbing 6-neighbours (0 if none): a constant ratio (ε = κσ) then stays exactly constant.
+// the absorbing samples in its 3×3×3 neighbourhood (0 if none), i.e. of every sample it shares
+// a cell with: a constant ratio (ε = κσ) then stays exactly constant in every cell that holds
+// matter. (Only the 6 face neighbours, as before, left the diagonal corners of such cells at 0:
+// −69 grey levels on a ray along the spine's surface where it leaves the body, 64³ albedo.)
 std::vector<float> emission_over_absorption(const RectVolume& volume) {
   const auto& dims = volume.dims();
   std::vector<float> ratio(volume.sample_count(), 0.0f);
@@ -323,29 +331,51 @@ std::vector<float> emission_over_absorption(const RectVolume& volume) {
         if (volume.sigma(i, j, k) > 0) continue;
         double sum = 0;
         int count = 0;
-        const int offsets[6][3] = {{-1, 0, 0}, {1, 0, 0},  {0, -1, 0},
-                                   {0, 1, 0},  {0, 0, -1}, {0, 0, 1}};
-        for (const auto& o : offsets) {
-          const int a = i + o[0], b = j + o[1], c = k + o[2];
-          if (a < 0 || b < 0 || c < 0 || a >= dims[0] || b >= dims[1] || c >= dims[2]) continue;
-          if (volume.sigma(a, b, c) > 0) {
-            sum += ratio[volume.index(a, b, c)];
-            ++count;
-          }
-        }
+        for (int c = std::max(k - 1, 0); c <= std::min(k + 1, dims[2] - 1); ++c)
+          for (int b = std::max(j - 1, 0); b <= std::min(j + 1, dims[1] - 1); ++b)
+            for (int a = std::max(i - 1, 0); a <= std::min(i + 1, dims[0] - 1); ++a)
+              if (volume.sigma(a, b, c) > 0) {
+                sum += ratio[volume.index(a, b, c)];
+                ++count;
+              }
         if (count > 0) filled[volume.index(i, j, k)] = float(sum / count);
       }
   return filled;
 }
 
+// Two problems of the set-up, not of VTK's model, used to dominate the comparison (tens of grey
+// levels at every sample distance; found by replaying single rays of the mapper,
+// docs/results/raycast.md says how):
+//  - The frame buffer is not the ray caster's result. The mapper casts one ray per pixel centre
+//    into a 15-bit image and vtkOpenGLRayCastImageDisplayHelper then draws it as a texture whose
+//    texel centres 0 … N−1 are spread over the N pixels' outer edges, i.e. magnified by
+//    N/(N−1) and bilinearly resampled (plus 8-bit quantisation): bone edges move by up to half
+//    a pixel. So render() reads the mapper's own image (GetRayCastImage()); the frame buffer is
+//    kept only to report what a user would see.
+//  - VTK 9.1's space-leaping table (vtkVolumeRayCastSpaceLeapingImageFilter) is wrong for
+//    dependent components when it is computed in pieces: each piece's data pointer is offset by
+//    ComputeOffset(…, nComponents) with nComponents = 1 although every sample holds 2 values,
+//    so pieces other than the first read the wrong samples and some 4³ blocks that hold matter
+//    are flagged empty; the caster skips their samples (21 % of the non-empty blocks of the
+//    256³ phantom with VTK's default SMP pieces). Building it in one piece avoids that: SMP
+//    off for image filters (their pieces are then one per thread) and one thread for the first
+//    render, which builds it; later renders only refresh its flags from the cached minima and
+//    maxima. wrongly_empty_blocks() checks the result after every render.
 struct VtkScene {
+  // Constructed before the mapper, whose constructor creates the space-leaping filter.
+  struct NoSmpImageFilters {
+    NoSmpImageFilters() { vtkThreadedImageAlgorithm::SetGlobalDefaultEnableSMP(false); }
+  } no_smp;
   vtkNew<vtkImageData> data;
   vtkNew<vtkFixedPointVolumeRayCastMapper> mapper;
   vtkNew<vtkVolume> actor;
   vtkNew<vtkRenderer> renderer;
   vtkNew<vtkRenderWindow> window;
 
-  VtkScene(const RectVolume& volume, const Camera& camera, int w, int h) {
+  // single_piece_space_leaping = false builds the table in pieces, one per thread (SMP is off
+  // here too, so fewer pieces than VTK's default SMP build): only to measure what that costs.
+  VtkScene(const RectVolume& volume, const Camera& camera, int w, int h,
+           bool single_piece_space_leaping = true) {
     const auto& dims = volume.dims();
     data->SetDimensions(dims[0], dims[1], dims[2]);
     data->SetOrigin(volume.origin().data());
@@ -385,7 +415,6 @@ struct VtkScene {
     mapper->SetAutoAdjustSampleDistances(0);
     mapper->SetLockSampleDistanceToInputSpacing(0);
     mapper->SetImageSampleDistance(1.0);
-    mapper->SetNumberOfThreads(omp_get_max_threads());
     actor->SetMapper(mapper);
     actor->SetProperty(property);
     renderer->AddVolume(actor);
@@ -400,36 +429,138 @@ struct VtkScene {
     window->SetOffScreenRendering(1);
     window->SetSize(w, h);
     window->AddRenderer(renderer);
+
+    // The render that builds the space-leaping table, on one thread (see above). The thread
+    // limit lowers each threader's count for good, so the mapper's is set again afterwards.
+    const int thread_limit = vtkMultiThreader::GetGlobalMaximumNumberOfThreads();
+    if (single_piece_space_leaping) vtkMultiThreader::SetGlobalMaximumNumberOfThreads(1);
+    window->Render();
+    vtkMultiThreader::SetGlobalMaximumNumberOfThreads(thread_limit);
+    mapper->SetNumberOfThreads(omp_get_max_threads());
   }
 
-  // Renders at sample distance d; returns the grey value in [0, 1] per pixel, row 0 at the top.
-  std::vector<float> render(double d, double* seconds_taken) {
+  // Blocks of VTK's space-leaping table flagged empty although a sample of theirs (samples
+  // 4b … 4b+4 along each axis) has a non-zero entry in VTK's own opacity table: their samples
+  // would be skipped. Must be 0.
+  long wrongly_empty_blocks() { return scan_blocks(true); }
+  long blocks_with_matter() { return scan_blocks(false); }
+
+  long scan_blocks(bool only_flagged_empty) {
+    const int* dims = data->GetDimensions();
+    const auto* values =
+        static_cast<const float*>(data->GetPointData()->GetScalars()->GetVoidPointer(0));
+    const unsigned short* opacity = mapper->GetScalarOpacityTable(0);
+    const float scale = mapper->GetTableScale()[1], shift = mapper->GetTableShift()[1];
+    int blocks[3];
+    for (int a = 0; a < 3; ++a) blocks[a] = (dims[a] - 2) / 4 + 1;
+    long count = 0;
+#pragma omp parallel for collapse(2) reduction(+ : count) schedule(static)
+    for (int bz = 0; bz < blocks[2]; ++bz)
+      for (int by = 0; by < blocks[1]; ++by)
+        for (int bx = 0; bx < blocks[0]; ++bx) {
+          bool matter = false;
+          for (int k = 4 * bz; k <= std::min(4 * bz + 4, dims[2] - 1) && !matter; ++k)
+            for (int j = 4 * by; j <= std::min(4 * by + 4, dims[1] - 1) && !matter; ++j)
+              for (int i = 4 * bx; i <= std::min(4 * bx + 4, dims[0] - 1) && !matter; ++i) {
+                const std::size_t n = (std::size_t(k) * dims[1] + j) * dims[0] + i;
+                // VTK's own table index: the truncation of (σ + shift)·scale
+                matter = opacity[static_cast<unsigned short>(scale * (values[2 * n + 1] + shift))];
+              }
+          unsigned int block[3] = {unsigned(bx), unsigned(by), unsigned(bz)};
+          if (matter && (!only_flagged_empty || !mapper->CheckMinMaxVolumeFlag(block, 0))) ++count;
+        }
+    return count;
+  }
+
+  struct Frame {
+    std::vector<float> cast;       // the mapper's ray-cast image, 15-bit, row 0 at the top
+    std::vector<float> displayed;  // the frame buffer (8-bit, after VTK's texture display)
+    long wrong_blocks = 0;         // wrongly_empty_blocks() after this render
+    // Largest |frame buffer − prediction from the ray-cast image| in 8-bit steps, predicting
+    // with the display helper's texture mapping (N/(N−1) magnification, bilinear) and, for
+    // contrast, with one texel per pixel: evidence for the first problem above.
+    int display_model_steps = 0, identity_model_steps = 0;
+  };
+
+  // Renders at sample distance d; grey values in [0, 1] per pixel (colour = ε/σ unscaled, so
+  // a value is the intensity itself).
+  Frame render(double d, double* seconds_taken) {
     mapper->SetSampleDistance(d);
     window->Render();  // warm-up: table building for the new distance is not counted
     *seconds_taken = best_of_two([&] { window->Render(); });
+    const int* size = window->GetSize();
+    const std::size_t w = std::size_t(size[0]), h = std::size_t(size[1]);
+    Frame frame;
+    frame.cast.assign(w * h, 0.0f);
+    frame.displayed.assign(w * h, 0.0f);
+    // The ray-cast image: RGBA, VTKKW_FP_SCALE (32767) = 1, its in-use part placed at the
+    // image origin of the viewport, rows from the bottom; no ray was cast outside it.
+    vtkFixedPointRayCastImage* cast = mapper->GetRayCastImage();
+    int origin[2], in_use[2], memory[2];
+    cast->GetImageOrigin(origin);
+    cast->GetImageInUseSize(in_use);
+    cast->GetImageMemorySize(memory);
+    const unsigned short* rgba = cast->GetImage();
+    const auto texel = [&](int i, int j) {
+      return double(rgba[4 * (std::size_t(j) * std::size_t(memory[0]) + std::size_t(i))]);
+    };
+    for (int j = 0; j < in_use[1]; ++j)
+      for (int i = 0; i < in_use[0]; ++i) {
+        const std::size_t x = std::size_t(origin[0] + i), y = std::size_t(origin[1] + j);
+        if (x >= w || y >= h) continue;
+        frame.cast[(h - 1 - y) * w + x] = float(texel(i, j) / 32767.0);
+      }
     vtkNew<vtkWindowToImageFilter> grab;
     grab->SetInput(window);
     grab->SetInputBufferTypeToRGB();
     grab->ReadFrontBufferOff();
     grab->ShouldRerenderOff();
     grab->Update();
-    vtkImageData* image = grab->GetOutput();
-    int size[3];
-    image->GetDimensions(size);
-    auto* rgb = vtkUnsignedCharArray::SafeDownCast(image->GetPointData()->GetScalars());
-    std::vector<float> grey(std::size_t(size[0]) * std::size_t(size[1]));
-    for (int y = 0; y < size[1]; ++y)
-      for (int x = 0; x < size[0]; ++x)
-        grey[std::size_t(size[1] - 1 - y) * std::size_t(size[0]) + std::size_t(x)] =
-            float(rgb->GetTypedComponent(vtkIdType(y) * size[0] + x, 0) / 255.0);
-    return grey;
+    auto* rgb = vtkUnsignedCharArray::SafeDownCast(grab->GetOutput()->GetPointData()->GetScalars());
+    for (std::size_t y = 0; y < h; ++y)
+      for (std::size_t x = 0; x < w; ++x)
+        frame.displayed[(h - 1 - y) * w + x] =
+            float(rgb->GetTypedComponent(vtkIdType(y * w + x), 0) / 255.0);
+    // The display model: the quad covers pixels [origin, origin + N) and its texture
+    // coordinates run from texel centre 0 to texel centre N−1, so pixel centre X + 0.5 reads
+    // texel position (X + 0.5 − origin)·(N − 1)/N, bilinearly; the unsigned-short texture is
+    // normalised by 65535 and scaled by the helper's pixel scale 2, then stored in 8 bits.
+    for (const bool stretched : {true, false}) {
+      const auto position = [&](std::size_t pixel, int a) {
+        const double p = double(pixel) + 0.5 - origin[a];
+        return stretched ? p * (in_use[a] - 1) / in_use[a] : p - 0.5;
+      };
+      int worst = 0;
+      for (std::size_t y = 0; y < h; ++y)
+        for (std::size_t x = 0; x < w; ++x) {
+          double v = 0;
+          const double u = double(x) - origin[0], t = double(y) - origin[1];
+          if (u >= 0 && u < in_use[0] && t >= 0 && t < in_use[1]) {
+            const double sx = std::clamp(position(x, 0), 0.0, in_use[0] - 1.0);
+            const double sy = std::clamp(position(y, 1), 0.0, in_use[1] - 1.0);
+            const int i0 = int(sx), j0 = int(sy);
+            const int i1 = std::min(i0 + 1, in_use[0] - 1), j1 = std::min(j0 + 1, in_use[1] - 1);
+            const double fx = sx - i0, fy = sy - j0;
+            v = (1 - fy) * ((1 - fx) * texel(i0, j0) + fx * texel(i1, j0)) +
+                fy * ((1 - fx) * texel(i0, j1) + fx * texel(i1, j1));
+            v *= 2.0 / 65535;
+          }
+          const int predicted = int(std::lround(std::min(v, 1.0) * 255));
+          const int seen = int(rgb->GetTypedComponent(vtkIdType(y * w + x), 0));
+          worst = std::max(worst, std::abs(predicted - seen));
+        }
+      (stretched ? frame.display_model_steps : frame.identity_model_steps) = worst;
+    }
+    frame.wrong_blocks = wrongly_empty_blocks();
+    return frame;
   }
 };
 
 // variant "shaded": the phantom as it is (ε/σ varies: bone shading, tissue 0.2), where VTK's
 // interpolation of ε/σ differs from the model at the steep bone edges; "albedo": the same σ
 // with ε = σ (constant ε/σ = 1), where VTK's classification reproduces the model exactly (up
-// to its tables and 8 bits), so the comparison is about sampling alone.
+// to its 15-bit tables and fixed-point compositing), so the comparison is about sampling and
+// arithmetic alone.
 int speed(const fs::path& out, int n, int w, const std::string& variant) {
   RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
   if (variant == "albedo") volume.emission_values() = volume.sigma_values();
@@ -482,17 +613,51 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   VtkScene vtk(volume, camera, w, w);
   for (double d : {1.0, 0.5, 0.25, 0.1}) {
     double t = 0;
-    const std::vector<float> grey = vtk.render(d, &t);
-    // VTK's value v ∈ [0, 1] is the intensity itself (colour = ε/σ unscaled).
-    add("vtk", "sample_distance", d, t, grey, "");
+    const VtkScene::Frame frame = vtk.render(d, &t);
+    // The error of the mapper's own image; the frame buffer's only as extra fields (see
+    // VtkScene: VTK's display step resamples the image).
+    const GreyError displayed = grey_error(frame.displayed, ref, brightest);
+    add("vtk", "sample_distance", d, t, frame.cast,
+        ", \"displayed_max_grey\": " + num(displayed.max) +
+            ", \"displayed_p99_grey\": " + num(displayed.p99) +
+            ", \"display_model_steps\": " + std::to_string(frame.display_model_steps) +
+            ", \"identity_model_steps\": " + std::to_string(frame.identity_model_steps) +
+            ", \"wrongly_empty_blocks\": " + std::to_string(frame.wrong_blocks));
+    std::printf(
+        "speed: vtk %g displayed: max %.2f p99 %.2f grey; display model off by %d (one "
+        "texel per pixel: %d) 8-bit steps; %ld wrongly empty blocks\n",
+        d, displayed.max, displayed.p99, frame.display_model_steps, frame.identity_model_steps,
+        frame.wrong_blocks);
     if (d == 0.5) {
-      Image image(w, w);
-      image.add_layer("estimate") = grey;
-      echo4d::render::write_png(out / ("speed_" + variant + "_vtk_0.5.png"), image, "estimate",
-                                brightest);
+      for (const bool cast : {true, false}) {
+        Image image(w, w);
+        image.add_layer("estimate") = cast ? frame.cast : frame.displayed;
+        echo4d::render::write_png(
+            out / ("speed_" + variant + (cast ? "_vtk_0.5.png" : "_vtk_0.5_displayed.png")), image,
+            "estimate", brightest);
+      }
     }
   }
-  json += "\n  ]\n}\n";
+  json += "\n  ]";
+  {
+    // The space-leaping table built in pieces, one per thread, at d = 0.5: what the fix changes.
+    VtkScene pieces(volume, camera, w, w, false);
+    double t = 0;
+    const VtkScene::Frame frame = pieces.render(0.5, &t);
+    const GreyError cast = grey_error(frame.cast, ref, brightest);
+    const GreyError displayed = grey_error(frame.displayed, ref, brightest);
+    json += ",\n  \"vtk_multi_piece_space_leaping\": {\"sample_distance\": 0.5, " +
+            error_json(cast) + ", \"displayed_max_grey\": " + num(displayed.max) +
+            ", \"displayed_p99_grey\": " + num(displayed.p99) +
+            ", \"wrongly_empty_blocks\": " + std::to_string(frame.wrong_blocks) +
+            ", \"blocks_with_matter\": " + std::to_string(pieces.blocks_with_matter()) + "}";
+    std::printf(
+        "speed: vtk 0.5 with multi-piece space leaping: max %.2f p99 %.2f grey "
+        "(displayed: max %.2f p99 %.2f), %ld of %ld blocks with matter flagged empty\n",
+        cast.max, cast.p99, displayed.max, displayed.p99, frame.wrong_blocks,
+        pieces.blocks_with_matter());
+  }
+  json += "\n}\n";
   echo4d::write_text_atomically(out / ("speed_" + variant + ".json"), json);
   return 0;
 }
@@ -509,11 +674,14 @@ int vtk_check(const fs::path& out) {
     const Camera camera = Camera::framing(volume.bounds(), 1.0);
     VtkScene vtk(volume, camera, 64, 64);
     double t = 0;
-    const double value = vtk.render(0.5, &t)[32 * 64 + 32];
+    const VtkScene::Frame frame = vtk.render(0.5, &t);
+    const double value = frame.cast[32 * 64 + 32], shown = frame.displayed[32 * 64 + 32];
     const double exact = 0.5 * (1 - std::exp(-sigma * 63));
     json += std::string(sigma == 0.001 ? "" : ", ") + "{\"sigma\": " + num(sigma) +
-            ", \"vtk\": " + num(value) + ", \"exact\": " + num(exact) + "}";
-    std::printf("vtk_check: sigma %g: vtk %.6f exact %.6f\n", sigma, value, exact);
+            ", \"vtk\": " + num(value) + ", \"vtk_displayed\": " + num(shown) +
+            ", \"exact\": " + num(exact) + "}";
+    std::printf("vtk_check: sigma %g: vtk %.6f (displayed %.6f) exact %.6f\n", sigma, value, shown,
+                exact);
   }
   echo4d::write_text_atomically(out / "vtk_check.json", json + "]}\n");
   return 0;

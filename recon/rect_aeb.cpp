@@ -191,9 +191,44 @@ class Geometry {
   bool first_order_ = false;
 };
 
-Line line_of(const RectHierarchy& h, const render::Ray& ray) {
-  return {h.volume().to_grid(ray.origin),
-          (ray.direction.array() / h.volume().spacing().array()).matrix()};
+Line line_of(const GridLine& line) {
+  return {line.g0, line.dg};
+}
+
+// The geometry allowance of a ray (recon/rect_traversal.h), a priori since the partition is
+// built as the ray is refined. Every piece end is clamp(fl(fl(g0 + fl(t·dg)) − corner)) at a
+// split or clip parameter t, |t| <= T = max(|t_enter|, |t_exit|). Per axis, against the exact
+// ray's point at t: the rounding of the point (u of each of three results, each <= M_a =
+// |g0| + T·|dg| + n, n the axis's sample count), GridLine's errors (e0 + T·e_d), and the
+// clamping, which moves the point at most as far as the exact point lies outside the cell: the
+// piece lies, by the descent's comparisons, between the computed parameters of the cell's planes
+// (or the clip's), where the exact coordinate is within 2u(1 + u)·|P − g0| + e0 + T·e_d of the
+// plane P (fl((P − g0)/dg) is two roundings), and the coordinate is monotone in t (for dg = 0 it
+// is g0 itself, compared exactly with the planes). In all <= 5.01u·M_a + 2(e0 + T·e_d) per axis;
+// 2^-50·(1 + M_a) covers the first with margin. The pieces' computed lengths add up to at most
+// the clip's length (1 + 2^-50), and the terms only grow when pieces are merged, so the whole
+// path accounts as one piece. The root's bounds give σ̄, ε̄, and their ranges bound the
+// Lipschitz constants (a neighbouring difference is at most max − min).
+GeometryAllowance allowance_of(const RectHierarchy& h, const GridLine& line, const BoxClip& clip) {
+  GeometryAllowance a;
+  const FieldBounds root = h.bounds(h.root());
+  a.limits = {root.sigma.upper, root.emission.upper, root.sigma.upper - root.sigma.lower,
+              root.emission.upper - root.emission.lower};
+  // (max − min rounded to nearest: one step up makes it a bound.)
+  if (a.limits.sigma_lipschitz > 0) a.limits.sigma_lipschitz = next_up(a.limits.sigma_lipschitz);
+  if (a.limits.emission_lipschitz > 0)
+    a.limits.emission_lipschitz = next_up(a.limits.emission_lipschitz);
+  a.slack = 2 * clip.t_error;
+  if (!clip.hit) return a;
+  const double reach = std::max(std::fabs(clip.t_enter), std::fabs(clip.t_exit));
+  double eta = 0;
+  for (int d = 0; d < 3; ++d) {
+    const double magnitude =
+        1 + std::fabs(line.g0[d]) + reach * std::fabs(line.dg[d]) + h.volume().dims()[d];
+    eta += 0x1p-50 * magnitude + 2 * (line.g0_error[d] + reach * line.dg_error[d]);
+  }
+  a.add_piece(next_up((clip.t_exit - clip.t_enter) * (1 + 0x1p-50)), next_up(eta * 1.0001));
+  return a;
 }
 
 // An upper bound of the number of cells the ray's part [t0, t1] can cross: one plus the plane
@@ -406,25 +441,32 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   BracketResult none;
-  const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
+  const GridLine line = grid_line(hierarchy.volume(), ray);
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), line);
+  // The refinement certifies the computed path; the allowance makes it the exact ray's.
+  const GeometryAllowance allowance = allowance_of(hierarchy, line, clip);
   if (!clip.hit) {
     if (pattern) pattern->split_nodes.clear();
-    finish_bracket(none, miss(), options.tolerance);
+    // Nothing certainly inside; a sliver of at most the clip's slack may be.
+    const Composite c = allowance.widen(miss());
+    if (observer) (*observer)(c);
+    finish_bracket(none, c, options.tolerance);
+    none.met = none.met || c.intensity.upper == 0;
     return none;
   }
-  AebRay state(hierarchy, line_of(hierarchy, ray), options, clip.t_enter, clip.t_exit, storage,
-               resume);
+  AebRay state(hierarchy, line_of(line), options, clip.t_enter, clip.t_exit, storage, resume);
   render::SpanTree& tree = state.tree();
   if (pattern && options.reuse_pattern && !pattern->split_nodes.empty()) state.presplit(*pattern);
-  if (observer) (*observer)(tree.total());
-  while (!(tree.total().intensity.upper - tree.total().intensity.lower <= options.tolerance) &&
+  if (observer) (*observer)(allowance.widen(tree.total()));
+  const double target = allowance.budget(options.tolerance, tree.total().intensity.upper);
+  while (!(tree.total().intensity.upper - tree.total().intensity.lower <= target) &&
          tree.any_open()) {
     const render::SpanTree::Selection sel = tree.select(options.cost_aware);
     state.refine(sel);
-    if (observer) (*observer)(tree.total());
+    if (observer) (*observer)(allowance.widen(tree.total()));
   }
   BracketResult r = state.result();
-  finish_bracket(r, tree.total(), options.tolerance);
+  finish_bracket(r, allowance.widen(tree.total()), options.tolerance);
   int leaves = 0;
   for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
   r.leaves = leaves;
@@ -458,12 +500,17 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   BracketResult r;
-  const BoxClip clip = clip_to_volume(hierarchy.volume(), ray);
+  const GridLine line = grid_line(hierarchy.volume(), ray);
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), line);
+  const GeometryAllowance allowance = allowance_of(hierarchy, line, clip);
   if (!clip.hit) {
-    finish_bracket(r, miss(), options.tolerance);
+    const Composite c = allowance.widen(miss());
+    if (observer) (*observer)(c);
+    finish_bracket(r, c, options.tolerance);
+    r.met = r.met || c.intensity.upper == 0;
     return r;
   }
-  const Geometry geo(hierarchy, line_of(hierarchy, ray), options.first_order);
+  const Geometry geo(hierarchy, line_of(line), options.first_order);
   thread_local std::vector<FtbEntry> stack;
   stack.clear();
   const auto push = [&](const Segment& s) {
@@ -484,12 +531,12 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
   const auto current = [&] {
     return stack.empty() ? front : render::over(front, stack.back().rest);
   };
-  if (observer) (*observer)(current());
+  if (observer) (*observer)(allowance.widen(current()));
+  const double target = allowance.budget(options.tolerance, current().intensity.upper);
   while (!stack.empty()) {
     // The rest can add at most T̄_front · Ī_rest: stop once that fits in what is left of δ.
     const double rest_bound = next_up(front.transparency.upper * stack.back().rest.intensity.upper);
-    if (next_up(front.intensity.upper - front.intensity.lower + rest_bound) <= options.tolerance)
-      break;
+    if (next_up(front.intensity.upper - front.intensity.lower + rest_bound) <= target) break;
     FtbEntry top = stack.back();
     stack.pop_back();
     ++r.refinements;
@@ -505,9 +552,9 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
       r.evaluations += q.evaluations;
       front = render::over(front, Composite{q.intensity, q.transparency});
     }
-    if (observer) (*observer)(current());
+    if (observer) (*observer)(allowance.widen(current()));
   }
-  finish_bracket(r, current(), options.tolerance);
+  finish_bracket(r, allowance.widen(current()), options.tolerance);
   return r;
 }
 

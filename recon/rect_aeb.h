@@ -11,12 +11,15 @@
 //   transparency times the largest possible contribution of the unprocessed rest (PCB upper
 //   bounds) fits in the tolerance.
 //
-// What is certified: the emission-absorption integral of the trilinear data along the ray as cut
-// by the computed (floating-point) plane crossings, each cell piece's end points clamped into
-// its cell — the same convention as cp (recon/rect_raycast.h), to within position rounding.
-// Every PCB bound covers every refinement of its segment, and the refinement of a segment down
-// to cells is unique (split planes depend only on the node), so all intermediate intervals
-// enclose the same value.
+// What is certified: the emission-absorption integral of the trilinear data along the exact ray
+// (origin + t·direction over its exact part in the box). The refinement bounds the integral
+// along the path cut by the computed (floating-point) plane crossings, each cell piece's end
+// points clamped into its cell: every PCB bound covers every refinement of its segment, and the
+// refinement of a segment down to cells is unique (split planes depend only on the node), so all
+// intermediate intervals enclose the same value. Each reported interval (the observer's too) is
+// then widened by the ray's geometry allowance (recon/rect_traversal.h, GeometryAllowance, here
+// bounded a priori), which covers the path's distance from the exact ray and the clip's rounding;
+// the refinement stops at the tolerance less that allowance's share.
 //
 // Beyond the thesis (each measured in docs/results/aeb.md):
 // - leaf_precision = adaptive: a cell segment is integrated by `rule` at the tolerance it needs

@@ -24,11 +24,10 @@ using render::Composite;
 using render::next_down;
 using render::next_up;
 
-// One cell segment of the ray with what the two passes of cast_cp need.
+// One non-empty cell segment of the ray with what the two passes of cast_cp need.
 struct SegmentRecord {
   CellSegment segment;
   render::CellValues cell;
-  bool empty = false;      // every corner σ = ε = 0: I = 0 and T = 1 exactly
   double rest_upper = 0;   // certified upper bound of the intensity of this and all later
                            // segments composited (absorption lower bound, emission upper)
   long nonempty_rest = 0;  // non-empty segments from this one on
@@ -41,6 +40,10 @@ struct SegmentRecord {
 struct Collected {
   double tail_relative = 0;    // ≥ ∫ ε e^{-∫σ} from the stop to the box exit
   double tail_composited = 0;  // ≥ the same times the transparency in front of the stop
+  // From the computed path to the exact ray: the segments' position errors, the clip's
+  // uncertainty and any part of the box the traversal did not reach.
+  GeometryAllowance allowance;
+  long segments = 0;  // cell segments visited (recorded or empty)
 };
 
 // Trilinear value at cell coordinates p from 8 corners (index a + 2b + 4c).
@@ -87,14 +90,28 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
 // segments' corner-minimum bounds T̄, and the rest at most ε̄ times the path left in the box, so
 // the composited tail is ≤ T̄·ε̄·(t_exit - t). Behind opaque matter this skips the traversal,
 // the cell gathers and the bounds of every cell the ray would still cross.
+//
+// The geometry allowance is gathered on the way: each segment's end points against the exact
+// ray (PositionErrors; a segment starts at the very point where the one before it ended, the
+// traversal's continuity, so one evaluation per segment), the clip's t_error, and the piece of
+// the box between the traversal's last crossing and the box exit if rounding ended it early. A
+// stopped traversal's tail bound ε̄·(path left) holds for the exact ray too.
 Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
-                           double emission_bound, double tail_cutoff,
+                           double emission_bound, double tail_cutoff, const FieldLimits& limits,
                            std::vector<SegmentRecord>& records) {
   records.clear();
   Collected out;
+  GeometryAllowance& allowance = out.allowance;
+  allowance.limits = limits;
   const bool may_stop = std::isfinite(emission_bound);
   double front_upper = 1;
   RectTraversal walk(volume, ray);
+  allowance.slack = 2 * walk.clip().t_error;
+  const PositionErrors position(
+      walk.line(), std::max(std::fabs(walk.clip().t_enter), std::fabs(walk.clip().t_exit)),
+      volume.dims());
+  double reached = walk.clip().t_enter, eta_reached = 0;
+  bool stopped = false;
   CellSegment s;
   while (walk.next(s)) {
     if (may_stop && front_upper < 1) {
@@ -103,30 +120,37 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
       if (composited <= tail_cutoff) {
         out.tail_relative = rest;
         out.tail_composited = composited;
+        stopped = true;
         break;
       }
     }
+    const double eta_from = out.segments == 0 ? position(s.t_enter, s.cell, s.from) : eta_reached;
+    eta_reached = position(s.t_exit, s.cell, s.to);
+    allowance.add_piece(s.length(), std::max(eta_from, eta_reached));
+    reached = s.t_exit;
+    ++out.segments;
+    // An empty cell (every corner σ = ε = 0: I = 0 and T = 1 exactly along the path) is not
+    // recorded: nothing of it is integrated, bounded or composited.
+    const render::CellValues cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
+    bool any = false;
+    for (int c = 0; c < 8; ++c) any |= (cell.sigma[c] != 0) | (cell.emission[c] != 0);
+    if (!any) continue;
     SegmentRecord& r = records.emplace_back();
     r.segment = s;
-    r.cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
+    r.cell = cell;
     r.sigma_range = corner_range(r.cell.sigma);
     r.emission_range = corner_range(r.cell.emission);
-    // All corners zero ⟺ min = max = 0.
-    r.empty = r.sigma_range.lower == 0 && r.sigma_range.upper == 0 && r.emission_range.lower == 0 &&
-              r.emission_range.upper == 0;
-    if (!r.empty) {
-      piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
-                         r.transparency_upper);
-      front_upper = next_up(front_upper * r.transparency_upper);
-    }
+    piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
+                       r.transparency_upper);
+    front_upper = next_up(front_upper * r.transparency_upper);
   }
+  if (walk.hit() && !stopped && reached < walk.clip().t_exit)
+    allowance.slack = next_up(allowance.slack + next_up(walk.clip().t_exit - reached));
   double rest_upper = out.tail_relative;
   long nonempty = 0;
   for (auto it = records.rbegin(); it != records.rend(); ++it) {
-    if (!it->empty) {
-      rest_upper = next_up(it->intensity_upper + next_up(it->transparency_upper * rest_upper));
-      ++nonempty;
-    }
+    rest_upper = next_up(it->intensity_upper + next_up(it->transparency_upper * rest_upper));
+    ++nonempty;
     it->rest_upper = rest_upper;
     it->nonempty_rest = nonempty;
   }
@@ -138,7 +162,6 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
 double rest_estimate(const std::vector<SegmentRecord>& records, std::size_t k) {
   double intensity = 0, transparency = 1;
   for (std::size_t j = k; j < records.size(); ++j) {
-    if (records[j].empty) continue;
     double i = 0, t = 1;
     piece_estimate(records[j], i, t);
     intensity += transparency * i;
@@ -147,12 +170,12 @@ double rest_estimate(const std::vector<SegmentRecord>& records, std::size_t k) {
   return intensity;
 }
 
-// The volume's largest emission sample bounds the trilinear ε everywhere (an interpolant lies
-// between its corners): an image's rays share it.
-CpOptions with_emission_bound(const grid::RectVolume& volume, CpOptions options) {
-  const auto& e = volume.emission_values();
-  options.emission_bound =
-      std::min(options.emission_bound, e.empty() ? 0.0 : *std::max_element(e.begin(), e.end()));
+// The volume's largest samples bound the trilinear σ and ε everywhere (an interpolant lies
+// between its corners), and with the samples' ranges they size the geometry allowance: an
+// image's rays share them.
+CpOptions with_field_bounds(const grid::RectVolume& volume, CpOptions options) {
+  if (!options.limits) options.limits = field_limits(volume);
+  options.emission_bound = std::min(options.emission_bound, options.limits->emission_max);
   return options;
 }
 
@@ -213,22 +236,26 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   thread_local std::vector<SegmentRecord> records;
+  const FieldLimits limits = options.limits ? *options.limits : field_limits(volume);
   // A stopped traversal's tail takes at most 1/64 of δ, the segments share the rest.
-  const Collected collected =
-      collect_segments(volume, ray, options.emission_bound, options.tolerance / 64, records);
+  const Collected collected = collect_segments(volume, ray, options.emission_bound,
+                                               options.tolerance / 64, limits, records);
 
   CpResult result;
-  result.segments = static_cast<long>(records.size());
+  result.segments = collected.segments;
   Composite front;  // I = [0,0,0], T = [1,1,1]
-  // Empty segments are exact (I = 0, T = 1) and skipped, so only the others share δ. A little
-  // margin for the rounding of the compositing itself (a few ulps per segment).
+  // Empty segments are exact along the path (I = 0, T = 1) and skipped (the allowance covers
+  // the exact ray's neighbours), so only the others share δ. A little margin for the rounding
+  // of the compositing itself (a few ulps per segment), and the geometry allowance's share
+  // (~1e-13 of the ray's intensity bound; where it would take most of δ the clip's uncertainty
+  // cannot be met anyway, and the segments keep the whole budget).
   const long nonempty = records.empty() ? 0 : records.front().nonempty_rest;
-  const double budget = nonempty == 0 ? 0
-                                      : (options.tolerance - collected.tail_composited) *
-                                            (1 - 1e-9) / static_cast<double>(nonempty);
+  const double available = (options.tolerance - collected.tail_composited) * (1 - 1e-9);
+  const double shared = collected.allowance.budget(
+      available, records.empty() ? collected.tail_relative : records.front().rest_upper);
+  const double budget = nonempty == 0 ? 0 : shared / static_cast<double>(nonempty);
   for (std::size_t k = 0; k < records.size(); ++k) {
     const SegmentRecord& r = records[k];
-    if (r.empty) continue;
     const double t_front_upper = front.transparency.upper;
     const double remaining_budget = budget * static_cast<double>(r.nonempty_rest);
     const double rest_bound = next_up(t_front_upper * r.rest_upper);
@@ -262,6 +289,7 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     front.transparency.lower = 0;
     result.terminated_early = true;
   }
+  front = collected.allowance.widen(front);
   result.intensity = front.intensity;
   result.transparency = front.transparency;
   // The estimate is reported inside its certified interval.
@@ -276,7 +304,7 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
 PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options) {
   ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
   PcResult result;
-  const BoxClip clip = clip_to_volume(volume, ray);
+  const BoxClip clip = clip_to_volume_uncertified(volume, ray);
   if (!clip.hit) return result;
   const Eigen::Vector3d grid_origin = volume.to_grid(ray.origin);
   const Eigen::Vector3d grid_direction =
@@ -295,7 +323,7 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
   render::Image image(width, height);
   render::CertifiedLayers layers(image);
   std::vector<CpResult> results(image.pixel_count());
-  const CpOptions with_bound = with_emission_bound(volume, options);
+  const CpOptions with_bound = with_field_bounds(volume, options);
   render::for_each_pixel(width, height, show_progress, "cp render", [&](int x, int y) {
     results[image.index(x, y)] = cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound);
   });
@@ -329,7 +357,7 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
   // is then within about 1% of the pixel's true intensity, so δ is at most ~1% tighter than asked).
   const double coarse_step = volume.spacing().minCoeff();
   const render::Image coarse = render_pc(volume, camera, width, height, PcOptions{coarse_step});
-  const CpOptions bound = with_emission_bound(volume, CpOptions{1.0, rule});
+  const CpOptions bound = with_field_bounds(volume, CpOptions{1.0, rule});
   return render::anchored_tolerance(
       coarse, camera, relative,
       [&](const render::Ray& ray, double quick) {

@@ -2,7 +2,9 @@
 // - `cp`, controlled precision: the ray is cut into cell segments by the traversal, each
 //   segment integrated with certified bounds (render::integrate_segment) to a tolerance chosen so
 //   the composited ray interval is at most `tolerance` wide, composited front to back in
-//   interval arithmetic.
+//   interval arithmetic, then widened by the traversal's geometry allowance, so the interval
+//   contains the integral along the exact ray (origin + t·direction over its exact part in the
+//   box), rounding of the crossings, clip and world-to-grid conversion included.
 // - `pc`, the uncertified piecewise-constant marcher every user knows: fixed world step S,
 //   trilinear σ, ε at each step's midpoint, per step (ε/σ)(1 − e^{−σS}), composited front to
 //   back. The baseline cp is measured against.
@@ -12,8 +14,10 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "recon/grid/rect_volume.h"
+#include "recon/rect_traversal.h"
 #include "render/camera.h"
 #include "render/compositing.h"
 #include "render/image.h"
@@ -29,6 +33,12 @@ struct CpOptions {
   // left is ≤ tolerance/64, and that tail is enclosed by [0, that product] (render_cp sets it
   // from the volume's samples). It must be a true bound: the result's rigor rests on it.
   double emission_bound = std::numeric_limits<double>::infinity();
+  // The data's bounds and Lipschitz constants for the geometry allowance, which makes the
+  // interval hold the exact ray's integral, not only the rounded traversal path's
+  // (recon/rect_traversal.h). Unset: cast_cp computes them itself, one pass over the volume per
+  // call (render_cp and relative_tolerance set them once per image). Like emission_bound, they
+  // must be true bounds.
+  std::optional<FieldLimits> limits = std::nullopt;
 };
 
 struct CpResult {

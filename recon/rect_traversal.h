@@ -18,6 +18,12 @@
 // Entry and exit points are in the cell's own coordinates [0,1]^3. On the crossed face the
 // coordinate is exactly 0 or 1, and each segment starts exactly where the previous one ended, so
 // the segments form one continuous path (in world space) whatever the rounding of the others.
+//
+// That path is not the exact ray: its points differ from origin + t·direction by rounding (the
+// world-to-grid conversion, the accumulated crossings, clamping into the cell), and the clip's
+// t_enter, t_exit differ from the exact box crossings. GridLine and position_error bound the
+// first, BoxClip::t_error the second, and GeometryAllowance turns both into a widening of a
+// certified interval of the path's integral, so that it contains the exact ray's (see there).
 #pragma once
 
 #include <Eigen/Core>
@@ -27,19 +33,138 @@
 
 #include "recon/grid/rect_volume.h"
 #include "render/camera.h"
+#include "render/compositing.h"
 
 namespace echo4d::recon {
 
-// The part of the ray inside the volume's box: t in [t_enter, t_exit].
+// The ray in grid coordinates, g(t) = g0 + t·dg, and per axis bounds of |g0 − g0*| and
+// |dg − dg*| against the exact g0* = (origin − volume origin)/spacing and
+// dg* = direction/(|direction|·spacing) (the Ray contract: t is world length along the unit
+// direction, so a direction a few ulps off unit length counts as rounding too). Zero where the
+// conversion is exact (checked by error-free transformations), so a ray that lies exactly in a
+// grid plane is known to. Along an axis the ray does not move along (dg = 0 exactly, as then
+// dg* = 0), whether the exact ray lies in the box's slab is decided exactly from the world
+// values; if it does, g0 is clamped into the slab (towards g0*, so g0_error still holds), and if
+// not, `outside` is set: the ray certainly misses.
+struct GridLine {
+  Eigen::Vector3d g0 = Eigen::Vector3d::Zero();
+  Eigen::Vector3d dg = Eigen::Vector3d::Zero();
+  Eigen::Vector3d g0_error = Eigen::Vector3d::Zero();
+  Eigen::Vector3d dg_error = Eigen::Vector3d::Zero();
+  bool outside = false;
+};
+
+// Requires a finite, non-zero direction (checked).
+GridLine grid_line(const grid::RectVolume& volume, const render::Ray& ray);
+
+// A rigorous bound (grid units, summed over the axes: the l1 distance) of the distance between
+// the point cell + p and the exact ray's point g0* + t·dg* (the computed g(t), the rounding of
+// computing it, and GridLine's errors). p is in cell coordinates.
+double position_error(const GridLine& line, double t, const std::array<int, 3>& cell,
+                      const Eigen::Vector3d& p);
+
+// position_error for the many points of one ray's traversal, cheaper: the terms that do not
+// depend on the point (GridLine's errors, and the rounding of computing g(t), each at most u of
+// a result bounded by |g0| + R·|dg| + n for |t| <= R and cells of a volume of n samples per axis)
+// are bounded once per ray, leaving per point the computed difference itself.
+class PositionErrors {
+ public:
+  PositionErrors(const GridLine& line, double reach, const std::array<int, 3>& dims);
+  double operator()(double t, const std::array<int, 3>& cell, const Eigen::Vector3d& p) const {
+    double sum = 0;
+    for (int a = 0; a < 3; ++a)
+      sum += std::fabs(((line_.g0[a] + t * line_.dg[a]) - cell[a]) - p[a]);
+    // (1 + 2^-50) covers u of the last difference and the sum's own rounding.
+    return sum * (1 + 0x1p-50) + constant_;
+  }
+
+ private:
+  GridLine line_;
+  double constant_ = 0;
+};
+
+// The part of the ray inside the volume's box: t in [t_enter, t_exit]. `t_error` bounds
+// |computed − exact| of t_enter and of t_exit (a posteriori: how far the exact ray's point at the
+// computed crossing is from the face, over its speed across the face); larger for rays nearly
+// parallel to a face. A miss within rounding of a hit could pass through a sliver of length at
+// most 2·t_error (0 when the miss is certain).
 struct BoxClip {
   bool hit = false;
   double t_enter = 0;
   double t_exit = 0;
+  double t_error = 0;
 };
 
 // Clips the ray (t >= 0) to the closed box of the volume. A ray that only touches the box
 // (zero length inside) misses. Requires a finite, non-zero direction (checked).
 BoxClip clip_to_volume(const grid::RectVolume& volume, const render::Ray& ray);
+BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line);
+// The same part without t_error (0) nor GridLine's error analysis, for uncertified casters (pc):
+// the computed slab test alone, as cheap as it ever was.
+BoxClip clip_to_volume_uncertified(const grid::RectVolume& volume, const render::Ray& ray);
+
+// What the geometry allowance needs to know of the data: bounds of σ and ε over the volume, and
+// Lipschitz constants per grid unit in the l1 norm, |f(x) − f(y)| ≤ L·Σ_a |x_a − y_a|. For the
+// piecewise trilinear field any bound of the differences between neighbouring samples will do
+// (the derivative along an axis interpolates the cell's edge differences); points just outside
+// the box see the field extended by clamping onto it, which keeps both.
+struct FieldLimits {
+  double sigma_max = 0, emission_max = 0;
+  double sigma_lipschitz = 0, emission_lipschitz = 0;
+};
+
+// From the samples (one pass over the volume; samples are >= 0): the largest samples, and the
+// ranges max − min as Lipschitz constants.
+FieldLimits field_limits(const grid::RectVolume& volume);
+
+// What separates a certified interval of the integral along a computed path from the exact
+// ray's. The path is a chain of straight pieces, each in one cell, piece k integrated over
+// parameter length ℓ̃_k = fl(t1 − t0) from a point within η_k (l1, grid units) of the exact ray's
+// point at t0 to one within η_k of the exact point at t1. With ℓ* = t1 − t0 (|ℓ̃ − ℓ*| ≤ Δℓ =
+// 2^-52·ℓ̃) and both paths parametrised by the fraction λ ∈ [0,1] (the two points at λ are within
+// η: each path is affine in λ and a norm is convex), σ̄, ε̄, L_σ, L_ε the FieldLimits:
+//   τ = ℓ·∫σ dλ:             |τ̃ − τ*| ≤ Δτ = Δℓ·σ̄ + ℓ*·L_σ·η, and likewise for every prefix;
+//   I = ℓ·∫ε·e^{−τ(λ)} dλ:  |Ĩ − I*| ≤ ΔI = Δℓ·ε̄ + ℓ*·L_ε·η + ℓ*·ε̄·Δτ
+// (splitting ℓ̃∫ε̃ẽ − ℓ*∫εe into (ℓ̃−ℓ*)∫ε̃ẽ + ℓ*∫(ε̃−ε)ẽ + ℓ*∫ε(ẽ−e), |ẽ−e| ≤ |τ̃−τ| as
+// e^{−x} is 1-Lipschitz on x >= 0). Over the ray, with A = ΣΔI_k and B = ΣΔτ_k, every front
+// transparency of the exact ray is within e^{±B} of the path's, so
+//   I* ∈ [(I_lo − A)·e^{−B}, (I_hi + A)·e^{B}],  T* ∈ [T_lo·e^{−B}, T_hi·e^{B}].
+// The clip: the exact ray's part in the box may be longer or shorter than the path's by front
+// and back slivers of total length s (`slack`); a sliver adds at most ε̄·s and changes the
+// attenuation of the rest by a factor within e^{±σ̄·s}, so also
+//   I* ∈ [I_lo·e^{−σ̄s} − ε̄s, I_hi·e^{σ̄s} + ε̄s],  T* ∈ [T_lo·e^{−σ̄s}, T_hi·e^{σ̄s}].
+// widen() applies both. For rays a few ulps off their path all terms are ~1e-15 of the ray's
+// intensity scale, and exactly 0 where there is nothing to widen (an empty volume stays exactly
+// I = 0, T = 1).
+class GeometryAllowance {
+ public:
+  FieldLimits limits;
+  double slack = 0;  // s
+
+  // Accounts for one piece of computed length `length` whose end points are within `eta` of
+  // the exact ray's (position_error). The terms only grow when pieces are merged (ΔI has
+  // ℓ·Δτ(ℓ)), so one call for a whole path of total length Σℓ̃ and a common η covers any
+  // partition of it.
+  void add_piece(double length, double eta);
+  // How much widen() can add to the width of an intensity interval whose upper end is at most
+  // `intensity_upper` (not rounded: for budgets, which keep their own margin).
+  double width_estimate(double intensity_upper) const;
+  // The part of `tolerance` an integration may use so that widen() keeps the interval within
+  // it: tolerance less width_estimate (at intensity_upper + tolerance) and widen's own rounding;
+  // all of it where widen changes nothing, and also where the allowance would take over half
+  // (a clip too uncertain for the tolerance: it cannot be met either way).
+  double budget(double tolerance, double intensity_upper) const;
+  render::Composite widen(const render::Composite& c) const;
+
+  double intensity() const;  // A (before widen's margin for its own summation)
+  double depth() const;      // B
+  double length() const { return sum_l_; }
+
+ private:
+  // A and B are linear in these sums over the pieces (ℓ̃ and η each piece's): Σℓ̃, Σℓ̃η, Σℓ̃²,
+  // Σℓ̃²η, so a piece costs four additions. Σℓ̃ also caps the result: I* <= ε̄·(Σℓ̃ + s).
+  double sum_l_ = 0, sum_l_eta_ = 0, sum_l2_ = 0, sum_l2_eta_ = 0;
+};
 
 struct CellSegment {
   std::array<int, 3> cell{0, 0, 0};
@@ -61,10 +186,12 @@ class RectTraversal {
 
   bool hit() const { return clip_.hit; }
   const BoxClip& clip() const { return clip_; }
+  const GridLine& line() const { return line_; }
   // Fills the next non-empty segment; false when the ray has left the volume.
   bool next(CellSegment& segment);
 
  private:
+  GridLine line_;
   BoxClip clip_;
   bool done_ = true;
   double t_ = 0;                    // where the next segment starts
@@ -73,8 +200,6 @@ class RectTraversal {
   std::array<int, 3> last_cell_{};  // cells()-1 per axis
   Eigen::Vector3d t_next_;          // t of the next plane crossing per axis (+inf if none)
   Eigen::Vector3d t_delta_;         // t between successive crossings per axis (+inf if none)
-  Eigen::Vector3d grid_origin_;     // ray origin in grid coordinates
-  Eigen::Vector3d grid_direction_;  // d(grid coordinates)/dt
   Eigen::Vector3d from_;            // entry point of the current cell (cell coordinates)
 };
 

@@ -73,8 +73,32 @@ def speed_table(data, rel, speed):
         extra = ""
         if "certified_half_width_grey" in r:
             extra = f" (certified ±{r['certified_half_width_grey']:.2f})"
+        if "displayed_max_grey" in r:
+            extra = (f" (frame buffer: max {r['displayed_max_grey']:.1f}, "
+                     f"99th {r['displayed_p99_grey']:.1f})")
         L.append(f"| {r['method']} | {param} {r[param]:g}{extra} | {r['seconds']:.2f} | "
                  f"{r['max_grey']:.2f} | {r['p99_grey']:.3f} | {r['pixels_above_1_grey']} |")
+    vtk_runs = [r for r in runs if r["method"] == "vtk"]
+    pieces = speed.get("vtk_multi_piece_space_leaping")
+    if vtk_runs and "display_model_steps" in vtk_runs[0]:
+        L += ["", "VTK rows: the error of the mapper's own 15-bit ray-cast image; in brackets the "
+              "error of the 8-bit frame buffer it displays. The frame buffer matched the "
+              "display model (the ray-cast image magnified by N/(N−1), bilinear, 8 bits) to "
+              f"within {max(r['display_model_steps'] for r in vtk_runs)} 8-bit step(s) at every "
+              "sample distance, against up to "
+              f"{max(r['identity_model_steps'] for r in vtk_runs)} steps for one texel per "
+              "pixel; the space-leaping table built in one piece had "
+              f"{max(r['wrongly_empty_blocks'] for r in vtk_runs)} blocks with matter flagged "
+              "empty after every render."]
+    if pieces:
+        L += ["", f"The same VTK at d = {pieces['sample_distance']:g} with its space-leaping "
+              "table built in pieces, one per thread (two; image filters without SMP, as in the "
+              f"fixed set-up): {pieces['wrongly_empty_blocks']} of "
+              f"{pieces['blocks_with_matter']} blocks with matter flagged empty, error max "
+              f"{pieces['max_grey']:.1f} / 99th percentile {pieces['p99_grey']:.1f} grey "
+              f"levels (frame buffer: {pieces['displayed_max_grey']:.1f} / "
+              f"{pieces['displayed_p99_grey']:.1f}). VTK's default (SMP) build splits the table "
+              "into more pieces and is worse (section 2 above)."]
     pc_half = next(r for r in runs if r["method"] == "pc" and r["step"] == 0.5)
     cp_half = next(r for r in runs if r["method"] == "cp" and r["rel_tol"] == 0.002)
     ratio = cp_half["seconds"] / pc_half["seconds"]
@@ -128,14 +152,36 @@ def speed_table(data, rel, speed):
             + ("**echo4d faster**" if best["seconds"] < v["seconds"] else "**VTK faster**"))
     vtk_best = min(r["max_grey"] for r in runs if r["method"] == "vtk")
     ours_worst = max(r["max_grey"] for r in ours)
+    wins = sum("**echo4d faster**" in v for v in verdicts)
     L += ["- Faster than VTK at equal measured (max) error:", ""]
     L += [f"  - {v}" for v in verdicts]
+    L += ["", f"  echo4d faster at {wins} of {len(verdicts)} VTK sample distances — "
+          + ("**met**" if wins == len(verdicts) else "**NOT met**")
+          + f". VTK's max error does not fall below {vtk_best:.1f} grey levels at any sample "
+          "distance (its floor, explained above), so echo4d's more accurate runs (down to "
+          f"{min(r['max_grey'] for r in ours):.2f}) have no VTK counterpart at all."]
+    # The same at equal 99th percentile, which single edge pixels do not decide.
+    p99_wins, p99_lines = 0, []
+    for v in (r for r in runs if r["method"] == "vtk"):
+        as_good = [r for r in ours if r["p99_grey"] <= v["p99_grey"]]
+        if not as_good:
+            continue
+        best = min(as_good, key=lambda r: r["seconds"])
+        param = PARAMETERS[best["method"]]
+        faster = best["seconds"] < v["seconds"]
+        p99_wins += faster
+        p99_lines.append(f"d={v['sample_distance']:g} (99th {v['p99_grey']:.2f}, "
+                         f"{v['seconds']:.2f} s) vs {best['method']} {param} {best[param]:g} "
+                         f"(99th {best['p99_grey']:.3f}, {best['seconds']:.2f} s): "
+                         + ("echo4d faster" if faster else "VTK faster"))
+    if p99_lines:
+        L += ["", "  At equal 99th-percentile error instead: " + "; ".join(p99_lines)
+              + f" — echo4d faster at {p99_wins} of {len(p99_lines)}."]
     if vtk_best > ours_worst:
         L += ["", f"  Equal error is not reachable here: VTK's smallest max error "
               f"({vtk_best:.1f} grey levels) is above the largest of every echo4d run "
-              f"({ours_worst:.1f}) and barely changes with the sample distance, so the target "
-              "can be judged only as \"echo4d's cheapest run against VTK's\" (above): "
-              "**not met** in that sense, VTK is faster but far less accurate."]
+              f"({ours_worst:.1f}), so the target can be judged only as \"echo4d's cheapest "
+              "run against VTK's\" (above)."]
     L += [
         "",
         f"![speed against error, {variant}]({rel}/speed_{variant}.png)",
@@ -143,7 +189,8 @@ def speed_table(data, rel, speed):
         f"Images (display scale = the reference's brightest pixel): "
         f"[pc step 0.5]({rel}/speed_{variant}_pc_0.5.png), "
         f"[cp rel-tol 0.002]({rel}/speed_{variant}_cp_0.002.png), "
-        f"[VTK sample distance 0.5]({rel}/speed_{variant}_vtk_0.5.png).",
+        f"[VTK sample distance 0.5]({rel}/speed_{variant}_vtk_0.5.png) (its frame buffer: "
+        f"[displayed]({rel}/speed_{variant}_vtk_0.5_displayed.png)).",
         "",
     ]
     f, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -180,9 +227,12 @@ def speed_section(data, rel, shaded, albedo, checks):
         f"{albedo['reference']['widest_error_grey']:.3f} grey levels wide, "
         f"{shaded['reference']['seconds']:.1f} resp. {albedo['reference']['seconds']:.1f} s). "
         "Error = |pixel − reference estimate| in grey levels, largest and 99th percentile over "
-        "all pixels. Every time is the faster of two runs. cp times include the certified brightest-pixel pass of `--rel-tol`. VTK "
-        "times: the faster of the second and third `Render()` at that sample distance (the "
-        "first, which builds VTK's tables, is not counted), 8-bit read-back through vtkWindowToImageFilter.",
+        "all pixels. Every time is the faster of two runs. cp times include the certified "
+        "brightest-pixel pass of `--rel-tol`. VTK times: the faster of the second and third "
+        "`Render()` at that sample distance (the first, which builds VTK's tables, is not "
+        "counted). VTK's error is measured on the mapper's own 15-bit ray-cast image "
+        "(`GetRayCastImage()`), the error of the 8-bit frame buffer it displays is given in "
+        "brackets (why they differ: below).",
         "",
         "### How VTK is made to evaluate the same σ, ε model",
         "",
@@ -193,43 +243,113 @@ def speed_section(data, rel, shaded, albedo, checks):
         "- component 0 = ε/σ (the radiance of an opaque layer), colour function a grey ramp "
         "0 → 1 (identity; ε/σ ≤ 1 here, so nothing is clamped and VTK's pixel value is the "
         "intensity itself). Where σ = 0 (in this phantom only where ε = 0 too) the ratio does "
-        "not enter the model; such samples take the mean ratio of their absorbing "
-        "6-neighbours, because 0 there would make VTK's interpolated ratio fall to 0 across "
-        "every cell at the edge of matter (emission ∝ fraction² instead of ∝ fraction), which "
-        "cost grazing rays along the body's surface 20–40 grey levels in a first run;",
+        "not enter the model; such samples take the mean ratio of the absorbing samples in "
+        "their 3×3×3 neighbourhood, i.e. of every sample they share a cell with, so that a "
+        "constant ratio stays constant in every cell that holds matter (0 there would make "
+        "VTK's interpolated ratio fall towards 0 across the cells at the edge of matter);",
         "- component 1 = σ, scalar opacity α(σ) = 1 − exp(−σ·u) on 512 piecewise-linear nodes, "
         "with `ScalarOpacityUnitDistance` u = 1. VTK corrects opacity to its sample distance d "
         "as 1 − (1 − α)^(d/u) = 1 − exp(−σ·d), so each sample composites "
         "(ε/σ)·(1 − e^{−σd}) front to back with pre-multiplied alpha: exactly pc's step term;",
         "- linear interpolation, no shading, no gradient opacity, `AutoAdjustSampleDistances` "
         "off, image sample distance 1, the same perspective camera (eye, focal point, up, "
-        "vertical view angle), black background.",
+        "vertical view angle; VTK casts through pixel centres as echo4d does), black "
+        "background;",
+        "- VTK's space-leaping table built in one piece (image filters without SMP, one thread "
+        "for the first render, which builds it; the ray casting itself runs on all threads), "
+        "checked after every render against the data (see 2. below).",
         "",
         "Check against the closed form (constant cube 64³, ε = σ/2, centre ray through 63 "
-        f"units, sample distance {checks['sample_distance']:g}): "
-        + ", ".join(f"σ = {c['sigma']:g}: VTK {c['vtk']:.4f} vs exact {c['exact']:.4f}"
-                    for c in checks["cases"])
-        + " — each within one step of VTK's 8-bit output (1/255 = 0.0039).",
+        f"units, sample distance {checks['sample_distance']:g}; VTK's ray-cast image, frame "
+        "buffer in brackets): "
+        + ", ".join(f"σ = {c['sigma']:g}: VTK {c['vtk']:.4f} ({c.get('vtk_displayed', c['vtk']):.4f}) "
+                    f"vs exact {c['exact']:.4f}" for c in checks["cases"])
+        + f" — within {255 * max(abs(c['vtk'] - c['exact']) for c in checks['cases']):.2f} grey "
+        "levels (the fixed-point effects listed below; a constant cube has a zero-width σ "
+        "range, so it cannot show the table quantisation, the space-leaping table or the "
+        "display step).",
         "",
-        "What still differs: VTK interpolates ε/σ trilinearly instead of ε and σ separately. "
-        "In the shaded variant this is a different model at the bone surface: σ rises from "
-        "0.01 to 6 within one voxel and the surface becomes opaque early in that voxel, where "
-        "the interpolated ε/σ is still close to tissue's 0.2 while the model's ε/σ is already "
-        "the bone's shade — so VTK's bone is darker by tens of grey levels at every sample "
-        "distance (the classic pre-/post-classification colour problem; VTK offers no way to "
-        "divide interpolated ε by interpolated σ). In the albedo variant ε/σ is constant, so "
-        "this difference vanishes and VTK evaluates the same model — yet a residual error of "
-        "tens of grey levels (99th percentile in the table below) remains that does not shrink "
-        "with the sample distance: VTK's soft-tissue halo between the bone ring and the body's "
-        "edge comes out darker (less opacity or emission along long, grazing tissue paths) "
-        "and the bone silhouettes differ; I have not "
-        "identified its cause (candidates: where VTK places each pixel's ray, its fixed-point "
-        "opacity accumulation, its early ray termination; the constant-cube check above rules "
-        "out the transfer-function mapping itself). Left in both: α(σ) is "
-        "piecewise linear between 512 nodes and both functions are tabulated by the mapper "
-        "(scalars quantised into its lookup tables, 15-bit fixed-point colour and opacity); it "
-        "stops a ray near full opacity; and its frame buffer is read back at 8 bits per "
-        "channel, so its error cannot go below about 0.5 grey level at any sample distance.",
+        "### Why VTK differed by tens of grey levels in the albedo variant, and what changed",
+        "",
+        "The previous version of this report found VTK 96 grey levels off at most and 65 at the "
+        "99th percentile in the albedo variant (where VTK's model is exactly pc's), at every "
+        "sample distance. Experiments on the phantom at 64³, 128³ and 256³ (scratch programs, not in "
+        "the repository: a pixel-by-pixel comparison of VTK's frame buffer, VTK's own 15-bit "
+        "image, pc at VTK's sample distance and cp; single rays of VTK obtained with the "
+        "mapper's `ComputeRayInfo()` and replayed in double precision; an emulation of VTK's "
+        "fixed-point loop, the macros of `vtkFixedPointVolumeRayCastHelper.h` with the mapper's "
+        "own tables, which reproduces VTK's pixels exactly) found three set-up problems, two of "
+        "them VTK behaviours that no transfer function can avoid:",
+        "",
+        "1. **The frame buffer is a resampled image.** VTK's 15-bit ray-cast image agreed with "
+        "cp to 3.4 grey levels (99th percentile, 64³) where the frame buffer was 32 off, with "
+        "opposite-signed rims on every edge, all displaced away from the image centre. "
+        "`vtkOpenGLRayCastImageDisplayHelper` draws the image as a texture whose coordinates "
+        "run from the centre of the first texel to the centre of the last (N texels) over a "
+        "quad covering the N pixels' outer edges: the image is magnified by N/(N−1) and "
+        "resampled bilinearly, so steep bone edges move by up to half a pixel — tens of grey "
+        "levels there, at every sample distance. Verified: predicting the frame buffer from "
+        "the ray-cast image with exactly that mapping reproduces it to one 8-bit step in every "
+        "run (the VTK notes under each table). Changed: the error is measured on the mapper's "
+        "image (what VTK's ray caster computed); the frame buffer's error is still reported.",
+        "2. **VTK 9.1's space-leaping table skips tissue.** In a replayed ray (a grazing ray "
+        "at the body's edge, 64³) VTK's own samples gave 0.1060 in double precision, like cp, "
+        "while VTK returned 0.0708; the emulation matched VTK only with VTK's space-leaping "
+        "check included, which skipped samples of tissue (σ = 0.01). Checking every 4³ block's "
+        "flag against the data: 47 of the 2306 blocks holding matter were flagged empty at 64³, "
+        "25528 of 122647 (21 %) at 256³; at 64³ all in the two slabs of blocks just past the "
+        "middle of the volume in z, where the second of the pieces in which "
+        "`vtkVolumeRayCastSpaceLeapingImageFilter` computes the table begins. That filter's "
+        "source (as read in the Kitware/VTK repository) offsets each piece's data pointer by "
+        "`ComputeOffset(inExt, wholeExt, nComponents)` with nComponents = 1 for dependent "
+        "components although every sample holds two values, so the pieces after the first "
+        "read the wrong samples; the wrongly empty blocks lie at the body's surface, which is "
+        "the darker soft-tissue halo. Built in one piece, no block is "
+        "wrong (checked after every render). In a scratch run at 256³ and d = 0.5 (albedo) "
+        "with VTK's default build and the old set-up, the frame buffer was 96.0 grey levels off "
+        "at most and 65.5 at the 99th percentile, the previous report's numbers; VTK's own "
+        "image was about 70 off at the 99th percentile with the default build and 1.4 with the "
+        "one-piece build. Each albedo and shaded table below is followed by a run with the "
+        "table built in two pieces.",
+        "3. **The ratio at the edge of matter.** Filling σ = 0 samples only from their 6 face "
+        "neighbours left the diagonal corners of cells at the edge of matter at ratio 0: a ray "
+        "along the spine's surface where it leaves the body lost 69 grey levels (64³). Now "
+        "every sample sharing a cell with matter gets a ratio (3×3×3 neighbourhood).",
+        "",
+        "Ruled out on the way: the ray placement (VTK's ray for a pixel starts within about "
+        "0.002 voxels of echo4d's ray and deviates by 3·10⁻⁵ rad; pixel centres, vertical view "
+        "angle), the camera's clipping range (the whole volume lies inside it), the "
+        "transfer-function mapping (VTK's per-sample opacity is 32767·(1 − e^{−σd}) up to its "
+        "σ truncation and 15-bit rounding, below), early ray termination as a cause of tens of "
+        "grey levels (it costs at most 255/32767 of the pixel) and gamma (no gamma: the frame buffer is "
+        "the texture value × 2 exactly).",
+        "",
+        "What still differs is inherent to VTK's fixed-point caster. Splitting the remaining "
+        "albedo error with the emulation (128³ at 256², sample distance 1 / 0.5 / 0.1; 99th "
+        "percentile, largest in brackets): fixed-point compositing and early termination "
+        "1.1 / 1.4 / 3.9 (2.0 / 1.9 / 4.5) grey levels — every composited term is rounded up "
+        "(+0.5/32767 per sample on average, so tissue gets brighter as d shrinks) and a ray "
+        "stops when 255/32767 of transparency is left (bone darker); the 15-bit tables "
+        "0.9 / 0.8 / 2.1 (0.9 / 0.8 / 2.2) — σ is truncated to its table index (tissue's "
+        "σ = 0.01 becomes 54·6.01/32767 = 0.0099, −1 %) and α is rounded to 15 bits, which is "
+        "relatively coarser for the small α of short steps; the sample lattice, anchored at the "
+        "near clipping plane instead of the box entry, and the clipping of each ray 0.01 voxel "
+        "plus 0.1 % of its length inside the box: 0.1 / 0.1 / 0.2 (20.5 / 3.3 / 5.0), at matter "
+        "cut by the box faces (the spine's ends). So VTK's error does not go below about one "
+        "grey level at the 99th percentile and a few at the most, and the fixed-point part "
+        "grows with the number of samples per ray: at 256³ a smaller sample distance makes VTK "
+        "less accurate, not more (albedo table). In the shaded "
+        "variant VTK also interpolates ε/σ trilinearly instead of ε and σ separately, a "
+        "different model at the bone surface: σ rises from 0.01 to 6 within one voxel and the "
+        "surface becomes opaque early in that voxel, where the interpolated ε/σ is still close "
+        "to tissue's 0.2 while the model's ε/σ is already the bone's shade, so VTK's bone is "
+        "darker there at every sample distance (the pre-/post-classification colour problem; "
+        "VTK offers no way to divide interpolated ε by interpolated σ). Verified with the "
+        "emulation (shaded, 128³ at 256², d = 0.5): VTK's own samples with ε/σ taken as "
+        "interpolated ε over interpolated σ instead of the interpolated ratio agree with cp to "
+        "0.30 grey levels at the 99th percentile (2.8 at most), against 61.7 (99.1) with the "
+        "interpolated ratio, so in the shaded variant this model difference is nearly all of "
+        "VTK's error and the fixes above change little there.",
         "",
         "### Shaded variant",
         "",

@@ -5,11 +5,9 @@
 // missing rays; images that do not depend on the thread count; progressive passes that stay
 // certified and end at the requested relative tolerance.
 //
-// Slack against the reference: the certified value is the integral along the ray as cut by the
-// floating-point plane crossings (end points clamped into cells, as cp does), while the
-// reference integrates the exact line. The two differ by position rounding, O(1e-16) relative
-// per cell; kGeometrySlack (1e-12 relative) covers that with room and is far below every
-// tolerance tested here (>= 1e-8).
+// No slack against the reference: every interval (intermediate ones too) must contain the
+// integral along the exact ray, which AEB and FTB certify by widening their path bounds with the
+// geometry allowance (recon/rect_traversal.h); the long-double reference is exact to ~1e-19.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -28,7 +26,6 @@ namespace echo4d::recon {
 namespace {
 
 constexpr unsigned kSeed = 31337u;
-constexpr double kGeometrySlack = 1e-12;
 
 double uniform(std::mt19937& rng, double lo, double hi) {
   return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
@@ -190,19 +187,16 @@ std::vector<Variant> variants() {
 BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
                           const testing::RefIntegral& ref, double tolerance, const Variant& variant,
                           const std::string& where, int& checked_steps) {
-  const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
   int step = 0;
   const BracketObserver observer = [&](const render::Composite& c) {
     ++step;
     ++checked_steps;
-    ASSERT_LE(c.intensity.lower, ref.intensity + slack) << where << " step " << step;
-    ASSERT_GE(c.intensity.upper, ref.intensity - slack) << where << " step " << step;
+    ASSERT_LE(c.intensity.lower, ref.intensity) << where << " step " << step;
+    ASSERT_GE(c.intensity.upper, ref.intensity) << where << " step " << step;
     ASSERT_LE(c.intensity.lower, c.intensity.upper) << where;
     if (!variant.ftb) {
-      ASSERT_LE(c.transparency.lower, ref.transparency + kGeometrySlack)
-          << where << " step " << step;
-      ASSERT_GE(c.transparency.upper, ref.transparency - kGeometrySlack)
-          << where << " step " << step;
+      ASSERT_LE(c.transparency.lower, ref.transparency) << where << " step " << step;
+      ASSERT_GE(c.transparency.upper, ref.transparency) << where << " step " << step;
     }
   };
   if (variant.ftb) {
@@ -242,7 +236,6 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
       rng, [](std::mt19937& r) { return random_volume(r); },
       [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
           const testing::RefIntegral& ref, double tolerance) {
-        const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
         for (const Variant& variant : all) {
           const std::string where =
               "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) + " ray " +
@@ -252,8 +245,8 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
               run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
           ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol "
                                   << tolerance;
-          ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
-          ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
+          ASSERT_LE(result.intensity.lower, ref.intensity) << where;
+          ASSERT_GE(result.intensity.upper, ref.intensity) << where;
           ASSERT_LE(result.intensity.lower, result.intensity.estimate) << where;
           ASSERT_LE(result.intensity.estimate, result.intensity.upper) << where;
           if (kind == RayKind::missing) {
@@ -312,7 +305,6 @@ TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
       rng, [](std::mt19937& r) { return near_affine_volume(r); },
       [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
           const testing::RefIntegral& ref, double tolerance) {
-        const long double slack = kGeometrySlack * (1 + std::fabs(ref.intensity));
         for (const Variant& variant : all) {
           const std::string where =
               "seed " + std::to_string(kSeed + 6) + " trial " + std::to_string(trial) + " ray " +
@@ -321,8 +313,8 @@ TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
           const BracketResult result =
               run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
           ASSERT_TRUE(result.met) << where;
-          ASSERT_LE(result.intensity.lower, ref.intensity + slack) << where;
-          ASSERT_GE(result.intensity.upper, ref.intensity - slack) << where;
+          ASSERT_LE(result.intensity.lower, ref.intensity) << where;
+          ASSERT_GE(result.intensity.upper, ref.intensity) << where;
         }
         // The initial interval (one segment through the root) with and without the models.
         if (kind == RayKind::missing) return;
@@ -355,11 +347,10 @@ TEST(Aeb, AgreesWithFtbAndCp) {
     const std::string where =
         "seed " + std::to_string(kSeed + 1) + " trial " + std::to_string(trial);
     ASSERT_TRUE(aeb.met && ftb.met && cp.met) << where;
-    const double slack = kGeometrySlack * (1 + cp.intensity.upper);
     for (const render::Amended& a : {aeb.intensity, ftb.intensity}) {
-      EXPECT_LE(a.lower, cp.intensity.upper + slack) << where;
-      EXPECT_GE(a.upper, cp.intensity.lower - slack) << where;
-      EXPECT_NEAR(a.estimate, cp.intensity.estimate, 2 * tolerance + slack) << where;
+      EXPECT_LE(a.lower, cp.intensity.upper) << where;
+      EXPECT_GE(a.upper, cp.intensity.lower) << where;
+      EXPECT_NEAR(a.estimate, cp.intensity.estimate, 2 * tolerance) << where;
     }
   }
 }
@@ -375,9 +366,10 @@ TEST(Aeb, ConstantVolumeClosedForm) {
     for (double& e : v.emission_values()) e = emission;
     const RectHierarchy h(v);
     const render::Ray ray = random_ray(rng, v, RayKind::through);
-    const BoxClip clip = clip_to_volume(v, ray);
-    if (!clip.hit) continue;
-    const long double length = clip.t_exit - clip.t_enter;
+    // The chord of the exact ray, from the independent long-double crossings.
+    const testing::RefRay cells = testing::reference_cells(v, ray);
+    if (!cells.hit) continue;
+    const long double length = cells.t_exit - cells.t_enter;
     const long double exact =
         sigma == 0 ? emission * length : emission / sigma * -std::expm1(-sigma * length);
     for (double tolerance : {1e-1, 1e-6, 1e-10}) {
@@ -385,10 +377,8 @@ TEST(Aeb, ConstantVolumeClosedForm) {
       options.tolerance = tolerance;
       const BracketResult r = cast_aeb(h, ray, options);
       EXPECT_TRUE(r.met);
-      EXPECT_LE(r.intensity.lower, exact + 1e-12 * exact)
-          << "trial " << trial << " tol " << tolerance;
-      EXPECT_GE(r.intensity.upper, exact - 1e-12 * exact)
-          << "trial " << trial << " tol " << tolerance;
+      EXPECT_LE(r.intensity.lower, exact) << "trial " << trial << " tol " << tolerance;
+      EXPECT_GE(r.intensity.upper, exact) << "trial " << trial << " tol " << tolerance;
     }
     // A constant field is bounded exactly by PCB at the root: no quadrature at all.
     AebOptions loose;
@@ -459,9 +449,8 @@ TEST(Aeb, PatternReuseKeepsBounds) {
       for (int x = 0; x < 12; x += 2) {
         const testing::RefIntegral ref =
             testing::reference_integral(v, camera.pixel_ray(x, y, 12, 12));
-        const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
-        EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "trial " << trial;
-        EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "trial " << trial;
+        EXPECT_LE(image.at("lower", x, y), ref.intensity) << "trial " << trial;
+        EXPECT_GE(image.at("upper", x, y), ref.intensity) << "trial " << trial;
       }
   }
 }
@@ -504,10 +493,8 @@ TEST(Aeb, ProgressiveResumeIsCertifiedAndThreadIndependent) {
                 for (int x = 0; x < kW; x += 2) {
                   const testing::RefIntegral ref =
                       testing::reference_integral(v, camera.pixel_ray(x, y, kW, kH));
-                  const double slack =
-                      kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
-                  EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << where;
-                  EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << where;
+                  EXPECT_LE(image.at("lower", x, y), ref.intensity) << where;
+                  EXPECT_GE(image.at("upper", x, y), ref.intensity) << where;
                   EXPECT_LE(image.at("error", x, y), tolerance * (1 + 1e-6)) << where;
                 }
               return true;
@@ -548,9 +535,8 @@ TEST(Aeb, ProgressivePassesStayCertifiedAndTighten) {
           for (int x = 0; x < 10; x += 3) {
             const testing::RefIntegral ref =
                 testing::reference_integral(v, camera.pixel_ray(x, y, 10, 10));
-            const double slack = kGeometrySlack * (1 + static_cast<double>(ref.intensity)) + 1e-30;
-            EXPECT_LE(image.at("lower", x, y), ref.intensity + slack) << "pass " << pass;
-            EXPECT_GE(image.at("upper", x, y), ref.intensity - slack) << "pass " << pass;
+            EXPECT_LE(image.at("lower", x, y), ref.intensity) << "pass " << pass;
+            EXPECT_GE(image.at("upper", x, y), ref.intensity) << "pass " << pass;
             EXPECT_LE(image.at("error", x, y), tolerance * (1 + 1e-6)) << "pass " << pass;
           }
         return true;

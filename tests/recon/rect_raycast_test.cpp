@@ -30,18 +30,13 @@ Real inside_length(const RectVolume& v, const Ray& ray) {
   return r.hit ? r.t_exit - r.t_enter : 0;
 }
 
-// Slack for comparing a certified interval with a long-double value: the reference itself is
-// exact only to long-double rounding, and the cp path is the chain of the traversal's rounded
-// crossing points, which lie within a few ulps of the exact ray (geometric rounding is not part
-// of the certificate; see recon/rect_raycast.h). Both are ~1e-16 relative to the integral's
-// scale, so 1e-14 of the scale never hides a real containment failure of a tolerance >= 1e-12.
-Real slack(Real scale) {
-  return 1e-14L * (1 + scale);
-}
-
-void expect_contains(const render::Amended& a, Real exact, Real scale, const std::string& ctx) {
-  EXPECT_LE(static_cast<Real>(a.lower), exact + slack(scale)) << ctx;
-  EXPECT_GE(static_cast<Real>(a.upper), exact - slack(scale)) << ctx;
+// Direct containment, no slack: the certified interval must hold the integral along the exact
+// ray (cp widens its traversal path's bounds by the geometry allowance, recon/rect_traversal.h),
+// and the long-double references are exact to ~1e-19 relative, far inside any interval's
+// outward rounding.
+void expect_contains(const render::Amended& a, Real exact, const std::string& ctx) {
+  EXPECT_LE(static_cast<Real>(a.lower), exact) << ctx;
+  EXPECT_GE(static_cast<Real>(a.upper), exact) << ctx;
   EXPECT_LE(a.lower, a.estimate) << ctx;
   EXPECT_LE(a.estimate, a.upper) << ctx;
 }
@@ -147,8 +142,8 @@ TEST(CpRaycast, ConstantVolumeContainsTheClosedFormAndMeetsTheTolerance) {
       for (double tol : {1e-2, 1e-6, 1e-10, 1e-12}) {
         const CpResult r = cast_cp(v, ray, CpOptions{tol});
         const std::string ctx = "sigma " + std::to_string(sigma) + " tol " + std::to_string(tol);
-        expect_contains(r.intensity, exact, exact, ctx);
-        expect_contains(r.transparency, std::exp(-sigma * L), 1, ctx);
+        expect_contains(r.intensity, exact, ctx);
+        expect_contains(r.transparency, std::exp(-sigma * L), ctx);
         EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
         EXPECT_LE(r.intensity.width(), tol) << ctx;
       }
@@ -157,23 +152,30 @@ TEST(CpRaycast, ConstantVolumeContainsTheClosedFormAndMeetsTheTolerance) {
 }
 
 // Linear σ with ε = c·σ: I = c·(1 − T) and T = exp(−L·σ(midpoint)) exactly (σ is linear along
-// the ray, so its integral is the midpoint value times the length).
+// the ray, so its integral is the midpoint value times the length). Dyadic σ0, gradient, c and
+// spacing make every sample exactly the linear function, so the closed form is exact for the
+// data; the midpoint is on the exact ray (direction normalised in long double, as the
+// reference's contract).
 TEST(CpRaycast, LinearAbsorptionWithProportionalEmission) {
-  const Eigen::Vector3d g(0.05, 0.1, 0.02);
+  const Eigen::Vector3d g(0.0625, 0.125, 0.03125);
   const double c = 2.5;
-  const RectVolume v = linear_volume({7, 6, 5}, {0, 0, 0}, {1, 0.75, 1.5}, 0.1, g, c * 0.1, c * g);
+  const RectVolume v =
+      linear_volume({7, 6, 5}, {0, 0, 0}, {1, 0.75, 1.5}, 0.125, g, c * 0.125, c * g);
   for (const Ray& ray : probe_rays(v, 23, 24)) {
     const auto cells = testing::reference_cells(v, ray);
     if (!cells.hit) continue;
+    const Real norm = std::sqrt(static_cast<Real>(ray.direction[0]) * ray.direction[0] +
+                                static_cast<Real>(ray.direction[1]) * ray.direction[1] +
+                                static_cast<Real>(ray.direction[2]) * ray.direction[2]);
     Eigen::Matrix<Real, 3, 1> mid;
     for (int a = 0; a < 3; ++a)
-      mid[a] = ray.origin[a] + 0.5L * (cells.t_enter + cells.t_exit) * ray.direction[a];
-    const Real sigma_mid = 0.1L + g.x() * mid[0] + g.y() * mid[1] + g.z() * mid[2];
+      mid[a] = ray.origin[a] + 0.5L * (cells.t_enter + cells.t_exit) * ray.direction[a] / norm;
+    const Real sigma_mid = 0.125L + g.x() * mid[0] + g.y() * mid[1] + g.z() * mid[2];
     const Real T = std::exp(-(cells.t_exit - cells.t_enter) * sigma_mid);
     for (double tol : {1e-3, 1e-9}) {
       const CpResult r = cast_cp(v, ray, CpOptions{tol});
-      expect_contains(r.intensity, c * (1 - T), c, "tol " + std::to_string(tol));
-      expect_contains(r.transparency, T, 1, "tol " + std::to_string(tol));
+      expect_contains(r.intensity, c * (1 - T), "tol " + std::to_string(tol));
+      expect_contains(r.transparency, T, "tol " + std::to_string(tol));
       EXPECT_TRUE(r.met);
     }
   }
@@ -196,8 +198,8 @@ TEST(CpRaycast, ContainsTheReferenceOnRandomVolumes) {
           const std::string ctx =
               "seed " + std::to_string(seed) + " trial " + std::to_string(trial) + " rule " +
               std::string(render::rule_name(rule)) + " tol " + std::to_string(tol);
-          expect_contains(r.intensity, ref.intensity, ref.intensity, ctx);
-          expect_contains(r.transparency, ref.transparency, 1, ctx);
+          expect_contains(r.intensity, ref.intensity, ctx);
+          expect_contains(r.transparency, ref.transparency, ctx);
           EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
           ++cases;
           if (HasFailure()) return;
@@ -208,6 +210,153 @@ TEST(CpRaycast, ContainsTheReferenceOnRandomVolumes) {
   EXPECT_GT(cases, 1000);
 }
 
+// Rays where the rounding of the geometry matters, on volumes whose world-to-grid conversion is
+// inexact (random non-dyadic origin and spacing): in a face and along an edge (origins computed
+// as origin + m·spacing, a few ulps off the plane on either side, and nudged one ulp further
+// each way), axis-aligned along sample lines, diagonally through sample points, from inside and
+// from a sample point, grazing an edge of the box, and nearly parallel to a face. `tag` names
+// the kind for the failure message.
+struct TaggedRay {
+  std::string tag;
+  Ray ray;
+};
+
+std::vector<TaggedRay> hard_rays(const RectVolume& v) {
+  const Eigen::Vector3d vo = v.origin(), sp = v.spacing();
+  const auto plane = [&](int a, int m) { return vo[a] + m * sp[a]; };
+  const Eigen::Vector3d lo = v.bounds().min(), hi = v.bounds().max(), mid = v.bounds().center();
+  std::vector<TaggedRay> out;
+  for (int a = 0; a < 3; ++a) {
+    const int b = (a + 1) % 3, c = (a + 2) % 3;
+    for (int m : {0, 1, v.dims()[a] - 1}) {
+      for (int nudge : {-1, 0, 1}) {
+        double face = plane(a, m);
+        if (nudge != 0) face = std::nextafter(face, nudge * INFINITY);
+        // In the face (plane a), along b, from outside, both ways.
+        Eigen::Vector3d o = mid;
+        o[a] = face;
+        o[b] = lo[b] - 1;
+        Eigen::Vector3d d = Eigen::Vector3d::Zero();
+        d[b] = 1;
+        out.push_back({"face a" + std::to_string(a) + " m" + std::to_string(m) + " nudge " +
+                           std::to_string(nudge),
+                       make_ray(o, d)});
+        o[b] = hi[b] + 1;
+        out.push_back({"face back a" + std::to_string(a) + " m" + std::to_string(m) + " nudge " +
+                           std::to_string(nudge),
+                       make_ray(o, -d)});
+        // Along an edge: also on a plane of c.
+        for (int k : {0, v.dims()[c] - 1}) {
+          Eigen::Vector3d e = o;
+          e[c] = plane(c, k);
+          e[b] = lo[b] - 0.5;
+          out.push_back({"edge a" + std::to_string(a) + " m" + std::to_string(m) + " c" +
+                             std::to_string(k) + " nudge " + std::to_string(nudge),
+                         make_ray(e, d)});
+        }
+        // Nearly parallel to the face: drifting in or out by ~1e-17 per unit length.
+        // ("ill-conditioned": the drift is below the position rounding over the box.)
+        for (const auto& [drift, name] : {std::pair{1e-17, "ill-conditioned parallel +1e-17"},
+                                          std::pair{-1e-17, "ill-conditioned parallel -1e-17"},
+                                          std::pair{1e-12, "parallel 1e-12"}}) {
+          Eigen::Vector3d p = o, q = d;
+          p[b] = lo[b] - 1;
+          q[a] = drift;
+          out.push_back({std::string(name) + " a" + std::to_string(a) + " m" + std::to_string(m) +
+                             " nudge " + std::to_string(nudge),
+                         make_ray(p, q)});
+        }
+      }
+    }
+    // Grazing the edge where planes a = 0 and b = 0 meet: tangent to the box there, from outside,
+    // offset by ±(a few ulps) across the edge.
+    for (double offset : {-1e-15, 0.0, 1e-15}) {
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      d[a] = 1;
+      d[b] = -1;
+      Eigen::Vector3d edge = mid;
+      edge[a] = lo[a] + offset;
+      edge[b] = lo[b] + offset;
+      out.push_back({"graze a" + std::to_string(a) + " offset " + std::to_string(offset),
+                     make_ray(edge - 2 * d.normalized(), d)});
+    }
+  }
+  // Diagonally through sample points (i, i, i) and through the box's corner.
+  const Eigen::Vector3d diagonal = sp.normalized();
+  out.push_back({"samples diagonal", make_ray(vo - 2 * diagonal, diagonal)});
+  out.push_back({"corner diagonal", make_ray(lo - Eigen::Vector3d::Ones(), {1, 1, 1})});
+  out.push_back({"corner back", make_ray(hi + Eigen::Vector3d::Ones(), {-1, -1, -1})});
+  // From inside: the centre, a sample point, a point of a face.
+  out.push_back({"inside centre", make_ray(mid, {0.3, -0.5, 0.8})});
+  out.push_back({"inside sample", make_ray(vo + sp, {-0.2, 0.7, 0.1})});
+  Eigen::Vector3d on_face = mid;
+  on_face[0] = lo[0];
+  out.push_back({"on face inward", make_ray(on_face, {1, 0.3, -0.2})});
+  out.push_back({"on face outward", make_ray(on_face, {-1, 0.3, -0.2})});
+  // Axis-aligned along interior sample lines.
+  for (int a = 0; a < 3; ++a) {
+    Eigen::Vector3d o = vo + sp;
+    o[a] = lo[a] - 1;
+    Eigen::Vector3d d = Eigen::Vector3d::Zero();
+    d[a] = 1;
+    out.push_back({"sample line a" + std::to_string(a), make_ray(o, d)});
+  }
+  return out;
+}
+
+// The certified interval contains the exact ray's integral for every hard ray, with no slack,
+// and the geometry allowance stays tiny: the tolerance is met, and the width at a loose
+// tolerance on a constant volume (whose path bounds are exact to rounding) is within 1e-12 of
+// the intensity.
+TEST(CpRaycast, HardRaysContainTheReference) {
+  const unsigned seed = 4242;
+  int hits = 0;
+  for (int trial = 0; trial < 6; ++trial) {
+    const RectVolume v = random_volume(seed + trial, {5 + trial % 2, 4, 6 - trial % 3},
+                                       trial % 2 ? 2.0 : 0.3, trial % 3 ? 1.0 : 50.0);
+    for (const TaggedRay& t : hard_rays(v)) {
+      const auto ref = testing::reference_integral(v, t.ray);
+      hits += ref.intensity > 0 ? 1 : 0;
+      for (double tol : {1e-3, 1e-9}) {
+        const CpResult r = cast_cp(v, t.ray, CpOptions{tol});
+        const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
+                                " " + t.tag + " tol " + std::to_string(tol) +
+                                " (replay: --gtest_filter=CpRaycast.HardRaysContainTheReference)";
+        expect_contains(r.intensity, ref.intensity, ctx);
+        expect_contains(r.transparency, ref.transparency, ctx);
+        // A ray nearly parallel to a face crosses it at an ill-conditioned parameter: where the
+        // exact ray leaves the box is known only to ~(position rounding)/(drift), and the
+        // interval rightly says so. Every other ray meets the tolerance.
+        if (t.tag.rfind("ill-conditioned", 0) != 0) {
+          EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
+        }
+        if (HasFailure()) return;
+      }
+    }
+  }
+  EXPECT_GT(hits, 200);
+}
+
+// The allowance is tiny: on a constant volume (whose path bounds are exact to rounding) and on
+// a noisy one, every hard ray but the ill-conditioned nearly parallel ones meets a tolerance of
+// 1e-11 of its intensity.
+TEST(CpRaycast, GeometryAllowanceIsTiny) {
+  int checked = 0;
+  for (const RectVolume& v :
+       {constant_volume({6, 5, 7}, {0.1, -0.3, 0.7}, {0.7, 1.3, 0.4}, 0.8, 1.7),
+        random_volume(77, {6, 5, 7}, 1.0, 1.0)}) {
+    for (const TaggedRay& t : hard_rays(v)) {
+      if (t.tag.rfind("ill-conditioned", 0) == 0) continue;
+      const auto ref = testing::reference_integral(v, t.ray);
+      const double tolerance = 1e-11 * (1 + static_cast<double>(ref.intensity));
+      const CpResult r = cast_cp(v, t.ray, CpOptions{tolerance});
+      EXPECT_TRUE(r.met) << t.tag << " width " << r.intensity.width() << " tolerance " << tolerance;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 100);
+}
+
 // A dense volume: the ray becomes opaque early; the back is bounded, not integrated, and the
 // result still contains the closed form.
 TEST(CpRaycast, OpaqueRaysTerminateEarlyWithValidBounds) {
@@ -215,7 +364,7 @@ TEST(CpRaycast, OpaqueRaysTerminateEarlyWithValidBounds) {
   const Ray ray = make_ray({-1, 1.5, 1.5}, {1, 0, 0});
   const CpResult r = cast_cp(v, ray, CpOptions{1e-6});
   const Real exact = 1.0L / 3 * -std::expm1(-3.0L * 39);
-  expect_contains(r.intensity, exact, 1, "opaque");
+  expect_contains(r.intensity, exact, "opaque");
   EXPECT_TRUE(r.met);
   EXPECT_TRUE(r.terminated_early);
   EXPECT_LT(r.quadratures, 10);
@@ -246,9 +395,9 @@ TEST(CpRaycast, EmissionBoundStopsTheTraversalWithValidBounds) {
         const CpResult r = cast_cp(v, ray, options);
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " tol " + std::to_string(tol);
-        expect_contains(full.intensity, ref.intensity, ref.intensity, ctx);
-        expect_contains(r.intensity, ref.intensity, ref.intensity, ctx + " (bound)");
-        expect_contains(r.transparency, ref.transparency, 1, ctx + " (bound)");
+        expect_contains(full.intensity, ref.intensity, ctx);
+        expect_contains(r.intensity, ref.intensity, ctx + " (bound)");
+        expect_contains(r.transparency, ref.transparency, ctx + " (bound)");
         EXPECT_TRUE(r.met) << ctx << " width " << r.intensity.width();
         EXPECT_LE(r.segments, full.segments) << ctx;
         stopped += r.segments < full.segments;
@@ -277,8 +426,8 @@ TEST(CpRaycast, CornerBoundedSegmentsContainTheReference) {
         const CpResult r = cast_cp(v, ray, CpOptions{tol});
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " tol " + std::to_string(tol);
-        expect_contains(r.intensity, ref.intensity, ref.intensity, ctx);
-        expect_contains(r.transparency, ref.transparency, 1, ctx);
+        expect_contains(r.intensity, ref.intensity, ctx);
+        expect_contains(r.transparency, ref.transparency, ctx);
         EXPECT_TRUE(r.met) << ctx;
         corner_bounded += r.corner_bounded;
       }

@@ -58,6 +58,32 @@ void expect_consistent(const RectVolume& v, const Ray& ray, const std::vector<Ce
   }
 }
 
+// position_error and PositionErrors bound the l1 distance of every segment end from the exact
+// ray's point at the same t, computed independently in long double (tests/recon/ray_reference.h's
+// grid line), and stay tiny.
+void expect_positions_bounded(const RectVolume& v, const Ray& ray,
+                              const std::vector<CellSegment>& segs, const std::string& context) {
+  std::array<testing::Real, 3> g0, dg;
+  testing::grid_line(v, ray, g0, dg);
+  const GridLine line = grid_line(v, ray);
+  const BoxClip clip = clip_to_volume(v, line);
+  const PositionErrors fast(line, std::max(std::fabs(clip.t_enter), std::fabs(clip.t_exit)),
+                            v.dims());
+  for (std::size_t n = 0; n < segs.size(); ++n) {
+    const CellSegment& s = segs[n];
+    for (const auto& [t, p] : {std::pair{s.t_enter, s.from}, std::pair{s.t_exit, s.to}}) {
+      testing::Real distance = 0;
+      for (int a = 0; a < 3; ++a)
+        distance += std::fabs(s.cell[a] + static_cast<testing::Real>(p[a]) -
+                              (g0[a] + static_cast<testing::Real>(t) * dg[a]));
+      for (const double bound : {position_error(line, t, s.cell, p), fast(t, s.cell, p)}) {
+        ASSERT_LE(distance, bound) << context << " segment " << n << " t " << t;
+        ASSERT_LT(bound, 1e-12) << context << " segment " << n;
+      }
+    }
+  }
+}
+
 // The traversal's segments (ignoring pieces shorter than `tiny`, which rounding may create at
 // near-coincident crossings) equal the brute-force pieces: same cells, same t to 1e-9.
 void expect_matches_brute_force(const RectVolume& v, const Ray& ray, const std::string& context) {
@@ -78,8 +104,14 @@ void expect_matches_brute_force(const RectVolume& v, const Ray& ray, const std::
     EXPECT_NEAR(kept[n].t_enter, static_cast<double>(ref_kept[n].t0), 1e-9) << context;
     EXPECT_NEAR(kept[n].t_exit, static_cast<double>(ref_kept[n].t1), 1e-9) << context;
   }
-  EXPECT_NEAR(segs.front().t_enter, static_cast<double>(ref.t_enter), 1e-12 * (1 + ref.t_enter));
-  EXPECT_NEAR(segs.back().t_exit, static_cast<double>(ref.t_exit), 1e-12 * (1 + ref.t_exit));
+  // The clip's t_error bounds its distance from the exact crossings (long double, ~1e-19
+  // relative: far inside t_error's own margin of a few ulps).
+  const BoxClip clip = clip_to_volume(v, ray);
+  EXPECT_LE(std::fabs(clip.t_enter - ref.t_enter), clip.t_error) << context;
+  EXPECT_LE(std::fabs(clip.t_exit - ref.t_exit), clip.t_error) << context;
+  EXPECT_LT(clip.t_error, 1e-12 * (1 + ref.t_exit)) << context;  // and is tiny
+  EXPECT_EQ(segs.front().t_enter, clip.t_enter) << context;
+  expect_positions_bounded(v, ray, segs, context);
   expect_consistent(v, ray, segs, 1e-9, context);
 }
 
