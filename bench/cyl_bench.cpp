@@ -207,7 +207,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
   if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();
   const int n = g_thesis_size;
-  recon::CylPcOptions options;
+  recon::PcOptions options;
   options.step = s.mapped.grid().dr * static_cast<double>(state.range(0)) / 100.0;
   const int block = static_cast<int>(state.range(1)), coarse = static_cast<int>(state.range(2));
   options.skip_empty = block > 0;
@@ -233,7 +233,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
       static_cast<double>(samples.size());
   if (!occupancy.empty()) state.counters["clear_share"] = occupancy.front().clear_fraction();
   if (options.cutoff > 0) {
-    recon::CylPcOptions plain = options;
+    recon::PcOptions plain = options;
     plain.cutoff = 0;
     const render::Image full = recon::render_cylpc(*s.field, s.camera, n, n, plain);
     const auto& e = full.layer("estimate");

@@ -593,7 +593,11 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
                 parameter.c_str(), value, t, e.max, e.p99);
     std::fflush(stdout);
   };
-  for (double step : {1.0, 0.5, 0.25, 0.1}) {
+  // pc as echo4d renders it (exact empty-space skipping), the full march every step samples
+  // (pc_full: the textbook baseline), and pc with early ray termination at transparency 1e-3
+  // (pc_cutoff: what VTK's caster also does; it only lowers the intensity, at most by
+  // 1e-3·ε_max·(path left) per ray).
+  for (double step : {2.0, 1.0, 0.5, 0.25, 0.1}) {
     Image pc;
     const double t =
         best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}); });
@@ -601,6 +605,21 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
     if (step == 0.5)
       echo4d::render::write_png(out / ("speed_" + variant + "_pc_0.5.png"), pc, "estimate",
                                 brightest);
+  }
+  {
+    PcOptions full{0.5};
+    full.skip_empty = false;
+    Image pc;
+    const double t =
+        best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, full); });
+    add("pc_full", "step", 0.5, t, pc.layer("estimate"), "");
+  }
+  for (double step : {2.0, 1.0}) {
+    PcOptions cut{step};
+    cut.cutoff = 1e-3;
+    Image pc;
+    const double t = best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, cut); });
+    add("pc_cutoff", "step", step, t, pc.layer("estimate"), "");
   }
   for (double relative : {0.02, 0.004, 0.002}) {
     const CpRun cp = render_cp_relative(volume, camera, w, w, relative);
@@ -710,24 +729,31 @@ int cp_ratio(const fs::path& out, int n, int w, const std::string& variant) {
   const auto pc_run = [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{0.5}); };
   const double pc_seconds = best_of_two(pc_run);
   const double pc_cpu = std::min(cpu_seconds(pc_run), cpu_seconds(pc_run));
+  // The full march too (no empty-space skipping): the textbook baseline.
+  PcOptions full{0.5};
+  full.skip_empty = false;
+  const auto pc_full_run = [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, full); };
+  const double pc_full_cpu = std::min(cpu_seconds(pc_full_run), cpu_seconds(pc_full_run));
   const CpRun cp = render_cp_relative(volume, camera, w, w, 0.002);
   const auto cp_run = [&] { render_cp_relative(volume, camera, w, w, 0.002); };
   const double cp_cpu = cpu_seconds(cp_run) / 2;  // render_cp_relative runs twice (best of two)
   std::printf(
       "cp_ratio %s %d^3 %dx%d, %d threads: pc 0.5 %.3f s (cpu %.3f), cp rel 0.002 %.3f s "
-      "(cpu %.3f; %ld quadratures, %ld segments, %ld unmet), ratio wall %.2f cpu %.2f\n",
+      "(cpu %.3f; %ld quadratures, %ld segments, %ld unmet), ratio wall %.2f cpu %.2f; full "
+      "march pc cpu %.3f, ratio cpu %.2f\n",
       variant.c_str(), n, w, w, omp_get_max_threads(), pc_seconds, pc_cpu, cp.seconds, cp_cpu,
       cp.stats.quadratures, cp.stats.segments, cp.stats.unmet_pixels, cp.seconds / pc_seconds,
-      cp_cpu / pc_cpu);
+      cp_cpu / pc_cpu, pc_full_cpu, cp_cpu / pc_full_cpu);
   // One line per run, appended: scripts/results/raycast.sh repeats the run and reports medians.
   std::FILE* f = std::fopen((out / "cp_ratio.jsonl").c_str(), "a");
   if (!f) return 1;
   std::fprintf(f,
                "{\"variant\": \"%s\", \"n\": %d, \"width\": %d, \"threads\": %d, "
                "\"pc_seconds\": %.6g, \"cp_seconds\": %.6g, \"pc_cpu\": %.6g, \"cp_cpu\": %.6g, "
+               "\"pc_full_cpu\": %.6g, "
                "\"quadratures\": %ld, \"segments\": %ld, \"unmet\": %ld}\n",
                variant.c_str(), n, w, omp_get_max_threads(), pc_seconds, cp.seconds, pc_cpu, cp_cpu,
-               cp.stats.quadratures, cp.stats.segments, cp.stats.unmet_pixels);
+               pc_full_cpu, cp.stats.quadratures, cp.stats.segments, cp.stats.unmet_pixels);
   std::fclose(f);
   return 0;
 }

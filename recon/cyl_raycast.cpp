@@ -416,137 +416,71 @@ void sample_on_ray(const CylField& field, const render::Ray& ray, double t, doub
   field.sample(index.x(), index.y(), index.z(), sigma, emission);
 }
 
-// cylpc's march over a subset of march_piecewise_constant's steps: its lattice and its per-step
-// arithmetic (the tests check the two agree bit for bit), the steps chosen by walking the
-// occupancy levels.
-class SkipMarch {
- public:
-  SkipMarch(const CylField& field, const render::Ray& ray, const CylClip& clip,
-            const CylPcOptions& options)
-      : field_(field),
-        ray_(ray),
-        t_enter_(clip.t_enter),
-        t_exit_(clip.t_exit),
-        step_(options.step),
-        cutoff_(options.cutoff),
-        steps_(std::max(1L, static_cast<long>(std::ceil((clip.t_exit - clip.t_enter) / step_)))) {}
-
-  // Steps next_ .. end−1.
-  void march_until(long end) {
-    for (; next_ < end && !stopped_; ++next_) {
-      const double a = t_enter_ + static_cast<double>(next_) * step_;
-      const double b = next_ + 1 == steps_ ? t_exit_ : std::min(a + step_, t_exit_);
-      if (!(b > a)) continue;
-      double sigma = 0, emission = 0;
-      sample(0.5 * (a + b), sigma, emission);
-      ++sampled_;
-      const double length = b - a;
-      intensity_ += transparency_ * constant_piece_intensity(sigma, emission, length);
-      transparency_ *= std::exp(-sigma * length);
-      stopped_ = transparency_ < cutoff_;
+// Marches the steps overlapping the parts of [lo, hi] not clear on levels[level] (finest
+// first), each such part walked again on the next finer level first.
+template <class March>
+void walk_occupancy(const std::vector<CylOccupancy>& levels, std::size_t level,
+                    const render::Ray& ray, double lo, double hi, March& march) {
+  const CylOccupancy& occ = levels[level];
+  // The walk starts at lo (parameters relative to it): a coarse level's non-clear span is
+  // walked on the finer level only there. The shifted origin's rounding is far inside the
+  // one-cell halo of the clear cells.
+  CylTraversal dda(occ.grid(), render::Ray{ray.origin + lo * ray.direction, ray.direction});
+  CylSegment segment;
+  // Parts of [lo, hi] the walk does not cover (outside the level's cylinder: only by
+  // rounding, or a finer level's smaller cylinder) count as non-clear.
+  double covered = lo;
+  bool pending = false;
+  double span_lo = 0, span_hi = 0;
+  auto add_non_clear = [&](double a, double b) {
+    if (!pending) span_lo = a;
+    span_hi = b;
+    pending = true;
+  };
+  auto flush = [&] {
+    if (!pending || march.stopped()) return;
+    pending = false;
+    if (level == 0) {
+      march.march_span(span_lo, span_hi);
+    } else {
+      walk_occupancy(levels, level - 1, ray, span_lo, span_hi, march);
+    }
+  };
+  while (!march.stopped() && dda.next(segment)) {
+    const double a = lo + segment.t_enter, b = lo + segment.t_exit;
+    if (a > covered) add_non_clear(covered, a);
+    covered = std::max(covered, b);
+    if (a > hi) break;  // past the span (and past every step when hi is the exit)
+    const auto& c = segment.cell;
+    if (!occ.clear(c[0], c[1], c[2])) {
+      add_non_clear(a, b);
+    } else {
+      flush();
     }
   }
-  long steps() const { return steps_; }
-
-  // Marches every step overlapping the parts of [lo, hi] not clear on levels[level] (finest
-  // first), each such part walked again on the next finer level first.
-  void walk(const std::vector<CylOccupancy>& levels, std::size_t level, double lo, double hi) {
-    const CylOccupancy& occ = levels[level];
-    // The walk starts at lo (parameters relative to it): a coarse level's non-clear span is
-    // walked on the finer level only there. The shifted origin's rounding is far inside the
-    // one-cell halo of the clear cells.
-    CylTraversal dda(occ.grid(), render::Ray{ray_.origin + lo * ray_.direction, ray_.direction});
-    CylSegment segment;
-    // Parts of [lo, hi] the walk does not cover (outside the level's cylinder: only by
-    // rounding, or a finer level's smaller cylinder) count as non-clear.
-    double covered = lo;
-    bool pending = false;
-    double span_lo = 0, span_hi = 0;
-    auto add_non_clear = [&](double a, double b) {
-      if (!pending) span_lo = a;
-      span_hi = b;
-      pending = true;
-    };
-    auto flush = [&] {
-      if (!pending || stopped_) return;
-      pending = false;
-      if (level == 0) {
-        march_span(span_lo, span_hi);
-      } else {
-        walk(levels, level - 1, span_lo, span_hi);
-      }
-    };
-    while (!stopped_ && dda.next(segment)) {
-      const double a = lo + segment.t_enter, b = lo + segment.t_exit;
-      if (a > covered) add_non_clear(covered, a);
-      covered = std::max(covered, b);
-      if (a > hi) break;  // past the span (and past every step when hi is the exit)
-      const auto& c = segment.cell;
-      if (!occ.clear(c[0], c[1], c[2])) {
-        add_non_clear(a, b);
-      } else {
-        flush();
-      }
-    }
-    if (covered < hi) add_non_clear(covered, hi);
-    flush();
-  }
-
-  PcResult result() const {
-    PcResult r;
-    r.intensity = intensity_;
-    r.transparency = transparency_;
-    r.samples = sampled_;
-    return r;
-  }
-
- private:
-  void sample(double t, double& sigma, double& emission) const {
-    sample_on_ray(field_, ray_, t, sigma, emission);
-  }
-  // The step index of parameter t on the lattice, clamped into [0, steps] before conversion.
-  long step_of(double t) const {
-    const double s = std::floor((t - t_enter_) / step_);
-    return s <= 0 ? 0L : s >= static_cast<double>(steps_) ? steps_ : static_cast<long>(s);
-  }
-  // A non-clear span [lo, hi]: every step overlapping it. A skipped step then has its midpoint
-  // in clear cells, up to the rounding of lo, hi and the step ends, which the clear cells'
-  // one-fine-cell halo covers (a step judged not to overlap by rounding ends within rounding of
-  // the span, so its midpoint is half a step away from it).
-  void march_span(double lo, double hi) {
-    next_ = std::max(next_, step_of(lo));
-    march_until(std::min(steps_, step_of(hi) + 1));
-  }
-
-  const CylField& field_;
-  const render::Ray& ray_;
-  const double t_enter_, t_exit_, step_, cutoff_;
-  const long steps_;
-  double intensity_ = 0, transparency_ = 1;
-  long next_ = 0, sampled_ = 0;
-  bool stopped_ = false;
-};
+  if (covered < hi) add_non_clear(covered, hi);
+  flush();
+}
 
 }  // namespace
 
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const CylPcOptions& options,
+PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options,
                     const std::vector<CylOccupancy>* levels) {
   ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
   ECHO4D_CHECK_MSG(options.cutoff >= 0 && options.cutoff < 1, "cutoff " << options.cutoff);
   const CylClip clip = clip_to_cylinder(field.grid(), ray);
   if (!clip.hit) return PcResult{};
-  if (!options.skip_empty && options.cutoff == 0) {
-    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step,
-                                    [&](double t, double& sigma, double& emission) {
-                                      sample_on_ray(field, ray, t, sigma, emission);
-                                    });
-  }
-  SkipMarch march(field, ray, clip, options);
+  const auto sample_at = [&](double t, double& sigma, double& emission) {
+    sample_on_ray(field, ray, t, sigma, emission);
+  };
+  if (!options.skip_empty && options.cutoff == 0)
+    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
+  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
   const std::vector<CylOccupancy>& occ = levels ? *levels : field.occupancy();
   if (!options.skip_empty || occ.empty()) {
     march.march_until(march.steps());
   } else {
-    march.walk(occ, occ.size() - 1, clip.t_enter, clip.t_exit);
+    walk_occupancy(occ, occ.size() - 1, ray, clip.t_enter, clip.t_exit, march);
   }
   return march.result();
 }
@@ -571,7 +505,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
 }
 
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const CylPcOptions& options, bool show_progress) {
+                           int height, const PcOptions& options, bool show_progress) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");

@@ -4,7 +4,7 @@
 //   (ε/σ)(1 − e^{−σS}) composited front to back. Uncertified: an even step misses core cells.
 //   Empty space is skipped exactly (the steps whose midpoints lie in coarse cells that are clear
 //   in the sense of CylField::clear are never sampled; same result bit for bit), and an optional
-//   early ray termination (CylPcOptions::cutoff) trades a bounded error for time.
+//   early ray termination (PcOptions::cutoff, recon/pc_march.h) trades a bounded error for time.
 // - `cylcp`, certified: the ray is cut at its cell crossings (recon/cyl_traversal.h). Default
 //   method (taylor): cells whose neighbourhood is all zero are skipped exactly (CylField::clear);
 //   every other piece is integrated by integrate_cyl_piece (recon/cyl_piece.h: Taylor models of
@@ -105,18 +105,6 @@ CylCpResult cast_cylcp(const CylField& field, const render::Ray& ray, const CylC
 // crossings), the 8-level 4.
 inline constexpr std::array<int, 2> kCylPcSkipBlocks = {8, 32};
 
-struct CylPcOptions {
-  double step = 0.5;  // world units, > 0
-  // Early ray termination: stop once the accumulated transparency is below `cutoff` (0: never,
-  // the plain march's result). It changes the result: the intensity can only drop, by at most
-  // T_stop·ε_max·(length left), T_stop < cutoff the transparency where the march stopped (the
-  // transparency reported then). Off by default so results never change silently.
-  double cutoff = 0;
-  // Empty-space skipping (exact, see cast_cylpc); false runs the plain march, for tests and
-  // benchmarks only.
-  bool skip_empty = true;
-};
-
 // Uncertified piecewise-constant integral: steps of options.step from the entry point, the last
 // one shortened to end exactly at the exit (march_piecewise_constant's lattice and arithmetic).
 // Empty-space skipping: the ray walks the coarsest occupancy level (`levels`, finest first;
@@ -126,12 +114,8 @@ struct CylPcOptions {
 // it would have added exactly 0 to the intensity and multiplied the transparency by exactly 1:
 // the result is bit-for-bit the plain march's (with cutoff = 0). `samples` counts the steps
 // sampled. Thread-safe.
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const CylPcOptions& options,
+PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options,
                     const std::vector<CylOccupancy>* levels = nullptr);
-inline PcResult cast_cylpc(const CylField& field, const render::Ray& ray,
-                           const PcOptions& options) {
-  return cast_cylpc(field, ray, CylPcOptions{options.step});
-}
 
 // Whole images, OpenMP over rows (dynamic schedule); every pixel from its own ray, so the image
 // does not depend on the thread count. Layers as render_cp / render_pc: cylcp `estimate`,
@@ -140,12 +124,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
                            int height, const CylCpOptions& options, RenderStats* stats = nullptr,
                            bool show_progress = false);
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const CylPcOptions& options, bool show_progress = false);
-inline render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                                  int height, const PcOptions& options,
-                                  bool show_progress = false) {
-  return render_cylpc(field, camera, width, height, CylPcOptions{options.step}, show_progress);
-}
+                           int height, const PcOptions& options, bool show_progress = false);
 
 // The world box of the volume (for Camera::framing / parse).
 Eigen::AlignedBox3d cylindrical_bounds(const grid::CylindricalGrid& grid);

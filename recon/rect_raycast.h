@@ -17,6 +17,8 @@
 #include <optional>
 
 #include "recon/grid/rect_volume.h"
+#include "recon/pc_march.h"
+#include "recon/rect_occupancy.h"
 #include "recon/rect_traversal.h"
 #include "render/camera.h"
 #include "render/compositing.h"
@@ -55,19 +57,17 @@ struct CpResult {
 // Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
 CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options);
 
-struct PcOptions {
-  double step = 0.5;  // world units, > 0
-};
+// Uncertified piecewise-constant integral along one ray (recon/pc_march.h). The steps start at
+// the box entry; the last one is shortened to end exactly at the box exit. With an occupancy
+// grid and options.skip_empty, the ray walks the grid's coarse cells (the same traversal) and
+// only steps overlapping non-clear ones are sampled: exact, the result is bit for bit the full
+// march's (recon/rect_occupancy.h says why); without one every step is sampled. `samples`
+// counts the steps sampled.
+PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
+                 const RectOccupancy* occupancy = nullptr);
 
-struct PcResult {
-  double intensity = 0;
-  double transparency = 1;
-  long samples = 0;
-};
-
-// Uncertified piecewise-constant integral along one ray. The steps start at the box entry;
-// the last one is shortened to end exactly at the box exit.
-PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options);
+// The occupancy block render_pc uses (fine cells per coarse cell and axis).
+inline constexpr int kPcSkipBlock = 8;
 
 // Whole images, OpenMP over pixels (dynamic schedule). Every pixel is computed independently
 // from its own ray, so the image does not depend on the number of threads. `progress`
@@ -89,40 +89,6 @@ struct RenderStats {
     brightest_lower = std::max(brightest_lower, intensity.lower);
   }
 };
-
-// (1 − e^{−σΔ})/σ · ε with its σ → 0 limit εΔ; never 0/0. The intensity of one piece of
-// constant σ, ε and length Δ.
-inline double constant_piece_intensity(double sigma, double emission, double length) {
-  const double optical_depth = sigma * length;
-  if (optical_depth < 1e-300) return emission * length;
-  return emission * (-std::expm1(-optical_depth)) / sigma;
-}
-
-// The piecewise-constant march shared by pc and cylpc: steps of `step` from t_enter, the last
-// one shortened to end exactly at t_exit, each sampled at its midpoint by
-// sample_at(t, sigma, emission) and composited front to back.
-template <class SampleAt>
-PcResult march_piecewise_constant(double t_enter, double t_exit, double step,
-                                  SampleAt&& sample_at) {
-  PcResult result;
-  const long steps = std::max(1L, static_cast<long>(std::ceil((t_exit - t_enter) / step)));
-  double intensity = 0, transparency = 1;
-  for (long s = 0; s < steps; ++s) {
-    // Step ends from the step index, not by accumulation, so no drift over long rays.
-    const double a = t_enter + static_cast<double>(s) * step;
-    const double b = s + 1 == steps ? t_exit : std::min(a + step, t_exit);
-    if (!(b > a)) continue;
-    double sigma = 0, emission = 0;
-    sample_at(0.5 * (a + b), sigma, emission);
-    const double length = b - a;
-    intensity += transparency * constant_piece_intensity(sigma, emission, length);
-    transparency *= std::exp(-sigma * length);
-  }
-  result.intensity = intensity;
-  result.transparency = transparency;
-  result.samples = steps;
-  return result;
-}
 
 // Layers `estimate`, `lower`, `upper`, `error` (upper − lower), lower rounded down and upper
 // rounded up to float, so the stored bounds still enclose the exact value.

@@ -295,7 +295,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.image = recon::render_cylmip_steps(*scene.field, *scene.camera, w, h, step);
   } else if (spec.family == "cylpc") {
     m.memory_bytes = cyl_bytes;
-    recon::CylPcOptions o;
+    recon::PcOptions o;
     o.step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
     o.cutoff = spec.knob("cutoff", o.cutoff);
     m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h, o);

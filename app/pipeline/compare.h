@@ -58,7 +58,7 @@ const std::vector<std::string>& known_methods();
 //                               merge (hierarchical: largest merged footprint, px)
 //   cylpc                       step (fraction of min(dr, dy); default --pc-step), cutoff
 //                               (early ray termination below this transparency, [0, 1); 0,
-//                               the default, never: see recon::CylPcOptions)
+//                               the default, never: see recon::PcOptions)
 //   cylcp, cylaeb               rel-tol
 //   cylmip (mip mode)           rel-tol
 //   cylmip-steps (mip mode)     step (fraction of min(dr, dy); default --pc-step)

@@ -18,6 +18,7 @@ methods+=",resample-cp:spacing=1.8,resample-cp:spacing=0.9,resample-cp:spacing=0
 methods+=",resample-aeb:spacing=0.9:rel-tol=0.02,resample-aeb:spacing=0.9"
 methods+=",splat:overlap=0.3,splat:overlap=0.6,splat:overlap=0.8,splat:overlap=0.6:hierarchical=1"
 methods+=",cylpc:step=2,cylpc:step=1,cylpc:step=0.5,cylpc:step=0.25,cylpc:step=0.1"
+methods+=",cylpc:step=1:cutoff=0.001,cylpc:step=0.25:cutoff=0.001"
 methods+=",cylcp:rel-tol=0.02"
 OMP_NUM_THREADS=2 "$echo4d" demo --study sample_data/study --out "$work/demo" \
   --phases "$phase" --size "$size" --reference cylcp --methods "$methods" >"$work/table.txt"

@@ -33,6 +33,8 @@ for m in rows[1:]:
 families = {}
 for m in rows[1:]:
     family = m["method"].split(":")[0]
+    if "cutoff=" in m["method"]:
+        family += " (early termination)"  # a different trade-off: its own line
     families.setdefault(family, []).append(m)
 
 for key, name, label in (("p99_error_grey", "speed_vs_p99.png", "99th-percentile error"),

@@ -48,7 +48,8 @@ def load(data, name):
     with open(os.path.join(data, name)) as f:
         return json.load(f)
 
-PARAMETERS = {"pc": "step", "cp": "rel_tol", "vtk": "sample_distance"}
+PARAMETERS = {"pc": "step", "pc_full": "step", "pc_cutoff": "step", "cp": "rel_tol",
+              "vtk": "sample_distance"}
 
 
 def cp_ratio_runs(data, variant):
@@ -99,6 +100,10 @@ def speed_table(data, rel, speed):
               f"levels (frame buffer: {pieces['displayed_max_grey']:.1f} / "
               f"{pieces['displayed_p99_grey']:.1f}). VTK's default (SMP) build splits the table "
               "into more pieces and is worse (section 2 above)."]
+    L += ["", "pc rows: echo4d's pc (exact empty-space skipping over an occupancy grid of 8³-cell "
+          "blocks: the same image bit for bit as the full march, which `pc_full` is); "
+          "`pc_cutoff`: pc with early ray termination at transparency 10⁻³, as VTK's caster "
+          "also stops rays (it can only lower a pixel, by at most 10⁻³·ε_max·(path left))."]
     pc_half = next(r for r in runs if r["method"] == "pc" and r["step"] == 0.5)
     cp_half = next(r for r in runs if r["method"] == "cp" and r["rel_tol"] == 0.002)
     ratio = cp_half["seconds"] / pc_half["seconds"]
@@ -111,6 +116,11 @@ def speed_table(data, rel, speed):
         f"{pc_half['seconds']:.2f} s, ratio {ratio:.2f} in this run — "
         f"{'**met**' if ratio <= 2 else '**NOT met**'}.",
     ]
+    pc_full = next((r for r in runs if r["method"] == "pc_full"), None)
+    if pc_full:
+        full_ratio = cp_half["seconds"] / pc_full["seconds"]
+        L += [f"  Against the full march (`pc_full`, no skipping, {pc_full['seconds']:.2f} s): "
+              f"ratio {full_ratio:.2f} — {'**met**' if full_ratio <= 2 else '**NOT met**'}."]
     repeats = cp_ratio_runs(data, variant)
     if repeats:
         ratios = sorted(r["cp_cpu"] / r["pc_cpu"] for r in repeats)
@@ -123,6 +133,12 @@ def speed_table(data, rel, speed):
               f"{'**met**' if median <= 2 else '**NOT met**'} (wall-time ratios "
               f"{', '.join(f'{x:.2f}' for x in walls)}: other jobs make the wall time of one "
               "thread wait unevenly, so the CPU-time median is the better verdict here)."]
+        fulls = sorted(r["cp_cpu"] / r["pc_full_cpu"] for r in repeats if "pc_full_cpu" in r)
+        if fulls:
+            full_median = fulls[len(fulls) // 2]
+            L += [f"  Against the full march on one thread (same runs): CPU-time ratios "
+                  f"{', '.join(f'{x:.2f}' for x in fulls)}, median {full_median:.2f} — "
+                  f"{'**met**' if full_median <= 2 else '**NOT met**'}."]
     L += ["  cp's per-segment work: segments of nearly constant cells are bounded by PCB from "
           "their corner extremes when that meets their tolerance share (no quadrature; one "
           "g(σ, L) and one exp where σ is constant), empty cells (all 16 corners zero) are "
@@ -135,7 +151,7 @@ def speed_table(data, rel, speed):
           f"{max(cp_times):.2f} s over a 10× range), and wall times on this shared machine "
           "moved by up to 2× between otherwise identical runs of this script, so this ratio is "
           "uncertain by about that much."]
-    ours = [r for r in runs if r["method"] in ("pc", "cp")]
+    ours = [r for r in runs if r["method"] in ("pc", "pc_full", "pc_cutoff", "cp")]
     verdicts = []
     for v in (r for r in runs if r["method"] == "vtk"):
         head = (f"VTK d={v['sample_distance']:g} (max {v['max_grey']:.2f} grey, "
@@ -194,7 +210,7 @@ def speed_table(data, rel, speed):
         "",
     ]
     f, ax = plt.subplots(figsize=(6.4, 4.8))
-    for method, marker in (("pc", "o-"), ("cp", "s-"), ("vtk", "^-")):
+    for method, marker in (("pc", "o-"), ("pc_cutoff", "d-"), ("cp", "s-"), ("vtk", "^-")):
         key = PARAMETERS[method]
         rs = [r for r in runs if r["method"] == method]
         ax.loglog([max(r["max_grey"], 1e-3) for r in rs], [r["seconds"] for r in rs], marker,

@@ -99,10 +99,10 @@ std::string blocks_of(const Levels& levels) {
 
 void expect_skip_exact(const CylField& field, const Levels& occupancy, const render::Ray& ray,
                        double step, const std::string& what) {
-  CylPcOptions plain;
+  PcOptions plain;
   plain.step = step;
   plain.skip_empty = false;
-  CylPcOptions skip = plain;
+  PcOptions skip = plain;
   skip.skip_empty = true;
   const PcResult a = cast_cylpc(field, ray, plain);
   const PcResult b = cast_cylpc(field, ray, skip, &occupancy);
@@ -159,10 +159,10 @@ TEST(CylPcSkip, EqualsThePlainMarchOnRandomVolumes) {
         what << "seed " << seed << (blobs ? " blobs" : " sparse") << " ray " << r
              << replay("EqualsThePlainMarchOnRandomVolumes");
         expect_skip_exact(field, occupancy, ray, step, what.str());
-        CylPcOptions o;
+        PcOptions o;
         o.step = step;
         o.skip_empty = false;
-        skipped_somewhere += cast_cylpc(field, ray, CylPcOptions{step}, &occupancy).samples <
+        skipped_somewhere += cast_cylpc(field, ray, PcOptions{step}, &occupancy).samples <
                              cast_cylpc(field, ray, o).samples;
       }
     }
@@ -295,11 +295,11 @@ TEST(CylPcSkip, CutoffErrorWithinItsBound) {
       const render::Ray ray = random_ray(g, rng, r % 6 == 0);
       const double step = (r % 3 == 0 ? 0.05 : 0.4) * g.dr;
       const double cutoff = std::array<double, 3>{0.3, 0.02, 1e-4}[r % 3];
-      CylPcOptions full;
+      PcOptions full;
       full.step = step;
-      CylPcOptions cut = full;
+      PcOptions cut = full;
       cut.cutoff = cutoff;
-      CylPcOptions cut_plain = cut;
+      PcOptions cut_plain = cut;
       cut_plain.skip_empty = false;
       const PcResult a = cast_cylpc(field, ray, full);
       const PcResult b = cast_cylpc(field, ray, cut);
@@ -359,7 +359,7 @@ TEST(CylPcSkip, RejectsBadOptions) {
   const grid::CylindricalVolume v = random_volume(cyl_reference::small_grid(), kSeed, 1, 1);
   const CylField field(v);
   const render::Ray ray{{-20, 0, 0.3}, {1, 0, 0}};
-  CylPcOptions o;
+  PcOptions o;
   o.cutoff = 1;
   EXPECT_ANY_THROW(cast_cylpc(field, ray, o));
   o.cutoff = -0.1;

@@ -1,11 +1,15 @@
 // recon::RectOccupancy: a coarse cell marked clear really has a zero interpolant over its whole
 // region and half a fine cell around it (dense sampling of the volume itself), a cell holding a
-// non-zero sample is never clear, and the marking is not vacuous on sparse volumes.
+// non-zero sample is never clear, and the marking is not vacuous on sparse volumes. And pc's
+// empty-space skipping over it is exact: bit for bit the full march.
 #include "recon/rect_occupancy.h"
 
 #include <gtest/gtest.h>
 
 #include <random>
+#include <vector>
+
+#include "recon/rect_raycast.h"
 
 namespace echo4d::recon {
 namespace {
@@ -86,6 +90,81 @@ TEST(RectOccupancy, AnEmptyVolumeIsAllClearAndOneSampleMarksItsBlock) {
   const auto c = occ.grid().cells();
   EXPECT_FALSE(occ.clear({c[0] - 1, c[1] - 1, c[2] - 1}));
   EXPECT_TRUE(occ.clear({0, 0, 0}));
+}
+
+// cast_pc with exact empty-space skipping (recon/pc_march.h, over a RectOccupancy) against the
+// full march: bit for bit equal on sparse random volumes and hard rays (axis-aligned, in cell
+// faces and along edges, origin inside, grazing the box, through empty parts only), with
+// skipping actually happening.
+TEST(RectPcSkip, EqualsTheFullMarchBitForBit) {
+  const unsigned seed = 777u;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  long compared = 0, skipped_samples = 0;
+  for (int trial = 0; trial < 30; ++trial) {
+    const std::array<int, 3> dims{9 + static_cast<int>(rng() % 24),
+                                  7 + static_cast<int>(rng() % 18),
+                                  5 + static_cast<int>(rng() % 14)};
+    const grid::RectVolume v = sparse_volume(rng, dims);
+    const Eigen::AlignedBox3d box = v.bounds();
+    const Eigen::Vector3d lo = box.min(), hi = box.max(), size = hi - lo;
+    const Eigen::Vector3d spacing = v.spacing();
+    for (const int block : {1, 2, 4, 8}) {
+      const RectOccupancy occ(v, block);
+      std::vector<render::Ray> rays;
+      for (int n = 0; n < 60; ++n) {
+        // From outside towards a random point inside.
+        const Eigen::Vector3d target(lo.x() + u(rng) * size.x(), lo.y() + u(rng) * size.y(),
+                                     lo.z() + u(rng) * size.z());
+        Eigen::Vector3d d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+        d.normalize();
+        rays.push_back({target - 2 * size.norm() * d, d});
+        rays.push_back({target, d});  // origin inside
+      }
+      for (int axis = 0; axis < 3; ++axis) {
+        for (int n = 0; n < 8; ++n) {
+          // Axis-aligned, on sample planes (cell faces and edges) and off them.
+          Eigen::Vector3d o(lo.x() + u(rng) * size.x(), lo.y() + u(rng) * size.y(),
+                            lo.z() + u(rng) * size.z());
+          for (int b = 0; b < 3; ++b)
+            if (b != axis && n % 2 == 0)
+              o[b] =
+                  lo[b] + spacing[b] * static_cast<double>(rng() % static_cast<unsigned>(dims[b]));
+          o[axis] = lo[axis] - 1;
+          Eigen::Vector3d d = Eigen::Vector3d::Zero();
+          d[axis] = 1;
+          rays.push_back({o, d});
+          o[axis] = hi[axis] + 1;
+          rays.push_back({o, -d});
+        }
+        // Grazing: in the box's face plane.
+        Eigen::Vector3d o = lo - Eigen::Vector3d::Ones();
+        o[axis] = lo[axis];
+        Eigen::Vector3d d = size;
+        d[axis] = 0;
+        rays.push_back({o, d.normalized()});
+      }
+      for (const double step : {0.37, 1.0, 2.5}) {
+        PcOptions full{step};
+        full.skip_empty = false;
+        const PcOptions skip{step};
+        for (std::size_t r = 0; r < rays.size(); ++r) {
+          const PcResult a = cast_pc(v, rays[r], full);
+          const PcResult b = cast_pc(v, rays[r], skip, &occ);
+          ASSERT_EQ(a.intensity, b.intensity)
+              << "seed " << seed << " trial " << trial << " block " << block << " step " << step
+              << " ray " << r << " (replay: --gtest_filter=RectPcSkip.*)";
+          ASSERT_EQ(a.transparency, b.transparency)
+              << "seed " << seed << " trial " << trial << " block " << block << " ray " << r;
+          ASSERT_LE(b.samples, a.samples);
+          skipped_samples += a.samples - b.samples;
+          ++compared;
+        }
+      }
+    }
+  }
+  EXPECT_GT(compared, 10000);
+  EXPECT_GT(skipped_samples, compared);  // skipping happened: more than one step per ray
 }
 
 }  // namespace
