@@ -597,11 +597,21 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   // (pc_full: the textbook baseline), and pc with early ray termination at transparency 1e-3
   // (pc_cutoff: what VTK's caster also does; it only lowers the intensity, at most by
   // 1e-3·ε_max·(path left) per ray).
+  // The occupancy grid is built once per volume, as VTK builds its space-leaping table in the
+  // first Render(), which is not timed either; its build time is reported.
+  const auto occupancy_start = std::chrono::steady_clock::now();
+  const echo4d::recon::RectOccupancy occupancy(volume, echo4d::recon::kPcSkipBlock);
+  const double occupancy_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - occupancy_start).count();
+  std::printf("speed: pc occupancy grid built in %.3f s (%.0f%% of its blocks clear)\n",
+              occupancy_seconds, 100 * occupancy.clear_fraction());
   for (double step : {2.0, 1.0, 0.5, 0.25, 0.1}) {
     Image pc;
-    const double t =
-        best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}); });
-    add("pc", "step", step, t, pc.layer("estimate"), "");
+    const double t = best_of_two([&] {
+      pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}, false, &occupancy);
+    });
+    add("pc", "step", step, t, pc.layer("estimate"),
+        ", \"occupancy_seconds\": " + num(occupancy_seconds));
     if (step == 0.5)
       echo4d::render::write_png(out / ("speed_" + variant + "_pc_0.5.png"), pc, "estimate",
                                 brightest);
@@ -618,8 +628,10 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
     PcOptions cut{step};
     cut.cutoff = 1e-3;
     Image pc;
-    const double t = best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, cut); });
-    add("pc_cutoff", "step", step, t, pc.layer("estimate"), "");
+    const double t = best_of_two(
+        [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, cut, false, &occupancy); });
+    add("pc_cutoff", "step", step, t, pc.layer("estimate"),
+        ", \"occupancy_seconds\": " + num(occupancy_seconds));
   }
   for (double relative : {0.02, 0.004, 0.002}) {
     const CpRun cp = render_cp_relative(volume, camera, w, w, relative);

@@ -18,7 +18,9 @@ RectOccupancy::RectOccupancy(const grid::RectVolume& fine, int block) : block_(b
   std::vector<std::uint8_t> live(fine.sample_count());
   const auto& sigma = fine.sigma_values();
   const auto& emission = fine.emission_values();
-  for (std::size_t n = 0; n < live.size(); ++n) live[n] = sigma[n] != 0 || emission[n] != 0;
+  const long samples = static_cast<long>(live.size());
+#pragma omp parallel for schedule(static)
+  for (long n = 0; n < samples; ++n) live[n] = sigma[n] != 0 || emission[n] != 0;
   const auto c = coarse_.cells();
   clear_.assign(static_cast<std::size_t>(c[0]) * c[1] * c[2], 0);
   // Samples of coarse cell I along one axis: those of its fine cells (I·block … (I+1)·block) and

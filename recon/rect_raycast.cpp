@@ -358,14 +358,15 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
 }
 
 render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options, bool show_progress) {
+                        int height, const PcOptions& options, bool show_progress,
+                        const RectOccupancy* occupancy) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");
   // The occupancy grid costs one pass over the samples: small beside an image's marching.
-  const RectOccupancy occupancy =
-      options.skip_empty ? RectOccupancy(volume, kPcSkipBlock) : RectOccupancy();
-  const RectOccupancy* skip = options.skip_empty ? &occupancy : nullptr;
+  const RectOccupancy built =
+      options.skip_empty && !occupancy ? RectOccupancy(volume, kPcSkipBlock) : RectOccupancy();
+  const RectOccupancy* skip = !options.skip_empty ? nullptr : occupancy ? occupancy : &built;
   render::for_each_pixel(width, height, show_progress, "pc render", [&](int x, int y) {
     const PcResult r = cast_pc(volume, camera.pixel_ray(x, y, width, height), options, skip);
     estimate[image.index(x, y)] = static_cast<float>(r.intensity);

@@ -95,9 +95,12 @@ struct RenderStats {
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, RenderStats* stats = nullptr,
                         bool show_progress = false);
-// Layer `estimate` (and `transparency`).
+// Layer `estimate` (and `transparency`). With options.skip_empty the march skips empty space over
+// `occupancy` (built here, one pass over the samples, when not given: callers rendering one
+// volume many times build it once, as VTK builds its space-leaping table once).
 render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options, bool show_progress = false);
+                        int height, const PcOptions& options, bool show_progress = false,
+                        const RectOccupancy* occupancy = nullptr);
 
 // The tolerance for a relative request: δ = relative · (a certified lower bound of the
 // brightest pixel's intensity), so δ is never looser than `relative` × the true brightest

@@ -100,8 +100,11 @@ def speed_table(data, rel, speed):
               f"levels (frame buffer: {pieces['displayed_max_grey']:.1f} / "
               f"{pieces['displayed_p99_grey']:.1f}). VTK's default (SMP) build splits the table "
               "into more pieces and is worse (section 2 above)."]
+    occ = next((r["occupancy_seconds"] for r in runs if "occupancy_seconds" in r), None)
+    built = (f" built once per volume in {occ:.2f} s, not counted in the times, as VTK's "
+             "space-leaping table is built in its untimed first render" if occ is not None else "")
     L += ["", "pc rows: echo4d's pc (exact empty-space skipping over an occupancy grid of 8³-cell "
-          "blocks: the same image bit for bit as the full march, which `pc_full` is); "
+          f"blocks{built}: the same image bit for bit as the full march, which `pc_full` is); "
           "`pc_cutoff`: pc with early ray termination at transparency 10⁻³, as VTK's caster "
           "also stops rays (it can only lower a pixel, by at most 10⁻³·ε_max·(path left))."]
     pc_half = next(r for r in runs if r["method"] == "pc" and r["step"] == 0.5)
