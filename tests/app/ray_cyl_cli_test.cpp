@@ -117,7 +117,7 @@ TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
       EXPECT_TRUE(line.value("met").toBool());
       EXPECT_NEAR(line.value("transparency").toDouble(), std::exp(-kSigma * (t1 - t0)), 1e-9);
       // A constant medium needs no refinement in cylaeb: the root's bounds are already exact.
-    EXPECT_GE(line.value("segments").toInt(), method == "cylcp" ? 1 : 0);
+      EXPECT_GE(line.value("segments").toInt(), method == "cylcp" ? 1 : 0);
     }
   }
 
