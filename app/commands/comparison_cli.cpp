@@ -22,8 +22,8 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "METHOD", "cylcp");
   cl.option("methods",
             "methods besides the reference, comma-separated, from: "
-            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp,cylaeb (mip mode: cylmip, "
-            "cylmip-steps); each may carry knobs "
+            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp,cylaeb (resample alone means "
+            "resample-cp; mip mode: cylmip, cylmip-steps); each may carry knobs "
             "after ':' (e.g. cylpc:step=0.25, cylpc:step=1:cutoff=0.002 (stop a ray once its "
             "transparency is below 0.002), resample-pc:spacing=0.5:step=0.5, "
             "splat:overlap=0.4:hierarchical=1, resample-aeb:rel-tol=0.02; see docs/formats.md)",

@@ -88,6 +88,9 @@ MethodSpec parse_method_spec(const std::string& text) {
   spec.text = text;
   std::stringstream parts(text);
   std::getline(parts, spec.family, ':');
+  // `resample` alone (as the and the thesis's name for method 1) means resampling then
+  // the certified rectilinear caster; the spec keeps its text for labels and file names.
+  if (spec.family == "resample") spec.family = "resample-cp";
   const auto& known = known_methods();
   if (std::find(known.begin(), known.end(), spec.family) == known.end()) {
     std::string list;

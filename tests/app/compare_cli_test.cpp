@@ -48,6 +48,29 @@ TEST_F(CompareCli, RendersTheChosenPhasesWithTheChosenMethods) {
     EXPECT_TRUE(fs::exists(out / f)) << f;
 }
 
+// The issue's own command line: `resample` alone is resampling then the certified caster, the
+// same numbers as `resample-cp`, labelled and filed as written.
+TEST_F(CompareCli, ResampleAloneIsResampleCp) {
+  const fs::path out = dir_ / "resample";
+  const CliRun r =
+      run_echo4d("compare --study " + quoted(dir_ / "study") + " --phase 3 " +
+                     "--methods resample,splat,cylpc,cylaeb,resample-cp --size 16x12 " + "--out " +
+                     quoted(out),
+                 dir_.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(out / "report.json"))).object();
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 6);
+  const QJsonObject alone = methods[1].toObject(), named = methods[5].toObject();
+  EXPECT_EQ(alone["method"].toString(), "resample");
+  EXPECT_EQ(named["method"].toString(), "resample-cp");
+  EXPECT_TRUE(alone["certified"].toBool());
+  EXPECT_EQ(alone["max_error_grey"].toDouble(), named["max_error_grey"].toDouble());
+  EXPECT_EQ(alone["certified_width_grey"].toDouble(), named["certified_width_grey"].toDouble());
+  EXPECT_TRUE(fs::exists(out / "phase_03" / "resample.exr"));
+}
+
 // Knobs make variants of one method side by side, each with its own files and report row; against
 // the certified cylindrical reference a finer cylpc step must be closer (the even-step rule
 // converges to the continuous model).
