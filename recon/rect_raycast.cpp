@@ -315,14 +315,14 @@ PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const P
     sigma = sample.sigma;
     emission = sample.emission;
   };
-  if (!occupancy || !options.skip_empty) {
-    if (options.cutoff == 0)
-      return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
-    StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+  const bool skip = occupancy && options.skip_empty;
+  if (!skip && options.cutoff == 0)
+    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
+  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+  if (!skip) {
     march.march_until(march.steps());
     return march.result();
   }
-  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
   // The coarse box holds the fine one, so its walk covers [t_enter, t_exit] up to rounding;
   // parts it does not cover (rounding at the box) are marched as if not clear.
   double covered = clip.t_enter;
