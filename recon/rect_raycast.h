@@ -5,10 +5,8 @@
 //   interval arithmetic, then widened by the traversal's geometry allowance, so the interval
 //   contains the integral along the exact ray (origin + t·direction over its exact part in the
 //   box), rounding of the crossings, clip and world-to-grid conversion included.
-// - `pc`, the uncertified piecewise-constant marcher every user knows: fixed world step S,
-//   trilinear σ, ε at each step's midpoint, per step (ε/σ)(1 − e^{−σS}), composited front to
-//   back. The baseline cp is measured against.
-// Both integrate the whole intersection of the ray (t >= 0) with the volume's box.
+// - `pc`, the uncertified baseline every user knows, is declared in recon/rect_pc.h.
+// cp integrates the whole intersection of the ray (t >= 0) with the volume's box.
 #pragma once
 
 #include <algorithm>
@@ -17,8 +15,7 @@
 #include <optional>
 
 #include "recon/grid/rect_volume.h"
-#include "recon/pc_march.h"
-#include "recon/rect_occupancy.h"
+#include "recon/rect_pc.h"
 #include "recon/rect_traversal.h"
 #include "render/camera.h"
 #include "render/compositing.h"
@@ -57,18 +54,6 @@ struct CpResult {
 // Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
 CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options);
 
-// Uncertified piecewise-constant integral along one ray (recon/pc_march.h). The steps start at
-// the box entry; the last one is shortened to end exactly at the box exit. With an occupancy
-// grid and options.skip_empty, the ray walks the grid's coarse cells (the same traversal) and
-// only steps overlapping non-clear ones are sampled: exact, the result is bit for bit the full
-// march's (recon/rect_occupancy.h says why); without one every step is sampled. `samples`
-// counts the steps sampled.
-PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
-                 const RectOccupancy* occupancy = nullptr);
-
-// The occupancy block render_pc uses (fine cells per coarse cell and axis).
-inline constexpr int kPcSkipBlock = 8;
-
 // Whole images, OpenMP over pixels (dynamic schedule). Every pixel is computed independently
 // from its own ray, so the image does not depend on the number of threads. `progress`
 // (optional) is advanced once per row.
@@ -95,13 +80,6 @@ struct RenderStats {
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, RenderStats* stats = nullptr,
                         bool show_progress = false);
-// Layer `estimate` (and `transparency`). With options.skip_empty the march skips empty space over
-// `occupancy` (built here, one pass over the samples, when not given: callers rendering one
-// volume many times build it once, as VTK builds its space-leaping table once).
-render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options, bool show_progress = false,
-                        const RectOccupancy* occupancy = nullptr);
-
 // The tolerance for a relative request: δ = relative · (a certified lower bound of the
 // brightest pixel's intensity), so δ is never looser than `relative` × the true brightest
 // pixel. Found cheaply: a pc pass at one grid spacing picks the `candidates` brightest pixels,

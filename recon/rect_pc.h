@@ -1,0 +1,35 @@
+// `pc` on a rectilinear volume: the uncertified piecewise-constant marcher every user knows
+// (issue 4's baseline, which cp is measured against): fixed world step S, trilinear σ, ε at each
+// step's midpoint, per step (ε/σ)(1 − e^{−σS}), composited front to back (recon/pc_march.h),
+// over the whole intersection of the ray (t >= 0) with the volume's box.
+#pragma once
+
+#include "recon/grid/rect_volume.h"
+#include "recon/pc_march.h"
+#include "recon/rect_occupancy.h"
+#include "render/camera.h"
+#include "render/image.h"
+
+namespace echo4d::recon {
+
+// Uncertified piecewise-constant integral along one ray (recon/pc_march.h). The steps start at
+// the box entry; the last one is shortened to end exactly at the box exit. With an occupancy
+// grid and options.skip_empty, the ray walks the grid's coarse cells (the same traversal) and
+// only steps overlapping non-clear ones are sampled: exact, the result is bit for bit the full
+// march's (recon/rect_occupancy.h says why); without one every step is sampled. `samples`
+// counts the steps sampled.
+PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
+                 const RectOccupancy* occupancy = nullptr);
+
+// The occupancy block render_pc uses (fine cells per coarse cell and axis).
+inline constexpr int kPcSkipBlock = 8;
+
+// Whole image, OpenMP over pixels (render/pixel_loop.h), independent of the thread count.
+// Layer `estimate` (and `transparency`). With options.skip_empty the march skips empty space over
+// `occupancy` (built here, one pass over the samples, when not given: callers rendering one
+// volume many times build it once, as VTK builds its space-leaping table once).
+render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
+                        int height, const PcOptions& options, bool show_progress = false,
+                        const RectOccupancy* occupancy = nullptr);
+
+}  // namespace echo4d::recon
