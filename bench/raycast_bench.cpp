@@ -20,6 +20,20 @@
 //     OUTDIR/cp_ratio.jsonl: repeated runs for a median on a loaded machine, and profiling.
 //   raycast_bench vtk_check OUTDIR
 //     VTK's set-up against the closed form on constant volumes (X display needed).
+//   raycast_bench pc_quick OUTDIR [N W [shaded|albedo] [REPEATS]]
+//     pc alone, side by side with the implementation before its lean coarse walk and sampler
+//     (a copy kept here, bench_legacy_cast_pc): CPU and wall seconds per image at the table's
+//     steps, with and without early termination, alternating old and new REPEATS times (default
+//     3), medians and ratios, and the check that both give the same image bit for bit. No
+//     reference, no VTK, no X display: for iterating (writes nothing to OUTDIR).
+//   raycast_bench pc_vs_vtk OUTDIR [N W [shaded|albedo] [REPEATS]]
+//     The table's albedo verdict pairs timed in one run, interleaved REPEATS times (default 5):
+//     VTK at sample distances 1 and 0.5 against pc_cutoff at steps 2 and 1 (the fastest echo4d
+//     runs at least as accurate in `speed`), with the earlier pc (bench_legacy_cast_pc) as
+//     well; medians of wall seconds and ratios, appended as one line per pair (without the
+//     earlier pc) to OUTDIR/pc_vs_vtk.jsonl. Needs an X display (xvfb-run -a).
+//   raycast_bench pc_profile OUTDIR N W shaded|albedo STEP CUTOFF REPEATS
+//     Only echo4d's pc at one step, REPEATS images: a clean target for `perf record`.
 //
 // Grey levels: an image is displayed with the brightest pixel of the certified reference (B)
 // as white, so one grey level is B/255 of intensity.
@@ -57,6 +71,7 @@
 #include "recon/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "render/montage.h"
+#include "render/pixel_loop.h"
 #include "render/util/atomic_file.h"
 
 namespace {
@@ -605,7 +620,9 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - occupancy_start).count();
   std::printf("speed: pc occupancy grid built in %.3f s (%.0f%% of its blocks clear)\n",
               occupancy_seconds, 100 * occupancy.clear_fraction());
-  for (double step : {2.0, 1.0, 0.5, 0.25, 0.1}) {
+  // Steps between the powers of two too (1.5, 0.75; 1.25 with early termination): a user picks
+  // the coarsest step that is accurate enough, and VTK's errors fall between the doublings.
+  for (double step : {2.0, 1.5, 1.0, 0.75, 0.5, 0.25, 0.1}) {
     Image pc;
     const double t = best_of_two([&] {
       pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}, false, &occupancy);
@@ -624,7 +641,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
         best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, w, full); });
     add("pc_full", "step", 0.5, t, pc.layer("estimate"), "");
   }
-  for (double step : {2.0, 1.0}) {
+  for (double step : {2.0, 1.5, 1.25, 1.0, 0.75, 0.5}) {
     PcOptions cut{step};
     cut.cutoff = 1e-3;
     Image pc;
@@ -770,6 +787,146 @@ int cp_ratio(const fs::path& out, int n, int w, const std::string& variant) {
   return 0;
 }
 
+// ---------------------------------------------------------------------------------------------
+// cast_pc as it was before the lean walk and sampler (the general RectTraversal on the coarse
+// grid, RectVolume::sample_grid per step), to time the two side by side in one run.
+echo4d::recon::PcResult bench_legacy_cast_pc(const RectVolume& volume, const Ray& ray,
+                                             const PcOptions& options,
+                                             const echo4d::recon::RectOccupancy& occupancy) {
+  using namespace echo4d::recon;
+  const BoxClip clip = clip_to_volume_uncertified(volume, ray);
+  if (!clip.hit) return PcResult{};
+  const Eigen::Vector3d grid_origin = volume.to_grid(ray.origin);
+  const Eigen::Vector3d grid_direction =
+      (ray.direction.array() / volume.spacing().array()).matrix();
+  const auto sample_at = [&](double t, double& sigma, double& emission) {
+    const auto sample = volume.sample_grid(grid_origin + t * grid_direction);
+    sigma = sample.sigma;
+    emission = sample.emission;
+  };
+  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+  double covered = clip.t_enter;
+  traverse(occupancy.grid(), ray, [&](const CellSegment& segment) {
+    if (segment.t_enter > clip.t_exit) return false;
+    if (segment.t_enter > covered) march.march_span(covered, segment.t_enter);
+    covered = std::max(covered, segment.t_exit);
+    if (!occupancy.clear(segment.cell)) march.march_span(segment.t_enter, segment.t_exit);
+    return !march.stopped();
+  });
+  if (covered < clip.t_exit) march.march_span(covered, clip.t_exit);
+  return march.result();
+}
+
+int pc_quick(int n, int w, const std::string& variant, int repeats) {
+  RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
+  if (variant == "albedo") volume.emission_values() = volume.sigma_values();
+  const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  const echo4d::recon::RectOccupancy occupancy(volume, echo4d::recon::kPcSkipBlock);
+  std::printf("pc_quick %s %d^3 at %dx%d, %d threads, %d repeats (median CPU s / wall s)\n",
+              variant.c_str(), n, w, w, omp_get_max_threads(), repeats);
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  for (const double cutoff : {0.0, 1e-3}) {
+    for (const double step : {2.0, 1.5, 1.0, 0.75, 0.5}) {
+      PcOptions options{step};
+      options.cutoff = cutoff;
+      Image current, legacy(w, w);
+      auto& legacy_estimate = legacy.add_layer("estimate");
+      const auto run_current = [&] {
+        current = echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy);
+      };
+      const auto run_legacy = [&] {
+        echo4d::render::for_each_pixel(w, w, false, "legacy pc", [&](int x, int y) {
+          legacy_estimate[legacy.index(x, y)] = static_cast<float>(
+              bench_legacy_cast_pc(volume, camera.pixel_ray(x, y, w, w), options, occupancy)
+                  .intensity);
+        });
+      };
+      std::vector<double> cpu_new, cpu_old, wall_new, wall_old;
+      for (int r = 0; r < repeats; ++r) {
+        wall_old.push_back(seconds([&] { cpu_old.push_back(cpu_seconds(run_legacy)); }));
+        wall_new.push_back(seconds([&] { cpu_new.push_back(cpu_seconds(run_current)); }));
+      }
+      const bool same = current.layer("estimate") == legacy_estimate;
+      std::printf(
+          "pc_quick: step %-4g cutoff %-5g  legacy %.3f / %.3f  now %.3f / %.3f  ratio cpu %.2f "
+          "wall %.2f  %s\n",
+          step, cutoff, median(cpu_old), median(wall_old), median(cpu_new), median(wall_new),
+          median(cpu_old) / median(cpu_new), median(wall_old) / median(wall_new),
+          same ? "same image" : "IMAGES DIFFER");
+      std::fflush(stdout);
+      if (!same) return 1;
+    }
+  }
+  return 0;
+}
+
+int pc_vs_vtk(const fs::path& out, int n, int w, const std::string& variant, int repeats) {
+  RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
+  if (variant == "albedo") volume.emission_values() = volume.sigma_values();
+  const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  const echo4d::recon::RectOccupancy occupancy(volume, echo4d::recon::kPcSkipBlock);
+  VtkScene vtk(volume, camera, w, w);
+  std::printf("pc_vs_vtk %s %d^3 at %dx%d, %d threads, %d repeats (median wall s)\n",
+              variant.c_str(), n, w, w, omp_get_max_threads(), repeats);
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  for (const auto& [d, step] : {std::pair{1.0, 2.0}, std::pair{0.5, 1.0}}) {
+    PcOptions options{step};
+    options.cutoff = 1e-3;
+    vtk.mapper->SetSampleDistance(d);
+    vtk.window->Render();  // warm-up, as in VtkScene::render
+    std::vector<double> t_vtk, t_old, t_new;
+    for (int r = 0; r < repeats; ++r) {
+      t_vtk.push_back(seconds([&] { vtk.window->Render(); }));
+      t_old.push_back(seconds([&] {
+        echo4d::render::for_each_pixel(w, w, false, "legacy pc", [&](int x, int y) {
+          bench_legacy_cast_pc(volume, camera.pixel_ray(x, y, w, w), options, occupancy);
+        });
+      }));
+      t_new.push_back(seconds(
+          [&] { echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy); }));
+    }
+    std::printf(
+        "pc_vs_vtk: vtk d %g %.3f s | pc_cutoff step %g: earlier %.3f s (vtk/earlier %.2f), now "
+        "%.3f s (vtk/now %.2f)\n",
+        d, median(t_vtk), step, median(t_old), median(t_vtk) / median(t_old), median(t_new),
+        median(t_vtk) / median(t_new));
+    std::fflush(stdout);
+    std::FILE* f = std::fopen((out / "pc_vs_vtk.jsonl").c_str(), "a");
+    if (!f) return 1;
+    std::fprintf(f,
+                 "{\"variant\": \"%s\", \"n\": %d, \"width\": %d, \"threads\": %d, "
+                 "\"repeats\": %d, \"sample_distance\": %g, \"method\": \"pc_cutoff\", "
+                 "\"step\": %g, \"vtk_seconds\": %.6g, \"pc_seconds\": %.6g}\n",
+                 variant.c_str(), n, w, omp_get_max_threads(), repeats, d, step, median(t_vtk),
+                 median(t_new));
+    std::fclose(f);
+  }
+  return 0;
+}
+
+int pc_profile(int n, int w, const std::string& variant, double step, double cutoff, int repeats) {
+  RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
+  if (variant == "albedo") volume.emission_values() = volume.sigma_values();
+  const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  const echo4d::recon::RectOccupancy occupancy(volume, echo4d::recon::kPcSkipBlock);
+  PcOptions options{step};
+  options.cutoff = cutoff;
+  std::vector<double> cpu;
+  for (int r = 0; r < repeats; ++r)
+    cpu.push_back(cpu_seconds(
+        [&] { echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy); }));
+  std::sort(cpu.begin(), cpu.end());
+  std::printf("pc_profile %s step %g cutoff %g: median CPU %.3f s per image (%d images)\n",
+              variant.c_str(), step, cutoff, cpu[cpu.size() / 2], repeats);
+  return 0;
+}
+
 int main(int argc, char** argv) {
   if (argc < 3) {
     std::fprintf(stderr, "usage: raycast_bench fig4_13|convergence|speed OUTDIR [args]\n");
@@ -783,6 +940,13 @@ int main(int argc, char** argv) {
   if (mode == "convergence") return convergence(out);
   if (mode == "speed") return speed(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "shaded");
   if (mode == "vtk_check") return vtk_check(out);
+  if (mode == "pc_quick")
+    return pc_quick(arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "albedo", arg(6, 3));
+  if (mode == "pc_vs_vtk")
+    return pc_vs_vtk(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "albedo", arg(6, 5));
+  if (mode == "pc_profile" && argc > 8)
+    return pc_profile(arg(3, 256), arg(4, 512), argv[5], std::atof(argv[6]), std::atof(argv[7]),
+                      arg(8, 5));
   if (mode == "cp_ratio")
     return cp_ratio(out, arg(3, 256), arg(4, 512), argc > 5 ? argv[5] : "shaded");
   std::fprintf(stderr, "raycast_bench: unknown mode %s\n", mode.c_str());

@@ -14,10 +14,11 @@ namespace echo4d::recon {
 
 // Uncertified piecewise-constant integral along one ray (recon/pc_march.h). The steps start at
 // the box entry; the last one is shortened to end exactly at the box exit. With an occupancy
-// grid and options.skip_empty, the ray walks the grid's coarse cells (the same traversal) and
-// only steps overlapping non-clear ones are sampled: exact, the result is bit for bit the full
-// march's (recon/rect_occupancy.h says why); without one every step is sampled. `samples`
-// counts the steps sampled.
+// grid and options.skip_empty, the ray walks the grid's coarse cells (RectOccupancy::busy_spans,
+// a lean DDA) and only steps overlapping non-clear ones are sampled: exact, the result is bit
+// for bit the full march's (recon/rect_occupancy.h says why); without one every step is
+// sampled. σ and ε are RectVolume::sample_grid's trilinear values, computed by pc's own sampler
+// with the same arithmetic. `samples` counts the steps sampled.
 PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
                  const RectOccupancy* occupancy = nullptr);
 

@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Regenerates docs/results/raycast.md and docs/results/raycast/*.png|json (issue 4's ray-casting
 # evidence: thesis Fig. 4.13, convergence orders, speed against error incl. VTK's
-# vtkFixedPointVolumeRayCastMapper): builds bench/raycast_bench, runs its three modes (the VTK
-# one under xvfb-run, VTK renders through X11), records the machine, and writes the report and
+# vtkFixedPointVolumeRayCastMapper): builds bench/raycast_bench, runs its modes (the VTK ones
+# under xvfb-run, VTK renders through X11), records the machine, and writes the report and
 # plots with matplotlib.
 #   scripts/results/raycast.sh                       build dir build/, 256³ at 512×512
 #   BUILD_DIR=build-x SPEED_N=128 SPEED_W=256 scripts/results/raycast.sh
@@ -26,6 +26,10 @@ load_before="$(cut -d' ' -f1-3 /proc/loadavg)"
 xvfb-run -a "$bench" vtk_check "$data"
 xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" shaded
 xvfb-run -a "$bench" speed "$data" "$speed_n" "$speed_w" albedo
+# The albedo verdict's pairs again, VTK and pc_cutoff alternating in one process (5 rounds,
+# medians): best-of-two times of separate runs on this shared machine can tie by noise alone.
+rm -f "$data/pc_vs_vtk.jsonl"
+xvfb-run -a "$bench" pc_vs_vtk "$data" "$speed_n" "$speed_w" albedo 5
 # The cp/pc target ratio again, on one thread (with two, this shared machine's other jobs make
 # the threads wait unevenly) and three times per variant: the report quotes the medians.
 rm -f "$data/cp_ratio.jsonl"

@@ -52,14 +52,24 @@ PARAMETERS = {"pc": "step", "pc_full": "step", "pc_cutoff": "step", "cp": "rel_t
               "vtk": "sample_distance"}
 
 
-def cp_ratio_runs(data, variant):
-    """The repeated one-thread cp/pc runs of `raycast_bench cp_ratio` for one variant."""
-    path = os.path.join(data, "cp_ratio.jsonl")
+def jsonl_runs(data, name, variant):
+    """The runs of one variant in the JSON-lines file `name` (repeated bench runs)."""
+    path = os.path.join(data, name)
     if not os.path.exists(path):
         return []
     with open(path) as f:
         runs = [json.loads(line) for line in f if line.strip()]
     return [r for r in runs if r["variant"] == variant]
+
+
+def cp_ratio_runs(data, variant):
+    """The repeated one-thread cp/pc runs of `raycast_bench cp_ratio` for one variant."""
+    return jsonl_runs(data, "cp_ratio.jsonl", variant)
+
+
+def pc_vs_vtk_runs(data, variant):
+    """`raycast_bench pc_vs_vtk`'s interleaved VTK / pc_cutoff pairs for one variant."""
+    return jsonl_runs(data, "pc_vs_vtk.jsonl", variant)
 
 
 def speed_table(data, rel, speed):
@@ -104,9 +114,17 @@ def speed_table(data, rel, speed):
     built = (f" built once per volume in {occ:.2f} s, not counted in the times, as VTK's "
              "space-leaping table is built in its untimed first render" if occ is not None else "")
     L += ["", "pc rows: echo4d's pc (exact empty-space skipping over an occupancy grid of 8³-cell "
-          f"blocks{built}: the same image bit for bit as the full march, which `pc_full` is); "
+          f"blocks{built}, walked per ray by a lean DDA over the coarse cells: the same image "
+          "bit for bit as the full march, which `pc_full` is); "
           "`pc_cutoff`: pc with early ray termination at transparency 10⁻³, as VTK's caster "
           "also stops rays (it can only lower a pixel, by at most 10⁻³·ε_max·(path left))."]
+    steps = {m: ", ".join(f"{r['step']:g}" for r in runs if r["method"] == m)
+             for m in ("pc", "pc_cutoff")}
+    if steps["pc"] and steps["pc_cutoff"]:
+        L += ["", f"Steps measured: pc {steps['pc']}; pc_cutoff {steps['pc_cutoff']} (also "
+              "between the doublings: a user picks the coarsest step that is accurate enough). "
+              "The verdicts below pick among all rows measured: the fastest echo4d run at least "
+              "as accurate as each VTK run."]
     pc_half = next(r for r in runs if r["method"] == "pc" and r["step"] == 0.5)
     cp_half = next(r for r in runs if r["method"] == "cp" and r["rel_tol"] == 0.002)
     ratio = cp_half["seconds"] / pc_half["seconds"]
@@ -179,6 +197,15 @@ def speed_table(data, rel, speed):
           + f". VTK's max error does not fall below {vtk_best:.1f} grey levels at any sample "
           "distance (its floor, explained above), so echo4d's more accurate runs (down to "
           f"{min(r['max_grey'] for r in ours):.2f}) have no VTK counterpart at all."]
+    pairs = pc_vs_vtk_runs(data, variant)
+    if pairs:
+        L += ["", f"  The same pairs interleaved in one process ({pairs[0]['repeats']} rounds of "
+              "one VTK render and one echo4d image, medians; `raycast_bench pc_vs_vtk`), so "
+              "that the machine's other jobs disturb both alike: "
+              + "; ".join(f"VTK d={p['sample_distance']:g} {p['vtk_seconds']:.3f} s vs "
+                          f"{p['method']} step {p['step']:g} {p['pc_seconds']:.3f} s "
+                          f"(VTK/echo4d {p['vtk_seconds'] / p['pc_seconds']:.2f})"
+                          for p in pairs) + "."]
     # The same at equal 99th percentile, which single edge pixels do not decide.
     p99_wins, p99_lines = 0, []
     for v in (r for r in runs if r["method"] == "vtk"):

@@ -1,15 +1,20 @@
 // recon::RectOccupancy: a coarse cell marked clear really has a zero interpolant over its whole
 // region and half a fine cell around it (dense sampling of the volume itself), a cell holding a
-// non-zero sample is never clear, and the marking is not vacuous on sparse volumes. And pc's
-// empty-space skipping over it is exact: bit for bit the full march.
+// non-zero sample is never clear, and the marking is not vacuous on sparse volumes. Its lean
+// coarse walk yields exactly the non-clear cells' parameter ranges. And pc's empty-space
+// skipping over it is exact: bit for bit the full march.
 #include "recon/rect_occupancy.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
-#include "recon/rect_raycast.h"
+#include "recon/rect_pc.h"
+#include "recon/rect_traversal.h"
 
 namespace echo4d::recon {
 namespace {
@@ -92,78 +97,239 @@ TEST(RectOccupancy, AnEmptyVolumeIsAllClearAndOneSampleMarksItsBlock) {
   EXPECT_TRUE(occ.clear({0, 0, 0}));
 }
 
+// Rays for the skipping tests: random ones from outside and from inside, and the hard cases of
+// both coarse walks: axis-aligned on sample planes and off them, along block faces (a coordinate
+// on a multiple of `block` in grid units) and block edges (two), oblique in a block face plane,
+// diagonal through block corners, origin inside on a block corner, grazing the box in its face
+// plane, and misses (pointing away, passing beside the box, parallel to a face just outside).
+std::vector<render::Ray> skip_test_rays(std::mt19937& rng, const grid::RectVolume& v, int block) {
+  std::uniform_real_distribution<double> u(0, 1);
+  const Eigen::AlignedBox3d box = v.bounds();
+  const Eigen::Vector3d lo = box.min(), hi = box.max(), size = hi - lo;
+  const Eigen::Vector3d spacing = v.spacing();
+  const auto dims = v.dims();
+  const auto random_point = [&] {
+    return Eigen::Vector3d(lo.x() + u(rng) * size.x(), lo.y() + u(rng) * size.y(),
+                           lo.z() + u(rng) * size.z());
+  };
+  // World coordinate of a random block plane along axis b (inside the box).
+  const auto block_plane = [&](int b) {
+    const int planes = (dims[b] - 1) / block + 1;
+    return lo[b] + spacing[b] * block * static_cast<double>(rng() % static_cast<unsigned>(planes));
+  };
+  std::vector<render::Ray> rays;
+  for (int n = 0; n < 60; ++n) {
+    // From outside towards a random point inside.
+    const Eigen::Vector3d target = random_point();
+    Eigen::Vector3d d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+    d.normalize();
+    rays.push_back({target - 2 * size.norm() * d, d});
+    rays.push_back({target, d});  // origin inside
+  }
+  for (int axis = 0; axis < 3; ++axis) {
+    for (int n = 0; n < 12; ++n) {
+      // Axis-aligned: on sample planes (cell faces and edges), on block planes (faces for
+      // n % 4 == 1, edges for n % 4 == 3) and off them.
+      Eigen::Vector3d o = random_point();
+      for (int b = 0; b < 3; ++b) {
+        if (b == axis) continue;
+        if (n % 4 == 0)
+          o[b] = lo[b] + spacing[b] * static_cast<double>(rng() % static_cast<unsigned>(dims[b]));
+        if (n % 4 == 3 || (n % 4 == 1 && b == (axis + 1) % 3)) o[b] = block_plane(b);
+      }
+      o[axis] = lo[axis] - 1;
+      Eigen::Vector3d d = Eigen::Vector3d::Zero();
+      d[axis] = 1;
+      rays.push_back({o, d});
+      o[axis] = hi[axis] + 1;
+      rays.push_back({o, -d});
+      // Oblique in the block face plane through o (component `axis` of the direction zero).
+      Eigen::Vector3d oblique(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+      oblique[axis] = 0;
+      Eigen::Vector3d in_plane = random_point();
+      in_plane[axis] = block_plane(axis);
+      rays.push_back({in_plane, oblique.normalized()});
+      rays.push_back({in_plane - 2 * size.norm() * oblique.normalized(), oblique.normalized()});
+    }
+    // Grazing: in the box's face plane.
+    Eigen::Vector3d o = lo - Eigen::Vector3d::Ones();
+    o[axis] = lo[axis];
+    Eigen::Vector3d d = size;
+    d[axis] = 0;
+    rays.push_back({o, d.normalized()});
+    // Miss: parallel to that face, just outside the box.
+    o[axis] = lo[axis] - 1e-9 * size[axis];
+    rays.push_back({o, d.normalized()});
+  }
+  for (int n = 0; n < 8; ++n) {
+    // Diagonal in grid space through block corners, from a block corner inside and from
+    // outside through it.
+    Eigen::Vector3d corner;
+    for (int b = 0; b < 3; ++b) corner[b] = block_plane(b);
+    Eigen::Vector3d d(n & 1 ? 1 : -1, n & 2 ? 1 : -1, n & 4 ? 1 : -1);
+    d = d.cwiseProduct(spacing).normalized();
+    rays.push_back({corner, d});
+    rays.push_back({corner - 2 * size.norm() * d, d});
+  }
+  // Misses: pointing away from the box, and passing beside it.
+  const Eigen::Vector3d centre = box.center();
+  for (int n = 0; n < 4; ++n) {
+    Eigen::Vector3d d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
+    d.normalize();
+    rays.push_back({centre + 2 * size.norm() * d, d});
+    Eigen::Vector3d side = d.unitOrthogonal();
+    rays.push_back({centre + 2 * size.norm() * side - 2 * size.norm() * d, d});
+  }
+  return rays;
+}
+
+// The lean coarse walk (RectOccupancy::busy_spans) against the coarse cell each point of the
+// ray is in, found independently point by point (floor of the point's grid coordinates over
+// the block): dense points strictly inside a non-clear coarse cell lie in a span, points
+// strictly inside a clear one in none, and every point between spans (the parts a marcher
+// skips), even within rounding of a block plane, has σ = ε = 0 exactly.
+TEST(RectOccupancy, BusySpansAreTheNonClearCellsAndSkipOnlyExactZeros) {
+  const unsigned seed = 31337u;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  long busy_points = 0, clear_points = 0, gap_points = 0, rays_with_gaps = 0, missed = 0;
+  for (int trial = 0; trial < 20; ++trial) {
+    const std::array<int, 3> dims{9 + static_cast<int>(rng() % 30),
+                                  7 + static_cast<int>(rng() % 20),
+                                  5 + static_cast<int>(rng() % 16)};
+    const grid::RectVolume v = sparse_volume(rng, dims);
+    for (const int block : {1, 2, 3, 8}) {
+      const RectOccupancy occ(v, block);
+      const auto cells = occ.grid().cells();
+      const std::vector<render::Ray> rays = skip_test_rays(rng, v, block);
+      for (std::size_t r = 0; r < rays.size(); ++r) {
+        const std::string where = "seed " + std::to_string(seed) + " trial " +
+                                  std::to_string(trial) + " block " + std::to_string(block) +
+                                  " ray " + std::to_string(r) +
+                                  " (replay: --gtest_filter=RectOccupancy.BusySpans*)";
+        const BoxClip clip = clip_to_volume_uncertified(v, rays[r]);
+        if (!clip.hit) {
+          ++missed;
+          continue;
+        }
+        // cast_pc's ray in grid coordinates.
+        const Eigen::Vector3d g0 = v.to_grid(rays[r].origin);
+        const Eigen::Vector3d dg = (rays[r].direction.array() / v.spacing().array()).matrix();
+        std::vector<std::array<double, 2>> spans;
+        occ.busy_spans(g0, dg, clip.t_enter, clip.t_exit, [&](double a, double b) {
+          spans.push_back({a, b});
+          return true;
+        });
+        double previous = clip.t_enter;
+        for (const auto& span : spans) {
+          ASSERT_GE(span[0], previous) << where;  // ordered, disjoint, inside the clip
+          ASSERT_LE(span[0], span[1]) << where;
+          previous = span[1];
+        }
+        ASSERT_LE(previous, clip.t_exit) << where;
+        const auto in_span = [&](double t) {
+          for (const auto& span : spans)
+            if (t >= span[0] && t <= span[1]) return true;
+          return false;
+        };
+        const double length = clip.t_exit - clip.t_enter;
+        for (int n = 0; n <= 200; ++n) {
+          const double t = clip.t_enter + length * (n == 200 ? 1.0 : u(rng));
+          const Eigen::Vector3d g = g0 + t * dg;
+          std::array<int, 3> cell{};
+          bool strictly_inside = true;
+          for (int a = 0; a < 3; ++a) {
+            const double c = g[a] / block;
+            cell[a] = std::clamp(static_cast<int>(std::floor(c)), 0, cells[a] - 1);
+            strictly_inside =
+                strictly_inside && std::fabs(c - std::round(c)) > 1e-9 && c > 0 && c < cells[a];
+          }
+          const bool covered = in_span(t);
+          if (!covered) {
+            ++gap_points;
+            const auto s = v.sample_grid(g);
+            ASSERT_EQ(s.sigma, 0.0) << where << " t " << t;
+            ASSERT_EQ(s.emission, 0.0) << where << " t " << t;
+          }
+          if (!strictly_inside) continue;
+          if (occ.clear(cell)) {
+            ++clear_points;
+            for (const auto& span : spans)  // not in a span's interior
+              ASSERT_FALSE(t > span[0] && t < span[1]) << where << " t " << t;
+          } else {
+            ++busy_points;
+            ASSERT_TRUE(covered) << where << " t " << t;
+          }
+        }
+        // The gaps' ends: on block planes up to rounding, where the halo must hold.
+        double gap_start = clip.t_enter;
+        bool has_gap = false;
+        for (std::size_t k = 0; k <= spans.size(); ++k) {
+          const double gap_end = k < spans.size() ? spans[k][0] : clip.t_exit;
+          if (gap_end > gap_start) {
+            has_gap = true;
+            for (const double t : {gap_start, 0.5 * (gap_start + gap_end), gap_end}) {
+              if (in_span(t)) continue;
+              const auto s = v.sample_grid(g0 + t * dg);
+              ASSERT_EQ(s.sigma, 0.0) << where << " gap end t " << t;
+              ASSERT_EQ(s.emission, 0.0) << where << " gap end t " << t;
+            }
+          }
+          if (k < spans.size()) gap_start = spans[k][1];
+        }
+        rays_with_gaps += has_gap;
+      }
+    }
+  }
+  // Not vacuous: points on both sides, skipped parts, misses.
+  EXPECT_GT(busy_points, 200000);
+  EXPECT_GT(clear_points, 500000);
+  EXPECT_GT(gap_points, 1000000);
+  EXPECT_GT(rays_with_gaps, 10000);
+  EXPECT_GT(missed, 500);
+}
+
 // cast_pc with exact empty-space skipping (recon/pc_march.h, over a RectOccupancy) against the
-// full march: bit for bit equal on sparse random volumes and hard rays (axis-aligned, in cell
-// faces and along edges, origin inside, grazing the box, through empty parts only), with
-// skipping actually happening.
+// full march: bit for bit equal on sparse random volumes and the hard rays above, without and
+// with early termination, with skipping actually happening.
 TEST(RectPcSkip, EqualsTheFullMarchBitForBit) {
   const unsigned seed = 777u;
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0, 1);
   long compared = 0, skipped_samples = 0;
   for (int trial = 0; trial < 30; ++trial) {
     const std::array<int, 3> dims{9 + static_cast<int>(rng() % 24),
                                   7 + static_cast<int>(rng() % 18),
                                   5 + static_cast<int>(rng() % 14)};
     const grid::RectVolume v = sparse_volume(rng, dims);
-    const Eigen::AlignedBox3d box = v.bounds();
-    const Eigen::Vector3d lo = box.min(), hi = box.max(), size = hi - lo;
-    const Eigen::Vector3d spacing = v.spacing();
     for (const int block : {1, 2, 4, 8}) {
       const RectOccupancy occ(v, block);
-      std::vector<render::Ray> rays;
-      for (int n = 0; n < 60; ++n) {
-        // From outside towards a random point inside.
-        const Eigen::Vector3d target(lo.x() + u(rng) * size.x(), lo.y() + u(rng) * size.y(),
-                                     lo.z() + u(rng) * size.z());
-        Eigen::Vector3d d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5);
-        d.normalize();
-        rays.push_back({target - 2 * size.norm() * d, d});
-        rays.push_back({target, d});  // origin inside
-      }
-      for (int axis = 0; axis < 3; ++axis) {
-        for (int n = 0; n < 8; ++n) {
-          // Axis-aligned, on sample planes (cell faces and edges) and off them.
-          Eigen::Vector3d o(lo.x() + u(rng) * size.x(), lo.y() + u(rng) * size.y(),
-                            lo.z() + u(rng) * size.z());
-          for (int b = 0; b < 3; ++b)
-            if (b != axis && n % 2 == 0)
-              o[b] =
-                  lo[b] + spacing[b] * static_cast<double>(rng() % static_cast<unsigned>(dims[b]));
-          o[axis] = lo[axis] - 1;
-          Eigen::Vector3d d = Eigen::Vector3d::Zero();
-          d[axis] = 1;
-          rays.push_back({o, d});
-          o[axis] = hi[axis] + 1;
-          rays.push_back({o, -d});
-        }
-        // Grazing: in the box's face plane.
-        Eigen::Vector3d o = lo - Eigen::Vector3d::Ones();
-        o[axis] = lo[axis];
-        Eigen::Vector3d d = size;
-        d[axis] = 0;
-        rays.push_back({o, d.normalized()});
-      }
+      const std::vector<render::Ray> rays = skip_test_rays(rng, v, block);
       for (const double step : {0.37, 1.0, 2.5}) {
-        PcOptions full{step};
-        full.skip_empty = false;
-        const PcOptions skip{step};
-        for (std::size_t r = 0; r < rays.size(); ++r) {
-          const PcResult a = cast_pc(v, rays[r], full);
-          const PcResult b = cast_pc(v, rays[r], skip, &occ);
-          ASSERT_EQ(a.intensity, b.intensity)
-              << "seed " << seed << " trial " << trial << " block " << block << " step " << step
-              << " ray " << r << " (replay: --gtest_filter=RectPcSkip.*)";
-          ASSERT_EQ(a.transparency, b.transparency)
-              << "seed " << seed << " trial " << trial << " block " << block << " ray " << r;
-          ASSERT_LE(b.samples, a.samples);
-          skipped_samples += a.samples - b.samples;
-          ++compared;
+        for (const double cutoff : {0.0, 0.3}) {
+          PcOptions full{step};
+          full.skip_empty = false;
+          full.cutoff = cutoff;
+          PcOptions skip{step};
+          skip.cutoff = cutoff;
+          for (std::size_t r = 0; r < rays.size(); ++r) {
+            const PcResult a = cast_pc(v, rays[r], full);
+            const PcResult b = cast_pc(v, rays[r], skip, &occ);
+            const std::string where = "seed " + std::to_string(seed) + " trial " +
+                                      std::to_string(trial) + " block " + std::to_string(block) +
+                                      " step " + std::to_string(step) + " cutoff " +
+                                      std::to_string(cutoff) + " ray " + std::to_string(r) +
+                                      " (replay: --gtest_filter=RectPcSkip.*)";
+            ASSERT_EQ(a.intensity, b.intensity) << where;
+            ASSERT_EQ(a.transparency, b.transparency) << where;
+            ASSERT_LE(b.samples, a.samples) << where;
+            skipped_samples += a.samples - b.samples;
+            ++compared;
+          }
         }
       }
     }
   }
-  EXPECT_GT(compared, 10000);
+  EXPECT_GT(compared, 20000);
   EXPECT_GT(skipped_samples, compared);  // skipping happened: more than one step per ray
 }
 
