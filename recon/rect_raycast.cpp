@@ -1,11 +1,13 @@
 #include "recon/rect_raycast.h"
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <exception>
 #include <functional>
 #include <limits>
-#include <numeric>
+#include <span>
 #include <vector>
 
 #include "recon/rect_traversal.h"
@@ -23,6 +25,36 @@ using render::Amended;
 using render::Composite;
 using render::next_down;
 using render::next_up;
+
+// Outward rounding of results that bound non-negative quantities (the per-segment bounds below
+// all do): render::next_up / next_down without their branches for negative values. up requires
+// x >= 0 (or −0): up(±0) is the smallest subnormal, up(+inf) = +inf, NaN stays NaN. down clamps
+// at 0: anything not > 0 (0, a negative value from cancellation, NaN) gives 0, a valid lower
+// bound of a quantity known to be >= 0; down(+inf) is the largest double.
+double up(double x) {
+  const auto bits = std::bit_cast<std::uint64_t>(x + 0.0);  // −0 + 0 = +0
+  return std::bit_cast<double>(bits + (x < std::numeric_limits<double>::infinity() ? 1 : 0));
+}
+double down(double x) {
+  return x > 0 ? std::bit_cast<double>(std::bit_cast<std::uint64_t>(x) - 1) : 0.0;
+}
+
+// `piece` composited behind `front`: render::composite_behind specialised to non-negative
+// bounds (intensities and transparencies are >= 0; a piece's lower bounds are clamped at 0,
+// which the exact values satisfy), where each interval product is just lo·lo and hi·hi: half the
+// products and roundings, once per segment.
+void composite_nonnegative(Composite& front, const Composite& piece) {
+  render::Amended& i = front.intensity;
+  render::Amended& t = front.transparency;
+  const double piece_i_lower = std::max(0.0, piece.intensity.lower);
+  const double piece_t_lower = std::max(0.0, piece.transparency.lower);
+  i.lower = down(i.lower + down(t.lower * piece_i_lower));
+  i.upper = up(i.upper + up(t.upper * piece.intensity.upper));
+  i.estimate += t.estimate * piece.intensity.estimate;
+  t.lower = down(t.lower * piece_t_lower);
+  t.upper = std::min(1.0, up(t.upper * piece.transparency.upper));
+  t.estimate *= piece.transparency.estimate;
+}
 
 // One non-empty cell segment of the ray with what the two passes of cast_cp need.
 struct SegmentRecord {
@@ -43,7 +75,8 @@ struct Collected {
   // From the computed path to the exact ray: the segments' position errors, the clip's
   // uncertainty and any part of the box the traversal did not reach.
   GeometryAllowance allowance;
-  long segments = 0;  // cell segments visited (recorded or empty)
+  long segments = 0;        // cell segments visited (recorded or empty)
+  std::size_t records = 0;  // the recorded ones: the first this many of the scratch vector
 };
 
 // Trilinear value at cell coordinates p from 8 corners (index a + 2b + 4c).
@@ -54,12 +87,52 @@ double trilinear(const std::array<double, 8>& v, const Eigen::Vector3d& p) {
   return (c00 * (1 - y) + c10 * y) * (1 - z) + (c01 * (1 - y) + c11 * y) * z;
 }
 
-// Corner extremes and means of one field (a trilinear value lies between its corners).
+// Corner extremes and means of one field (a trilinear value lies between its corners). One
+// straight pass (this runs for every non-empty cell a ray visits). A NaN corner makes every
+// member NaN, which fails corner_bounds_fit's checks and goes to the validating quadrature.
 render::ConstantRange corner_range(const std::array<double, 8>& v) {
-  const auto [lo, hi] = std::minmax_element(v.begin(), v.end());
-  const double mean = std::accumulate(v.begin(), v.end(), 0.0) / 8;
-  return {*lo, std::clamp(mean, *lo, *hi), *hi};
+  double lo = v[0], hi = v[0], sum = v[0];
+  for (int c = 1; c < 8; ++c) {
+    lo = std::min(lo, v[c]);
+    hi = std::max(hi, v[c]);
+    sum += v[c];
+  }
+  if (std::isnan(sum)) return {sum, sum, sum};
+  return {lo, std::clamp(sum / 8, lo, hi), hi};
 }
+
+// The 8 corners of cell (i, j, k) of a field (index a + 2b + 4c), gathered as
+// RectVolume::cell_unchecked does, but inline with the offsets computed once per ray. Returns
+// the OR of their bit patterns: 0 exactly when every corner is +0 (a −0 only counts as non-zero,
+// and that cell is then integrated like any other).
+class CornerGather {
+ public:
+  explicit CornerGather(const grid::RectVolume& volume)
+      : volume_(volume),
+        sigma_(volume.sigma_values().data()),
+        emission_(volume.emission_values().data()) {
+    const std::size_t dx = 1, dy = static_cast<std::size_t>(volume.dims()[0]),
+                      dz = dy * static_cast<std::size_t>(volume.dims()[1]);
+    offsets_ = {0, dx, dy, dx + dy, dz, dx + dz, dy + dz, dx + dy + dz};
+  }
+  std::uint64_t operator()(const std::array<int, 3>& cell, render::CellValues& out) const {
+    const std::size_t base = volume_.index(cell[0], cell[1], cell[2]);
+    std::uint64_t bits = 0;
+    for (int c = 0; c < 8; ++c) {
+      out.sigma[c] = sigma_[base + offsets_[c]];
+      out.emission[c] = emission_[base + offsets_[c]];
+      bits |= std::bit_cast<std::uint64_t>(out.sigma[c]) |
+              std::bit_cast<std::uint64_t>(out.emission[c]);
+    }
+    return bits;
+  }
+
+ private:
+  const grid::RectVolume& volume_;
+  const double* sigma_;
+  const double* emission_;
+  std::array<std::size_t, 8> offsets_{};
+};
 
 // Upper bounds of one segment's I and T from the cell's corner extremes: along the segment
 // σ >= σ_min and ε <= ε_max (a trilinear value lies between its corners), so
@@ -67,12 +140,11 @@ render::ConstantRange corner_range(const std::array<double, 8>& v) {
 void piece_upper_bounds(double sigma_min, double emission_max, double length,
                         double& intensity_upper, double& transparency_upper) {
   double reach = length;  // the largest ∫ e^{−∫σ} can be
-  if (sigma_min > 0) reach = std::min(reach, next_up(1 / sigma_min));
-  intensity_upper = next_up(emission_max * reach);
+  if (sigma_min > 0) reach = std::min(reach, up(1 / sigma_min));
+  intensity_upper = up(emission_max * reach);
   // One exp (glibc's is within 1 ulp; two steps up cover it), none where σ_min = 0.
   transparency_upper =
-      sigma_min > 0 ? std::min(1.0, next_up(next_up(std::exp(-next_down(sigma_min * length)))))
-                    : 1.0;
+      sigma_min > 0 ? std::min(1.0, up(up(std::exp(-down(sigma_min * length))))) : 1.0;
 }
 
 // Midpoint piecewise-constant estimate of one segment's I and T (uncertified).
@@ -83,6 +155,86 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
   intensity = constant_piece_intensity(sigma, trilinear(r.cell.emission, mid), length);
   transparency = std::exp(-sigma * length);
 }
+
+// The spans of a ray that cp skips over an occupancy grid (recon/rect_occupancy.h): runs of
+// clear coarse cells, each certified to hold the EXACT ray in its zero region.
+//
+// Why σ = ε = 0 exactly on the exact ray there: a clear coarse cell I (per axis fine planes
+// I·b … (I+1)·b, b the block) has every sample of its cells and of a one-sample halo zero, so the
+// trilinear field is exactly 0 on every fine cell whose corners are all among those samples: per
+// axis the fine coordinates [I·b − 1, (I+1)·b + 1], or beyond where the halo reaches the box
+// face (the field outside the box is extended by clamping, the geometry allowance's convention).
+// In coarse coordinates that region is [I − 1/b, I + 1 + 1/b] per axis. The coarse traversal's
+// end points of the segment in cell I are I + p with p in [0,1]³ and lie within η (l1, coarse
+// units: PositionErrors on the coarse grid) of the exact ray's points at the segment's computed
+// parameters t_a, t_b; with η ≤ 1/(2b) both exact points are in the region, hence (the region is
+// a box, the exact ray a line) the exact ray at every t in [t_a, t_b] is. The coarse grid's
+// exact ray is the fine one's scaled by 1/b because the coarse spacing is exactly b times the
+// fine one and the origins agree (checked; otherwise nothing is skipped).
+//
+// So over a skipped span the exact ray's integral is I = 0, T = 1 exactly, and so is the
+// skipped path's: the span is a piece of the parameter partition on which the computed and the
+// exact integrals agree exactly, contributing nothing to the geometry allowance's A and B (the
+// allowance compares piece by piece at equal parameters, recon/rect_traversal.h), and it holds
+// no segment, so it takes no share of δ — exactly like the empty cells cp already skipped.
+class ClearSpans {
+ public:
+  ClearSpans(const RectOccupancy* occupancy, const grid::RectVolume& volume,
+             const render::Ray& ray) {
+    if (!occupancy || !matches(*occupancy, volume)) return;
+    occupancy_ = occupancy;
+    walk_.emplace(occupancy->grid(), ray);
+    const BoxClip& clip = walk_->clip();
+    position_.emplace(walk_->line(), std::max(std::fabs(clip.t_enter), std::fabs(clip.t_exit)),
+                      occupancy->grid().dims());
+    limit_ = 0.5 / occupancy->block();
+    advance();
+  }
+
+  // Where a run of certified clear spans that contains parameter t ends; t itself if none does.
+  // Calls must come with non-decreasing t (the coarse walk only moves forward).
+  double skip_end(double t) {
+    while (has_ && current_.t_exit <= t) advance();
+    if (!has_ || !usable_ || current_.t_enter > t) return t;
+    double end = current_.t_exit;
+    advance();
+    // The coarse segments are contiguous (each starts where the one before it ended).
+    while (has_ && usable_ && current_.t_enter <= end) {
+      end = std::max(end, current_.t_exit);
+      advance();
+    }
+    return end;
+  }
+
+ private:
+  // The occupancy describes this volume's geometry with an exactly scaled spacing.
+  static bool matches(const RectOccupancy& occupancy, const grid::RectVolume& volume) {
+    const grid::RectVolume& coarse = occupancy.grid();
+    const double block = occupancy.block();
+    for (int a = 0; a < 3; ++a) {
+      const double fine = volume.spacing()[a];
+      if (coarse.origin()[a] != volume.origin()[a] ||
+          std::fma(fine, block, -coarse.spacing()[a]) != 0 ||
+          coarse.cells()[a] * occupancy.block() < volume.cells()[a])
+        return false;
+    }
+    return true;
+  }
+
+  void advance() {
+    has_ = walk_->next(current_);
+    usable_ = has_ && occupancy_->clear(current_.cell) &&
+              (*position_)(current_.t_enter, current_.cell, current_.from) <= limit_ &&
+              (*position_)(current_.t_exit, current_.cell, current_.to) <= limit_;
+  }
+
+  const RectOccupancy* occupancy_ = nullptr;
+  std::optional<RectTraversal> walk_;
+  std::optional<PositionErrors> position_;
+  CellSegment current_;
+  bool has_ = false, usable_ = false;
+  double limit_ = 0;
+};
 
 // Collects the segments front to back and fills rest_upper / nonempty_rest back to front. With
 // an emission bound ε̄ (CpOptions::emission_bound), the traversal stops where everything behind
@@ -96,11 +248,18 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
 // traversal's continuity, so one evaluation per segment), the clip's t_error, and the piece of
 // the box between the traversal's last crossing and the box exit if rounding ended it early. A
 // stopped traversal's tail bound ε̄·(path left) holds for the exact ray too.
+//
+// With an occupancy grid, a fine segment lying wholly in a run of certified clear spans
+// (ClearSpans) starts a jump of the traversal to the run's end: the cells in between are neither
+// visited nor counted, and the first segment after the jump gets its own position error (the
+// path is not continuous across a jump; it need not be, the allowance is per piece).
 Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
                            double emission_bound, double tail_cutoff, const FieldLimits& limits,
-                           std::vector<SegmentRecord>& records) {
-  records.clear();
+                           const RectOccupancy* occupancy, std::vector<SegmentRecord>& records) {
   Collected out;
+  // records only grows (per-thread scratch): slots are reused, not value-initialised per ray.
+  std::size_t used = 0;
+  const CornerGather gather(volume);
   GeometryAllowance& allowance = out.allowance;
   allowance.limits = limits;
   const bool may_stop = std::isfinite(emission_bound);
@@ -111,12 +270,21 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
       walk.line(), std::max(std::fabs(walk.clip().t_enter), std::fabs(walk.clip().t_exit)),
       volume.dims());
   double reached = walk.clip().t_enter, eta_reached = 0;
-  bool stopped = false;
+  bool stopped = false, jumped = true;
+  ClearSpans clear(walk.hit() ? occupancy : nullptr, volume, ray);
   CellSegment s;
   while (walk.next(s)) {
+    const double skip = clear.skip_end(s.t_enter);
+    if (skip >= s.t_exit) {
+      // [s.t_enter, skip] is exactly empty on the exact ray (ClearSpans): jump over it.
+      reached = std::min(skip, walk.clip().t_exit);
+      jumped = true;
+      if (!walk.skip_to(skip)) break;
+      continue;
+    }
     if (may_stop && front_upper < 1) {
-      const double rest = next_up(emission_bound * next_up(walk.clip().t_exit - s.t_enter));
-      const double composited = next_up(front_upper * rest);
+      const double rest = up(emission_bound * up(walk.clip().t_exit - s.t_enter));
+      const double composited = up(front_upper * rest);
       if (composited <= tail_cutoff) {
         out.tail_relative = rest;
         out.tail_composited = composited;
@@ -124,32 +292,32 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
         break;
       }
     }
-    const double eta_from = out.segments == 0 ? position(s.t_enter, s.cell, s.from) : eta_reached;
+    const double eta_from = jumped ? position(s.t_enter, s.cell, s.from) : eta_reached;
+    jumped = false;
     eta_reached = position(s.t_exit, s.cell, s.to);
     allowance.add_piece(s.length(), std::max(eta_from, eta_reached));
     reached = s.t_exit;
     ++out.segments;
     // An empty cell (every corner σ = ε = 0: I = 0 and T = 1 exactly along the path) is not
     // recorded: nothing of it is integrated, bounded or composited.
-    const render::CellValues cell = volume.cell_unchecked(s.cell[0], s.cell[1], s.cell[2]);
-    bool any = false;
-    for (int c = 0; c < 8; ++c) any |= (cell.sigma[c] != 0) | (cell.emission[c] != 0);
-    if (!any) continue;
-    SegmentRecord& r = records.emplace_back();
+    if (used == records.size()) records.emplace_back();
+    SegmentRecord& r = records[used];
+    if (gather(s.cell, r.cell) == 0) continue;
+    ++used;
     r.segment = s;
-    r.cell = cell;
     r.sigma_range = corner_range(r.cell.sigma);
     r.emission_range = corner_range(r.cell.emission);
     piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
                        r.transparency_upper);
-    front_upper = next_up(front_upper * r.transparency_upper);
+    front_upper = up(front_upper * r.transparency_upper);
   }
   if (walk.hit() && !stopped && reached < walk.clip().t_exit)
     allowance.slack = next_up(allowance.slack + next_up(walk.clip().t_exit - reached));
+  out.records = used;
   double rest_upper = out.tail_relative;
   long nonempty = 0;
-  for (auto it = records.rbegin(); it != records.rend(); ++it) {
-    rest_upper = next_up(it->intensity_upper + next_up(it->transparency_upper * rest_upper));
+  for (auto it = records.rend() - static_cast<std::ptrdiff_t>(used); it != records.rend(); ++it) {
+    rest_upper = up(it->intensity_upper + up(it->transparency_upper * rest_upper));
     ++nonempty;
     it->rest_upper = rest_upper;
     it->nonempty_rest = nonempty;
@@ -159,7 +327,7 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
 
 // The estimate of everything from segment k on, composited (only needed where a ray terminates
 // early, so computed there rather than for every segment).
-double rest_estimate(const std::vector<SegmentRecord>& records, std::size_t k) {
+double rest_estimate(std::span<const SegmentRecord> records, std::size_t k) {
   double intensity = 0, transparency = 1;
   for (std::size_t j = k; j < records.size(); ++j) {
     double i = 0, t = 1;
@@ -179,6 +347,38 @@ CpOptions with_field_bounds(const grid::RectVolume& volume, CpOptions options) {
   return options;
 }
 
+// Certified I and T of a piece of constant σ > 0 and ε in `emission` over length L from ONE
+// expm1 (the general path takes two expm1 and an exp). With x̃ = fl(σL) and m = expm1(−x̃):
+// - I = ε·L·φ(σL), φ(x) = (1 − e^{−x})/x = −expm1(−x)/x. glibc's expm1 is within 1 ulp
+//   (2^-52 relative) and the division within 2^-53; and since d ln φ / d ln x ∈ [−1, 0], the
+//   exact x = σL, within u = 2^-53 of x̃ relatively, moves φ by at most a factor e^{±1.01u}. So
+//   φ(σL) ∈ φ̃·[1 − 2^-49, 1 + 2^-49] with φ̃ = fl(−m/x̃) (four times the 2^-51 needed).
+// - T = e^{−σL} = e^{−x̃}·e^{−(σL − x̃)} with e^{−x̃} = 1 + expm1(−x̃) ∈ 1 + m ± 2^-51·|m| and
+//   e^{−(σL − x̃)} ≥ 1 − u·x̃ (≥ 1 − 2^-52·x̃ below). The upper bound is the caller's (the
+//   record's corner bound). Cancellation in 1 + m costs at most ~2^-52 absolute, below any
+//   tolerance cp asks of a segment.
+// Every product and sum is rounded outward. Only for x̃ in [2^-30, 2^30] (normal, and far from
+// φ's 0/0 and from a factor 1 − 2^-52·x̃ that would go nowhere): false otherwise.
+bool constant_sigma_bounds(double sigma, const render::ConstantRange& emission, double length,
+                           double transparency_upper, Composite& out) {
+  const double x = sigma * length;
+  if (!(x >= 0x1p-30 && x <= 0x1p30)) return false;
+  const double m = std::expm1(-x);
+  const double phi = -m / x;
+  const double g_lo = down(length * down(phi * (1 - 0x1p-49)));
+  const double g_hi = up(length * up(phi * (1 + 0x1p-49)));
+  out.intensity.lower = down(emission.lower * g_lo);
+  out.intensity.upper = up(emission.upper * g_hi);
+  out.intensity.estimate =
+      std::clamp(emission.mean * (length * phi), out.intensity.lower, out.intensity.upper);
+  // (down clamps at 0: where 1 + m cancels to nothing, T >= 0 is the bound.)
+  const double at_rounded = down(down(1 + m) - up(std::fabs(m) * 0x1p-51));
+  out.transparency.lower = down(at_rounded * down(1 - 0x1p-52 * x));
+  out.transparency.upper = transparency_upper;
+  out.transparency.estimate = std::clamp(1 + m, out.transparency.lower, out.transparency.upper);
+  return true;
+}
+
 // A segment whose cell is nearly constant may be bounded by PCB from its corner extremes
 // (render/constant_bounds.h, a few exps) instead of a quadrature: kept when both certified widths
 // meet the segment's tolerance. A first-order estimate of those widths, L·Δε + ε⁺L²Δσ/2 and
@@ -194,20 +394,24 @@ bool corner_bounds_fit(const SegmentRecord& r, double tolerance, Composite& out)
   if (!(sigma.lower >= 0 && emission.lower >= 0 && sigma_spread <= 0.5 * tolerance &&
         intensity_width <= 0.5 * tolerance))
     return false;
-  if (sigma.lower == sigma.upper) {
-    // Constant σ (common inside homogeneous matter): one g(σ, L) serves both intensity bounds
-    // and one exp the transparency, half the work of the general bounds.
+  if (sigma.lower == sigma.upper &&
+      constant_sigma_bounds(sigma.lower, emission, length, r.transparency_upper, out)) {
+    // (Nearly every corner-bounded segment on the CT-like phantom.)
+  } else if (sigma.lower == sigma.upper) {
+    // Constant σ outside constant_sigma_bounds' range: one g(σ, L) serves both intensity bounds,
+    // the record's corner bound e^{−σ_min L} (rounded up, piece_upper_bounds) is already the
+    // transparency's upper bound, so one exp more gives its lower one; the estimates are the
+    // intervals' midpoints (a few ulps wide) rather than more exps.
     const render::Interval g = render::attenuated_length(sigma.lower, length);
     out.intensity.lower = std::max(0.0, next_down(emission.lower * g.lo()));
     out.intensity.upper = next_up(emission.upper * g.hi());
-    out.intensity.estimate =
-        std::clamp(constant_piece_intensity(sigma.lower, emission.mean, length),
-                   out.intensity.lower, out.intensity.upper);
-    const render::Interval t = render::exp(-(render::Interval(sigma.lower) * length));
-    out.transparency = {std::max(0.0, t.lo()), std::exp(-sigma.lower * length),
-                        std::min(1.0, t.hi())};
-    out.transparency.estimate =
-        std::clamp(out.transparency.estimate, out.transparency.lower, out.transparency.upper);
+    out.intensity.estimate = std::clamp(emission.mean * (0.5 * (g.lo() + g.hi())),
+                                        out.intensity.lower, out.intensity.upper);
+    const double depth_upper = next_up(sigma.upper * length);
+    out.transparency.lower = std::max(0.0, next_down(next_down(std::exp(-depth_upper))));
+    out.transparency.upper = r.transparency_upper;
+    out.transparency.estimate = std::clamp(0.5 * (out.transparency.lower + out.transparency.upper),
+                                           out.transparency.lower, out.transparency.upper);
   } else {
     out = render::constant_bounds(sigma, emission, length);
   }
@@ -232,14 +436,16 @@ Composite as_composite(const render::SegmentResult& r) {
 // uncertainty accounted for, which the thesis left out. Early termination: once
 // T̄_front · R̄_k is within the budget of the segments not yet integrated, the rest is enclosed
 // by [0, T̄_front · R̄_k] instead of integrated.
-CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options) {
+CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options,
+                 const RectOccupancy* occupancy) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
-  thread_local std::vector<SegmentRecord> records;
+  thread_local std::vector<SegmentRecord> scratch;
   const FieldLimits limits = options.limits ? *options.limits : field_limits(volume);
   // A stopped traversal's tail takes at most 1/64 of δ, the segments share the rest.
   const Collected collected = collect_segments(volume, ray, options.emission_bound,
-                                               options.tolerance / 64, limits, records);
+                                               options.tolerance / 64, limits, occupancy, scratch);
+  const std::span<const SegmentRecord> records(scratch.data(), collected.records);
 
   CpResult result;
   result.segments = collected.segments;
@@ -258,7 +464,7 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     const SegmentRecord& r = records[k];
     const double t_front_upper = front.transparency.upper;
     const double remaining_budget = budget * static_cast<double>(r.nonempty_rest);
-    const double rest_bound = next_up(t_front_upper * r.rest_upper);
+    const double rest_bound = up(t_front_upper * r.rest_upper);
     if (rest_bound <= remaining_budget) {
       // Everything from here on adds at most rest_bound: enclose it without integrating.
       const double estimate = front.transparency.estimate * rest_estimate(records, k);
@@ -270,19 +476,19 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     }
     const double behind =
         k + 1 < records.size() ? records[k + 1].rest_upper : collected.tail_relative;
-    double tolerance = budget / next_up(t_front_upper * next_up(1 + behind));
+    double tolerance = budget / up(t_front_upper * up(1 + behind));
     if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
     Composite piece;
     if (corner_bounds_fit(r, tolerance, piece)) {
       ++result.corner_bounded;
-      render::composite_behind(front, piece);
+      composite_nonnegative(front, piece);
       continue;
     }
     const render::SegmentResult s = render::integrate_segment(
         r.cell, r.segment.from, r.segment.to, r.segment.length(), options.rule, tolerance);
     ++result.quadratures;
     result.evaluations += s.evaluations;
-    render::composite_behind(front, as_composite(s));
+    composite_nonnegative(front, as_composite(s));
   }
   if (!result.terminated_early && collected.tail_composited > 0) {
     front.intensity.upper = next_up(front.intensity.upper + collected.tail_composited);
@@ -303,13 +509,17 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
 
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, RenderStats* stats,
-                        bool show_progress) {
+                        bool show_progress, const RectOccupancy* occupancy) {
   render::Image image(width, height);
   render::CertifiedLayers layers(image);
   std::vector<CpResult> results(image.pixel_count());
   const CpOptions with_bound = with_field_bounds(volume, options);
+  // One pass over the samples, like render_pc's (and the field limits'): small beside the image.
+  const RectOccupancy built = occupancy ? RectOccupancy() : RectOccupancy(volume, kCpSkipBlock);
+  const RectOccupancy* skip = occupancy ? occupancy : &built;
   render::for_each_pixel(width, height, show_progress, "cp render", [&](int x, int y) {
-    results[image.index(x, y)] = cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound);
+    results[image.index(x, y)] =
+        cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound, skip);
   });
   RenderStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
@@ -324,10 +534,27 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
 double relative_tolerance(const grid::RectVolume& volume, const render::Camera& camera, int width,
                           int height, double relative, render::Rule rule, int candidates) {
   ECHO4D_CHECK(relative > 0 && std::isfinite(relative) && candidates > 0);
-  // Candidates from a cheap pc pass; each certified by cp at 1% of its pc value (the lower bound
-  // is then within about 1% of the pixel's true intensity, so δ is at most ~1% tighter than asked).
-  const double coarse_step = volume.spacing().minCoeff();
-  const render::Image coarse = render_pc(volume, camera, width, height, PcOptions{coarse_step});
+  // Candidates from a cheap pc pass, each certified by cp at 1% of its pc value (the lower bound
+  // is then within about 1% of the pixel's true intensity). The pass samples every other pixel
+  // of every other row at four grid spacings, without empty-space skipping (building the
+  // occupancy grid would cost more than it saves here): about a tenth of a pc pass at one
+  // spacing, which took a third of cp's time at half a grey level. The candidates are still
+  // pixels of this image, so every certified lower bound is a real pixel's and δ is never looser
+  // than asked; missing the brightest pixel by a neighbour or by the coarse step only makes δ a
+  // little tighter (on the CT-like phantom δ came out the same as with the full pass at one
+  // spacing), and cp's time hardly depends on δ (docs/results/raycast.md).
+  constexpr int stride = 2;
+  PcOptions quick{4 * volume.spacing().minCoeff()};
+  quick.skip_empty = false;
+  render::Image coarse(width, height);
+  std::vector<float>& estimate = coarse.add_layer("estimate");
+  render::for_each_pixel((width + stride - 1) / stride, (height + stride - 1) / stride, false,
+                         "cp candidates", [&](int x, int y) {
+                           const render::Ray ray =
+                               camera.pixel_ray(stride * x, stride * y, width, height);
+                           estimate[coarse.index(stride * x, stride * y)] =
+                               static_cast<float>(cast_pc(volume, ray, quick).intensity);
+                         });
   const CpOptions bound = with_field_bounds(volume, CpOptions{1.0, rule});
   return render::anchored_tolerance(
       coarse, camera, relative,

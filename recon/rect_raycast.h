@@ -4,7 +4,9 @@
 //   the composited ray interval is at most `tolerance` wide, composited front to back in
 //   interval arithmetic, then widened by the traversal's geometry allowance, so the interval
 //   contains the integral along the exact ray (origin + t·direction over its exact part in the
-//   box), rounding of the crossings, clip and world-to-grid conversion included.
+//   box), rounding of the crossings, clip and world-to-grid conversion included. Runs of clear
+//   blocks of an occupancy grid (recon/rect_occupancy.h) are jumped over, exactly: the exact
+//   ray provably sees σ = ε = 0 there.
 // - `pc`, the uncertified baseline every user knows, is declared in recon/rect_pc.h.
 // cp integrates the whole intersection of the ray (t >= 0) with the volume's box.
 #pragma once
@@ -15,6 +17,7 @@
 #include <optional>
 
 #include "recon/grid/rect_volume.h"
+#include "recon/rect_occupancy.h"
 #include "recon/rect_pc.h"
 #include "recon/rect_traversal.h"
 #include "render/camera.h"
@@ -51,8 +54,17 @@ struct CpResult {
   bool terminated_early = false;  // the back part was bounded instead of integrated
 };
 
-// Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
-CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options);
+// Certified integral along one ray. Thread-safe (per-thread scratch memory, reused). With an
+// occupancy grid built from `volume` (recon/rect_occupancy.h), runs of clear blocks are jumped
+// over: still certified, the exact ray provably sees σ = ε = 0 there (rect_raycast.cpp,
+// ClearSpans, says why). The interval may differ a little from the unskipped one's (fewer
+// pieces in the geometry allowance, a stopped traversal stopping elsewhere); both contain the
+// exact value. An occupancy of another geometry (or of an inexactly scaled spacing) is ignored.
+CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options,
+                 const RectOccupancy* occupancy = nullptr);
+
+// The occupancy block render_cp uses (fine cells per coarse cell and axis).
+inline constexpr int kCpSkipBlock = 8;
 
 // Whole images, OpenMP over pixels (dynamic schedule). Every pixel is computed independently
 // from its own ray, so the image does not depend on the number of threads. `progress`
@@ -77,14 +89,16 @@ struct RenderStats {
 
 // Layers `estimate`, `lower`, `upper`, `error` (upper − lower), lower rounded down and upper
 // rounded up to float, so the stored bounds still enclose the exact value.
+// The occupancy grid is built here (one pass over the samples) when not given.
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, RenderStats* stats = nullptr,
-                        bool show_progress = false);
+                        bool show_progress = false, const RectOccupancy* occupancy = nullptr);
 // The tolerance for a relative request: δ = relative · (a certified lower bound of the
 // brightest pixel's intensity), so δ is never looser than `relative` × the true brightest
-// pixel. Found cheaply: a pc pass at one grid spacing picks the `candidates` brightest pixels,
-// cp at a coarse tolerance (relative/2 of each candidate's pc value) certifies a lower bound for
-// each, and the largest lower bound is used. Returns 0 if no pixel is certifiably positive.
+// pixel. Found cheaply: a pc pass (every other pixel and row, four grid spacings) picks the
+// `candidates` brightest pixels, cp at a coarse tolerance (1% of each candidate's pc value)
+// certifies a lower bound for each, and the largest lower bound is used. Returns 0 if no pixel is
+// certifiably positive.
 double relative_tolerance(const grid::RectVolume& volume, const render::Camera& camera, int width,
                           int height, double relative, render::Rule rule, int candidates = 16);
 

@@ -357,12 +357,30 @@ RectTraversal::RectTraversal(const grid::RectVolume& volume, const render::Ray& 
     : line_(grid_line(volume, ray)), clip_(clip_to_volume(volume, line_)) {
   if (!clip_.hit) return;
   done_ = false;
-  t_ = clip_.t_enter;
-  const Eigen::Vector3d entry = line_.g0 + t_ * line_.dg;
   const auto cells = volume.cells();
+  for (int a = 0; a < 3; ++a) last_cell_[a] = cells[a] - 1;
+  start_at(clip_.t_enter);
+}
+
+bool RectTraversal::skip_to(double t) {
+  if (!clip_.hit || !(t < clip_.t_exit)) {
+    done_ = true;
+    return false;
+  }
+  // Also after a traversal that ended where rounding stepped its cell out of the box a hair
+  // before the exit: the restart clamps into the box and covers the rest.
+  if (t > t_) {
+    done_ = false;
+    start_at(t);
+  }
+  return !done_;
+}
+
+void RectTraversal::start_at(double t) {
+  t_ = t;
+  const Eigen::Vector3d entry = line_.g0 + t_ * line_.dg;
   for (int a = 0; a < 3; ++a) {
     const double d = line_.dg[a];
-    last_cell_[a] = cells[a] - 1;
     // The cell the ray goes into: on a plane, the side it moves towards (upper side if it
     // moves along the plane).
     const double c = d < 0 ? std::ceil(entry[a]) - 1 : std::floor(entry[a]);
@@ -420,9 +438,10 @@ bool RectTraversal::next(CellSegment& segment) {
         // the entry point itself, so only the crossed coordinate flips.
         if (non_empty) from_ = to;
         from_[axis] = step_[axis] > 0 ? 0.0 : 1.0;
-        t_ = std::max(t_, t_end);
       }
     }
+    // (Also when the walk ends: skip_to then knows how far it got.)
+    t_ = std::max(t_, t_end);
     if (non_empty) return true;
   }
   return false;

@@ -189,8 +189,17 @@ class RectTraversal {
   const GridLine& line() const { return line_; }
   // Fills the next non-empty segment; false when the ray has left the volume.
   bool next(CellSegment& segment);
+  // Jumps ahead: when t is past where the next segment would start, the next segment starts at
+  // parameter t instead, in the cell holding the computed point g(t) (the constructor's
+  // conventions). The part jumped over yields no segment, so the path is continuous except there
+  // (a caller that skips must account for that part itself: cp skips only exactly empty space).
+  // Returns false (and ends the traversal) when t is at or beyond the box exit, or when the walk
+  // has ended and t is not past its last segment.
+  bool skip_to(double t);
 
  private:
+  void start_at(double t);  // cell, crossings and entry point from g(t)
+
   GridLine line_;
   BoxClip clip_;
   bool done_ = true;

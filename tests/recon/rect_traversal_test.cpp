@@ -145,6 +145,77 @@ TEST(RectTraversal, RandomRaysMatchBruteForce) {
   EXPECT_GT(hits, 1500);  // the sample really exercises hitting rays
 }
 
+// skip_to(t) restarts the walk at t: the segments from there are the traversal of the rest of
+// the ray (contiguous from exactly t to the exit, every consistency invariant, positions within
+// their bounds) and their cells are the brute-force cells of [t, t_exit]; a t at or past the exit
+// ends the walk, and a t before the current position changes nothing.
+TEST(RectTraversal, SkipToRestartsAtTheGivenParameter) {
+  const unsigned seed = 20261213;
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  int restarted = 0;
+  for (int trial = 0; trial < 500; ++trial) {
+    const std::array<int, 3> dims{3 + int(u(rng) * 8), 3 + int(u(rng) * 8), 3 + int(u(rng) * 8)};
+    const RectVolume v(dims, Eigen::Vector3d(u(rng) - 0.5, u(rng) - 0.5, u(rng) - 0.5),
+                       Eigen::Vector3d(0.3 + u(rng), 0.3 + u(rng), 0.3 + u(rng)));
+    const Eigen::Vector3d lo = v.bounds().min(), ext = v.bounds().diagonal();
+    Eigen::Vector3d o, target;
+    for (int a = 0; a < 3; ++a) {
+      o[a] = lo[a] - ext[a] + 3 * ext[a] * u(rng);
+      target[a] = lo[a] + ext[a] * u(rng);
+    }
+    Eigen::Vector3d d = target - o;
+    if (trial % 4 == 0) d[trial % 3] = 0;
+    if (d.norm() == 0) continue;
+    const Ray ray = make_ray(o, d);
+    const std::string context =
+        "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
+        " (replay: --gtest_filter=RectTraversal.SkipToRestartsAtTheGivenParameter)";
+    RectTraversal walk(v, ray);
+    if (!walk.hit()) {
+      EXPECT_FALSE(walk.skip_to(1.0)) << context;
+      continue;
+    }
+    const BoxClip clip = walk.clip();
+    CellSegment first;
+    ASSERT_TRUE(walk.next(first)) << context;
+    // Somewhere after the first segment, sometimes exactly on a crossing.
+    const double t =
+        trial % 3 == 0 ? first.t_exit : first.t_exit + u(rng) * (clip.t_exit - first.t_exit);
+    if (!(t < clip.t_exit)) continue;
+    walk.skip_to(first.t_enter);  // backwards: changes nothing
+    ASSERT_TRUE(walk.skip_to(t)) << context;
+    std::vector<CellSegment> rest;
+    CellSegment s;
+    while (walk.next(s)) rest.push_back(s);
+    ASSERT_FALSE(rest.empty()) << context;
+    EXPECT_EQ(rest.front().t_enter, t) << context;
+    // (The last crossing may round a hair before the exit and end the walk there, as always.)
+    EXPECT_LE(rest.back().t_exit, clip.t_exit) << context;
+    EXPECT_NEAR(rest.back().t_exit, clip.t_exit, 1e-9 * (1 + clip.t_exit)) << context;
+    expect_consistent(v, ray, rest, 1e-9, context);
+    expect_positions_bounded(v, ray, rest, context);
+    // Cells against brute force: every piece of the reference longer than rounding that lies
+    // in [t, t_exit] is one of the restarted walk's cells at the same parameters.
+    const testing::RefRay ref = testing::reference_cells(v, ray);
+    for (const testing::RefSegment& r : ref.segments) {
+      if (r.t1 - r.t0 < 1e-9 || r.t0 < t - 1e-9) continue;
+      const double mid = static_cast<double>(0.5L * (r.t0 + r.t1));
+      bool found = false;
+      for (const CellSegment& c : rest)
+        found |= c.t_enter <= mid && mid <= c.t_exit && c.cell == r.cell;
+      EXPECT_TRUE(found) << context << " piece at " << mid;
+    }
+    // After the last segment nothing restarts inside it (no overlap), nor at the exit.
+    EXPECT_FALSE(walk.skip_to(0.5 * (rest.back().t_enter + rest.back().t_exit))) << context;
+    EXPECT_FALSE(walk.skip_to(clip.t_exit)) << context;
+    EXPECT_FALSE(walk.next(s)) << context;
+    ++restarted;
+    if (HasFailure()) return;
+  }
+  EXPECT_GT(restarted, 150);
+}
+
 TEST(RectTraversal, AxisAlignedRaysVisitEveryCellOnce) {
   RectVolume v({6, 4, 5}, Eigen::Vector3d(1, 2, 3), Eigen::Vector3d(0.5, 2, 1.25));
   // +x through the interior of cells (1, 2) in y, z.
