@@ -10,6 +10,9 @@
 //   --figures=DIR   after the benchmarks, write DIR/aeb_<scene>.png (min / estimate / max /
 //                   width rows × tolerance columns, the thesis's four-row figure) and
 //                   DIR/aeb_<scene>_ftb.png for the methods run.
+//   --diagnose      instead of benchmarking, print per-pixel work averages (refinements,
+//                   splits, quadratures, evaluations, final leaves, span-tree depth) of
+//                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%.
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -99,6 +102,8 @@ enum class Method {
   aeb_zero,
   aeb_best,
   aeb_best_noreuse,
+  aeb_noratio,
+  aeb_own_models,
   ftb_first,
   cp
 };
@@ -123,6 +128,10 @@ const char* method_name(Method m) {
       return "aeb_best";
     case Method::aeb_best_noreuse:
       return "aeb_best_noreuse";
+    case Method::aeb_noratio:
+      return "aeb_noratio";
+    case Method::aeb_own_models:
+      return "aeb_own_models";
     case Method::ftb_first:
       return "ftb_first";
     case Method::cp:
@@ -139,10 +148,19 @@ recon::AebOptions aeb_options(Method m) {
   if (m == Method::aeb_best) return o;
   if (m == Method::aeb_zero) {
     o.first_order = false;
+    o.emission_ratio = false;
     return o;
   }
   if (m == Method::aeb_best_noreuse) {  // does pattern reuse still pay with first-order bounds?
     o.reuse_pattern = false;
+    return o;
+  }
+  if (m == Method::aeb_noratio) {  // aeb_best without the ε/σ ratio intensity bounds
+    o.emission_ratio = false;
+    return o;
+  }
+  if (m == Method::aeb_own_models) {  // aeb_best with σ models fitted for implicit nodes too
+    o.implicit_models = true;
     return o;
   }
   o.leaf_precision = recon::LeafPrecision::adaptive;
@@ -150,6 +168,7 @@ recon::AebOptions aeb_options(Method m) {
   o.whole_levels = 0;
   o.reuse_pattern = false;
   o.first_order = false;
+  o.emission_ratio = false;
   switch (m) {
     case Method::aeb_thesis:
       o.leaf_precision = recon::LeafPrecision::full;
@@ -298,10 +317,11 @@ void register_all() {
                                  std::string(sc))
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime();
-  const Method methods[] = {Method::ftb,       Method::aeb_thesis, Method::aeb_adaptive,
-                            Method::aeb_cost,  Method::aeb_whole,  Method::aeb_reuse,
-                            Method::aeb_zero,  Method::aeb_best,   Method::aeb_best_noreuse,
-                            Method::ftb_first, Method::cp};
+  const Method methods[] = {Method::ftb,         Method::aeb_thesis,     Method::aeb_adaptive,
+                            Method::aeb_cost,    Method::aeb_whole,      Method::aeb_reuse,
+                            Method::aeb_zero,    Method::aeb_best,       Method::aeb_best_noreuse,
+                            Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first,
+                            Method::cp};
   for (const char* sc : scenes)
     for (Method m : methods)
       for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
@@ -313,7 +333,7 @@ void register_all() {
             ->Iterations(1);
       }
   for (Method m : {Method::ftb, Method::aeb_zero, Method::aeb_best, Method::aeb_best_noreuse,
-                   Method::ftb_first})
+                   Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first})
     benchmark::RegisterBenchmark(
         (std::string("BM_Render/cloud/") + method_name(m) + "/target1pct").c_str(), BM_Render,
         std::string("cloud"), m, -1)
@@ -328,6 +348,35 @@ void register_all() {
           ->Unit(benchmark::kMillisecond)
           ->UseRealTime()
           ->Iterations(1);
+}
+
+// --diagnose: per-pixel averages of one method's rays (AEB work breakdown), cast one by one in
+// row order with the neighbour pattern as render_aeb passes it.
+void diagnose(const std::string& scene_name, Method method, double relative) {
+  Scene& s = scene(scene_name);
+  recon::AebOptions o = aeb_options(method);
+  o.tolerance = relative * s.brightest;
+  double quadratures = 0, splits = 0, refinements = 0, leaves = 0, depth = 0, evaluations = 0;
+  for (int y = 0; y < g_size; ++y) {
+    recon::RefinementPattern pattern;
+    for (int x = 0; x < g_size; ++x) {
+      const recon::BracketResult r =
+          recon::cast_aeb(*s.hierarchy, s.camera.pixel_ray(x, y, g_size, g_size), o, nullptr,
+                          o.reuse_pattern ? &pattern : nullptr);
+      quadratures += static_cast<double>(r.quadratures);
+      splits += static_cast<double>(r.splits);
+      refinements += static_cast<double>(r.refinements);
+      leaves += static_cast<double>(r.leaves);
+      depth += r.span_depth;
+      evaluations += static_cast<double>(r.evaluations);
+    }
+  }
+  const double n = static_cast<double>(g_size) * g_size;
+  std::printf(
+      "%s %s %.3g%%: per pixel %.2f refinements, %.2f splits, %.2f quadratures, %.1f evaluations, "
+      "%.2f final leaves, span depth %.2f\n",
+      scene_name.c_str(), method_name(method), 100 * relative, refinements / n, splits / n,
+      quadratures / n, evaluations / n, leaves / n, depth / n);
 }
 
 void write_figures() {
@@ -367,14 +416,24 @@ void write_figures() {
 
 int main(int argc, char** argv) {
   std::vector<char*> rest;
+  bool diagnose_only = false;
   for (int a = 0; a < argc; ++a) {
     if (std::strncmp(argv[a], "--size=", 7) == 0) {
       g_size = std::atoi(argv[a] + 7);
     } else if (std::strncmp(argv[a], "--figures=", 10) == 0) {
       g_figures = argv[a] + 10;
+    } else if (std::strcmp(argv[a], "--diagnose") == 0) {
+      diagnose_only = true;
     } else {
       rest.push_back(argv[a]);
     }
+  }
+  if (diagnose_only) {
+    for (const char* sc : {"cloud", "bone"})
+      for (Method m : {Method::aeb_best, Method::aeb_best_noreuse, Method::aeb_noratio,
+                       Method::aeb_own_models})
+        for (double relative : {1.7, 0.01}) diagnose(sc, m, relative);
+    return 0;
   }
   int rest_count = static_cast<int>(rest.size());
   register_all();

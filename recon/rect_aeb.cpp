@@ -51,44 +51,61 @@ struct Straddle {
   bool straddles = false;
   double t_split = 0;
   HierarchyNode front, back;
+  CellBox front_box, back_box;
 };
 
 class Geometry {
  public:
-  Geometry(const RectHierarchy& h, const Line& line, bool first_order = false)
-      : h_(h), line_(line), first_order_(first_order) {}
+  Geometry(const RectHierarchy& h, const Line& line, bool first_order = false,
+           bool emission_ratio = false, bool own_models = false)
+      : h_(h),
+        line_(line),
+        first_order_(first_order),
+        emission_ratio_(emission_ratio),
+        own_models_(own_models) {}
 
   const RectHierarchy& hierarchy() const { return h_; }
 
   // Descends `s` into children while it lies in one child (no split needed), stopping at a
   // node of at most `bottom_cells` cells (marked bottom) or at a node whose plane it crosses
   // (returned).
+  // `s.box` must be s.node's box (halves() and the callers' roots set it). The children's boxes
+  // are the parent's cut at the plane (the layout's boxes are nested that way), which is
+  // cheaper than recomputing them from the node per level.
   Straddle descend(Segment& s, long bottom_cells) const {
-    s.box = h_.box(s.node);
     while (!(s.box.is_cell() || s.box.cell_count() <= bottom_cells)) {
       const RectHierarchy::Split split = h_.split(s.node);
       const int a = split.axis;
+      CellBox low = s.box, high = s.box;
+      low.hi[a] = std::min(low.hi[a], split.plane);
+      high.lo[a] = split.plane;
       if (!split.has_high) {
         s.node = split.low;
+        s.box = low;
       } else if (line_.dg[a] == 0) {
         // Parallel to the plane: wholly on one side (on the plane itself the field is in both
         // children's ranges, so either is valid).
-        s.node = line_.g0[a] < split.plane ? split.low : split.high;
+        const bool below = line_.g0[a] < split.plane;
+        s.node = below ? split.low : split.high;
+        s.box = below ? low : high;
       } else {
         const double t = (split.plane - line_.g0[a]) / line_.dg[a];
         const bool up = line_.dg[a] > 0;
         const HierarchyNode& front = up ? split.low : split.high;
         const HierarchyNode& back = up ? split.high : split.low;
+        const CellBox& front_box = up ? low : high;
+        const CellBox& back_box = up ? high : low;
         if (t <= s.t0) {
           s.node = back;
+          s.box = back_box;
         } else if (t >= s.t1) {
           s.node = front;
+          s.box = front_box;
         } else {
           s.bottom = false;
-          return {true, t, front, back};
+          return {true, t, front, back, front_box, back_box};
         }
       }
-      s.box = h_.box(s.node);
     }
     s.bottom = true;
     return {};
@@ -101,9 +118,11 @@ class Geometry {
     f.t0 = s.t0;
     f.t1 = st.t_split;
     f.node = st.front;
+    f.box = st.front_box;
     b.t0 = st.t_split;
     b.t1 = s.t1;
     b.node = st.back;
+    b.box = st.back_box;
     descend(f, bottom_cells);
     descend(b, bottom_cells);
     return {f, b};
@@ -111,7 +130,7 @@ class Geometry {
 
   // PCB bounds of a segment from its node's intervals (exactly I = 0, T = 1 for an empty node).
   Composite bounds(const Segment& s, bool& empty) const {
-    const FieldBounds f = h_.bounds(s.node);
+    const FieldBounds f = h_.bounds(s.node, s.box);
     empty = f.empty();
     if (empty) return Composite{};
     Composite c;
@@ -124,7 +143,53 @@ class Geometry {
     // replace PCB's T alone (PCB's I stays valid).
     if (first_order_ && f.sigma.upper > f.sigma.lower)
       tighten_transparency(s, f.sigma.upper - f.sigma.lower, c.transparency);
+    // After T's tightening: the ratio bound is as tight as the T it uses. Not for bottom
+    // segments (≤ 2^whole_levels cells) with inherited σ models: where they matter they get a
+    // quadrature anyway, and the look-up there cost 3–5% at tight tolerances (measured in
+    // interleaved runs). With their own models (implicit_models) their T can be tight, and the
+    // ratio then spares quadratures.
+    if (emission_ratio_ && (!s.bottom || own_models_) && f.emission.upper > 0 &&
+        ratio_may_tighten(f, c))
+      tighten_intensity(h_.emission_ratio(s.node), c);
     return c;
+  }
+
+  // Whether the ratio bounds can tighten c's intensity at all, judged from the field bounds
+  // alone (a heuristic: it only skips the look-up, never changes a bound that is applied). At
+  // the sample where ε = εmax, ε/σ >= εmax/σmax; where σ = σmin, ε/σ >= εmin/σmin; where
+  // σ = σmax, ε/σ <= εmax/σmax; where ε = εmin, ε/σ <= εmin/σmin. So r_hi >= max(εmax/σmax,
+  // εmin/σmin) and r_lo <= min of the two: if even those leave PCB's interval as it is, the
+  // ratio cannot help (the density scene's shaded emission, where the look-up cost 2–9% in
+  // interleaved runs).
+  // (Multiplied out, q·(1 − T) < I as ε·(1 − T) < I·σ: no divisions on this per-segment path.)
+  static bool ratio_may_tighten(const FieldBounds& f, const Composite& c) {
+    if (!(f.sigma.upper > 0)) return false;  // σ = 0: no finite ratio
+    const double absorbed_max = 1 - c.transparency.lower, absorbed_min = 1 - c.transparency.upper;
+    const bool both = f.sigma.lower > 0;  // else εmin/σmin says nothing
+    const bool upper =
+        f.emission.upper * absorbed_max < c.intensity.upper * f.sigma.upper &&
+        (!both || f.emission.lower * absorbed_max < c.intensity.upper * f.sigma.lower);
+    const bool lower =
+        f.emission.upper * absorbed_min > c.intensity.lower * f.sigma.upper &&
+        (!both || f.emission.lower * absorbed_min > c.intensity.lower * f.sigma.lower);
+    return upper || lower;
+  }
+
+  // lower·(1 − T) <= I <= upper·(1 − T) for the path's pieces in the node (RatioBound: pointwise
+  // lower·σ <= ε <= upper·σ and ∫σ e^{−τ} = 1 − T for each cell piece as integrated, and the
+  // pieces' composite telescopes: Σ T_front·r·(1 − T_i) = r·(1 − ΠT_i)), with T bounded by
+  // c.transparency; intersected with c's intensity interval.
+  static void tighten_intensity(const RatioBound& r, Composite& c) {
+    render::Amended& i = c.intensity;
+    const render::Amended& t = c.transparency;
+    double lower = i.lower, upper = i.upper;
+    if (r.upper < kInf) upper = std::min(upper, next_up(r.upper * next_up(1 - t.lower)));
+    if (r.lower > 0 && r.lower < kInf)
+      lower = std::max(lower, render::next_down(r.lower * render::next_down(1 - t.upper)));
+    if (!(lower <= upper)) return;  // both enclose I, so this cannot happen; keep PCB's
+    i.lower = lower;
+    i.upper = upper;
+    i.estimate = std::clamp(i.estimate, lower, upper);
   }
 
   // T = e^{−τ}, τ = ∫σ over the segment ∈ L·(a(m) ± ρ') for the node's affine model a of
@@ -138,7 +203,11 @@ class Geometry {
   // node: otherwise it cannot tighten T much and only costs time (measured: 10–15% slower on
   // the bone and density scenes when always applied).
   void tighten_transparency(const Segment& s, double sigma_range, render::Amended& t) const {
-    const LinearBound lb = h_.linear_sigma(s.node);
+    LinearBound lb = h_.linear_sigma(s.node);
+    // implicit_models: a node below the stored depths fits its own model only where the
+    // inherited one is too loose to be used (fitting costs two passes over its samples).
+    if (own_models_ && lb.valid && !(4 * lb.deviation < sigma_range))
+      lb = h_.linear_sigma(s.node, s.box);
     if (!lb.valid || !(4 * lb.deviation < sigma_range)) return;
     constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
     const double length = s.t1 - s.t0;
@@ -189,6 +258,8 @@ class Geometry {
   const RectHierarchy& h_;
   Line line_;
   bool first_order_ = false;
+  bool emission_ratio_ = false;
+  bool own_models_ = false;
 };
 
 Line line_of(const GridLine& line) {
@@ -274,7 +345,7 @@ Quadrature integrate_bottom(const Geometry& geo, const Segment& s, render::Rule 
       stack.push_back(front);
       continue;
     }
-    if (geo.hierarchy().bounds(top.node).empty()) continue;  // I = 0, T = 1 exactly
+    if (geo.hierarchy().bounds(top.node, top.box).empty()) continue;  // I = 0, T = 1 exactly
     const render::SegmentResult r = geo.integrate_cell(top, rule, tolerance);
     ++q.calls;
     q.evaluations += r.evaluations;
@@ -305,7 +376,7 @@ class AebRay {
  public:
   AebRay(const RectHierarchy& h, const Line& line, const AebOptions& options, double t_enter,
          double t_exit, RayState& state, bool resume)
-      : geo_(h, line, options.first_order),
+      : geo_(h, line, options.first_order, options.emission_ratio, options.implicit_models),
         options_(options),
         bottom_cells_(1L << std::clamp(options.whole_levels, 0, 30)),
         share_(options.tolerance / cells_crossed_bound(line, t_enter, t_exit)),
@@ -319,6 +390,7 @@ class AebRay {
     root.t0 = t_enter;
     root.t1 = t_exit;
     root.node = h.root();
+    root.box = h.box(root.node);
     geo_.descend(root, bottom_cells_);
     segments_.push_back(root);
     const render::SpanTree::Part part = make_part(0);
@@ -378,9 +450,11 @@ class AebRay {
     p.value = geo_.bounds(s, empty);
     p.payload = index;
     p.open = !empty;
-    p.weight = s.bottom ? static_cast<float>(1 / (options_.quadrature_cost *
-                                                  static_cast<double>(s.box.cell_count())))
-                        : 1.0f;
+    // Only cost-aware selection reads the weights (skipping the division when it is off).
+    p.weight = s.bottom && options_.cost_aware
+                   ? static_cast<float>(
+                         1 / (options_.quadrature_cost * static_cast<double>(s.box.cell_count())))
+                   : 1.0f;
     return p;
   }
 
@@ -524,6 +598,7 @@ BracketResult cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
   root.t0 = clip.t_enter;
   root.t1 = clip.t_exit;
   root.node = hierarchy.root();
+  root.box = hierarchy.box(root.node);
   geo.descend(root, 1);
   push(root);
 

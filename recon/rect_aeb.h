@@ -43,6 +43,12 @@
 //   L within constant_bounds's length margin.
 //   Applied only where the model's band is under half of σ's range over the node (4ρ < range);
 //   elsewhere it cannot tighten much and only costs time.
+// - emission_ratio: a segment's intensity is also bounded by r_lo·(1 − T) <= I <= r_hi·(1 − T)
+//   from its node's bounds of ε/σ (RectHierarchy RatioBound), T the segment's certified
+//   transparency bound. A node's intensity bound then stays below r_hi however long the
+//   segment, where PCB's grows as ε_max·L when σ can be 0 in the node (the cloud's grid bars:
+//   ε = σ, so r = 1). Applied to segments above the bottom only, and only where the field
+//   bounds leave room for it to tighten.
 #pragma once
 
 #include <algorithm>
@@ -78,6 +84,12 @@ struct AebOptions {
   double quadrature_cost = 8;
   // Transparency bounds from the hierarchy's first-order σ models (if it has them).
   bool first_order = true;
+  // Intensity bounds from the hierarchy's ε/σ ratio bounds (if it has them):
+  // lower·(1 − T) <= I <= upper·(1 − T).
+  bool emission_ratio = true;
+  // With first_order: nodes below the hierarchy's stored depths fit their own σ model from
+  // their samples when asked, instead of using their stored ancestor's.
+  bool implicit_models = false;
 };
 
 struct FtbOptions {

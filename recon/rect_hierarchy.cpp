@@ -12,31 +12,62 @@ namespace echo4d::recon {
 RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
     : volume_(&volume), layout_(volume.cells(), options.implicit_levels) {
   stored_.resize(layout_.stored_count());
-  if (options.first_order) linear_.resize(layout_.stored_count());
+  has_linear_ = options.first_order;
+  has_ratio_ = options.emission_ratio;
+  if (has_linear_ || has_ratio_) extra_.resize(layout_.stored_count());
   build(options.parallel);
 }
 
 std::size_t RectHierarchy::memory_bytes() const {
-  return stored_.capacity() * sizeof(StoredFieldBounds) +
-         linear_.capacity() * sizeof(StoredLinear) + layout_.memory_bytes() + sizeof(*this);
+  return stored_.capacity() * sizeof(StoredFieldBounds) + extra_.capacity() * sizeof(StoredExtra) +
+         layout_.memory_bytes() + sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
   if (node.depth < layout_.stored_depths()) return stored_[layout_.storage_index(node)].load();
-  return bounds_from_samples(box(node));
+  return bounds_from_samples(box(node), nullptr);
+}
+
+RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
+  RatioBound ratio;
+  if (!has_ratio_) return ratio;
+  // Below the stored depths, the deepest stored ancestor's ratio (valid in every sub-box):
+  // computing the node's own from its samples cost AEB ~8% on the cloud at 1% for bounds that
+  // were no tighter there (measured: the same quadrature counts; on the cloud's bars the ratio
+  // is 1 at every depth).
+  const StoredRatio& r = extra_[layout_.storage_index(layout_.stored_ancestor(node))].ratio;
+  if (r.lower <= r.upper) {  // else no sample with σ > 0: nothing to say
+    ratio.lower = r.lower;
+    ratio.upper = r.upper;
+  }
+  return ratio;
 }
 
 LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
   LinearBound out;
-  if (linear_.empty()) return out;
+  if (!has_linear_) return out;
   const HierarchyNode stored = layout_.stored_ancestor(node);
-  const StoredLinear& l = linear_[layout_.storage_index(stored)];
+  const StoredLinear& l = extra_[layout_.storage_index(stored)].linear;
   const CellBox b = box(stored);
   out.valid = true;
   out.value = l.value;
   out.deviation = l.deviation;
   for (int a = 0; a < 3; ++a) {
     out.centre[a] = 0.5 * (b.lo[a] + b.hi[a]);  // exact: half-integers
+    out.gradient[a] = l.gradient[a];
+  }
+  return out;
+}
+
+LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node, const CellBox& b) const {
+  if (!has_linear_ || node.depth < layout_.stored_depths()) return linear_sigma(node);
+  const StoredLinear l = linear_from_samples(b);
+  LinearBound out;
+  out.valid = true;
+  out.value = l.value;
+  out.deviation = l.deviation;
+  for (int a = 0; a < 3; ++a) {
+    out.centre[a] = 0.5 * (b.lo[a] + b.hi[a]);  // as linear_from_samples fitted it
     out.gradient[a] = l.gradient[a];
   }
   return out;
@@ -91,10 +122,15 @@ RectHierarchy::StoredLinear RectHierarchy::linear_from_samples(const CellBox& b)
   return l;
 }
 
-FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b) const {
+FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b, StoredRatio* ratio) const {
   const grid::RectVolume& v = *volume_;
   constexpr double inf = std::numeric_limits<double>::infinity();
   double s_min = inf, s_max = 0, e_min = inf, e_max = 0, s_sum = 0, e_sum = 0;
+  // Raw row pointers: this runs for every implicit node AEB touches (most of its nodes), so
+  // the per-sample index arithmetic showed in profiles. Same summation order as a plain
+  // triple loop, so the bounds and means are unchanged.
+  const double* sigma = v.sigma_values().data();
+  const double* emission = v.emission_values().data();
   // Sample weight = number of the box's cells sharing it, per axis 1 at the ends, 2 inside
   // (1 per end of a one-cell-wide axis): Σ w·v / (8·cells) is the mean over cells of the
   // cells' corner means.
@@ -102,10 +138,13 @@ FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b) const {
     const int wk = (k > b.lo[2]) + (k < b.hi[2]);
     for (int j = b.lo[1]; j <= b.hi[1]; ++j) {
       const int wjk = wk * ((j > b.lo[1]) + (j < b.hi[1]));
-      for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
-        const double w = wjk * ((i > b.lo[0]) + (i < b.hi[0]));
-        const std::size_t n = v.index(i, j, k);
-        const double s = v.sigma_values()[n], e = v.emission_values()[n];
+      const std::size_t row = v.index(b.lo[0], j, k);
+      const double* srow = sigma + row;
+      const double* erow = emission + row;
+      const int count = b.hi[0] - b.lo[0];
+      for (int i = 0; i <= count; ++i) {
+        const double w = wjk * ((i > 0) + (i < count));
+        const double s = srow[i], e = erow[i];
         s_min = std::min(s_min, s);
         s_max = std::max(s_max, s);
         e_min = std::min(e_min, e);
@@ -115,16 +154,55 @@ FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b) const {
       }
     }
   }
+  if (ratio) {
+    // A second pass only for the ratio (its divisions would slow the common path), rounded
+    // outward: ε/σ is one correctly rounded division, so one step each way encloses it.
+    double r_lo = inf, r_hi = 0;
+    for (int k = b.lo[2]; k <= b.hi[2]; ++k)
+      for (int j = b.lo[1]; j <= b.hi[1]; ++j) {
+        const std::size_t row = v.index(b.lo[0], j, k);
+        for (int i = 0; i <= b.hi[0] - b.lo[0]; ++i) {
+          const double s = sigma[row + static_cast<std::size_t>(i)];
+          const double e = emission[row + static_cast<std::size_t>(i)];
+          if (s > 0) {
+            const double q = e / s;
+            r_lo = std::min(r_lo, std::max(0.0, render::next_down(q)));
+            r_hi = std::max(r_hi, render::next_up(q));
+          } else if (e != 0 || s != 0) {  // ε > 0 = σ (or negative data): no finite ratio
+            r_lo = 0;
+            r_hi = inf;
+          }
+        }
+      }
+    ratio->lower = r_lo == inf ? std::numeric_limits<float>::infinity() : render::float_down(r_lo);
+    ratio->upper = r_hi == inf ? std::numeric_limits<float>::infinity() : render::float_up(r_hi);
+  }
   const double norm = 1.0 / (8.0 * static_cast<double>(b.cell_count()));
   return {{s_min, std::clamp(s_sum * norm, s_min, s_max), s_max},
           {e_min, std::clamp(e_sum * norm, e_min, e_max), e_max}};
 }
 
 void RectHierarchy::build(bool parallel) {
-  const auto from_samples = [&](const CellBox& b) { return bounds_from_samples(b); };
+  const auto from_samples = [&](const CellBox& b) { return bounds_from_samples(b, nullptr); };
   build_stored_bounds(layout_, parallel, stored_, from_samples,
                       [&](const HierarchyNode& node, std::size_t slot) {
-                        if (!linear_.empty()) linear_[slot] = linear_from_samples(box(node));
+                        if (has_linear_) extra_[slot].linear = linear_from_samples(box(node));
+                        if (!has_ratio_) return;
+                        // Bottom-up like the zero-order bounds: the deepest stored depth from its
+                        // samples, the others from their children (already done), min of lowers and
+                        // max of uppers.
+                        if (node.depth == layout_.stored_depths() - 1) {
+                          bounds_from_samples(box(node), &extra_[slot].ratio);
+                          return;
+                        }
+                        const Split sp = layout_.split(node);
+                        StoredRatio r = extra_[layout_.storage_index(sp.low)].ratio;
+                        if (sp.has_high) {
+                          const StoredRatio& h = extra_[layout_.storage_index(sp.high)].ratio;
+                          r.lower = std::min(r.lower, h.lower);
+                          r.upper = std::max(r.upper, h.upper);
+                        }
+                        extra_[slot].ratio = r;
                       });
 }
 

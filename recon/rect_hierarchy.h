@@ -25,7 +25,12 @@
 // straight segment of length L in the box is L·a(midpoint) ± L·ρ, so a large node of a smooth
 // (nearly linear) field bounds the segment's transparency tightly, where [σmin, σmax] cannot.
 // Five more floats per stored node (44 bytes a node, about 11 bytes per voxel); nodes below the
-// stored depths use their deepest stored ancestor's model, valid in every sub-box.
+// stored depths use their deepest stored ancestor's model, valid in every sub-box (or, asked
+// with their box, fit their own from their samples).
+//
+// Emission ratio bounds (beyond the thesis; Options::emission_ratio, RatioBound): every stored
+// node also keeps float bounds of ε/σ over its samples, which bound ε between multiples of σ at
+// every point of its box; two more floats (52 bytes a node, about 13 bytes per voxel).
 // Building them reads every sample twice per stored depth (fit, then deviation): O(N · depth),
 // about 7× the zero-order build (tens to hundreds of ms for the scenes of docs/results/aeb.md).
 #pragma once
@@ -33,6 +38,7 @@
 #include <array>
 #include <cstddef>
 #include <cstdint>
+#include <limits>
 #include <vector>
 
 #include "recon/grid/rect_volume.h"
@@ -50,12 +56,26 @@ struct LinearBound {
   double deviation = 0;
 };
 
+// Emission-to-absorption ratio bounds (beyond the thesis): lower·σ(p) <= ε(p) <= upper·σ(p) at
+// every point p of the node's box. Why the samples suffice: upper·σ − ε is the trilinear
+// interpolant of its sample values, a convex combination of them inside each cell, so it is
+// >= 0 everywhere when it is at every sample (likewise ε − lower·σ). A sample with σ = ε = 0
+// constrains nothing; one with ε > 0 = σ leaves no finite upper (upper = inf). With them the
+// intensity of any piece of path in the box obeys lower·(1 − T) <= I <= upper·(1 − T), since
+// ∫σ e^{−τ} = 1 − T (albedo-type bound: the intensity of a node of any length stays below
+// `upper`, where PCB's grows with the length when σ can be 0).
+struct RatioBound {
+  double lower = 0;
+  double upper = std::numeric_limits<double>::infinity();
+};
+
 class RectHierarchy {
  public:
   struct Options {
-    int implicit_levels = 3;  // deepest depths computed from samples instead of stored
-    bool parallel = true;     // OpenMP build; the result is identical either way
-    bool first_order = true;  // also store affine models of σ (LinearBound)
+    int implicit_levels = 3;     // deepest depths computed from samples instead of stored
+    bool parallel = true;        // OpenMP build; the result is identical either way
+    bool first_order = true;     // also store affine models of σ (LinearBound)
+    bool emission_ratio = true;  // also store ε/σ ratio bounds (RatioBound), 8 bytes a node
   };
 
   // Builds the stored levels (bottom-up, OpenMP over nodes). The volume must outlive the
@@ -71,9 +91,24 @@ class RectHierarchy {
 
   CellBox box(const HierarchyNode& node) const { return layout_.box(node); }
   FieldBounds bounds(const HierarchyNode& node) const;
+  // The same, given the node's box (== box(node)) when the caller already has it (AEB's descent
+  // carries boxes down, so nodes below the stored depths need not recompute theirs).
+  FieldBounds bounds(const HierarchyNode& node, const CellBox& node_box) const {
+    if (node.depth < layout_.stored_depths()) return stored_[layout_.storage_index(node)].load();
+    return bounds_from_samples(node_box, nullptr);
+  }
+  // The emission ratio bounds valid over the node's box (its own if stored, else its deepest
+  // stored ancestor's); the trivial [0, inf] when built without Options::emission_ratio or
+  // when no sample of the box has σ > 0.
+  RatioBound emission_ratio(const HierarchyNode& node) const;
   // The first-order bound of σ valid over the node's box (its own if stored, else its deepest
   // stored ancestor's); invalid when built without first_order.
   LinearBound linear_sigma(const HierarchyNode& node) const;
+  // The same, but a node below the stored depths gets its own model, fitted to its samples on
+  // demand (at most 27 for the default 3 implicit levels; two passes): much tighter where σ
+  // bends inside the stored ancestor (a kink) but is nearly affine over the small node.
+  // `node_box` must be box(node).
+  LinearBound linear_sigma(const HierarchyNode& node, const CellBox& node_box) const;
 
   // How a node divides: along `axis` at grid plane `plane` (a sample index) into the child below
   // (`low`, cells < plane) and above (`high`). Near the volume's far faces one child can be
@@ -95,14 +130,29 @@ class RectHierarchy {
     float deviation;  // rounded up, covers the float model's evaluation
   };
 
-  FieldBounds bounds_from_samples(const CellBox& box) const;
+  // Float ratio bounds, rounded outward; lower = inf, upper = 0 when no sample constrains them.
+  struct StoredRatio {
+    float lower, upper;
+  };
+
+  // `ratio` (if non-null) gets the box's ratio bounds in the same pass.
+  FieldBounds bounds_from_samples(const CellBox& box, StoredRatio* ratio) const;
   StoredLinear linear_from_samples(const CellBox& box) const;
   void build(bool parallel);
 
   const grid::RectVolume* volume_ = nullptr;
   HierarchyLayout layout_;
   std::vector<StoredFieldBounds> stored_;
-  std::vector<StoredLinear> linear_;  // parallel to stored_ (empty without first_order)
+  // A stored node's σ model and ratio bounds side by side: AEB reads both for the same node
+  // (its stored ancestor), so one cache line serves both (separate arrays cost AEB ~5% on
+  // bone and density). Parallel to stored_; empty when neither option is on.
+  struct StoredExtra {
+    StoredLinear linear;
+    StoredRatio ratio;
+  };
+  std::vector<StoredExtra> extra_;
+  bool has_linear_ = false;
+  bool has_ratio_ = false;
 };
 
 }  // namespace echo4d::recon

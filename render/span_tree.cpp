@@ -7,6 +7,35 @@
 #include "render/util/error.h"
 
 namespace echo4d::render {
+namespace {
+
+constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+// over() for finite, nonnegative operands (every value the AEB casters put in the tree:
+// intensities >= 0, transparencies in [0, 1]). Rounded products are monotone, so for
+// nonnegative intervals the smallest of Interval::operator*'s four products is lower·lower and
+// the largest upper·upper: this is over() bit for bit with two products instead of eight.
+// Recomposition runs for every ancestor of every split leaf, the span tree's main cost in
+// profiles. Anything else (negative or infinite bounds) goes to over() itself.
+Composite over_fast(const Composite& front, const Composite& back) {
+  const Amended& fi = front.intensity;
+  const Amended& ft = front.transparency;
+  const Amended& bi = back.intensity;
+  const Amended& bt = back.transparency;
+  const bool plain = fi.lower >= 0 && ft.lower >= 0 && bi.lower >= 0 && bt.lower >= 0 &&
+                     fi.upper < kInfinity && ft.upper < kInfinity && bi.upper < kInfinity &&
+                     bt.upper < kInfinity;
+  if (!plain) return over(front, back);
+  Composite out;
+  out.intensity = {std::max(0.0, next_down(fi.lower + next_down(ft.lower * bi.lower))),
+                   fi.estimate + ft.estimate * bi.estimate,
+                   next_up(fi.upper + next_up(ft.upper * bi.upper))};
+  out.transparency = {std::max(0.0, next_down(ft.lower * bt.lower)), ft.estimate * bt.estimate,
+                      std::min(1.0, next_up(ft.upper * bt.upper))};
+  return out;
+}
+
+}  // namespace
 
 void SpanTree::reset(const Composite& whole, std::uint32_t payload, bool open, float weight) {
   nodes_.clear();
@@ -70,7 +99,7 @@ SpanTree::Selection SpanTree::select(bool weighted) const {
 void SpanTree::recompute(Node& n) {
   const Node& f = nodes_[static_cast<std::size_t>(n.front)];
   const Node& b = nodes_[static_cast<std::size_t>(n.back)];
-  n.value = over(f.value, b.value);
+  n.value = over_fast(f.value, b.value);
   n.open = f.open || b.open;
   n.weight = std::max(f.open ? f.weight : 0.0f, b.open ? b.weight : 0.0f);
 }
@@ -120,8 +149,11 @@ void SpanTree::recompute_all() {
 }
 
 int SpanTree::depth() const {
-  // Parents precede children, so one forward pass gives every node's depth.
-  std::vector<int> d(nodes_.size(), 0);
+  // Parents precede children, so one forward pass gives every node's depth. The scratch is
+  // reused: this runs once per ray (statistics), and a fresh vector per ray was a malloc per
+  // pixel.
+  thread_local std::vector<int> d;
+  d.assign(nodes_.size(), 0);
   int deepest = 0;
   for (std::size_t n = 1; n < nodes_.size(); ++n) {
     d[n] = d[static_cast<std::size_t>(nodes_[n].parent)] + 1;

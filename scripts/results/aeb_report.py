@@ -19,7 +19,7 @@ SCENES = [
     ("density", "blobby electron density, 97×97×116 (thesis Fig. 5.26)"),
 ]
 METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_zero",
-           "aeb_best", "aeb_best_noreuse", "ftb_first", "cp"]
+           "aeb_best", "aeb_best_noreuse", "aeb_noratio", "aeb_own_models", "ftb_first", "cp"]
 LABELS = {
     "ftb": "FTB (certified front-to-back)",
     "aeb_thesis": "AEB as in the thesis (leaves to machine precision)",
@@ -28,8 +28,10 @@ LABELS = {
     "aeb_whole": "AEB, adaptive + depth limited (nodes ≤ 4 cells whole)",
     "aeb_reuse": "AEB, adaptive + neighbour's pattern reused",
     "aeb_zero": "AEB, kept combination without first-order bounds (the previous default)",
-    "aeb_best": "AEB, kept combination (library default, first-order transparency bounds)",
+    "aeb_best": "AEB, kept combination (library default: first-order T, ε/σ ratio I bounds)",
     "aeb_best_noreuse": "AEB, kept combination without pattern reuse",
+    "aeb_noratio": "AEB, kept combination without the ε/σ ratio intensity bounds",
+    "aeb_own_models": "AEB, kept combination + σ models fitted for implicit nodes",
     "ftb_first": "FTB with the first-order transparency bounds in its termination test",
     "cp": "cp (issue 4, front-to-back per cell, δ/n)",
 }
@@ -100,8 +102,9 @@ def main():
         "\nImplicit balanced k-d tree (no pointers), float bounds rounded outward, the deepest three "
         "levels (bricks of ≤ 8 cells down to single cells) computed from the samples on demand. "
         "Each stored node holds [min, mean, max] of σ and ε (24 bytes) and the first-order model "
-        "of σ (value, gradient, certified deviation: 20 bytes); nodes below the stored depths use "
-        "their stored ancestor's model. Without the models it is about 6 bytes per voxel. "
+        "of σ (value, gradient, certified deviation: 20 bytes) and bounds of ε/σ (8 bytes); nodes "
+        "below the stored depths use their stored ancestor's model and ratio bounds. Without the "
+        "models and ratios it is about 6 bytes per voxel. "
         "The thesis's tree: 2N−1 nodes × 36 bytes = 72 bytes per voxel. (The volume itself holds "
         "σ and ε as doubles, 16 bytes per voxel, not counted.)\n")
 
@@ -179,7 +182,7 @@ def main():
     exact = []
     if ("cloud", "ftb") in targets:
         f = cpu_ms(targets[("cloud", "ftb")])
-        for m in ["aeb_zero", "aeb_best", "aeb_best_noreuse"]:
+        for m in ["aeb_zero", "aeb_noratio", "aeb_best", "aeb_best_noreuse", "aeb_own_models"]:
             if ("cloud", m) in targets:
                 exact.append((m, f / cpu_ms(targets[("cloud", m)])))
     if exact:
@@ -187,7 +190,8 @@ def main():
                   ", ".join(f"{r:.2f}× ({m})" for m, r in exact) + "; on the ladder " +
                   ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
                   (" — **met**" if dict(exact).get("aeb_best", 0) >= 10 else " — **not met**") +
-                  " (aeb_zero: without first-order bounds, the previous default)")
+                  " (aeb_zero: without first-order and ratio bounds; aeb_noratio: the previous "
+                  "default)")
     else:
         md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB/AEB = " +
                   ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
@@ -203,7 +207,8 @@ def main():
         md.append("## The cloud at exactly 1% (the target)\n")
         md.append("| method | CPU ms | quadratures | refinements | splits (incl. presplits) |")
         md.append("|---|---|---|---|---|")
-        for m in ["ftb", "ftb_first", "aeb_zero", "aeb_best", "aeb_best_noreuse"]:
+        for m in ["ftb", "ftb_first", "aeb_zero", "aeb_noratio", "aeb_best", "aeb_best_noreuse",
+                  "aeb_own_models"]:
             b = targets.get(("cloud", m))
             if b:
                 md.append(f"| {m} | {cpu_ms(b):.0f} | {b['quadratures'] / 1e3:.1f}k | "

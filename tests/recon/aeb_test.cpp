@@ -152,6 +152,7 @@ std::vector<Variant> variants() {
   thesis.whole_levels = 0;
   thesis.reuse_pattern = false;
   thesis.first_order = false;  // the thesis's PCB only
+  thesis.emission_ratio = false;
   add("aeb_thesis", thesis);
   AebOptions defaults;  // the kept combination
   add("aeb_default", defaults);
@@ -174,6 +175,15 @@ std::vector<Variant> variants() {
   AebOptions first_thesis = thesis;  // first-order bounds with machine-precision leaves
   first_thesis.first_order = true;
   add("aeb_thesis_first_order", first_thesis);
+  AebOptions ratio_thesis = thesis;  // ratio bounds with machine-precision leaves, no T models
+  ratio_thesis.emission_ratio = true;
+  add("aeb_thesis_ratio", ratio_thesis);
+  AebOptions own_models = defaults;  // implicit nodes fit their own σ models
+  own_models.implicit_models = true;
+  add("aeb_own_models", own_models);
+  AebOptions no_ratio = defaults;
+  no_ratio.emission_ratio = false;
+  add("aeb_no_ratio", no_ratio);
   add("ftb", AebOptions{}, true);
   FtbOptions ftb_first;
   ftb_first.first_order = true;
@@ -291,43 +301,96 @@ grid::RectVolume near_affine_volume(std::mt19937& rng) {
   return v;
 }
 
-// The first-order transparency bounds at every step, on fields where they are the binding ones;
-// with first_order the root's transparency interval must also be narrower than PCB's alone on
-// an affine field (the bounds are used, not just valid).
-TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
-  std::mt19937 rng(kSeed + 6);
+// Shared by the tests of one extra bound (first-order T, ratio I): every step of every variant
+// that `uses` selects, on volumes from `make_volume`; then the root's interval (no refinement)
+// with the bound (the defaults) against without it (`disable`): never wider, and under half as
+// wide on at least a quarter of the rays (the bound is used, not just valid). `width` picks the
+// interval the bound tightens.
+template <class MakeVolume, class Uses, class Disable, class Width>
+void check_extra_bound(unsigned seed, const std::string& test, MakeVolume make_volume, Uses uses,
+                       Disable disable, Width width) {
+  std::mt19937 rng(seed);
   std::vector<Variant> all;
   for (const Variant& variant : variants())
-    if (variant.ftb ? variant.ftb_options.first_order : variant.aeb.first_order)
-      all.push_back(variant);
+    if (uses(variant)) all.push_back(variant);
+  ASSERT_GE(all.size(), 3u);
   int checked_steps = 0, tighter = 0, rays = 0;
-  for_each_case(
-      rng, [](std::mt19937& r) { return near_affine_volume(r); },
-      [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
-          const testing::RefIntegral& ref, double tolerance) {
-        for (const Variant& variant : all) {
-          const std::string where =
-              "seed " + std::to_string(kSeed + 6) + " trial " + std::to_string(trial) + " ray " +
-              kind_name(kind) + " variant " + variant.name +
-              " (replay: --gtest_filter=Aeb.FirstOrderIntermediateIntervalsEncloseReference)";
-          const BracketResult result =
-              run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
-          ASSERT_TRUE(result.met) << where;
-          ASSERT_LE(result.intensity.lower, ref.intensity) << where;
-          ASSERT_GE(result.intensity.upper, ref.intensity) << where;
-        }
-        // The initial interval (one segment through the root) with and without the models.
-        if (kind == RayKind::missing) return;
-        AebOptions with, without;
-        with.tolerance = without.tolerance = 1e300;  // no refinement: the root's bounds
-        without.first_order = false;
-        const BracketResult a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
-        ASSERT_LE(a.transparency.width(), b.transparency.width()) << "trial " << trial;
-        ++rays;
-        tighter += a.transparency.width() < 0.5 * b.transparency.width() ? 1 : 0;
-      });
+  for_each_case(rng, make_volume,
+                [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
+                    const testing::RefIntegral& ref, double tolerance) {
+                  for (const Variant& variant : all) {
+                    const std::string where = "seed " + std::to_string(seed) + " trial " +
+                                              std::to_string(trial) + " ray " + kind_name(kind) +
+                                              " variant " + variant.name +
+                                              " (replay: --gtest_filter=Aeb." + test + ")";
+                    const BracketResult result =
+                        run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
+                    ASSERT_TRUE(result.met) << where;
+                    ASSERT_LE(result.intensity.lower, ref.intensity) << where;
+                    ASSERT_GE(result.intensity.upper, ref.intensity) << where;
+                  }
+                  if (kind == RayKind::missing) return;
+                  AebOptions with, without;
+                  with.tolerance = without.tolerance = 1e300;  // no refinement: the root's bounds
+                  disable(without);
+                  const BracketResult a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
+                  ASSERT_LE(width(a), width(b)) << "seed " << seed << " trial " << trial;
+                  ++rays;
+                  tighter += width(a) < 0.5 * width(b) ? 1 : 0;
+                });
   EXPECT_GT(checked_steps, 10000);
-  EXPECT_GT(tighter, rays / 4) << "first-order bounds rarely tighter than PCB";
+  EXPECT_GT(tighter, rays / 4) << test << ": the bound is rarely tighter than PCB";
+}
+
+// The first-order transparency bounds at every step, on fields where they are the binding ones;
+// the root's transparency interval must also be narrower than PCB's alone on an affine field.
+TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
+  check_extra_bound(
+      kSeed + 6, "FirstOrderIntermediateIntervalsEncloseReference",
+      [](std::mt19937& r) { return near_affine_volume(r); },
+      [](const Variant& v) { return v.ftb ? v.ftb_options.first_order : v.aeb.first_order; },
+      [](AebOptions& o) { o.first_order = false; },
+      [](const BracketResult& r) { return r.transparency.width(); });
+}
+
+// Emission that follows absorption, as in the cloud scene's grid bars: ε = k·σ·(1 + noise)
+// with k slowly varying, σ from clear to very dense (optical depths up to ~300 across the
+// volume), slabs where σ and ε step from 0 together, empty regions, and in some volumes samples
+// with ε > 0 = σ (no finite ratio) or an absorber without emission.
+grid::RectVolume ratio_volume(std::mt19937& rng) {
+  const std::array<int, 3> dims{3 + static_cast<int>(rng() % 12), 3 + static_cast<int>(rng() % 12),
+                                3 + static_cast<int>(rng() % 12)};
+  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5),
+                                uniform(rng, 0.5, 1.5));
+  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -2, 2), uniform(rng, -2, 2), 0), spacing);
+  const double density = std::pow(10.0, uniform(rng, -2.5, 1.5));
+  const double k0 = std::pow(10.0, uniform(rng, -1.5, 0.5)), k_slope = uniform(rng, -0.05, 0.05);
+  const double noise = rng() % 3 == 0 ? 0 : std::pow(10.0, uniform(rng, -8, -1));
+  const int axis = static_cast<int>(rng() % 3);
+  const double period = uniform(rng, 2, 6), duty = uniform(rng, 0.2, 0.8);
+  const bool odd = rng() % 4 == 0;
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        const std::array<int, 3> p{i, j, k};
+        const bool on = std::fmod(p[axis] + 0.5, period) < duty * period;
+        double sigma = on ? density * (1 + 0.3 * uniform(rng, -1, 1)) : 0;
+        double emission = sigma * k0 * (1 + k_slope * j) * (1 + noise * uniform(rng, -1, 1));
+        if (odd && rng() % 19 == 0) emission = sigma == 0 ? 0.3 : 0;
+        v.set(i, j, k, sigma, emission);
+      }
+  return v;
+}
+
+// The ratio intensity bounds at every step, on fields where they bind; the root's intensity
+// interval with them must also be narrower than PCB's alone.
+TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
+  check_extra_bound(
+      kSeed + 8, "RatioIntermediateIntervalsEncloseReference",
+      [](std::mt19937& r) { return ratio_volume(r); },
+      [](const Variant& v) { return !v.ftb && v.aeb.emission_ratio; },
+      [](AebOptions& o) { o.emission_ratio = false; },
+      [](const BracketResult& r) { return r.intensity.width(); });
 }
 
 // AEB, FTB and cp (issue 4's certified caster, a separate code path) give overlapping intervals,

@@ -5,13 +5,16 @@
 // every cell must be reached exactly once; the parallel build must equal the serial one; and
 // the memory must stay within issue 5's 16 bytes per voxel. First-order σ models: the
 // deviation bound must hold at dense random points of every node's box (stored or inherited
-// from the deepest stored ancestor), and be tight for affine fields.
+// from the deepest stored ancestor), and be tight for affine fields. Emission ratio bounds:
+// lower·σ <= ε <= upper·σ at dense random points of every node's box (long double, the test's own
+// interpolation), tight when ε is proportional to σ.
 #include "recon/rect_hierarchy.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <set>
 #include <vector>
@@ -42,6 +45,18 @@ grid::RectVolume random_volume(std::mt19937& rng, int max_dim) {
               u < empty_below ? 0 : uniform(rng, 0, 1));
       }
   return v;
+}
+
+// The p-th test point of a box: its 8 corners first, then random points, every fifth on a
+// face, edge or corner (coordinates rounded to the box's ends).
+Eigen::Vector3d box_point(std::mt19937& rng, const CellBox& b, int p) {
+  Eigen::Vector3d g;
+  for (int a = 0; a < 3; ++a) {
+    const double u =
+        p < 8 ? ((p >> a) & 1) : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
+    g[a] = b.lo[a] + u * (b.hi[a] - b.lo[a]);
+  }
+  return g;
 }
 
 void all_nodes(const RectHierarchy& h, const HierarchyNode& n, std::vector<HierarchyNode>& out) {
@@ -88,13 +103,7 @@ TEST(RectHierarchy, BoundsContainDenselySampledInterpolant) {
       ASSERT_LE(f.sigma.mean, f.sigma.upper);
       // Conservative: random points of the box (and its corners and faces).
       for (int p = 0; p < 60; ++p) {
-        Eigen::Vector3d g;
-        for (int a = 0; a < 3; ++a) {
-          const double u = p < 8
-                               ? ((p >> a) & 1)
-                               : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
-          g[a] = b.lo[a] + u * (b.hi[a] - b.lo[a]);
-        }
+        const Eigen::Vector3d g = box_point(rng, b, p);
         const auto sample = v.sample_grid(g);
         ASSERT_GE(sample.sigma, f.sigma.lower)
             << describe(n, b) << " seed " << kSeed << " trial " << trial;
@@ -200,28 +209,164 @@ TEST(RectHierarchy, LinearBoundsContainDenselySampledInterpolant) {
                               " (replay: --gtest_filter=RectHierarchy.LinearBounds*)";
     for (const HierarchyNode& n : nodes) {
       const CellBox b = h.box(n);
-      const LinearBound l = h.linear_sigma(n);
-      ASSERT_TRUE(l.valid) << describe(n, b) << " " << where;
-      ASSERT_GE(l.deviation, 0) << describe(n, b) << " " << where;
-      for (int p = 0; p < 60; ++p) {
-        Eigen::Vector3d g;
-        for (int a = 0; a < 3; ++a) {
-          const double u = p < 8
-                               ? ((p >> a) & 1)
-                               : (p % 5 == 0 ? std::round(uniform(rng, 0, 1)) : uniform(rng, 0, 1));
-          g[a] = b.lo[a] + u * (b.hi[a] - b.lo[a]);
+      // Inherited from the stored ancestor, and (below the stored depths) fitted on demand.
+      for (const LinearBound& l : {h.linear_sigma(n), h.linear_sigma(n, b)}) {
+        ASSERT_TRUE(l.valid) << describe(n, b) << " " << where;
+        ASSERT_GE(l.deviation, 0) << describe(n, b) << " " << where;
+        for (int p = 0; p < 60; ++p) {
+          const Eigen::Vector3d g = box_point(rng, b, p);
+          const long double sigma = v.sample_grid(g).sigma;
+          long double model = l.value;
+          for (int a = 0; a < 3; ++a)
+            model += static_cast<long double>(l.gradient[a]) * (g[a] - l.centre[a]);
+          // The test's own interpolation (sample_grid, double) rounds by a few ulps of σ; the
+          // bound covers the exact interpolant, so allow 1e-14 of σ for that rounding only.
+          ASSERT_LE(std::fabs(sigma - model), l.deviation + 1e-14L * (1 + std::fabs(sigma)))
+              << describe(n, b) << " at " << g.transpose() << " " << where;
         }
-        const long double sigma = v.sample_grid(g).sigma;
-        long double model = l.value;
-        for (int a = 0; a < 3; ++a)
-          model += static_cast<long double>(l.gradient[a]) * (g[a] - l.centre[a]);
-        // The test's own interpolation (sample_grid, double) rounds by a few ulps of σ; the
-        // bound covers the exact interpolant, so allow 1e-14 of σ for that rounding only.
-        ASSERT_LE(std::fabs(sigma - model), l.deviation + 1e-14L * (1 + std::fabs(sigma)))
+      }
+    }
+  }
+}
+
+// A volume whose emission follows absorption: ε = k·σ·(1 + noise) with k varying slowly, empty
+// regions (σ = ε = 0), hard steps (the cloud scene's bars: σ and ε jump from 0 together), and in
+// some trials samples with ε > 0 = σ (no finite ratio) or ε = 0 < σ (ratio 0).
+grid::RectVolume ratio_volume(std::mt19937& rng, int max_dim, double noise, bool odd_samples) {
+  const std::array<int, 3> dims{2 + static_cast<int>(rng() % (max_dim - 1)),
+                                2 + static_cast<int>(rng() % (max_dim - 1)),
+                                2 + static_cast<int>(rng() % (max_dim - 1))};
+  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -3, 3), 0, 1), Eigen::Vector3d::Ones());
+  const double k0 = std::pow(10.0, uniform(rng, -2, 1)), k_slope = uniform(rng, -0.05, 0.05);
+  const double density = std::pow(10.0, uniform(rng, -3, 1.5));
+  const double step_at = uniform(rng, 0, dims[2]);
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        double sigma = k < step_at ? 0 : density * uniform(rng, 0.2, 1);
+        double ratio = k0 * (1 + k_slope * i) * (1 + noise * uniform(rng, -1, 1));
+        if (odd_samples && rng() % 17 == 0) sigma = 0, ratio = 1;  // ε = 0 = σ unless below
+        double emission = ratio * sigma;
+        if (odd_samples && rng() % 23 == 0) emission = sigma == 0 ? 0.5 : 0;
+        v.set(i, j, k, sigma, emission);
+      }
+  return v;
+}
+
+// The trilinear interpolant in long double, from the samples (independent of the library).
+std::pair<long double, long double> interpolate(const grid::RectVolume& v,
+                                                const Eigen::Vector3d& g) {
+  std::array<int, 3> c{};
+  std::array<long double, 3> f{};
+  for (int a = 0; a < 3; ++a) {
+    c[a] = std::clamp(static_cast<int>(std::floor(g[a])), 0, v.dims()[a] - 2);
+    f[a] = static_cast<long double>(g[a]) - c[a];
+  }
+  long double sigma = 0, emission = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    long double w = 1;
+    for (int a = 0; a < 3; ++a) w *= ((corner >> a) & 1) ? f[a] : 1 - f[a];
+    const int i = c[0] + (corner & 1), j = c[1] + ((corner >> 1) & 1), k = c[2] + (corner >> 2);
+    sigma += w * v.sigma(i, j, k);
+    emission += w * v.emission(i, j, k);
+  }
+  return {sigma, emission};
+}
+
+// lower·σ <= ε <= upper·σ at dense random points (corners, faces, interior) of every node's box,
+// stored or inheriting its stored ancestor's bounds, in long double with no slack; and tight:
+// with ε = k·σ exactly (no noise, no odd samples) the bounds are k up to float rounding.
+TEST(RectHierarchy, RatioBoundsHoldAtDenselySampledPoints) {
+  std::mt19937 rng(kSeed + 8);
+  int finite = 0, tight = 0, exact_cases = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const double noise = trial % 3 == 0 ? 0 : std::pow(10.0, uniform(rng, -8, -0.5));
+    const bool odd = trial % 4 == 1;
+    const grid::RectVolume v = trial % 7 == 6 ? random_volume(rng, 12)  // unrelated ε and σ
+                                              : ratio_volume(rng, 12, noise, odd);
+    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    std::vector<HierarchyNode> nodes;
+    all_nodes(h, h.root(), nodes);
+    const std::string where = "seed " + std::to_string(kSeed + 8) + " trial " +
+                              std::to_string(trial) +
+                              " (replay: --gtest_filter=RectHierarchy.RatioBounds*)";
+    for (const HierarchyNode& n : nodes) {
+      const CellBox b = h.box(n);
+      const RatioBound r = h.emission_ratio(n);
+      ASSERT_GE(r.lower, 0) << describe(n, b) << " " << where;
+      ASSERT_LE(r.lower, r.upper) << describe(n, b) << " " << where;
+      if (r.upper < std::numeric_limits<double>::infinity()) ++finite;
+      if (noise == 0 && !odd && trial % 7 != 6 && r.upper > 0 &&
+          r.upper < std::numeric_limits<double>::infinity()) {
+        ++exact_cases;
+        // Stored floats of the ratios of one node's samples: k varies by k_slope per cell, so
+        // compare with the extremes over the node's own samples.
+        double lo = std::numeric_limits<double>::infinity(), hi = 0;
+        const CellBox sb = h.box(n);
+        for (int k = sb.lo[2]; k <= sb.hi[2]; ++k)
+          for (int j = sb.lo[1]; j <= sb.hi[1]; ++j)
+            for (int i = sb.lo[0]; i <= sb.hi[0]; ++i)
+              if (v.sigma(i, j, k) > 0) {
+                lo = std::min(lo, v.emission(i, j, k) / v.sigma(i, j, k));
+                hi = std::max(hi, v.emission(i, j, k) / v.sigma(i, j, k));
+              }
+        // Inherited bounds cover the ancestor's box, so only stored nodes must be this tight.
+        if (n.depth < h.stored_depths() && r.upper <= hi * (1 + 1e-6) && r.lower >= lo * (1 - 1e-6))
+          ++tight;
+        else if (n.depth < h.stored_depths())
+          ADD_FAILURE() << "loose ratio bounds [" << r.lower << ", " << r.upper
+                        << "] against samples [" << lo << ", " << hi << "] " << describe(n, b)
+                        << " " << where;
+      }
+      for (int p = 0; p < 40; ++p) {
+        const Eigen::Vector3d g = box_point(rng, b, p);
+        const auto [sigma, emission] = interpolate(v, g);
+        if (r.upper < std::numeric_limits<double>::infinity()) {
+          ASSERT_LE(emission, static_cast<long double>(r.upper) * sigma)
+              << describe(n, b) << " at " << g.transpose() << " " << where;
+        }
+        ASSERT_GE(emission, static_cast<long double>(r.lower) * sigma)
             << describe(n, b) << " at " << g.transpose() << " " << where;
       }
     }
   }
+  EXPECT_GT(finite, 1000);  // the bounds are mostly usable, not just valid
+  EXPECT_GT(exact_cases, 100);
+  EXPECT_GT(tight, 50);
+}
+
+// A sample with emission but no absorption leaves its nodes without a finite upper ratio (and
+// every ancestor of them), and a hierarchy built without the option says nothing.
+TEST(RectHierarchy, RatioBoundsOfEmissionWithoutAbsorption) {
+  grid::RectVolume v({6, 5, 4}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
+  for (int k = 0; k < 4; ++k)
+    for (int j = 0; j < 5; ++j)
+      for (int i = 0; i < 6; ++i) v.set(i, j, k, 0.5, 0.25);
+  v.set(5, 4, 3, 0, 0.25);
+  const RectHierarchy h(v);
+  EXPECT_EQ(h.emission_ratio(h.root()).upper, std::numeric_limits<double>::infinity());
+  std::vector<HierarchyNode> nodes;
+  all_nodes(h, h.root(), nodes);
+  int clean = 0;
+  for (const HierarchyNode& n : nodes) {
+    const CellBox b = h.box(n);
+    const bool has_odd = b.hi[0] == 5 && b.hi[1] == 4 && b.hi[2] == 3;
+    const RatioBound r = h.emission_ratio(n);
+    if (has_odd) {
+      EXPECT_EQ(r.upper, std::numeric_limits<double>::infinity()) << describe(n, b);
+    } else if (n.depth < h.stored_depths()) {
+      ++clean;
+      EXPECT_LE(r.lower, 0.5) << describe(n, b);
+      EXPECT_GE(r.upper, 0.5) << describe(n, b);
+      EXPECT_LT(r.upper, 0.5 * (1 + 1e-6)) << describe(n, b);
+    }
+  }
+  EXPECT_GT(clean, 5);
+  RectHierarchy::Options without;
+  without.emission_ratio = false;
+  const RectHierarchy plain(v, without);
+  EXPECT_EQ(plain.emission_ratio(plain.root()).lower, 0);
+  EXPECT_EQ(plain.emission_ratio(plain.root()).upper, std::numeric_limits<double>::infinity());
 }
 
 TEST(RectHierarchy, AffineFieldHasTightRootModel) {
@@ -260,6 +405,8 @@ TEST(RectHierarchy, ParallelBuildEqualsSerial) {
     ASSERT_EQ(la.value, lb.value);
     ASSERT_EQ(la.gradient, lb.gradient);
     ASSERT_EQ(la.deviation, lb.deviation);
+    ASSERT_EQ(serial.emission_ratio(n).lower, parallel.emission_ratio(n).lower);
+    ASSERT_EQ(serial.emission_ratio(n).upper, parallel.emission_ratio(n).upper);
   }
 }
 
@@ -271,12 +418,13 @@ TEST(RectHierarchy, MemoryWithinSixteenBytesPerVoxel) {
     const double per_voxel =
         static_cast<double>(h.memory_bytes()) / static_cast<double>(v.sample_count());
     // The tiny volume is dominated by the fixed level table; the budget is about real volumes.
-    const RectHierarchy plain(v, {3, true, false});
+    const RectHierarchy plain(v, {3, true, false, false});
     const double plain_per_voxel =
         static_cast<double>(plain.memory_bytes()) / static_cast<double>(v.sample_count());
     if (v.sample_count() >= 1000) {
       EXPECT_LE(per_voxel, 16.0) << dims[0] << "x" << dims[1] << "x" << dims[2];
-      EXPECT_LE(per_voxel, 12.0) << "default layout (first-order) should be ~11 bytes per voxel";
+      EXPECT_LE(per_voxel, 14.0)
+          << "default layout (first-order models, ratio bounds) should be ~13 bytes per voxel";
       EXPECT_LE(plain_per_voxel, 8.0) << "zero-order layout should be ~6 bytes per voxel";
     }
     // Every level keeps the cells: the deepest level's node count is the cell count.

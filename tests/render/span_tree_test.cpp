@@ -6,7 +6,12 @@
 
 #include <gtest/gtest.h>
 
+#include <bit>
+#include <cmath>
+#include <cstdint>
+#include <limits>
 #include <random>
+#include <string>
 #include <vector>
 
 namespace echo4d::render {
@@ -201,6 +206,57 @@ TEST(SpanTree, DeferredPropagationMatchesImmediate) {
     EXPECT_EQ(eager.total().intensity.lower, lazy.total().intensity.lower);
     EXPECT_EQ(eager.total().intensity.upper, lazy.total().intensity.upper);
     EXPECT_EQ(eager.total().transparency.estimate, lazy.total().transparency.estimate);
+  }
+}
+
+// Recomposition uses a two-product form of over() for nonnegative finite bounds; it must be
+// over() bit for bit (the bounds of AEB do not change with it), including bounds at 0 and 1,
+// point intervals, tiny and huge magnitudes, and the fallback for infinite upper bounds.
+TEST(SpanTree, RecompositionIsOverBitForBit) {
+  std::mt19937 rng(kSeed + 4);
+  const auto pick = [&](double lo, double hi) {
+    switch (rng() % 6) {
+      case 0:
+        return lo;
+      case 1:
+        return hi;
+      case 2:
+        return lo + (hi - lo) * std::ldexp(uniform(rng, 0, 1), -static_cast<int>(rng() % 60));
+      default:
+        return uniform(rng, lo, hi);
+    }
+  };
+  for (int trial = 0; trial < 200000; ++trial) {
+    Composite parts[2];
+    for (Composite& c : parts) {
+      const double scale = std::ldexp(1.0, static_cast<int>(rng() % 80) - 60);
+      const double i_lo = pick(0, 1) * scale, i_hi = i_lo + pick(0, 1) * scale;
+      c.intensity = {i_lo, pick(i_lo, i_hi), i_hi};
+      if (rng() % 500 == 0) c.intensity.upper = std::numeric_limits<double>::infinity();
+      const double t_lo = pick(0, 1), t_hi = std::min(1.0, t_lo + pick(0, 1));
+      c.transparency = {t_lo, pick(t_lo, t_hi), t_hi};
+    }
+    SpanTree tree;
+    tree.reset(Composite{}, 0, true);
+    tree.split(0, {parts[0], 0, true, 1}, {parts[1], 1, true, 1});
+    const Composite want = over(parts[0], parts[1]);
+    const Composite& got = tree.total();
+    const std::string where = "seed " + std::to_string(kSeed + 4) + " trial " +
+                              std::to_string(trial) +
+                              " (replay: --gtest_filter=SpanTree.RecompositionIsOverBitForBit)";
+    // (0·inf in the fallback can give NaN; then over() itself gives NaN too.)
+    const auto same = [](double a, double b) {
+      return std::bit_cast<std::uint64_t>(a) == std::bit_cast<std::uint64_t>(b) ||
+             (std::isnan(a) && std::isnan(b));
+    };
+    ASSERT_TRUE(same(got.intensity.lower, want.intensity.lower))
+        << got.intensity.lower << " vs " << want.intensity.lower << " " << where;
+    ASSERT_TRUE(same(got.intensity.estimate, want.intensity.estimate)) << where;
+    ASSERT_TRUE(same(got.intensity.upper, want.intensity.upper))
+        << got.intensity.upper << " vs " << want.intensity.upper << " " << where;
+    ASSERT_TRUE(same(got.transparency.lower, want.transparency.lower)) << where;
+    ASSERT_TRUE(same(got.transparency.estimate, want.transparency.estimate)) << where;
+    ASSERT_TRUE(same(got.transparency.upper, want.transparency.upper)) << where;
   }
 }
 
