@@ -38,6 +38,12 @@ for run in 1 2 3; do
     OMP_NUM_THREADS=1 "$bench" cp_ratio "$data" "$speed_n" "$speed_w" "$variant" >/dev/null
   done
 done
+# And on all threads, as the speed table runs, for the spread of that table's single ratio.
+for run in 1 2 3; do
+  for variant in shaded albedo; do
+    "$bench" cp_ratio "$data" "$speed_n" "$speed_w" "$variant" >/dev/null
+  done
+done
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 cpu="$(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//')"

@@ -142,7 +142,8 @@ def speed_table(data, rel, speed):
         full_ratio = cp_half["seconds"] / pc_full["seconds"]
         L += [f"  Against the full march (`pc_full`, no skipping, {pc_full['seconds']:.2f} s): "
               f"ratio {full_ratio:.2f} — {'**met**' if full_ratio <= 2 else '**NOT met**'}."]
-    repeats = cp_ratio_runs(data, variant)
+    all_repeats = cp_ratio_runs(data, variant)
+    repeats = [r for r in all_repeats if r.get("threads", 1) == 1]
     if repeats:
         ratios = sorted(r["cp_cpu"] / r["pc_cpu"] for r in repeats)
         walls = sorted(r["cp_seconds"] / r["pc_seconds"] for r in repeats)
@@ -160,13 +161,27 @@ def speed_table(data, rel, speed):
             L += [f"  Against the full march on one thread (same runs): CPU-time ratios "
                   f"{', '.join(f'{x:.2f}' for x in fulls)}, median {full_median:.2f} — "
                   f"{'**met**' if full_median <= 2 else '**NOT met**'}."]
-    L += ["  cp's per-segment work: segments of nearly constant cells are bounded by PCB from "
+    parallel = [r for r in all_repeats if r.get("threads", 1) > 1]
+    if parallel:
+        walls = sorted(r["cp_seconds"] / r["pc_seconds"] for r in parallel)
+        median = walls[len(walls) // 2]
+        L += [f"  Repeated on {parallel[0]['threads']} threads ({len(walls)} runs, wall time, "
+              "each the better of two renders): ratios "
+              f"{', '.join(f'{x:.2f}' for x in walls)}, median {median:.2f} — "
+              f"{'**met**' if median <= 2 else '**NOT met**'} (the single ratio above is one "
+              "sample of this spread)."]
+    L += ["  cp's per-segment work: the ray skips runs of clear 8³-cell blocks of the same "
+          "occupancy grid pc uses, where the exact ray provably stays in the blocks' zero region "
+          "(σ = ε = 0 exactly: no segment, no share of δ, nothing for the geometry allowance), "
+          "segments of nearly constant cells are bounded by PCB from "
           "their corner extremes when that meets their tolerance share (no quadrature; one "
-          "g(σ, L) and one exp where σ is constant), empty cells (all 16 corners zero) are "
+          "expm1 where σ is constant), other empty cells (all 16 corners zero) are "
           "skipped and do not share the tolerance, a ray's traversal stops where the "
           "corner-minimum transparency bound times the volume's largest emission times the "
           "path left is ≤ δ/64, and the power rule behind the rest runs its series in plain "
-          "double (docs/results/rules.md)."]
+          "double (docs/results/rules.md). cp's time includes finding δ for `--rel-tol` "
+          "(a pc pass at 4 grid spacings over every other pixel and row picks candidates, cp "
+          "certifies a lower bound of each)."]
     cp_times = [r["seconds"] for r in runs if r["method"] == "cp"]
     L += [f"  cp's time hardly depends on the tolerance here ({min(cp_times):.2f}–"
           f"{max(cp_times):.2f} s over a 10× range), and wall times on this shared machine "
