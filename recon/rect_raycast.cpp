@@ -26,35 +26,9 @@ using render::Composite;
 using render::next_down;
 using render::next_up;
 
-// Outward rounding of results that bound non-negative quantities (the per-segment bounds below
-// all do): render::next_up / next_down without their branches for negative values. up requires
-// x >= 0 (or −0): up(±0) is the smallest subnormal, up(+inf) = +inf, NaN stays NaN. down clamps
-// at 0: anything not > 0 (0, a negative value from cancellation, NaN) gives 0, a valid lower
-// bound of a quantity known to be >= 0; down(+inf) is the largest double.
-double up(double x) {
-  const auto bits = std::bit_cast<std::uint64_t>(x + 0.0);  // −0 + 0 = +0
-  return std::bit_cast<double>(bits + (x < std::numeric_limits<double>::infinity() ? 1 : 0));
-}
-double down(double x) {
-  return x > 0 ? std::bit_cast<double>(std::bit_cast<std::uint64_t>(x) - 1) : 0.0;
-}
-
-// `piece` composited behind `front`: render::composite_behind specialised to non-negative
-// bounds (intensities and transparencies are >= 0; a piece's lower bounds are clamped at 0,
-// which the exact values satisfy), where each interval product is just lo·lo and hi·hi: half the
-// products and roundings, once per segment.
-void composite_nonnegative(Composite& front, const Composite& piece) {
-  render::Amended& i = front.intensity;
-  render::Amended& t = front.transparency;
-  const double piece_i_lower = std::max(0.0, piece.intensity.lower);
-  const double piece_t_lower = std::max(0.0, piece.transparency.lower);
-  i.lower = down(i.lower + down(t.lower * piece_i_lower));
-  i.upper = up(i.upper + up(t.upper * piece.intensity.upper));
-  i.estimate += t.estimate * piece.intensity.estimate;
-  t.lower = down(t.lower * piece_t_lower);
-  t.upper = std::min(1.0, up(t.upper * piece.transparency.upper));
-  t.estimate *= piece.transparency.estimate;
-}
+// (The per-segment bounds below all bound non-negative quantities, hence up/down_nonnegative.)
+using render::down_nonnegative;
+using render::up_nonnegative;
 
 // One non-empty cell segment of the ray with what the two passes of cast_cp need.
 struct SegmentRecord {
@@ -140,11 +114,12 @@ class CornerGather {
 void piece_upper_bounds(double sigma_min, double emission_max, double length,
                         double& intensity_upper, double& transparency_upper) {
   double reach = length;  // the largest ∫ e^{−∫σ} can be
-  if (sigma_min > 0) reach = std::min(reach, up(1 / sigma_min));
-  intensity_upper = up(emission_max * reach);
+  if (sigma_min > 0) reach = std::min(reach, up_nonnegative(1 / sigma_min));
+  intensity_upper = up_nonnegative(emission_max * reach);
   // One exp (glibc's is within 1 ulp; two steps up cover it), none where σ_min = 0.
-  transparency_upper =
-      sigma_min > 0 ? std::min(1.0, up(up(std::exp(-down(sigma_min * length))))) : 1.0;
+  transparency_upper = sigma_min > 0 ? std::min(1.0, up_nonnegative(up_nonnegative(std::exp(
+                                                         -down_nonnegative(sigma_min * length)))))
+                                     : 1.0;
 }
 
 // Midpoint piecewise-constant estimate of one segment's I and T (uncertified).
@@ -283,8 +258,9 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
       continue;
     }
     if (may_stop && front_upper < 1) {
-      const double rest = up(emission_bound * up(walk.clip().t_exit - s.t_enter));
-      const double composited = up(front_upper * rest);
+      const double rest =
+          up_nonnegative(emission_bound * up_nonnegative(walk.clip().t_exit - s.t_enter));
+      const double composited = up_nonnegative(front_upper * rest);
       if (composited <= tail_cutoff) {
         out.tail_relative = rest;
         out.tail_composited = composited;
@@ -309,7 +285,7 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
     r.emission_range = corner_range(r.cell.emission);
     piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
                        r.transparency_upper);
-    front_upper = up(front_upper * r.transparency_upper);
+    front_upper = up_nonnegative(front_upper * r.transparency_upper);
   }
   if (walk.hit() && !stopped && reached < walk.clip().t_exit)
     allowance.slack = next_up(allowance.slack + next_up(walk.clip().t_exit - reached));
@@ -317,7 +293,8 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
   double rest_upper = out.tail_relative;
   long nonempty = 0;
   for (auto it = records.rend() - static_cast<std::ptrdiff_t>(used); it != records.rend(); ++it) {
-    rest_upper = up(it->intensity_upper + up(it->transparency_upper * rest_upper));
+    rest_upper =
+        up_nonnegative(it->intensity_upper + up_nonnegative(it->transparency_upper * rest_upper));
     ++nonempty;
     it->rest_upper = rest_upper;
     it->nonempty_rest = nonempty;
@@ -347,38 +324,6 @@ CpOptions with_field_bounds(const grid::RectVolume& volume, CpOptions options) {
   return options;
 }
 
-// Certified I and T of a piece of constant σ > 0 and ε in `emission` over length L from ONE
-// expm1 (the general path takes two expm1 and an exp). With x̃ = fl(σL) and m = expm1(−x̃):
-// - I = ε·L·φ(σL), φ(x) = (1 − e^{−x})/x = −expm1(−x)/x. glibc's expm1 is within 1 ulp
-//   (2^-52 relative) and the division within 2^-53; and since d ln φ / d ln x ∈ [−1, 0], the
-//   exact x = σL, within u = 2^-53 of x̃ relatively, moves φ by at most a factor e^{±1.01u}. So
-//   φ(σL) ∈ φ̃·[1 − 2^-49, 1 + 2^-49] with φ̃ = fl(−m/x̃) (four times the 2^-51 needed).
-// - T = e^{−σL} = e^{−x̃}·e^{−(σL − x̃)} with e^{−x̃} = 1 + expm1(−x̃) ∈ 1 + m ± 2^-51·|m| and
-//   e^{−(σL − x̃)} ≥ 1 − u·x̃ (≥ 1 − 2^-52·x̃ below). The upper bound is the caller's (the
-//   record's corner bound). Cancellation in 1 + m costs at most ~2^-52 absolute, below any
-//   tolerance cp asks of a segment.
-// Every product and sum is rounded outward. Only for x̃ in [2^-30, 2^30] (normal, and far from
-// φ's 0/0 and from a factor 1 − 2^-52·x̃ that would go nowhere): false otherwise.
-bool constant_sigma_bounds(double sigma, const render::ConstantRange& emission, double length,
-                           double transparency_upper, Composite& out) {
-  const double x = sigma * length;
-  if (!(x >= 0x1p-30 && x <= 0x1p30)) return false;
-  const double m = std::expm1(-x);
-  const double phi = -m / x;
-  const double g_lo = down(length * down(phi * (1 - 0x1p-49)));
-  const double g_hi = up(length * up(phi * (1 + 0x1p-49)));
-  out.intensity.lower = down(emission.lower * g_lo);
-  out.intensity.upper = up(emission.upper * g_hi);
-  out.intensity.estimate =
-      std::clamp(emission.mean * (length * phi), out.intensity.lower, out.intensity.upper);
-  // (down clamps at 0: where 1 + m cancels to nothing, T >= 0 is the bound.)
-  const double at_rounded = down(down(1 + m) - up(std::fabs(m) * 0x1p-51));
-  out.transparency.lower = down(at_rounded * down(1 - 0x1p-52 * x));
-  out.transparency.upper = transparency_upper;
-  out.transparency.estimate = std::clamp(1 + m, out.transparency.lower, out.transparency.upper);
-  return true;
-}
-
 // A segment whose cell is nearly constant may be bounded by PCB from its corner extremes
 // (render/constant_bounds.h, a few exps) instead of a quadrature: kept when both certified widths
 // meet the segment's tolerance. A first-order estimate of those widths, L·Δε + ε⁺L²Δσ/2 and
@@ -395,7 +340,7 @@ bool corner_bounds_fit(const SegmentRecord& r, double tolerance, Composite& out)
         intensity_width <= 0.5 * tolerance))
     return false;
   if (sigma.lower == sigma.upper &&
-      constant_sigma_bounds(sigma.lower, emission, length, r.transparency_upper, out)) {
+      render::constant_sigma_bounds(sigma.lower, emission, length, r.transparency_upper, out)) {
     // (Nearly every corner-bounded segment on the CT-like phantom.)
   } else if (sigma.lower == sigma.upper) {
     // Constant σ outside constant_sigma_bounds' range: one g(σ, L) serves both intensity bounds,
@@ -464,7 +409,7 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     const SegmentRecord& r = records[k];
     const double t_front_upper = front.transparency.upper;
     const double remaining_budget = budget * static_cast<double>(r.nonempty_rest);
-    const double rest_bound = up(t_front_upper * r.rest_upper);
+    const double rest_bound = up_nonnegative(t_front_upper * r.rest_upper);
     if (rest_bound <= remaining_budget) {
       // Everything from here on adds at most rest_bound: enclose it without integrating.
       const double estimate = front.transparency.estimate * rest_estimate(records, k);
@@ -476,19 +421,19 @@ CpResult cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const C
     }
     const double behind =
         k + 1 < records.size() ? records[k + 1].rest_upper : collected.tail_relative;
-    double tolerance = budget / up(t_front_upper * up(1 + behind));
+    double tolerance = budget / up_nonnegative(t_front_upper * up_nonnegative(1 + behind));
     if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
     Composite piece;
     if (corner_bounds_fit(r, tolerance, piece)) {
       ++result.corner_bounded;
-      composite_nonnegative(front, piece);
+      front = render::over_nonnegative(front, piece);
       continue;
     }
     const render::SegmentResult s = render::integrate_segment(
         r.cell, r.segment.from, r.segment.to, r.segment.length(), options.rule, tolerance);
     ++result.quadratures;
     result.evaluations += s.evaluations;
-    composite_nonnegative(front, as_composite(s));
+    front = render::over_nonnegative(front, as_composite(s));
   }
   if (!result.terminated_early && collected.tail_composited > 0) {
     front.intensity.upper = next_up(front.intensity.upper + collected.tail_composited);

@@ -9,6 +9,7 @@
 #include <algorithm>
 
 #include "render/amended.h"
+#include "render/float_bits.h"
 #include "render/interval.h"
 
 namespace echo4d::render {
@@ -35,6 +36,32 @@ inline Composite over(const Composite& front, const Composite& back) {
   out.transparency = {std::max(0.0, transparency.lo()),
                       front.transparency.estimate * back.transparency.estimate,
                       std::min(1.0, transparency.hi())};
+  return out;
+}
+
+// over() specialised to non-negative bounds, the certified casters' per-segment and per-node
+// compositing: with every factor >= 0 rounded products are monotone, so the smallest of
+// Interval::operator*'s four products is lower·lower and the largest upper·upper (two products
+// and roundings instead of eight). Requires front's bounds >= 0 and back's upper bounds >= 0;
+// back's lower bounds are clamped at 0 (the exact values are >= 0). The uppers may be +inf only
+// where no 0·inf product arises (else NaN; over() handles that case).
+// Bounds: at least as tight as over() and equal to it bit for bit, except that an intensity
+// lower bound below 2^-1020 may come out one step (2^-1074 or 2^-1073) tighter: over() adds the
+// −2^-1074 of next_down(0) where this adds 0, which changes a sum only below 2^-1020, where
+// the ulp is at most twice 2^-1074 (a tie there rounds to even either way). Both are certified.
+inline Composite over_nonnegative(const Composite& front, const Composite& back) {
+  const Amended& fi = front.intensity;
+  const Amended& ft = front.transparency;
+  const Amended& bi = back.intensity;
+  const Amended& bt = back.transparency;
+  const double bi_lower = std::max(0.0, bi.lower);
+  const double bt_lower = std::max(0.0, bt.lower);
+  Composite out;
+  out.intensity = {down_nonnegative(fi.lower + down_nonnegative(ft.lower * bi_lower)),
+                   fi.estimate + ft.estimate * bi.estimate,
+                   up_nonnegative(fi.upper + up_nonnegative(ft.upper * bi.upper))};
+  out.transparency = {down_nonnegative(ft.lower * bt_lower), ft.estimate * bt.estimate,
+                      std::min(1.0, up_nonnegative(ft.upper * bt.upper))};
   return out;
 }
 

@@ -47,9 +47,22 @@ double product_up(double x, double y) {
 
 }  // namespace
 
+// One-sided bounds of g(σ, Δ) = Δ·φ(σΔ), one expm1 each (evaluating both ends, as the Interval
+// form does, spends a second expm1 on the end a one-sided caller throws away). Rounding: the
+// product rounded up, x̄ = product_up(σ, Δ) >= σΔ exactly, and φ is decreasing, so φ(σΔ) >=
+// φ(x̄) >= phi_lower(x̄) (its margin covers expm1's and the division's rounding); then Δ·that is
+// rounded down. Symmetrically the upper bound uses x̲ = product_down(σ, Δ) <= σΔ, phi_upper and
+// a product rounded up. (0·inf counts as 0 in both products: σ = 0 gives g = Δ.)
+double attenuated_length_lower(double sigma, double length) {
+  return product_down(length, phi_lower(product_up(sigma, length)));
+}
+
+double attenuated_length_upper(double sigma, double length) {
+  return product_up(length, phi_upper(product_down(sigma, length)));
+}
+
 Interval attenuated_length(double sigma, double length) {
-  const double x_lo = product_down(sigma, length), x_hi = product_up(sigma, length);
-  return Interval(product_down(length, phi_lower(x_hi)), product_up(length, phi_upper(x_lo)));
+  return Interval(attenuated_length_lower(sigma, length), attenuated_length_upper(sigma, length));
 }
 
 Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emission, double length,
@@ -59,10 +72,12 @@ Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emiss
   const double length_lo = std::max(0.0, next_down(length * (1 - length_margin)));
   const double length_hi = next_up(length * (1 + length_margin));
 
-  const double i_lo = product_down(emission.lower, attenuated_length(sigma.upper, length_lo).lo());
-  const double g_hi = attenuated_length(sigma.lower, length_hi).hi();
+  // I >= ε−·g(σ+, Δ−) and I <= ε+·g(σ−, Δ+): each needs one side of one g.
+  const double i_lo = product_down(emission.lower, attenuated_length_lower(sigma.upper, length_lo));
   const double i_hi =
-      std::isinf(emission.upper) ? emission.upper : product_up(emission.upper, g_hi);
+      std::isinf(emission.upper)
+          ? emission.upper
+          : product_up(emission.upper, attenuated_length_upper(sigma.lower, length_hi));
 
   const double depth_estimate = sigma.mean * length;
   const double i_est = emission.mean * length * phi_estimate(depth_estimate);
@@ -79,6 +94,27 @@ Amended constant_transparency(const ConstantRange& sigma, double length, double 
   const double t_hi = std::min(1.0, exp(Interval(-product_down(sigma.lower, length_lo))).hi());
   const double t_est = std::exp(-(sigma.mean * length));
   return {t_lo, std::clamp(t_est, t_lo, t_hi), t_hi};
+}
+
+bool constant_sigma_bounds(double sigma, const ConstantRange& emission, double length,
+                           double transparency_upper, Composite& out) {
+  const double x = sigma * length;
+  if (!(x >= 0x1p-30 && x <= 0x1p30)) return false;
+  const double m = std::expm1(-x);
+  const double phi = -m / x;
+  const double g_lo = down_nonnegative(length * down_nonnegative(phi * (1 - 0x1p-49)));
+  const double g_hi = up_nonnegative(length * up_nonnegative(phi * (1 + 0x1p-49)));
+  out.intensity.lower = down_nonnegative(emission.lower * g_lo);
+  out.intensity.upper = up_nonnegative(emission.upper * g_hi);
+  out.intensity.estimate =
+      std::clamp(emission.mean * (length * phi), out.intensity.lower, out.intensity.upper);
+  // (down_nonnegative clamps at 0: where 1 + m cancels to nothing, T >= 0 is the bound.)
+  const double at_rounded =
+      down_nonnegative(down_nonnegative(1 + m) - up_nonnegative(std::fabs(m) * 0x1p-51));
+  out.transparency.lower = down_nonnegative(at_rounded * down_nonnegative(1 - 0x1p-52 * x));
+  out.transparency.upper = transparency_upper;
+  out.transparency.estimate = std::clamp(1 + m, out.transparency.lower, out.transparency.upper);
+  return true;
 }
 
 }  // namespace echo4d::render

@@ -33,7 +33,27 @@ Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emiss
 Amended constant_transparency(const ConstantRange& sigma, double length,
                               double length_margin = 0x1p-50);
 
-// Certified bounds of g(σ, Δ) = (1 − e^{−σΔ})/σ for σ >= 0, Δ >= 0 (g = Δ at σ = 0).
+// Certified bounds of g(σ, Δ) = (1 − e^{−σΔ})/σ for σ >= 0, Δ >= 0 (g = Δ at σ = 0). The
+// one-sided forms take one expm1 each (the Interval form two): use them where one end is needed.
 Interval attenuated_length(double sigma, double length);
+double attenuated_length_lower(double sigma, double length);
+double attenuated_length_upper(double sigma, double length);
+
+// Certified I and T of a piece of constant σ > 0 (exactly σ over the whole piece) and ε in
+// `emission`, over an exact length L, from ONE expm1 (constant_bounds takes two expm1 and two
+// exps); T's upper bound is the caller's `transparency_upper` (which must bound e^{−σL}, e.g. a
+// corner bound it already has). With x̃ = fl(σL) and m = expm1(−x̃):
+// - I = ε·L·φ(σL), φ(x) = (1 − e^{−x})/x = −expm1(−x)/x. glibc's expm1 is within 1 ulp
+//   (2^-52 relative) and the division within 2^-53; and since d ln φ / d ln x ∈ [−1, 0], the
+//   exact x = σL, within u = 2^-53 of x̃ relatively, moves φ by at most a factor e^{±1.01u}. So
+//   φ(σL) ∈ φ̃·[1 − 2^-49, 1 + 2^-49] with φ̃ = fl(−m/x̃) (four times the 2^-51 needed).
+// - T = e^{−σL} = e^{−x̃}·e^{−(σL − x̃)} with e^{−x̃} = 1 + expm1(−x̃) ∈ 1 + m ± 2^-51·|m| and
+//   e^{−(σL − x̃)} ≥ 1 − u·x̃ (≥ 1 − 2^-52·x̃ below). Cancellation in 1 + m costs at most
+//   ~2^-52 absolute, below any tolerance a caster asks of a piece.
+// Every product and sum is rounded outward. Only for x̃ in [2^-30, 2^30] (normal, and far from
+// φ's 0/0 and from a factor 1 − 2^-52·x̃ that would go nowhere): returns false otherwise, and
+// then leaves `out` untouched. The estimates are ε̄·L·φ̃ and 1 + m, clamped into the bounds.
+bool constant_sigma_bounds(double sigma, const ConstantRange& emission, double length,
+                           double transparency_upper, Composite& out);
 
 }  // namespace echo4d::render

@@ -29,4 +29,21 @@ inline double next_down(double x) {
   return std::bit_cast<double>(bits);
 }
 
+// Outward rounding of results that bound non-negative quantities (intensities, transparencies,
+// optical depths, lengths): next_up / next_down without their branches for negative values, for
+// the hot loops of the certified casters.
+// up_nonnegative requires x >= 0 or x = −0: it is next_up(x) there (up(±0) is the smallest
+// subnormal, subnormals step by one, up(+inf) = +inf) and NaN stays NaN. For negative x it steps
+// the wrong way (the result is below x): never pass one.
+// down_nonnegative is next_down(x) for x > 0 (down(+inf) is the largest double, subnormals step
+// by one, the smallest subnormal goes to +0) and +0 for anything not > 0 (±0, a negative value
+// from cancellation, NaN): a valid lower bound of any quantity known to be >= 0.
+inline double up_nonnegative(double x) {
+  const auto bits = std::bit_cast<std::uint64_t>(x + 0.0);  // −0 + 0 = +0
+  return std::bit_cast<double>(bits + (x < std::numeric_limits<double>::infinity() ? 1 : 0));
+}
+inline double down_nonnegative(double x) {
+  return x > 0 ? std::bit_cast<double>(std::bit_cast<std::uint64_t>(x) - 1) : 0.0;
+}
+
 }  // namespace echo4d::render

@@ -12,11 +12,10 @@ namespace {
 constexpr double kInfinity = std::numeric_limits<double>::infinity();
 
 // over() for finite, nonnegative operands (every value the AEB casters put in the tree:
-// intensities >= 0, transparencies in [0, 1]). Rounded products are monotone, so for
-// nonnegative intervals the smallest of Interval::operator*'s four products is lower·lower and
-// the largest upper·upper: this is over() bit for bit with two products instead of eight.
-// Recomposition runs for every ancestor of every split leaf, the span tree's main cost in
-// profiles. Anything else (negative or infinite bounds) goes to over() itself.
+// intensities >= 0, transparencies in [0, 1]) is over_nonnegative (two products instead of
+// eight; the same bounds bit for bit at any magnitude above 2^-1020). Recomposition runs for
+// every ancestor of every split leaf, the span tree's main cost in profiles. Anything else
+// (negative or infinite bounds, where 0·inf may arise) goes to over() itself.
 Composite over_fast(const Composite& front, const Composite& back) {
   const Amended& fi = front.intensity;
   const Amended& ft = front.transparency;
@@ -25,14 +24,7 @@ Composite over_fast(const Composite& front, const Composite& back) {
   const bool plain = fi.lower >= 0 && ft.lower >= 0 && bi.lower >= 0 && bt.lower >= 0 &&
                      fi.upper < kInfinity && ft.upper < kInfinity && bi.upper < kInfinity &&
                      bt.upper < kInfinity;
-  if (!plain) return over(front, back);
-  Composite out;
-  out.intensity = {std::max(0.0, next_down(fi.lower + next_down(ft.lower * bi.lower))),
-                   fi.estimate + ft.estimate * bi.estimate,
-                   next_up(fi.upper + next_up(ft.upper * bi.upper))};
-  out.transparency = {std::max(0.0, next_down(ft.lower * bt.lower)), ft.estimate * bt.estimate,
-                      std::min(1.0, next_up(ft.upper * bt.upper))};
-  return out;
+  return plain ? over_nonnegative(front, back) : over(front, back);
 }
 
 }  // namespace
