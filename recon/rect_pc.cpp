@@ -1,6 +1,7 @@
 #include "recon/rect_pc.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 
@@ -25,8 +26,7 @@ class TrilinearSampler {
       top_[a] = static_cast<double>(dims[a] - 1);
       last_cell_[a] = dims[a] - 2;
     }
-    dy_ = static_cast<std::size_t>(dims[0]);
-    dz_ = static_cast<std::size_t>(dims[0]) * static_cast<std::size_t>(dims[1]);
+    offsets_ = volume.corner_offsets();
   }
 
   void operator()(const Eigen::Vector3d& grid, double& sigma, double& emission) const {
@@ -38,14 +38,14 @@ class TrilinearSampler {
       frac[a] = g - cell[a];
     }
     const std::size_t base = static_cast<std::size_t>(cell[0]) +
-                             dy_ * static_cast<std::size_t>(cell[1]) +
-                             dz_ * static_cast<std::size_t>(cell[2]);
+                             offsets_[2] * static_cast<std::size_t>(cell[1]) +
+                             offsets_[4] * static_cast<std::size_t>(cell[2]);
     const double x0 = 1 - frac[0], x1 = frac[0], y0 = 1 - frac[1], y1 = frac[1];
     const double z0 = 1 - frac[2], z1 = frac[2];
     const double xy[4] = {x0 * y0, x1 * y0, x0 * y1, x1 * y1};
     const double* s = sigma_ + base;
     const double* e = emission_ + base;
-    const std::size_t dy = dy_, dz = dz_, dyz = dy_ + dz_;
+    const std::size_t dy = offsets_[2], dz = offsets_[4], dyz = offsets_[6];
     const double w[8] = {xy[0] * z0, xy[1] * z0, xy[2] * z0, xy[3] * z0,
                          xy[0] * z1, xy[1] * z1, xy[2] * z1, xy[3] * z1};
     // Corner order and summation order as sample_grid's (bit-identical sums).
@@ -62,7 +62,7 @@ class TrilinearSampler {
   const double* emission_;
   double top_[3];
   int last_cell_[3];
-  std::size_t dy_ = 0, dz_ = 0;  // sample strides along y and z
+  std::array<std::size_t, 8> offsets_{};  // RectVolume::corner_offsets(): [2] = y, [4] = z stride
 };
 
 // What every ray of one image shares.

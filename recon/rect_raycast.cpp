@@ -84,11 +84,8 @@ class CornerGather {
   explicit CornerGather(const grid::RectVolume& volume)
       : volume_(volume),
         sigma_(volume.sigma_values().data()),
-        emission_(volume.emission_values().data()) {
-    const std::size_t dx = 1, dy = static_cast<std::size_t>(volume.dims()[0]),
-                      dz = dy * static_cast<std::size_t>(volume.dims()[1]);
-    offsets_ = {0, dx, dy, dx + dy, dz, dx + dz, dy + dz, dx + dy + dz};
-  }
+        emission_(volume.emission_values().data()),
+        offsets_(volume.corner_offsets()) {}
   std::uint64_t operator()(const std::array<int, 3>& cell, render::CellValues& out) const {
     const std::size_t base = volume_.index(cell[0], cell[1], cell[2]);
     std::uint64_t bits = 0;
@@ -105,7 +102,7 @@ class CornerGather {
   const grid::RectVolume& volume_;
   const double* sigma_;
   const double* emission_;
-  std::array<std::size_t, 8> offsets_{};
+  std::array<std::size_t, 8> offsets_;
 };
 
 // Upper bounds of one segment's I and T from the cell's corner extremes: along the segment

@@ -57,9 +57,7 @@ render::CellValues RectVolume::cell(int i, int j, int k) const {
 render::CellValues RectVolume::cell_unchecked(int i, int j, int k) const {
   render::CellValues out;
   const std::size_t base = index(i, j, k);
-  const std::size_t dx = 1, dy = static_cast<std::size_t>(dims_[0]),
-                    dz = static_cast<std::size_t>(dims_[0]) * static_cast<std::size_t>(dims_[1]);
-  const std::size_t offsets[8] = {0, dx, dy, dx + dy, dz, dx + dz, dy + dz, dx + dy + dz};
+  const std::array<std::size_t, 8> offsets = corner_offsets();
   for (int c = 0; c < 8; ++c) {
     out.sigma[c] = sigma_[base + offsets[c]];
     out.emission[c] = emission_[base + offsets[c]];

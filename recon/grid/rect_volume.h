@@ -61,6 +61,13 @@ class RectVolume {
   render::CellValues cell(int i, int j, int k) const;
   // Same without the range check, for inner loops whose indices come from a traversal.
   render::CellValues cell_unchecked(int i, int j, int k) const;
+  // Offsets of a cell's 8 corners from its corner (0, 0, 0) in the flat arrays, corner (a, b, c)
+  // at index a + 2b + 4c: the one definition every corner gather uses.
+  std::array<std::size_t, 8> corner_offsets() const {
+    const std::size_t dx = 1, dy = static_cast<std::size_t>(dims_[0]),
+                      dz = static_cast<std::size_t>(dims_[0]) * static_cast<std::size_t>(dims_[1]);
+    return {0, dx, dy, dx + dy, dz, dx + dz, dy + dz, dx + dy + dz};
+  }
 
   // Continuous grid coordinates of a world point: sample (i, j, k) is at (i, j, k).
   Eigen::Vector3d to_grid(const Eigen::Vector3d& world) const {
