@@ -30,6 +30,10 @@ constexpr double kMachineFloor = 0x1p-44;
 // A revisited adaptive leaf asks for at least this much more precision than last time, so a
 // leaf is integrated a handful of times at most.
 constexpr double kRevisitFactor = 16;
+// The transparency walk looks at stored nodes every kWalkEvery-th depth (see transparency_walk).
+constexpr int kWalkEvery = 2;
+// Rays of a row that skip the mixed walk after it failed on their left neighbour.
+constexpr int kMixedWalkWait = 7;
 
 // The ray in grid coordinates: sample (i, j, k) at (i, j, k), point(t) = g0 + t·dg.
 struct Line {
@@ -44,6 +48,8 @@ struct Segment {
   CellBox box;
   bool bottom = false;           // a cell, or a node integrated whole (whole_levels)
   double last_tolerance = kInf;  // adaptive leaves: tolerance of the last quadrature
+  bool walked = false;           // bounded by a transparency walk already
+  bool walk_exhausted = false;   // its last walk was exact: no more walks
 };
 
 // Where a segment's node divides it, if it crosses the node's split plane.
@@ -65,6 +71,7 @@ class Geometry {
         own_models_(own_models) {}
 
   const RectHierarchy& hierarchy() const { return h_; }
+  const Line& line() const { return line_; }
 
   // Descends `s` into children while it lies in one child (no split needed), stopping at a
   // node of at most `bottom_cells` cells (marked bottom) or at a node whose plane it crosses
@@ -74,37 +81,10 @@ class Geometry {
   // cheaper than recomputing them from the node per level.
   Straddle descend(Segment& s, long bottom_cells) const {
     while (!(s.box.is_cell() || s.box.cell_count() <= bottom_cells)) {
-      const RectHierarchy::Split split = h_.split(s.node);
-      const int a = split.axis;
-      CellBox low = s.box, high = s.box;
-      low.hi[a] = std::min(low.hi[a], split.plane);
-      high.lo[a] = split.plane;
-      if (!split.has_high) {
-        s.node = split.low;
-        s.box = low;
-      } else if (line_.dg[a] == 0) {
-        // Parallel to the plane: wholly on one side (on the plane itself the field is in both
-        // children's ranges, so either is valid).
-        const bool below = line_.g0[a] < split.plane;
-        s.node = below ? split.low : split.high;
-        s.box = below ? low : high;
-      } else {
-        const double t = (split.plane - line_.g0[a]) / line_.dg[a];
-        const bool up = line_.dg[a] > 0;
-        const HierarchyNode& front = up ? split.low : split.high;
-        const HierarchyNode& back = up ? split.high : split.low;
-        const CellBox& front_box = up ? low : high;
-        const CellBox& back_box = up ? high : low;
-        if (t <= s.t0) {
-          s.node = back;
-          s.box = back_box;
-        } else if (t >= s.t1) {
-          s.node = front;
-          s.box = front_box;
-        } else {
-          s.bottom = false;
-          return {true, t, front, back, front_box, back_box};
-        }
+      const Straddle st = step(s);
+      if (st.straddles) {
+        s.bottom = false;
+        return st;
       }
     }
     s.bottom = true;
@@ -209,6 +189,22 @@ class Geometry {
     if (own_models_ && lb.valid && !(4 * lb.deviation < sigma_range))
       lb = h_.linear_sigma(s.node, s.box);
     if (!lb.valid || !(4 * lb.deviation < sigma_range)) return;
+    const DepthBound d = affine_depth(s, lb);
+    const render::Interval e = render::exp(render::Interval(-d.upper, -d.lower));
+    const double lower = std::max(t.lower, e.lo()), upper = std::min({t.upper, e.hi(), 1.0});
+    if (!(lower <= upper)) return;  // both enclose T, so this cannot happen; keep PCB's
+    t.lower = lower;
+    t.upper = upper;
+    t.estimate = std::clamp(std::exp(-d.estimate), t.lower, t.upper);
+  }
+
+  // Certified bounds of τ = ∫σ over the segment's certified path, and an estimate.
+  struct DepthBound {
+    double lower = 0, upper = 0, estimate = 0;
+  };
+
+  // τ ∈ L·(a(m) ± ρ') for the node's affine model a of deviation ρ (see tighten_transparency).
+  DepthBound affine_depth(const Segment& s, const LinearBound& lb) const {
     constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
     const double length = s.t1 - s.t0;
     const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
@@ -233,14 +229,267 @@ class Geometry {
     const double rho = next_up(next_up(lb.deviation + gradient_sum * pos + 0x1p-48 * evaluated +
                                        0x1p-50 * (node_magnitude + lb.deviation)));
     const double low = render::next_down(model - rho);
-    const double tau_lo = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
-    const double tau_hi = next_up(next_up(model + rho) * length_hi);
-    const render::Interval e = render::exp(render::Interval(-tau_hi, -tau_lo));
-    const double lower = std::max(t.lower, e.lo()), upper = std::min({t.upper, e.hi(), 1.0});
-    if (!(lower <= upper)) return;  // both enclose T, so this cannot happen; keep PCB's
-    t.lower = lower;
-    t.upper = upper;
-    t.estimate = std::clamp(std::exp(-std::max(0.0, model) * length), t.lower, t.upper);
+    DepthBound d;
+    d.lower = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
+    d.upper = next_up(next_up(model + rho) * length_hi);
+    d.estimate = std::max(0.0, model) * length;
+    return d;
+  }
+
+  // What bounds a walk piece's intensity by its transparency: nothing emitted (I = 0), or ε/σ
+  // bounds r_lo·σ <= ε <= r_hi·σ narrow enough to pin the albedo. Unknown until a stored node's
+  // bounds (or a cell's corners) tell; a node's class holds in all its sub-boxes.
+  struct WalkClass {
+    bool known = false;
+    bool dark = false;
+    RatioBound ratio{0, 0};
+  };
+
+  // Ratio bounds narrow enough for the walk: the width, which the walk cannot refine, within
+  // 2^-20 of the upper (the stored floats' rounding is 2^-23).
+  static bool tight(const RatioBound& r) {
+    return r.upper < kInf && r.upper - r.lower <= 0x1p-20 * r.upper;
+  }
+
+  // The class of a cell from its corners (each ε/σ one correctly rounded division, so one step
+  // each way encloses it); unknown if some corner emits without absorbing or the albedo varies.
+  static WalkClass cell_class(const render::CellValues& v) {
+    WalkClass c;
+    double lo = kInf, hi = 0;
+    bool dark = true;
+    for (int n = 0; n < 8; ++n) {
+      const double sigma = v.sigma[static_cast<std::size_t>(n)];
+      const double emission = v.emission[static_cast<std::size_t>(n)];
+      dark = dark && emission == 0;
+      if (sigma > 0) {
+        const double q = emission / sigma;
+        lo = std::min(lo, std::max(0.0, render::next_down(q)));
+        hi = std::max(hi, next_up(q));
+      } else if (emission != 0) {
+        return c;  // ε > 0 = σ: no ratio
+      }
+    }
+    if (dark) {
+      c.known = c.dark = true;
+    } else if (tight({lo, hi})) {
+      c.known = true;
+      c.ratio = {lo, hi};
+    }
+    return c;
+  }
+
+  // The transparency walk (beyond the thesis: a refinement tool between a split and a
+  // quadrature). Cuts the segment at its descendants' planes, as refinement would, but keeps
+  // only each piece's certified optical depth: a node whose σ is constant, or whose constant or
+  // affine bounds (LinearBound, τ = L·a(m) ± ρ') are narrow enough for the budget, gives its τ
+  // whole, a cell the exact integral of its cubic (render::segment_optical_depth), a node without
+  // σ nothing. Consecutive pieces of one class (`WalkClass`: dark, or one pinned albedo) make a
+  // run with T = e^{−Στ} and, from the ratio bounds (valid in every sub-box of the node that
+  // gave them), I ∈ [r_lo(1 − T_hi), r_hi(1 − T_lo)] by the telescoping of tighten_intensity
+  // (I = 0 for a dark run); runs are composited front to back. So a run costs two exponentials,
+  // a piece a descent and a few flops. `inherited`: the segment's own class if known. Returns
+  // false (nothing to use) if some part of the segment has no class down to its cells (emission
+  // without absorption, or a varying albedo): then the segment is refined as usual. `exact`: only
+  // exact pieces were used (no budget spent).
+  bool transparency_walk(const Segment& s, const WalkClass& inherited, double tau_budget,
+                         Composite& out, long& pieces, bool& exact) const {
+    exact = true;
+    const double per_length = tau_budget / (s.t1 - s.t0);
+    struct Entry {
+      Segment segment;
+      WalkClass cls;
+    };
+    thread_local std::vector<Entry> stack;
+    stack.clear();
+    stack.push_back({s, inherited});
+    Composite total;  // I = 0, T = 1
+    WalkClass run;    // the current run's class (known once it has a piece)
+    double tau_lo = 0, tau_hi = 0, tau_estimate = 0;
+    long run_pieces = 0;
+    const auto flush = [&] {
+      if (run_pieces == 0) return;
+      // Sums of non-negative bounds: n additions round by at most n·2^-53 of the sum.
+      const double lo = run_pieces > 1
+                            ? std::max(0.0, render::next_down(tau_lo * (1 - 0x1p-50 * run_pieces)))
+                            : tau_lo;
+      const double hi = run_pieces > 1 ? next_up(tau_hi * (1 + 0x1p-50 * run_pieces)) : tau_hi;
+      total = render::over(total, run_composite(run, lo, hi, tau_estimate));
+      tau_lo = tau_hi = tau_estimate = 0;
+      run_pieces = 0;
+    };
+    while (!stack.empty()) {
+      Entry top = stack.back();
+      stack.pop_back();
+      Segment& seg = top.segment;
+      for (;;) {
+        // Only stored nodes (every kWalkEvery-th depth, and the deepest) and cells are looked
+        // at: an implicit node's σ model is its stored ancestor's (already tried) and its range
+        // would cost a pass over its samples; the stored bounds' loads are what the walk waits
+        // for, and descending a level further instead is cheap.
+        const double length = seg.t1 - seg.t0;
+        const double piece_budget = per_length * length;
+        DepthBound d;
+        bool done = false;
+        if (seg.box.is_cell()) {
+          const std::array<int, 3>& c = seg.box.lo;
+          const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
+          if (!top.cls.known) {
+            top.cls = cell_class(values);
+            if (!top.cls.known) return false;
+          }
+          bool zero = true;
+          for (double v : values.sigma) zero = zero && v == 0;
+          if (zero) break;  // τ = 0 exactly (and ε = 0 by the class)
+          const Eigen::Vector3d corner(c[0], c[1], c[2]);
+          const Eigen::Vector3d from =
+              (line_.g0 + seg.t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+          const Eigen::Vector3d to =
+              (line_.g0 + seg.t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+          const render::Interval tau = render::segment_optical_depth(values, from, to, length);
+          d = {tau.lo(), tau.hi(), 0.5 * (tau.lo() + tau.hi())};
+          done = true;
+        } else if (seg.node.depth < h_.stored_depths() &&
+                   (seg.node.depth % kWalkEvery == 0 || seg.node.depth == h_.stored_depths() - 1)) {
+          const FieldBounds b = h_.bounds(seg.node, seg.box);
+          if (!top.cls.known) {
+            if (b.emission.upper == 0) {
+              top.cls.known = top.cls.dark = true;
+            } else if (emission_ratio_) {
+              const RatioBound r = h_.emission_ratio(seg.node);
+              if (tight(r)) {
+                top.cls.known = true;
+                top.cls.ratio = r;
+              }
+            }
+          }
+          if (b.sigma.upper == 0 && b.emission.upper == 0) break;  // empty
+          if (top.cls.known) {
+            if (b.sigma.upper == 0) break;         // τ = 0 exactly (ε = 0 by the class)
+            if (b.sigma.lower == b.sigma.upper) {  // constant σ: exact
+              LinearBound constant;
+              constant.valid = true;
+              constant.value = b.sigma.upper;
+              for (int a = 0; a < 3; ++a)
+                constant.centre[a] = 0.5 * (seg.box.lo[a] + seg.box.hi[a]);
+              d = affine_depth(seg, constant);
+              done = true;
+            } else if ((b.sigma.upper - b.sigma.lower) * length <= piece_budget) {
+              // The node's constant bounds are narrow enough for the budget.
+              d = {std::max(0.0, render::next_down(b.sigma.lower * length * (1 - 0x1p-50))),
+                   next_up(b.sigma.upper * length * (1 + 0x1p-50)), b.sigma.mean * length};
+              done = true;
+              exact = false;
+            } else if (first_order_) {  // or its affine model is
+              const LinearBound lb = h_.linear_sigma(seg.node);
+              if (lb.valid && 2 * lb.deviation * length <= piece_budget) {
+                d = affine_depth(seg, lb);
+                done = d.upper - d.lower <= piece_budget;
+                if (done) exact = false;
+              }
+            }
+          }
+        }
+        if (done) {
+          // A piece of another class ends the run (ratio runs merge while their hull stays
+          // tight).
+          const bool joins = run_pieces > 0 && run.dark == top.cls.dark &&
+                             (run.dark || tight({std::min(run.ratio.lower, top.cls.ratio.lower),
+                                                 std::max(run.ratio.upper, top.cls.ratio.upper)}));
+          if (!joins) {
+            flush();
+            run = top.cls;
+          } else if (!run.dark) {
+            run.ratio = {std::min(run.ratio.lower, top.cls.ratio.lower),
+                         std::max(run.ratio.upper, top.cls.ratio.upper)};
+          }
+          ++pieces;
+          ++run_pieces;
+          tau_lo += d.lower;
+          tau_hi += d.upper;
+          tau_estimate += d.estimate;
+          break;
+        }
+        const Straddle st = step(seg);
+        if (st.straddles) {
+          Segment back;
+          back.t0 = st.t_split;
+          back.t1 = seg.t1;
+          back.node = st.back;
+          back.box = st.back_box;
+          stack.push_back({back, top.cls});
+          seg.t1 = st.t_split;
+          seg.node = st.front;
+          seg.box = st.front_box;
+        }
+      }
+    }
+    flush();
+    out = total;
+    return true;
+  }
+
+  // A run's composite from its class and the bounds of its summed optical depth.
+  static Composite run_composite(const WalkClass& cls, double tau_lo, double tau_hi,
+                                 double tau_estimate) {
+    Composite c;
+    const render::Interval t = render::exp(render::Interval(-tau_hi, -tau_lo));
+    const double t_lo = std::max(0.0, t.lo()), t_hi = std::min(1.0, t.hi());
+    c.transparency = {t_lo, std::clamp(std::exp(-tau_estimate), t_lo, t_hi), t_hi};
+    if (cls.dark) {
+      c.intensity = {0.0, 0.0, 0.0};
+      return c;
+    }
+    const double absorbed_lo = std::max(0.0, render::next_down(1 - t_hi));
+    const double absorbed_hi = std::min(1.0, next_up(1 - t_lo));
+    const double lower = std::max(0.0, render::next_down(cls.ratio.lower * absorbed_lo));
+    const double upper = next_up(cls.ratio.upper * absorbed_hi);
+    c.intensity = {
+        lower,
+        std::clamp(0.5 * (cls.ratio.lower + cls.ratio.upper) * (1 - c.transparency.estimate), lower,
+                   upper),
+        upper};
+    return c;
+  }
+
+  // One level of descent: into the child holding the segment, or where it crosses the plane.
+  // `s.box` must be s.node's box; the children's boxes are the parent's cut at the plane (the
+  // layout's boxes are nested that way), cheaper than recomputing them from the node.
+  Straddle step(Segment& s) const {
+    const RectHierarchy::Split split = h_.split(s.node);
+    const int a = split.axis;
+    CellBox low = s.box, high = s.box;
+    low.hi[a] = std::min(low.hi[a], split.plane);
+    high.lo[a] = split.plane;
+    if (!split.has_high) {
+      s.node = split.low;
+      s.box = low;
+      return {};
+    }
+    if (line_.dg[a] == 0) {
+      // Parallel to the plane: wholly on one side (on the plane itself the field is in both
+      // children's ranges, so either is valid).
+      const bool below = line_.g0[a] < split.plane;
+      s.node = below ? split.low : split.high;
+      s.box = below ? low : high;
+      return {};
+    }
+    const double t = (split.plane - line_.g0[a]) / line_.dg[a];
+    const bool up = line_.dg[a] > 0;
+    const HierarchyNode& front = up ? split.low : split.high;
+    const HierarchyNode& back = up ? split.high : split.low;
+    const CellBox& front_box = up ? low : high;
+    const CellBox& back_box = up ? high : low;
+    if (t <= s.t0) {
+      s.node = back;
+      s.box = back_box;
+      return {};
+    }
+    if (t >= s.t1) {
+      s.node = front;
+      s.box = front_box;
+      return {};
+    }
+    return {true, t, front, back, front_box, back_box};
   }
 
   // Certified integral of a one-cell segment; its end points are clamped into the cell.
@@ -399,6 +648,10 @@ class AebRay {
 
   render::SpanTree& tree() { return tree_; }
   BracketResult& result() { return result_; }
+  // At most one walk of a segment that is neither dark nor of one albedo (it classifies its
+  // pieces on the way down, and fails where a cell has no class) is tried per ray, if allowed.
+  void allow_mixed_walk(bool allowed) { mixed_walk_allowed_ = allowed; }
+  bool mixed_walk_failed() const { return mixed_walk_failed_; }
 
   // Splits the nodes listed in `pattern` (the neighbour's splits), front to back, no selection.
   // Starts from every current leaf, so a resumed ray also catches up with its neighbour.
@@ -435,6 +688,7 @@ class AebRay {
   void refine(const render::SpanTree::Selection& sel) {
     ++result_.refinements;
     const Segment& s = segments_[tree_.node(sel.leaf).payload];
+    if (options_.transparency_walk && !s.walk_exhausted && try_walk(sel)) return;
     if (!s.bottom) {
       split_leaf(sel.leaf, true);
       return;
@@ -468,6 +722,71 @@ class AebRay {
     segments_.push_back(back);
     ++result_.splits;
     return tree_.split(leaf, make_part(fi), make_part(fi + 1), propagate);
+  }
+
+  // The transparency walk as this leaf's refinement, if it applies (Geometry::transparency_walk):
+  // the node emits nothing, or its ε/σ bounds are narrow enough that their own width (which the
+  // walk does not refine) fits the leaf's share of δ (share_ per cell it can cross, as
+  // quadratures get it). The budget for τ's error is that share over what an error of τ costs
+  // the ray, T̄_front·(r̄ + Ī_back): the segment's intensity (≤ r̄·(1 − T)) and everything behind
+  // it scale with its T. A revisit asks for 16× less. The result replaces the leaf's bounds
+  // (intersected with them: both enclose the value). Once a walk used only exact pieces the
+  // leaf is walked no more: closed if that left it at machine precision, else refined as usual.
+  bool try_walk(const render::SpanTree::Selection& sel) {
+    Segment& s = segments_[tree_.node(sel.leaf).payload];
+    const FieldBounds f = geo_.hierarchy().bounds(s.node, s.box);
+    if (f.empty() || !(f.sigma.upper > 0)) return false;
+    Geometry::WalkClass cls;
+    RatioBound r{0, 0};  // bounds every piece's ratio
+    if (f.emission.upper == 0) {
+      cls.known = cls.dark = true;
+    } else {
+      if (!options_.emission_ratio) return false;
+      r = geo_.hierarchy().emission_ratio(s.node);
+      if (!(r.upper < kInf)) return false;
+      if (Geometry::tight(r)) {
+        cls.known = true;
+        cls.ratio = r;
+      } else if (!mixed_walk_allowed_) {
+        return false;
+      }
+    }
+    // The pieces' ratio widths (at most 2^-20 of r_hi each) are not refined by the walk.
+    const double share = share_ * cells_crossed_bound(geo_.line(), s.t0, s.t1);
+    const double ratio_width = cls.known ? r.upper - r.lower : 0x1p-20 * r.upper;
+    if (next_up(sel.front_transparency_upper * next_up(ratio_width)) > 0.5 * share) return false;
+    const double weight =
+        next_up(sel.front_transparency_upper * next_up(r.upper + sel.back_intensity_upper));
+    double budget = weight > 0 ? 0.5 * share / weight : kInf;
+    if (s.walked) budget = std::min(budget, s.last_tolerance / kRevisitFactor);
+    long pieces = 0;
+    bool exact = false;
+    Composite c;
+    const bool ok = geo_.transparency_walk(s, cls, budget, c, pieces, exact);
+    result_.walked += pieces;
+    if (!cls.known) {
+      mixed_walk_allowed_ = false;  // one attempt per ray
+      mixed_walk_failed_ = !ok;
+    }
+    if (!ok) return false;
+    s.walked = true;
+    s.walk_exhausted = exact;
+    s.last_tolerance = budget;
+    const Composite& current = tree_.node(sel.leaf).value;
+    const auto intersect = [](render::Amended& a, const render::Amended& b) {
+      const double lower = std::max(a.lower, b.lower), upper = std::min(a.upper, b.upper);
+      if (!(lower <= upper)) return;  // both enclose the value, so this cannot happen
+      a.lower = lower;
+      a.upper = upper;
+      a.estimate = std::clamp(a.estimate, lower, upper);
+    };
+    intersect(c.intensity, current.intensity);
+    intersect(c.transparency, current.transparency);
+    const bool at_floor =
+        c.intensity.upper - c.intensity.lower <= kMachineFloor * std::max(1.0, c.intensity.upper) &&
+        c.transparency.upper - c.transparency.lower <= kMachineFloor;
+    tree_.update(sel.leaf, c, !(exact && at_floor), tree_.node(sel.leaf).weight);
+    return true;
   }
 
   void quadrature(const render::SpanTree::Selection& sel) {
@@ -504,6 +823,8 @@ class AebRay {
   std::vector<Segment>& segments_;
   render::SpanTree& tree_;
   BracketResult& result_;
+  bool mixed_walk_allowed_ = false;  // a walk of a segment of no single class may be tried
+  bool mixed_walk_failed_ = false;
 };
 
 // cast_aeb on `storage`: from scratch, or (resume) continuing the refinement left in it by an
@@ -530,6 +851,10 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   }
   AebRay state(hierarchy, line_of(line), options, clip.t_enter, clip.t_exit, storage, resume);
   render::SpanTree& tree = state.tree();
+  // Rows are coherent: after a failed mixed walk the next few rays of the row do not try one.
+  const bool wait = pattern && pattern->mixed_walk_wait > 0;
+  if (wait) --pattern->mixed_walk_wait;
+  state.allow_mixed_walk(options.transparency_walk && !wait);
   if (pattern && options.reuse_pattern && !pattern->split_nodes.empty()) state.presplit(*pattern);
   if (observer) (*observer)(allowance.widen(tree.total()));
   const double target = allowance.budget(options.tolerance, tree.total().intensity.upper);
@@ -545,7 +870,10 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
   r.leaves = leaves;
   r.span_depth = tree.depth();
-  if (pattern) state.record(*pattern);
+  if (pattern) {
+    state.record(*pattern);
+    if (state.mixed_walk_failed()) pattern->mixed_walk_wait = kMixedWalkWait;
+  }
   return r;
 }
 

@@ -90,6 +90,10 @@ struct AebOptions {
   // With first_order: nodes below the hierarchy's stored depths fit their own σ model from
   // their samples when asked, instead of using their stored ancestor's.
   bool implicit_models = false;
+  // Segments that emit nothing, or whose ε/σ bounds pin the albedo, are refined by one
+  // transparency walk (exact T from the pieces' optical depths, I from the ratio) instead of
+  // splits and quadratures.
+  bool transparency_walk = true;
 };
 
 struct FtbOptions {
@@ -109,11 +113,13 @@ struct BracketResult {
   long leaves = 0;               // segments of the final partition (AEB)
   long evaluations = 0;          // summed SegmentResult::evaluations
   int span_depth = 0;            // AEB: depth of the final span tree
+  long walked = 0;               // AEB: pieces bounded by transparency walks
 };
 
 // The nodes a ray split, to seed its neighbour (AEB reuse_pattern). Sorted node ids.
 struct RefinementPattern {
   std::vector<std::uint64_t> split_nodes;
+  int mixed_walk_wait = 0;  // rays to come that skip the mixed transparency walk
 };
 
 // Called with the ray's current composite after the initial bounds and after every refinement
@@ -142,6 +148,7 @@ struct BracketStats {
   double brightest_lower = 0;
   long resumed = 0;  // render_progressive: pixels of the pass that continued a kept state
   long splits = 0;   // segment splits, including reuse_pattern's presplits
+  long walked = 0;   // pieces bounded by transparency walks
 
   // Counts one pixel's ray (all fields but `resumed`).
   void add(const BracketResult& r) {
@@ -149,6 +156,7 @@ struct BracketStats {
     quadratures += r.quadratures;
     refinements += r.refinements;
     splits += r.splits;
+    walked += r.walked;
     unmet_pixels += r.met ? 0 : 1;
     widest_error = std::max(widest_error, r.intensity.upper - r.intensity.lower);
     brightest_lower = std::max(brightest_lower, r.intensity.lower);

@@ -687,4 +687,12 @@ SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule
   throw InternalError("integrate_polynomials: unknown rule");
 }
 
+Interval optical_depth(const SegmentPolynomials& segment) {
+  if (segment.absorption_zero) return Interval(0.0, 0.0);
+  const Ball depth =
+      exact_depth(bernstein_integral(segment.absorption), segment.absorption_relative_error,
+                  segment.absorption_absolute_error);
+  return Interval(std::max(0.0, depth.lo()), depth.hi());
+}
+
 }  // namespace echo4d::render

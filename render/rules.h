@@ -19,6 +19,7 @@
 // work cap: see kMaxPcbPieces, kMaxTrapezoidPanels) allows.
 #pragma once
 
+#include "render/interval.h"
 #include "render/segment.h"
 #include "render/trilinear_line.h"
 
@@ -41,6 +42,12 @@ SegmentResult integrate_power_balls(const SegmentPolynomials& segment, double to
 
 // The rule `automatic` uses for an absolute tolerance (crossovers measured by bench/rules_bench).
 Rule automatic_rule(double tolerance);
+
+// The certified optical depth τ = ∫σ over the segment: the exact integral of its cubic
+// (the Bernstein mean), widened by the coefficients' rounding, so lower <= exact <= upper, lower
+// >= 0. What every rule's T is exp(−·) of; alone it serves refinements that need only the
+// transparency (AEB's transparency walk, recon/rect_aeb.cpp).
+Interval optical_depth(const SegmentPolynomials& segment);
 
 // Dispatch (Rule::automatic resolved by automatic_rule).
 SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule, double tolerance);

@@ -122,6 +122,15 @@ SegmentResult integrate_segment(const CellValues& cell, const Eigen::Vector3d& f
                                tolerance);
 }
 
+Interval segment_optical_depth(const CellValues& cell, const Eigen::Vector3d& from,
+                               const Eigen::Vector3d& to, double world_length) {
+  validate(cell, from, to, 0);
+  if (!std::isfinite(world_length) || world_length < 0)
+    throw InputError("segment length " + number_text(world_length) + " must be finite and >= 0");
+  if (world_length == 0) return Interval(0.0, 0.0);
+  return optical_depth(restrict_to_segment(cell, from, to, Ball(world_length)));
+}
+
 SegmentResult integrate_chord(const CellValues& cell, const Eigen::Vector3d& from,
                               const Eigen::Vector3d& to, Rule rule, double tolerance) {
   validate(cell, from, to, tolerance);

@@ -8,6 +8,7 @@
 #include <string_view>
 
 #include "render/amended.h"
+#include "render/interval.h"
 
 namespace echo4d::render {
 
@@ -44,6 +45,11 @@ struct SegmentResult {
 SegmentResult integrate_segment(const CellValues& cell, const Eigen::Vector3d& from,
                                 const Eigen::Vector3d& to, double world_length, Rule rule,
                                 double tolerance);
+
+// The certified optical depth ∫σ (world units) along the same segment as integrate_segment's,
+// without the intensity (render::optical_depth of its restriction); same validation.
+Interval segment_optical_depth(const CellValues& cell, const Eigen::Vector3d& from,
+                               const Eigen::Vector3d& to, double world_length);
 
 // The `echo4d integrate` case: world_length is the Euclidean |to - from| in cell-edge units,
 // enclosed rigorously (the rounding of the distance itself is part of the bounds). Added for

@@ -153,6 +153,7 @@ std::vector<Variant> variants() {
   thesis.reuse_pattern = false;
   thesis.first_order = false;  // the thesis's PCB only
   thesis.emission_ratio = false;
+  thesis.transparency_walk = false;
   add("aeb_thesis", thesis);
   AebOptions defaults;  // the kept combination
   add("aeb_default", defaults);
@@ -184,6 +185,13 @@ std::vector<Variant> variants() {
   AebOptions no_ratio = defaults;
   no_ratio.emission_ratio = false;
   add("aeb_no_ratio", no_ratio);
+  AebOptions no_walk = defaults;
+  no_walk.transparency_walk = false;
+  add("aeb_no_walk", no_walk);
+  AebOptions walk_zero = zero;  // walks with constant bounds and cells only (no σ models)
+  walk_zero.whole_levels = 0;
+  walk_zero.reuse_pattern = false;
+  add("aeb_walk_zero_order", walk_zero);
   add("ftb", AebOptions{}, true);
   FtbOptions ftb_first;
   ftb_first.first_order = true;
@@ -227,7 +235,9 @@ void for_each_case(std::mt19937& rng, MakeVolume make_volume, Body body) {
                            RayKind::inside, RayKind::missing};
   for (int trial = 0; trial < 60; ++trial) {
     const grid::RectVolume v = make_volume(rng);
-    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    RectHierarchy::Options options;
+    options.implicit_levels = static_cast<int>(rng() % 4);
+    const RectHierarchy h(v, options);
     for (const RayKind kind : kinds) {
       const render::Ray ray = random_ray(rng, v, kind);
       const testing::RefIntegral ref = testing::reference_integral(v, ray);
@@ -391,6 +401,101 @@ TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
       [](const Variant& v) { return !v.ftb && v.aeb.emission_ratio; },
       [](AebOptions& o) { o.emission_ratio = false; },
       [](const BracketResult& r) { return r.intensity.width(); });
+}
+
+// Where the transparency walk applies: slabs (along a random axis) that are empty, absorb
+// without emitting (σ affine, with a kink or noise in some), emit with a constant albedo
+// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), or emit
+// with a noisy albedo (the walk must not apply there: the ratio bounds are wide).
+grid::RectVolume walk_volume(std::mt19937& rng) {
+  const std::array<int, 3> dims{3 + static_cast<int>(rng() % 12), 3 + static_cast<int>(rng() % 12),
+                                3 + static_cast<int>(rng() % 12)};
+  const Eigen::Vector3d spacing(uniform(rng, 0.5, 1.5), uniform(rng, 0.5, 1.5),
+                                uniform(rng, 0.5, 1.5));
+  grid::RectVolume v(dims, Eigen::Vector3d(uniform(rng, -2, 2), uniform(rng, -2, 2), 0), spacing);
+  const int axis = static_cast<int>(rng() % 3);
+  const double density = std::pow(10.0, uniform(rng, -2.5, 1));
+  const Eigen::Vector3d g(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+  const double base = g.cwiseAbs().dot(Eigen::Vector3d(dims[0], dims[1], dims[2]));
+  const double kink_at = uniform(rng, 0, dims[(axis + 1) % 3]);
+  const double noise = rng() % 2 ? 0 : std::pow(10.0, uniform(rng, -6, -2));
+  std::vector<int> slab_type(static_cast<std::size_t>(dims[axis]));
+  std::vector<double> albedo(slab_type.size());
+  for (std::size_t n = 0; n < slab_type.size();) {  // runs of 1–4 samples of one type
+    const int type = static_cast<int>(rng() % 4);
+    const double k = std::pow(10.0, uniform(rng, -1.5, 0.5));
+    for (int run = 1 + static_cast<int>(rng() % 4); run > 0 && n < slab_type.size(); --run, ++n) {
+      slab_type[n] = type;
+      albedo[n] = k;
+    }
+  }
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        const std::array<int, 3> p{i, j, k};
+        const std::size_t slab = static_cast<std::size_t>(p[axis]);
+        const double kink = std::max(0.0, p[(axis + 1) % 3] - kink_at);
+        const double sigma = density / (1 + base) *
+                             (base + g.dot(Eigen::Vector3d(i, j, k)) + 2 * kink) *
+                             (1 + noise * uniform(rng, -1, 1));
+        switch (slab_type[slab]) {
+          case 0:
+            v.set(i, j, k, 0, 0);
+            break;
+          case 1:
+            v.set(i, j, k, sigma, 0);
+            break;
+          case 2:
+            v.set(i, j, k, sigma, albedo[slab] * sigma);
+            break;
+          default:
+            v.set(i, j, k, sigma, albedo[slab] * sigma * (1 + 0.3 * uniform(rng, 0, 1)));
+            break;
+        }
+      }
+  return v;
+}
+
+// The transparency walk at every step of every variant that walks, against the long-double
+// reference (no slack), and it is really used: it bounds many pieces and spares quadratures
+// against the same variants without it (on these small volumes, 3–14 cells a side with slabs
+// of 1–4 samples, about 15% of them: most segments mix slab types until they are small).
+TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
+  constexpr unsigned seed = kSeed + 9;
+  std::mt19937 rng(seed);
+  std::vector<Variant> walking;
+  for (const Variant& variant : variants())
+    if (!variant.ftb && variant.aeb.transparency_walk) walking.push_back(variant);
+  ASSERT_GE(walking.size(), 5u);
+  int checked_steps = 0;
+  long walked = 0, quadratures_with = 0, quadratures_without = 0;
+  for_each_case(
+      rng, [](std::mt19937& r) { return walk_volume(r); },
+      [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
+          const testing::RefIntegral& ref, double tolerance) {
+        for (const Variant& variant : walking) {
+          const std::string where =
+              "seed " + std::to_string(seed) + " trial " + std::to_string(trial) + " ray " +
+              kind_name(kind) + " variant " + variant.name +
+              " (replay: --gtest_filter=Aeb.TransparencyWalkIntermediateIntervalsEncloseReference)";
+          const BracketResult result =
+              run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
+          ASSERT_TRUE(result.met) << where;
+          ASSERT_LE(result.intensity.lower, ref.intensity) << where;
+          ASSERT_GE(result.intensity.upper, ref.intensity) << where;
+          ASSERT_LE(result.transparency.lower, ref.transparency) << where;
+          ASSERT_GE(result.transparency.upper, ref.transparency) << where;
+          walked += result.walked;
+          quadratures_with += result.quadratures;
+          AebOptions without = variant.aeb;
+          without.tolerance = tolerance;
+          without.transparency_walk = false;
+          quadratures_without += cast_aeb(h, ray, without).quadratures;
+        }
+      });
+  EXPECT_GT(checked_steps, 10000);
+  EXPECT_GT(walked, 1000) << "the walk is rarely used";
+  EXPECT_LT(quadratures_with, quadratures_without) << "the walk spares no quadratures";
 }
 
 // AEB, FTB and cp (issue 4's certified caster, a separate code path) give overlapping intervals,
