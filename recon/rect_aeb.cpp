@@ -294,7 +294,11 @@ class Geometry {
   bool transparency_walk(const Segment& s, const WalkClass& inherited, double tau_budget,
                          Composite& out, long& pieces, bool& exact) const {
     exact = true;
-    const double per_length = tau_budget / (s.t1 - s.t0);
+    // The budget is for pieces seen through the segment's front (transparency `front`); what
+    // the walk has composited so far dims the pieces behind it, so their τ may be looser by
+    // that much (updated per run: a heuristic for the work, not part of any bound).
+    const double unit = tau_budget / (s.t1 - s.t0);
+    double per_length = unit;
     struct Entry {
       Segment segment;
       WalkClass cls;
@@ -314,6 +318,7 @@ class Geometry {
                             : tau_lo;
       const double hi = run_pieces > 1 ? next_up(tau_hi * (1 + 0x1p-50 * run_pieces)) : tau_hi;
       total = render::over(total, run_composite(run, lo, hi, tau_estimate));
+      per_length = unit / std::max(total.transparency.upper, 0x1p-20);
       tau_lo = tau_hi = tau_estimate = 0;
       run_pieces = 0;
     };
