@@ -9,6 +9,7 @@
 #include <random>
 
 #include "render/segment.h"
+#include "tests/render/random_chords.h"
 #include "tests/render/reference_cases.h"
 #include "tests/render/reference_integral.h"
 
@@ -68,29 +69,8 @@ TEST(OpticalDepth, ContainsQuadReferenceAndIsTight) {
   for (int i = 0; i < 5000 && failures < 5; ++i) {
     std::array<double, 8> sigma{};
     for (double& v : sigma) v = scales[i % 7] * unit(rng) * (rng() % 5 ? 1.0 : 0.0);
-    Eigen::Vector3d p(unit(rng), unit(rng), unit(rng)), q(unit(rng), unit(rng), unit(rng));
-    switch (i % 6) {
-      case 0:  // face to face
-        p[0] = 0;
-        q[1] = 1;
-        break;
-      case 1:  // inside the face z = 0
-        p[2] = q[2] = 0;
-        break;
-      case 2:  // along the edge y = z = 1
-        p[1] = p[2] = q[1] = q[2] = 1;
-        break;
-      case 3:  // 1e-12 long
-        q = p * 0.5 + Eigen::Vector3d(0.25, 0.25, 0.25);
-        p = q + Eigen::Vector3d(1e-12, -4e-13, 7e-13);
-        break;
-      case 4:  // corner to corner
-        p = Eigen::Vector3d(0, 0, 0);
-        q = Eigen::Vector3d(1, 1, 1);
-        break;
-      default:
-        break;
-    }
+    const test::Chord chord = test::random_chord(rng, i);
+    const Eigen::Vector3d &p = chord.from, &q = chord.to;
     // World lengths from cell-sized to very long pieces, and 0.
     const double length = i % 13 == 0 ? 0.0 : std::pow(10.0, 4 * unit(rng) - 2);
     const Interval depth = segment_optical_depth({sigma, {}}, p, q, length);

@@ -9,6 +9,7 @@
 
 #include <random>
 
+#include "tests/render/random_chords.h"
 #include "tests/render/reference_integral.h"
 
 namespace echo4d::render {
@@ -24,38 +25,8 @@ Quad bernstein(const std::array<double, 4>& b, Quad s) {
   return b[0] * t * t * t + 3 * b[1] * s * t * t + 3 * b[2] * s * s * t + b[3] * s * s * s;
 }
 
-struct Chord {
-  Eigen::Vector3d from, to;
-};
-
-Chord random_chord(std::mt19937_64& rng, int kind) {
-  std::uniform_real_distribution<double> d(0, 1);
-  Eigen::Vector3d p(d(rng), d(rng), d(rng)), q(d(rng), d(rng), d(rng));
-  switch (kind % 6) {
-    case 0:  // face to face
-      p[0] = 0;
-      q[1] = 1;
-      break;
-    case 1:  // inside the face z = 0
-      p[2] = q[2] = 0;
-      break;
-    case 2:  // along the edge y = z = 1
-      p[1] = p[2] = q[1] = q[2] = 1;
-      break;
-    case 3: {  // 1e-12 long, inside
-      q = p * 0.5 + Eigen::Vector3d(0.25, 0.25, 0.25);
-      p = q + Eigen::Vector3d(1e-12, -4e-13, 7e-13);
-      break;
-    }
-    case 4:  // corner to corner
-      p = Eigen::Vector3d(0, 0, 0);
-      q = Eigen::Vector3d(1, 1, 1);
-      break;
-    default:  // interior points
-      break;
-  }
-  return {p, q};
-}
+using test::Chord;
+using test::random_chord;
 
 // |exact - nominal| ≤ relative·nominal + absolute at s, both in quad.
 ::testing::AssertionResult encloses(const std::array<double, 8>& corners,
