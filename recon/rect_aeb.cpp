@@ -91,9 +91,8 @@ class Geometry {
     return {};
   }
 
-  // The two parts of a straddling segment, each descended as far as it goes.
-  std::pair<Segment, Segment> halves(const Segment& s, const Straddle& st,
-                                     long bottom_cells) const {
+  // The two parts of a straddling segment, at the plane (fresh segments: node and box set).
+  static std::pair<Segment, Segment> cut(const Segment& s, const Straddle& st) {
     Segment f, b;
     f.t0 = s.t0;
     f.t1 = st.t_split;
@@ -103,6 +102,13 @@ class Geometry {
     b.t1 = s.t1;
     b.node = st.back;
     b.box = st.back_box;
+    return {f, b};
+  }
+
+  // The two parts of a straddling segment, each descended as far as it goes.
+  std::pair<Segment, Segment> halves(const Segment& s, const Straddle& st,
+                                     long bottom_cells) const {
+    auto [f, b] = cut(s, st);
     descend(f, bottom_cells);
     descend(b, bottom_cells);
     return {f, b};
@@ -416,15 +422,9 @@ class Geometry {
         }
         const Straddle st = step(seg);
         if (st.straddles) {
-          Segment back;
-          back.t0 = st.t_split;
-          back.t1 = seg.t1;
-          back.node = st.back;
-          back.box = st.back_box;
+          const auto [front, back] = cut(seg, st);
           stack.push_back({back, top.cls});
-          seg.t1 = st.t_split;
-          seg.node = st.front;
-          seg.box = st.front_box;
+          seg = front;
         }
       }
     }
