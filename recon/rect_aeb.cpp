@@ -34,6 +34,8 @@ constexpr double kRevisitFactor = 16;
 constexpr int kWalkEvery = 2;
 // Rays of a row that skip the mixed walk after it failed on their left neighbour.
 constexpr int kMixedWalkWait = 7;
+// A segment of several classes is walked only if its error estimate exceeds this many δ.
+constexpr double kMixedWalkError = 8;
 
 // The ray in grid coordinates: sample (i, j, k) at (i, j, k), point(t) = g0 + t·dg.
 struct Line {
@@ -752,7 +754,10 @@ class AebRay {
       if (Geometry::tight(r)) {
         cls.known = true;
         cls.ratio = r;
-      } else if (!mixed_walk_allowed_) {
+      } else if (!mixed_walk_allowed_ ||
+                 !(sel.error_estimate > kMixedWalkError * options_.tolerance)) {
+        // A mixed walk descends until every piece has a class, whatever the tolerance: near
+        // the tolerance a few splits cost less.
         return false;
       }
     }
