@@ -12,7 +12,10 @@
 //                   DIR/aeb_<scene>_ftb.png for the methods run.
 //   --diagnose      instead of benchmarking, print per-pixel work averages (refinements,
 //                   splits, quadratures, evaluations, final leaves, span-tree depth) of
-//                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%.
+//                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%, and
+//                   aeb_best on the adaptive hierarchy (aeb_best_kd).
+// Methods ending in _kd run on the data-adaptive hierarchy (RectHierarchy::Options::
+// adaptive_planes, recon/adaptive_layout.h), the others on the balanced one.
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -47,6 +50,7 @@ struct Scene {
   std::string name;
   grid::RectVolume volume;
   std::unique_ptr<recon::RectHierarchy> hierarchy;
+  std::unique_ptr<recon::RectHierarchy> adaptive;  // adaptive_planes, for the *_kd methods
   render::Camera camera = render::Camera::framing(
       Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
   render::Image reference;  // cp at 100× the tightest tolerance
@@ -76,6 +80,9 @@ Scene& scene(const std::string& name) {
   s.name = name;
   s.volume = make_volume(name);
   s.hierarchy = std::make_unique<recon::RectHierarchy>(s.volume);
+  recon::RectHierarchy::Options adaptive;
+  adaptive.adaptive_planes = true;
+  s.adaptive = std::make_unique<recon::RectHierarchy>(s.volume, adaptive);
   s.camera = camera_for(name, s.volume);
   // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
   // the tightest tolerance benchmarked (with a 10% margin on the estimate).
@@ -105,8 +112,14 @@ enum class Method {
   aeb_noratio,
   aeb_own_models,
   ftb_first,
-  cp
+  cp,
+  ftb_kd,
+  aeb_best_kd
 };
+
+bool on_adaptive(Method m) {
+  return m == Method::ftb_kd || m == Method::aeb_best_kd;
+}
 
 const char* method_name(Method m) {
   switch (m) {
@@ -136,6 +149,10 @@ const char* method_name(Method m) {
       return "ftb_first";
     case Method::cp:
       return "cp";
+    case Method::ftb_kd:
+      return "ftb_kd";
+    case Method::aeb_best_kd:
+      return "aeb_best_kd";
   }
   return "?";
 }
@@ -145,7 +162,7 @@ const char* method_name(Method m) {
 // without first-order transparency bounds (the combination kept before them).
 recon::AebOptions aeb_options(Method m) {
   recon::AebOptions o;
-  if (m == Method::aeb_best) return o;
+  if (m == Method::aeb_best || m == Method::aeb_best_kd) return o;
   if (m == Method::aeb_zero) {
     o.first_order = false;
     o.emission_ratio = false;
@@ -208,14 +225,15 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
     return r;
   }
   recon::BracketStats stats;
-  if (m == Method::ftb || m == Method::ftb_first) {
+  const recon::RectHierarchy& h = on_adaptive(m) ? *s.adaptive : *s.hierarchy;
+  if (m == Method::ftb || m == Method::ftb_first || m == Method::ftb_kd) {
     recon::FtbOptions o{tolerance};
     o.first_order = m == Method::ftb_first;
-    r.image = recon::render_ftb(*s.hierarchy, s.camera, g_size, g_size, o, &stats);
+    r.image = recon::render_ftb(h, s.camera, g_size, g_size, o, &stats);
   } else {
     recon::AebOptions o = aeb_options(m);
     o.tolerance = tolerance;
-    r.image = recon::render_aeb(*s.hierarchy, s.camera, g_size, g_size, o, &stats);
+    r.image = recon::render_aeb(h, s.camera, g_size, g_size, o, &stats);
   }
   r.quadratures = stats.quadratures;
   r.refinements = stats.refinements;
@@ -260,11 +278,13 @@ void BM_Render(benchmark::State& state, std::string scene_name, Method method, i
       std::move(r.image);
 }
 
-void BM_Hierarchy(benchmark::State& state, std::string scene_name) {
+void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool adaptive) {
   const grid::RectVolume volume = make_volume(scene_name);
+  recon::RectHierarchy::Options options;
+  options.adaptive_planes = adaptive;
   std::size_t bytes = 0;
   for (auto _ : state) {
-    const recon::RectHierarchy h(volume);
+    const recon::RectHierarchy h(volume, options);
     bytes = h.memory_bytes();
     benchmark::DoNotOptimize(bytes);
   }
@@ -313,15 +333,17 @@ void BM_Progressive(benchmark::State& state, std::string scene_name, bool resume
 void register_all() {
   const char* scenes[] = {"cloud", "bone", "density"};
   for (const char* sc : scenes)
-    benchmark::RegisterBenchmark((std::string("BM_Hierarchy/") + sc).c_str(), BM_Hierarchy,
-                                 std::string(sc))
-        ->Unit(benchmark::kMillisecond)
-        ->UseRealTime();
+    for (bool adaptive : {false, true})
+      benchmark::RegisterBenchmark(
+          (std::string("BM_Hierarchy/") + sc + (adaptive ? "/kd" : "")).c_str(), BM_Hierarchy,
+          std::string(sc), adaptive)
+          ->Unit(benchmark::kMillisecond)
+          ->UseRealTime();
   const Method methods[] = {Method::ftb,         Method::aeb_thesis,     Method::aeb_adaptive,
                             Method::aeb_cost,    Method::aeb_whole,      Method::aeb_reuse,
                             Method::aeb_zero,    Method::aeb_best,       Method::aeb_best_noreuse,
                             Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first,
-                            Method::cp};
+                            Method::cp,          Method::ftb_kd,         Method::aeb_best_kd};
   for (const char* sc : scenes)
     for (Method m : methods)
       for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
@@ -333,7 +355,8 @@ void register_all() {
             ->Iterations(1);
       }
   for (Method m : {Method::ftb, Method::aeb_zero, Method::aeb_best, Method::aeb_best_noreuse,
-                   Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first})
+                   Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first, Method::ftb_kd,
+                   Method::aeb_best_kd})
     benchmark::RegisterBenchmark(
         (std::string("BM_Render/cloud/") + method_name(m) + "/target1pct").c_str(), BM_Render,
         std::string("cloud"), m, -1)
@@ -361,7 +384,8 @@ void diagnose(const std::string& scene_name, Method method, double relative) {
     recon::RefinementPattern pattern;
     for (int x = 0; x < g_size; ++x) {
       const recon::BracketResult r =
-          recon::cast_aeb(*s.hierarchy, s.camera.pixel_ray(x, y, g_size, g_size), o, nullptr,
+          recon::cast_aeb(on_adaptive(method) ? *s.adaptive : *s.hierarchy,
+                          s.camera.pixel_ray(x, y, g_size, g_size), o, nullptr,
                           o.reuse_pattern ? &pattern : nullptr);
       quadratures += static_cast<double>(r.quadratures);
       splits += static_cast<double>(r.splits);
@@ -431,7 +455,7 @@ int main(int argc, char** argv) {
   if (diagnose_only) {
     for (const char* sc : {"cloud", "bone"})
       for (Method m : {Method::aeb_best, Method::aeb_best_noreuse, Method::aeb_noratio,
-                       Method::aeb_own_models})
+                       Method::aeb_own_models, Method::aeb_best_kd})
         for (double relative : {1.7, 0.01}) diagnose(sc, m, relative);
     return 0;
   }

@@ -10,22 +10,39 @@
 namespace echo4d::recon {
 
 RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
-    : volume_(&volume), layout_(volume.cells(), options.implicit_levels) {
-  stored_.resize(layout_.stored_count());
+    : volume_(&volume),
+      adaptive_(options.adaptive_planes),
+      layout_(volume.cells(), options.implicit_levels) {
+  if (adaptive_) adaptive_layout_ = AdaptiveLayout(volume, options.adaptive);
+  const std::size_t count = adaptive_ ? adaptive_layout_.stored_count() : layout_.stored_count();
+  stored_.resize(count);
   has_linear_ = options.first_order;
   has_ratio_ = options.emission_ratio;
-  if (has_linear_ || has_ratio_) extra_.resize(layout_.stored_count());
-  build(options.parallel);
+  if (has_linear_ || has_ratio_) extra_.resize(count);
+  if (adaptive_)
+    build_adaptive(options.parallel);
+  else
+    build(options.parallel);
 }
 
 std::size_t RectHierarchy::memory_bytes() const {
   return stored_.capacity() * sizeof(StoredFieldBounds) + extra_.capacity() * sizeof(StoredExtra) +
-         layout_.memory_bytes() + sizeof(*this);
+         (adaptive_ ? adaptive_layout_.memory_bytes() : layout_.memory_bytes()) + sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
-  if (node.depth < layout_.stored_depths()) return stored_[layout_.storage_index(node)].load();
-  return bounds_from_samples(box(node), nullptr);
+  return bounds(node, box(node));
+}
+
+std::size_t RectHierarchy::ancestor_slot(const HierarchyNode& node, CellBox* ancestor_box) const {
+  if (adaptive_) {
+    const std::size_t slot = adaptive_layout_.storage_index(node);
+    if (ancestor_box) *ancestor_box = adaptive_layout_.stored_box(slot);
+    return slot;
+  }
+  const HierarchyNode stored = layout_.stored_ancestor(node);
+  if (ancestor_box) *ancestor_box = layout_.box(stored);
+  return layout_.storage_index(stored);
 }
 
 RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
@@ -35,7 +52,7 @@ RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
   // computing the node's own from its samples cost AEB ~8% on the cloud at 1% for bounds that
   // were no tighter there (measured: the same quadrature counts; on the cloud's bars the ratio
   // is 1 at every depth).
-  const StoredRatio& r = extra_[layout_.storage_index(layout_.stored_ancestor(node))].ratio;
+  const StoredRatio& r = extra_[ancestor_slot(node, nullptr)].ratio;
   if (r.lower <= r.upper) {  // else no sample with σ > 0: nothing to say
     ratio.lower = r.lower;
     ratio.upper = r.upper;
@@ -46,9 +63,8 @@ RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
 LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
   LinearBound out;
   if (!has_linear_) return out;
-  const HierarchyNode stored = layout_.stored_ancestor(node);
-  const StoredLinear& l = extra_[layout_.storage_index(stored)].linear;
-  const CellBox b = box(stored);
+  CellBox b;
+  const StoredLinear& l = extra_[ancestor_slot(node, &b)].linear;
   out.valid = true;
   out.value = l.value;
   out.deviation = l.deviation;
@@ -60,7 +76,7 @@ LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
 }
 
 LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node, const CellBox& b) const {
-  if (!has_linear_ || node.depth < layout_.stored_depths()) return linear_sigma(node);
+  if (!has_linear_ || is_stored(node)) return linear_sigma(node);
   const StoredLinear l = linear_from_samples(b);
   LinearBound out;
   out.valid = true;
@@ -204,6 +220,42 @@ void RectHierarchy::build(bool parallel) {
                         }
                         extra_[slot].ratio = r;
                       });
+}
+
+void RectHierarchy::build_adaptive(bool parallel) {
+  const AdaptiveLayout& layout = adaptive_layout_;
+  // Bottom-up: a stored leaf from its samples (and its ratio bounds in the same pass), every
+  // other node from its two stored children (min of mins, max of maxes, means weighted by cell
+  // counts; the children's floats are already outward), as build_stored_bounds does for the
+  // balanced layout. σ models are fitted to each node's own samples.
+  layout.build_bottom_up(parallel, [&](const HierarchyNode& node, std::size_t slot, bool leaf) {
+    const CellBox b = layout.stored_box(slot);
+    StoredRatio ratio{};
+    FieldBounds f;
+    if (leaf) {
+      f = bounds_from_samples(b, has_ratio_ ? &ratio : nullptr);
+    } else {
+      const Split sp = layout.split(node);
+      const std::size_t lo = layout.storage_index(sp.low), hi = layout.storage_index(sp.high);
+      f = stored_[lo].load();
+      const FieldBounds h = stored_[hi].load();
+      const double wl = static_cast<double>(layout.stored_box(lo).cell_count());
+      const double wh = static_cast<double>(layout.stored_box(hi).cell_count());
+      for (auto [a, c] : {std::pair{&f.sigma, &h.sigma}, std::pair{&f.emission, &h.emission}}) {
+        a->lower = std::min(a->lower, c->lower);
+        a->upper = std::max(a->upper, c->upper);
+        a->mean = std::clamp((wl * a->mean + wh * c->mean) / (wl + wh), a->lower, a->upper);
+      }
+      if (has_ratio_) {
+        ratio = extra_[lo].ratio;
+        ratio.lower = std::min(ratio.lower, extra_[hi].ratio.lower);
+        ratio.upper = std::max(ratio.upper, extra_[hi].ratio.upper);
+      }
+    }
+    stored_[slot] = StoredFieldBounds::quantise(f);
+    if (has_ratio_) extra_[slot].ratio = ratio;
+    if (has_linear_) extra_[slot].linear = linear_from_samples(b);
+  });
 }
 
 }  // namespace echo4d::recon

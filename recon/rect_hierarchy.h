@@ -8,7 +8,13 @@
 // is the average over the node's cells of the cells' corner means (an estimate only).
 //
 // Layout: the implicit k-d layout of recon/hierarchy_layout.h over the volume's cells (ties x, y,
-// z), shared with CylHierarchy.
+// z), shared with CylHierarchy; or, with Options::adaptive_planes, the data-adaptive k-d layout
+// of recon/adaptive_layout.h (split planes at the data's kinks, nodes of at most 8 cells not
+// stored, their balanced sub-trees computed on demand; every stored node keeps the same bounds,
+// model and ratios as below, plus 20 bytes of box and split: about 9 bytes per voxel on the AEB
+// benchmark scenes, since stored nodes have more than 8 cells). HierarchyNode is opaque: pass
+// back what root() and split() hand out; is_stored() and box() say what a node is in either
+// layout.
 //
 // Memory: the deepest `implicit_levels` depths (bricks of up to 2^implicit_levels cells and
 // below, down to single cells) are not stored: their bounds are computed from the volume's
@@ -41,6 +47,7 @@
 #include <limits>
 #include <vector>
 
+#include "recon/adaptive_layout.h"
 #include "recon/grid/rect_volume.h"
 #include "recon/hierarchy_layout.h"  // FieldBounds, CellBox, HierarchyNode
 
@@ -76,6 +83,10 @@ class RectHierarchy {
     bool parallel = true;        // OpenMP build; the result is identical either way
     bool first_order = true;     // also store affine models of σ (LinearBound)
     bool emission_ratio = true;  // also store ε/σ ratio bounds (RatioBound), 8 bytes a node
+    // The data-adaptive layout (recon/adaptive_layout.h) instead of the balanced one;
+    // implicit_levels is then unused (nodes of at most 8 cells are computed).
+    bool adaptive_planes = false;
+    AdaptiveLayout::Options adaptive;  // the adaptive layout's knobs
   };
 
   // Builds the stored levels (bottom-up, OpenMP over nodes). The volume must outlive the
@@ -85,16 +96,31 @@ class RectHierarchy {
 
   const grid::RectVolume& volume() const { return *volume_; }
   HierarchyNode root() const { return {}; }
-  // Depth of the single cells (the deepest level).
-  int max_depth() const { return layout_.max_depth(); }
-  int stored_depths() const { return layout_.stored_depths(); }
+  // Depth of the single cells (the deepest level); adaptive: the tree's height (cells lie at
+  // many depths).
+  int max_depth() const { return adaptive_ ? adaptive_layout_.max_depth() : layout_.max_depth(); }
+  // Depths 0 .. stored_depths()−1 are the stored nodes' (adaptive: computed nodes are numbered
+  // from stored_depths() on, recon/adaptive_layout.h), so depth < stored_depths() is
+  // is_stored() in both layouts.
+  int stored_depths() const {
+    return adaptive_ ? adaptive_layout_.stored_depths() : layout_.stored_depths();
+  }
+  bool adaptive() const { return adaptive_; }
+  // The adaptive layout (empty unless adaptive()), e.g. for its statistics.
+  const AdaptiveLayout& adaptive_layout() const { return adaptive_layout_; }
+  // Whether the node's bounds (and models) are stored, not computed from samples.
+  bool is_stored(const HierarchyNode& node) const {
+    return adaptive_ ? adaptive_layout_.is_stored(node) : node.depth < layout_.stored_depths();
+  }
 
-  CellBox box(const HierarchyNode& node) const { return layout_.box(node); }
+  CellBox box(const HierarchyNode& node) const {
+    return adaptive_ ? adaptive_layout_.box(node) : layout_.box(node);
+  }
   FieldBounds bounds(const HierarchyNode& node) const;
   // The same, given the node's box (== box(node)) when the caller already has it (AEB's descent
   // carries boxes down, so nodes below the stored depths need not recompute theirs).
   FieldBounds bounds(const HierarchyNode& node, const CellBox& node_box) const {
-    if (node.depth < layout_.stored_depths()) return stored_[layout_.storage_index(node)].load();
+    if (is_stored(node)) return stored_[stored_slot(node)].load();
     return bounds_from_samples(node_box, nullptr);
   }
   // The emission ratio bounds valid over the node's box (its own if stored, else its deepest
@@ -114,11 +140,15 @@ class RectHierarchy {
   // (`low`, cells < plane) and above (`high`). Near the volume's far faces one child can be
   // empty (has_high false): the node's box is then the low child's.
   using Split = HierarchySplit;
-  // Requires depth < max_depth().
-  Split split(const HierarchyNode& node) const { return layout_.split(node); }
+  // Requires a node of more than one cell. Adaptive: has_high is always true.
+  Split split(const HierarchyNode& node) const {
+    return adaptive_ ? adaptive_layout_.split(node) : layout_.split(node);
+  }
 
   // A unique number for every node of every depth (stored or not), e.g. for sets of nodes.
-  std::uint64_t node_id(const HierarchyNode& node) const { return layout_.node_id(node); }
+  std::uint64_t node_id(const HierarchyNode& node) const {
+    return adaptive_ ? adaptive_layout_.node_id(node) : layout_.node_id(node);
+  }
 
   // Bytes held by the hierarchy (stored bounds and level tables; not the volume).
   std::size_t memory_bytes() const;
@@ -139,9 +169,18 @@ class RectHierarchy {
   FieldBounds bounds_from_samples(const CellBox& box, StoredRatio* ratio) const;
   StoredLinear linear_from_samples(const CellBox& box) const;
   void build(bool parallel);
+  void build_adaptive(bool parallel);
+  // The slot of a stored node (requires is_stored(node)).
+  std::size_t stored_slot(const HierarchyNode& node) const {
+    return adaptive_ ? adaptive_layout_.storage_index(node) : layout_.storage_index(node);
+  }
+  // The slot of the node if stored, else of its deepest stored ancestor, and that one's box.
+  std::size_t ancestor_slot(const HierarchyNode& node, CellBox* ancestor_box) const;
 
   const grid::RectVolume* volume_ = nullptr;
-  HierarchyLayout layout_;
+  bool adaptive_ = false;
+  HierarchyLayout layout_;          // balanced (unused when adaptive)
+  AdaptiveLayout adaptive_layout_;  // adaptive_planes (empty otherwise)
   std::vector<StoredFieldBounds> stored_;
   // A stored node's σ model and ratio bounds side by side: AEB reads both for the same node
   // (its stored ancestor), so one cache line serves both (separate arrays cost AEB ~5% on

@@ -19,7 +19,8 @@ SCENES = [
     ("density", "blobby electron density, 97×97×116 (thesis Fig. 5.26)"),
 ]
 METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_zero",
-           "aeb_best", "aeb_best_noreuse", "aeb_noratio", "aeb_own_models", "ftb_first", "cp"]
+           "aeb_best", "aeb_best_noreuse", "aeb_noratio", "aeb_own_models", "ftb_first", "cp",
+           "ftb_kd", "aeb_best_kd"]
 LABELS = {
     "ftb": "FTB (certified front-to-back)",
     "aeb_thesis": "AEB as in the thesis (leaves to machine precision)",
@@ -34,6 +35,8 @@ LABELS = {
     "aeb_own_models": "AEB, kept combination + σ models fitted for implicit nodes",
     "ftb_first": "FTB with the first-order transparency bounds in its termination test",
     "cp": "cp (issue 4, front-to-back per cell, δ/n)",
+    "ftb_kd": "FTB over the data-adaptive hierarchy (split planes at kinks)",
+    "aeb_best_kd": "AEB, kept combination, over the data-adaptive hierarchy",
 }
 
 
@@ -56,7 +59,8 @@ def load(path):
             scene, method, index = parts[1], parts[2], int(parts[3])
             runs[(scene, method, index)] = b
         elif parts[0] == "BM_Hierarchy":
-            hierarchy[parts[1]] = b
+            # BM_Hierarchy/<scene>[/kd]: the balanced layout, or the data-adaptive one.
+            hierarchy[parts[1] + ("/kd" if parts[2] == "kd" else "")] = b
         elif parts[0] == "BM_Progressive":
             progressive[(parts[1], parts[2])] = b
     return data, runs, hierarchy, targets, progressive
@@ -90,14 +94,15 @@ def main():
 
     # Hierarchy memory.
     md.append("## The hierarchy\n")
-    md.append("| scene | voxels | memory | bytes per voxel | build (1 thread) |")
-    md.append("|---|---|---|---|---|")
+    md.append("| scene | layout | voxels | memory | bytes per voxel | build (1 thread) |")
+    md.append("|---|---|---|---|---|---|")
     for scene, _ in SCENES:
-        h = hierarchy.get(scene)
-        if not h:
-            continue
-        md.append(f"| {scene} | {int(h['voxels'])} | {h['bytes'] / 1e6:.2f} MB | "
-                  f"{h['bytes_per_voxel']:.2f} | {cpu_ms(h):.0f} ms |")
+        for key, layout in [(scene, "balanced"), (scene + "/kd", "adaptive")]:
+            h = hierarchy.get(key)
+            if not h:
+                continue
+            md.append(f"| {scene} | {layout} | {int(h['voxels'])} | {h['bytes'] / 1e6:.2f} MB | "
+                      f"{h['bytes_per_voxel']:.2f} | {cpu_ms(h):.0f} ms |")
     md.append(
         "\nImplicit balanced k-d tree (no pointers), float bounds rounded outward, the deepest three "
         "levels (bricks of ≤ 8 cells down to single cells) computed from the samples on demand. "
@@ -106,7 +111,11 @@ def main():
         "below the stored depths use their stored ancestor's model and ratio bounds. Without the "
         "models and ratios it is about 6 bytes per voxel. "
         "The thesis's tree: 2N−1 nodes × 36 bytes = 72 bytes per voxel. (The volume itself holds "
-        "σ and ε as doubles, 16 bytes per voxel, not counted.)\n")
+        "σ and ε as doubles, 16 bytes per voxel, not counted.) Rows `adaptive` (methods `*_kd`): "
+        "the data-adaptive layout (RectHierarchy::Options::adaptive_planes, "
+        "recon/adaptive_layout.h), split planes at distinct planar kinks of σ and ε in the top "
+        "levels, balanced below; the same per-node data plus 20 bytes of box and split, nodes of "
+        "more than 8 cells stored.\n")
 
     everything = list(runs.values()) + list(targets.values()) + list(progressive.values())
     total_violations = sum(int(b["violations"]) for b in everything)
@@ -208,7 +217,7 @@ def main():
         md.append("| method | CPU ms | quadratures | refinements | splits (incl. presplits) |")
         md.append("|---|---|---|---|---|")
         for m in ["ftb", "ftb_first", "aeb_zero", "aeb_noratio", "aeb_best", "aeb_best_noreuse",
-                  "aeb_own_models"]:
+                  "aeb_own_models", "ftb_kd", "aeb_best_kd"]:
             b = targets.get(("cloud", m))
             if b:
                 md.append(f"| {m} | {cpu_ms(b):.0f} | {b['quadratures'] / 1e3:.1f}k | "

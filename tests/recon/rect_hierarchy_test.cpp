@@ -7,13 +7,17 @@
 // deviation bound must hold at dense random points of every node's box (stored or inherited
 // from the deepest stored ancestor), and be tight for affine fields. Emission ratio bounds:
 // lower·σ <= ε <= upper·σ at dense random points of every node's box (long double, the test's own
-// interpolation), tight when ε is proportional to σ.
+// interpolation), tight when ε is proportional to σ. Every property is checked for both layouts
+// (the balanced implicit k-d layout and the data-adaptive one, Options::adaptive_planes), on
+// random, rough and piecewise-linear volumes with kinks; adaptive_layout_test.cpp checks where the
+// adaptive planes go.
 #include "recon/rect_hierarchy.h"
 
 #include <gtest/gtest.h>
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <random>
 #include <set>
@@ -47,6 +51,60 @@ grid::RectVolume random_volume(std::mt19937& rng, int max_dim) {
   return v;
 }
 
+// Piecewise linear with kinks on sample planes (and, in some volumes, between them) along random
+// axes, plus an affine part; ε likewise with its own kinks: the data the adaptive layout is for.
+grid::RectVolume kinked_volume(std::mt19937& rng, int max_dim) {
+  grid::RectVolume v = random_volume(rng, max_dim);
+  const auto dims = v.dims();
+  struct Kink {
+    int axis;
+    double at, slope;
+  };
+  std::vector<Kink> sigma_kinks, emission_kinks;
+  for (std::vector<Kink>* kinks : {&sigma_kinks, &emission_kinks})
+    for (int n = static_cast<int>(rng() % 4); n > 0; --n) {
+      const int axis = static_cast<int>(rng() % 3);
+      const double at = rng() % 4 == 0
+                            ? uniform(rng, 0, dims[axis] - 1)
+                            : static_cast<double>(rng() % static_cast<unsigned>(dims[axis]));
+      kinks->push_back({axis, at, uniform(rng, -1, 1)});
+    }
+  const Eigen::Vector3d g(uniform(rng, -0.2, 0.2), uniform(rng, -0.2, 0.2),
+                          uniform(rng, -0.2, 0.2));
+  for (int k = 0; k < dims[2]; ++k)
+    for (int j = 0; j < dims[1]; ++j)
+      for (int i = 0; i < dims[0]; ++i) {
+        const Eigen::Vector3d p(i, j, k);
+        double s = 0.5 + g.dot(p), e = 0.25;
+        for (const Kink& c : sigma_kinks) s += c.slope * std::fabs(p[c.axis] - c.at);
+        for (const Kink& c : emission_kinks) e += c.slope * std::max(0.0, p[c.axis] - c.at);
+        v.set(i, j, k, std::max(0.0, s), std::max(0.0, e));
+      }
+  return v;
+}
+
+// Both layouts: the parameter is Options::adaptive_planes.
+class RectHierarchyLayouts : public ::testing::TestWithParam<bool> {
+ protected:
+  RectHierarchy::Options options(int implicit_levels = 3, bool parallel = true) const {
+    RectHierarchy::Options o;
+    o.implicit_levels = implicit_levels;
+    o.parallel = parallel;
+    o.adaptive_planes = GetParam();
+    return o;
+  }
+  // How to replay a failing test of this layout.
+  std::string replay(const std::string& test) const {
+    return " (replay: --gtest_filter=Layouts/RectHierarchyLayouts." + test + "/" +
+           (GetParam() ? "adaptive" : "balanced") + ")";
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Layouts, RectHierarchyLayouts, ::testing::Bool(),
+                         [](const ::testing::TestParamInfo<bool>& info) {
+                           return std::string(info.param ? "adaptive" : "balanced");
+                         });
+
 // The p-th test point of a box: its 8 corners first, then random points, every fifth on a
 // face, edge or corner (coordinates rounded to the box's ends).
 Eigen::Vector3d box_point(std::mt19937& rng, const CellBox& b, int p) {
@@ -61,7 +119,7 @@ Eigen::Vector3d box_point(std::mt19937& rng, const CellBox& b, int p) {
 
 void all_nodes(const RectHierarchy& h, const HierarchyNode& n, std::vector<HierarchyNode>& out) {
   out.push_back(n);
-  if (n.depth == h.max_depth()) return;
+  if (h.box(n).is_cell()) return;
   const RectHierarchy::Split s = h.split(n);
   all_nodes(h, s.low, out);
   if (s.has_high) all_nodes(h, s.high, out);
@@ -73,11 +131,13 @@ std::string describe(const HierarchyNode& n, const CellBox& b) {
          ")x[" + std::to_string(b.lo[2]) + "," + std::to_string(b.hi[2]) + ")";
 }
 
-TEST(RectHierarchy, BoundsContainDenselySampledInterpolant) {
+TEST_P(RectHierarchyLayouts, BoundsContainDenselySampledInterpolant) {
   std::mt19937 rng(kSeed);
+  const std::string where =
+      " seed " + std::to_string(kSeed) + replay("BoundsContainDenselySampledInterpolant");
   for (int trial = 0; trial < 40; ++trial) {
-    const grid::RectVolume v = random_volume(rng, 12);
-    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    const grid::RectVolume v = trial % 3 == 2 ? kinked_volume(rng, 12) : random_volume(rng, 12);
+    const RectHierarchy h(v, options(static_cast<int>(rng() % 4)));
     std::vector<HierarchyNode> nodes;
     all_nodes(h, h.root(), nodes);
     for (const HierarchyNode& n : nodes) {
@@ -94,8 +154,8 @@ TEST(RectHierarchy, BoundsContainDenselySampledInterpolant) {
             e_max = std::max(e_max, v.emission(i, j, k));
           }
       // Tight: exact for computed nodes, within one float rounding for stored ones.
-      const double slack = n.depth < h.stored_depths() ? 0x1p-23 : 0;
-      ASSERT_GE(f.sigma.lower, s_min * (1 - slack)) << describe(n, b) << " seed " << kSeed;
+      const double slack = h.is_stored(n) ? 0x1p-23 : 0;
+      ASSERT_GE(f.sigma.lower, s_min * (1 - slack)) << describe(n, b) << where;
       ASSERT_LE(f.sigma.upper, s_max * (1 + slack)) << describe(n, b);
       ASSERT_GE(f.emission.lower, e_min * (1 - slack)) << describe(n, b);
       ASSERT_LE(f.emission.upper, e_max * (1 + slack)) << describe(n, b);
@@ -105,33 +165,48 @@ TEST(RectHierarchy, BoundsContainDenselySampledInterpolant) {
       for (int p = 0; p < 60; ++p) {
         const Eigen::Vector3d g = box_point(rng, b, p);
         const auto sample = v.sample_grid(g);
-        ASSERT_GE(sample.sigma, f.sigma.lower)
-            << describe(n, b) << " seed " << kSeed << " trial " << trial;
-        ASSERT_LE(sample.sigma, f.sigma.upper)
-            << describe(n, b) << " seed " << kSeed << " trial " << trial;
-        ASSERT_GE(sample.emission, f.emission.lower) << describe(n, b);
-        ASSERT_LE(sample.emission, f.emission.upper) << describe(n, b);
+        // The test's own interpolation (double) rounds by a few ulps: on a constant region
+        // (kinked volumes) it can land one ulp outside exact bounds, so allow 2^-50 of the value
+        // for that rounding only.
+        const auto slack_of = [](double x) { return 0x1p-50 * std::fabs(x); };
+        ASSERT_GE(sample.sigma + slack_of(sample.sigma), f.sigma.lower)
+            << describe(n, b) << " trial " << trial << where;
+        ASSERT_LE(sample.sigma - slack_of(sample.sigma), f.sigma.upper)
+            << describe(n, b) << " trial " << trial << where;
+        ASSERT_GE(sample.emission + slack_of(sample.emission), f.emission.lower)
+            << describe(n, b) << " trial " << trial << where;
+        ASSERT_LE(sample.emission - slack_of(sample.emission), f.emission.upper)
+            << describe(n, b) << " trial " << trial << where;
       }
     }
   }
 }
 
-TEST(RectHierarchy, ChildrenPartitionParentAndCellsAreReachedOnce) {
+TEST_P(RectHierarchyLayouts, ChildrenPartitionParentAndCellsAreReachedOnce) {
   std::mt19937 rng(kSeed + 1);
+  const std::string where = " seed " + std::to_string(kSeed + 1) +
+                            replay("ChildrenPartitionParentAndCellsAreReachedOnce");
   for (int trial = 0; trial < 60; ++trial) {
-    const grid::RectVolume v = random_volume(rng, 20);
-    const RectHierarchy h(v);
+    const grid::RectVolume v = trial % 2 ? kinked_volume(rng, 20) : random_volume(rng, 20);
+    const RectHierarchy h(v, options());
     std::vector<HierarchyNode> nodes;
     all_nodes(h, h.root(), nodes);
     std::set<std::uint64_t> ids;
     std::vector<int> reached(static_cast<std::size_t>(v.cells()[0] * v.cells()[1] * v.cells()[2]),
                              0);
+    // The tree's height, counted here (adaptive nodes do not carry their depth).
+    const std::function<int(const HierarchyNode&)> height = [&](const HierarchyNode& n) {
+      if (h.box(n).is_cell()) return 0;
+      const RectHierarchy::Split s = h.split(n);
+      return 1 + std::max(height(s.low), s.has_high ? height(s.high) : 0);
+    };
+    EXPECT_EQ(height(h.root()), h.max_depth()) << where;
     for (const HierarchyNode& n : nodes) {
-      ASSERT_TRUE(ids.insert(h.node_id(n)).second) << "duplicate node id";
+      ASSERT_TRUE(ids.insert(h.node_id(n)).second) << "duplicate node id" << where;
       const CellBox b = h.box(n);
       ASSERT_GT(b.cell_count(), 0);
-      if (n.depth == h.max_depth()) {
-        ASSERT_TRUE(b.is_cell()) << describe(n, b);
+      if (b.is_cell()) {
+        // A box of one cell ends the descent (as in AEB).
         ++reached[static_cast<std::size_t>(b.lo[0] +
                                            v.cells()[0] * (b.lo[1] + v.cells()[1] * b.lo[2]))];
         continue;
@@ -140,6 +215,20 @@ TEST(RectHierarchy, ChildrenPartitionParentAndCellsAreReachedOnce) {
       const CellBox lo = h.box(s.low);
       long children = lo.cell_count();
       ASSERT_EQ(lo.lo, b.lo);
+      // Balanced: one level down. Both: depth < stored_depths() says stored (adaptive: a
+      // computed node's depth field is not its depth, recon/adaptive_layout.h).
+      if (!GetParam()) {
+        ASSERT_EQ(s.low.depth, n.depth + 1);
+      }
+      ASSERT_EQ(h.is_stored(s.low), s.low.depth < h.stored_depths()) << describe(n, b) << where;
+      ASSERT_EQ(h.is_stored(s.high), s.high.depth < h.stored_depths()) << describe(n, b) << where;
+      // AEB cuts boxes itself: the children's boxes are the parent's cut at the plane.
+      CellBox cut = b;
+      cut.hi[s.axis] = std::min(cut.hi[s.axis], s.plane);
+      ASSERT_EQ(lo.hi, cut.hi) << describe(n, b) << where;
+      if (GetParam()) {
+        ASSERT_TRUE(s.has_high);
+      }
       if (s.has_high) {
         const CellBox hi = h.box(s.high);
         children += hi.cell_count();
@@ -151,15 +240,15 @@ TEST(RectHierarchy, ChildrenPartitionParentAndCellsAreReachedOnce) {
       }
       ASSERT_EQ(children, b.cell_count()) << describe(n, b);
     }
-    for (int count : reached) ASSERT_EQ(count, 1) << "seed " << kSeed + 1 << " trial " << trial;
+    for (int count : reached) ASSERT_EQ(count, 1) << " trial " << trial << where;
   }
 }
 
-TEST(RectHierarchy, RootMeanIsMeanOfCellMeans) {
+TEST_P(RectHierarchyLayouts, RootMeanIsMeanOfCellMeans) {
   std::mt19937 rng(kSeed + 2);
   for (int trial = 0; trial < 20; ++trial) {
-    const grid::RectVolume v = random_volume(rng, 16);
-    const RectHierarchy h(v);
+    const grid::RectVolume v = trial % 2 ? kinked_volume(rng, 16) : random_volume(rng, 16);
+    const RectHierarchy h(v, options());
     long double sum = 0;
     const auto cells = v.cells();
     for (int k = 0; k < cells[2]; ++k)
@@ -195,18 +284,18 @@ grid::RectVolume near_affine_volume(std::mt19937& rng, int max_dim, double noise
   return v;
 }
 
-TEST(RectHierarchy, LinearBoundsContainDenselySampledInterpolant) {
+TEST_P(RectHierarchyLayouts, LinearBoundsContainDenselySampledInterpolant) {
   std::mt19937 rng(kSeed + 5);
   for (int trial = 0; trial < 40; ++trial) {
     const double noise = trial % 4 == 0 ? 0 : std::pow(10.0, uniform(rng, -6, -0.5));
-    const grid::RectVolume v = trial % 5 == 4 ? random_volume(rng, 12)  // rough: no structure
-                                              : near_affine_volume(rng, 12, noise);
-    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    const grid::RectVolume v = trial % 5 == 4   ? random_volume(rng, 12)  // rough: no structure
+                               : trial % 5 == 3 ? kinked_volume(rng, 12)  // piecewise linear
+                                                : near_affine_volume(rng, 12, noise);
+    const RectHierarchy h(v, options(static_cast<int>(rng() % 4)));
     std::vector<HierarchyNode> nodes;
     all_nodes(h, h.root(), nodes);
     const std::string where = "seed " + std::to_string(kSeed + 5) + " trial " +
-                              std::to_string(trial) +
-                              " (replay: --gtest_filter=RectHierarchy.LinearBounds*)";
+                              std::to_string(trial) + replay("LinearBounds*");
     for (const HierarchyNode& n : nodes) {
       const CellBox b = h.box(n);
       // Inherited from the stored ancestor, and (below the stored depths) fitted on demand.
@@ -276,7 +365,7 @@ std::pair<long double, long double> interpolate(const grid::RectVolume& v,
 // lower·σ <= ε <= upper·σ at dense random points (corners, faces, interior) of every node's box,
 // stored or inheriting its stored ancestor's bounds, in long double with no slack; and tight:
 // with ε = k·σ exactly (no noise, no odd samples) the bounds are k up to float rounding.
-TEST(RectHierarchy, RatioBoundsHoldAtDenselySampledPoints) {
+TEST_P(RectHierarchyLayouts, RatioBoundsHoldAtDenselySampledPoints) {
   std::mt19937 rng(kSeed + 8);
   int finite = 0, tight = 0, exact_cases = 0;
   for (int trial = 0; trial < 40; ++trial) {
@@ -284,12 +373,11 @@ TEST(RectHierarchy, RatioBoundsHoldAtDenselySampledPoints) {
     const bool odd = trial % 4 == 1;
     const grid::RectVolume v = trial % 7 == 6 ? random_volume(rng, 12)  // unrelated ε and σ
                                               : ratio_volume(rng, 12, noise, odd);
-    const RectHierarchy h(v, {static_cast<int>(rng() % 4), true});
+    const RectHierarchy h(v, options(static_cast<int>(rng() % 4)));
     std::vector<HierarchyNode> nodes;
     all_nodes(h, h.root(), nodes);
     const std::string where = "seed " + std::to_string(kSeed + 8) + " trial " +
-                              std::to_string(trial) +
-                              " (replay: --gtest_filter=RectHierarchy.RatioBounds*)";
+                              std::to_string(trial) + replay("RatioBounds*");
     for (const HierarchyNode& n : nodes) {
       const CellBox b = h.box(n);
       const RatioBound r = h.emission_ratio(n);
@@ -311,9 +399,9 @@ TEST(RectHierarchy, RatioBoundsHoldAtDenselySampledPoints) {
                 hi = std::max(hi, v.emission(i, j, k) / v.sigma(i, j, k));
               }
         // Inherited bounds cover the ancestor's box, so only stored nodes must be this tight.
-        if (n.depth < h.stored_depths() && r.upper <= hi * (1 + 1e-6) && r.lower >= lo * (1 - 1e-6))
+        if (h.is_stored(n) && r.upper <= hi * (1 + 1e-6) && r.lower >= lo * (1 - 1e-6))
           ++tight;
-        else if (n.depth < h.stored_depths())
+        else if (h.is_stored(n))
           ADD_FAILURE() << "loose ratio bounds [" << r.lower << ", " << r.upper
                         << "] against samples [" << lo << ", " << hi << "] " << describe(n, b)
                         << " " << where;
@@ -337,13 +425,13 @@ TEST(RectHierarchy, RatioBoundsHoldAtDenselySampledPoints) {
 
 // A sample with emission but no absorption leaves its nodes without a finite upper ratio (and
 // every ancestor of them), and a hierarchy built without the option says nothing.
-TEST(RectHierarchy, RatioBoundsOfEmissionWithoutAbsorption) {
+TEST_P(RectHierarchyLayouts, RatioBoundsOfEmissionWithoutAbsorption) {
   grid::RectVolume v({6, 5, 4}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
   for (int k = 0; k < 4; ++k)
     for (int j = 0; j < 5; ++j)
       for (int i = 0; i < 6; ++i) v.set(i, j, k, 0.5, 0.25);
   v.set(5, 4, 3, 0, 0.25);
-  const RectHierarchy h(v);
+  const RectHierarchy h(v, options());
   EXPECT_EQ(h.emission_ratio(h.root()).upper, std::numeric_limits<double>::infinity());
   std::vector<HierarchyNode> nodes;
   all_nodes(h, h.root(), nodes);
@@ -354,27 +442,27 @@ TEST(RectHierarchy, RatioBoundsOfEmissionWithoutAbsorption) {
     const RatioBound r = h.emission_ratio(n);
     if (has_odd) {
       EXPECT_EQ(r.upper, std::numeric_limits<double>::infinity()) << describe(n, b);
-    } else if (n.depth < h.stored_depths()) {
+    } else if (h.is_stored(n)) {
       ++clean;
       EXPECT_LE(r.lower, 0.5) << describe(n, b);
       EXPECT_GE(r.upper, 0.5) << describe(n, b);
       EXPECT_LT(r.upper, 0.5 * (1 + 1e-6)) << describe(n, b);
     }
   }
-  EXPECT_GT(clean, 5);
-  RectHierarchy::Options without;
+  EXPECT_GT(clean, GetParam() ? 2 : 5);  // adaptive: nodes of up to 8 cells are not stored
+  RectHierarchy::Options without = options();
   without.emission_ratio = false;
   const RectHierarchy plain(v, without);
   EXPECT_EQ(plain.emission_ratio(plain.root()).lower, 0);
   EXPECT_EQ(plain.emission_ratio(plain.root()).upper, std::numeric_limits<double>::infinity());
 }
 
-TEST(RectHierarchy, AffineFieldHasTightRootModel) {
+TEST_P(RectHierarchyLayouts, AffineFieldHasTightRootModel) {
   grid::RectVolume v({33, 20, 17}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
   for (int k = 0; k < 17; ++k)
     for (int j = 0; j < 20; ++j)
       for (int i = 0; i < 33; ++i) v.set(i, j, k, 0.5 + 0.02 * i + 0.01 * j + 0.03 * k, 0);
-  const RectHierarchy h(v);
+  const RectHierarchy h(v, options());
   const LinearBound root = h.linear_sigma(h.root());
   const FieldBounds zero = h.bounds(h.root());
   // Range of σ over the volume: 0.02·32 + 0.01·19 + 0.03·16 = 1.31; the model is exact up to
@@ -385,40 +473,50 @@ TEST(RectHierarchy, AffineFieldHasTightRootModel) {
   EXPECT_NEAR(root.gradient[1], 0.01, 1e-7);
   EXPECT_NEAR(root.gradient[2], 0.03, 1e-7);
   // Without first_order there is no model.
-  const RectHierarchy plain(v, {3, true, false});
+  RectHierarchy::Options zero_order = options();
+  zero_order.first_order = false;
+  const RectHierarchy plain(v, zero_order);
   EXPECT_FALSE(plain.linear_sigma(plain.root()).valid);
 }
 
-TEST(RectHierarchy, ParallelBuildEqualsSerial) {
+TEST_P(RectHierarchyLayouts, ParallelBuildEqualsSerial) {
   std::mt19937 rng(kSeed + 3);
-  const grid::RectVolume v = random_volume(rng, 40);
-  const RectHierarchy serial(v, {1, false}), parallel(v, {1, true});
-  std::vector<HierarchyNode> nodes;
-  all_nodes(serial, serial.root(), nodes);
-  for (const HierarchyNode& n : nodes) {
-    const FieldBounds a = serial.bounds(n), b = parallel.bounds(n);
-    ASSERT_EQ(a.sigma.lower, b.sigma.lower);
-    ASSERT_EQ(a.sigma.mean, b.sigma.mean);
-    ASSERT_EQ(a.sigma.upper, b.sigma.upper);
-    ASSERT_EQ(a.emission.upper, b.emission.upper);
-    const LinearBound la = serial.linear_sigma(n), lb = parallel.linear_sigma(n);
-    ASSERT_EQ(la.value, lb.value);
-    ASSERT_EQ(la.gradient, lb.gradient);
-    ASSERT_EQ(la.deviation, lb.deviation);
-    ASSERT_EQ(serial.emission_ratio(n).lower, parallel.emission_ratio(n).lower);
-    ASSERT_EQ(serial.emission_ratio(n).upper, parallel.emission_ratio(n).upper);
+  for (int trial = 0; trial < 2; ++trial) {
+    const grid::RectVolume v = trial ? kinked_volume(rng, 40) : random_volume(rng, 40);
+    const RectHierarchy serial(v, options(1, false)), parallel(v, options(1, true));
+    std::vector<HierarchyNode> nodes;
+    all_nodes(serial, serial.root(), nodes);
+    for (const HierarchyNode& n : nodes) {
+      ASSERT_EQ(serial.node_id(n), parallel.node_id(n));
+      ASSERT_EQ(serial.box(n).lo, parallel.box(n).lo);
+      ASSERT_EQ(serial.box(n).hi, parallel.box(n).hi);
+      const FieldBounds a = serial.bounds(n), b = parallel.bounds(n);
+      ASSERT_EQ(a.sigma.lower, b.sigma.lower);
+      ASSERT_EQ(a.sigma.mean, b.sigma.mean);
+      ASSERT_EQ(a.sigma.upper, b.sigma.upper);
+      ASSERT_EQ(a.emission.upper, b.emission.upper);
+      const LinearBound la = serial.linear_sigma(n), lb = parallel.linear_sigma(n);
+      ASSERT_EQ(la.value, lb.value);
+      ASSERT_EQ(la.gradient, lb.gradient);
+      ASSERT_EQ(la.deviation, lb.deviation);
+      ASSERT_EQ(serial.emission_ratio(n).lower, parallel.emission_ratio(n).lower);
+      ASSERT_EQ(serial.emission_ratio(n).upper, parallel.emission_ratio(n).upper);
+    }
+    EXPECT_EQ(serial.memory_bytes(), parallel.memory_bytes());
   }
 }
 
-TEST(RectHierarchy, MemoryWithinSixteenBytesPerVoxel) {
+TEST_P(RectHierarchyLayouts, MemoryWithinSixteenBytesPerVoxel) {
   for (const std::array<int, 3> dims :
        {std::array<int, 3>{64, 64, 64}, {65, 33, 17}, {97, 97, 116}, {2, 2, 2}}) {
     grid::RectVolume v(dims, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
-    const RectHierarchy h(v);
+    const RectHierarchy h(v, options());
     const double per_voxel =
         static_cast<double>(h.memory_bytes()) / static_cast<double>(v.sample_count());
     // The tiny volume is dominated by the fixed level table; the budget is about real volumes.
-    const RectHierarchy plain(v, {3, true, false, false});
+    RectHierarchy::Options zero_order = options();
+    zero_order.first_order = zero_order.emission_ratio = false;
+    const RectHierarchy plain(v, zero_order);
     const double plain_per_voxel =
         static_cast<double>(plain.memory_bytes()) / static_cast<double>(v.sample_count());
     if (v.sample_count() >= 1000) {
@@ -427,8 +525,10 @@ TEST(RectHierarchy, MemoryWithinSixteenBytesPerVoxel) {
           << "default layout (first-order models, ratio bounds) should be ~13 bytes per voxel";
       EXPECT_LE(plain_per_voxel, 8.0) << "zero-order layout should be ~6 bytes per voxel";
     }
-    // Every level keeps the cells: the deepest level's node count is the cell count.
-    EXPECT_TRUE(h.box(HierarchyNode{h.max_depth(), {0, 0, 0}}).is_cell());
+    // Balanced: every level keeps the cells, the deepest level's node count is the cell count.
+    if (!GetParam()) {
+      EXPECT_TRUE(h.box(HierarchyNode{h.max_depth(), {0, 0, 0}}).is_cell());
+    }
   }
 }
 
