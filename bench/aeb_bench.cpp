@@ -13,9 +13,10 @@
 //   --diagnose      instead of benchmarking, print per-pixel work averages (refinements,
 //                   splits, quadratures, evaluations, final leaves, span-tree depth) of
 //                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%, and
-//                   aeb_best on the adaptive hierarchy (aeb_best_kd).
-// Methods ending in _kd run on the data-adaptive hierarchy (RectHierarchy::Options::
-// adaptive_planes, recon/adaptive_layout.h), the others on the balanced one.
+//                   aeb_best on the balanced hierarchy (aeb_best_balanced).
+// Methods run on the default, data-adaptive hierarchy (RectHierarchy::Options::adaptive_planes,
+// recon/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on the
+// balanced implicit k-d layout (recon/hierarchy_layout.h).
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -50,7 +51,7 @@ struct Scene {
   std::string name;
   grid::RectVolume volume;
   std::unique_ptr<recon::RectHierarchy> hierarchy;
-  std::unique_ptr<recon::RectHierarchy> adaptive;  // adaptive_planes, for the *_kd methods
+  std::unique_ptr<recon::RectHierarchy> balanced;  // for aeb_thesis and the *_balanced methods
   render::Camera camera = render::Camera::framing(
       Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
   render::Image reference;  // cp at 100× the tightest tolerance
@@ -80,9 +81,9 @@ Scene& scene(const std::string& name) {
   s.name = name;
   s.volume = make_volume(name);
   s.hierarchy = std::make_unique<recon::RectHierarchy>(s.volume);
-  recon::RectHierarchy::Options adaptive;
-  adaptive.adaptive_planes = true;
-  s.adaptive = std::make_unique<recon::RectHierarchy>(s.volume, adaptive);
+  recon::RectHierarchy::Options balanced;
+  balanced.adaptive_planes = false;
+  s.balanced = std::make_unique<recon::RectHierarchy>(s.volume, balanced);
   s.camera = camera_for(name, s.volume);
   // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
   // the tightest tolerance benchmarked (with a 10% margin on the estimate).
@@ -113,12 +114,13 @@ enum class Method {
   aeb_own_models,
   ftb_first,
   cp,
-  ftb_kd,
-  aeb_best_kd
+  ftb_balanced,
+  aeb_best_balanced,
+  aeb_nowalk
 };
 
-bool on_adaptive(Method m) {
-  return m == Method::ftb_kd || m == Method::aeb_best_kd;
+bool on_balanced(Method m) {
+  return m == Method::aeb_thesis || m == Method::ftb_balanced || m == Method::aeb_best_balanced;
 }
 
 const char* method_name(Method m) {
@@ -149,20 +151,26 @@ const char* method_name(Method m) {
       return "ftb_first";
     case Method::cp:
       return "cp";
-    case Method::ftb_kd:
-      return "ftb_kd";
-    case Method::aeb_best_kd:
-      return "aeb_best_kd";
+    case Method::ftb_balanced:
+      return "ftb_balanced";
+    case Method::aeb_best_balanced:
+      return "aeb_best_balanced";
+    case Method::aeb_nowalk:
+      return "aeb_nowalk";
   }
   return "?";
 }
 
-// Each idea alone on top of the thesis's AEB with adaptive leaves (zero-order bounds);
+// Each idea alone on top of the thesis's AEB with adaptive leaves (zero-order bounds, no walk);
 // aeb_best is the library's default combination (recon::AebOptions{}) and aeb_zero the same
 // without first-order transparency bounds (the combination kept before them).
 recon::AebOptions aeb_options(Method m) {
   recon::AebOptions o;
-  if (m == Method::aeb_best || m == Method::aeb_best_kd) return o;
+  if (m == Method::aeb_best || m == Method::aeb_best_balanced) return o;
+  if (m == Method::aeb_nowalk) {  // aeb_best without the transparency walk (the previous default)
+    o.transparency_walk = false;
+    return o;
+  }
   if (m == Method::aeb_zero) {
     o.first_order = false;
     o.emission_ratio = false;
@@ -186,6 +194,7 @@ recon::AebOptions aeb_options(Method m) {
   o.reuse_pattern = false;
   o.first_order = false;
   o.emission_ratio = false;
+  o.transparency_walk = false;
   switch (m) {
     case Method::aeb_thesis:
       o.leaf_precision = recon::LeafPrecision::full;
@@ -225,8 +234,8 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
     return r;
   }
   recon::BracketStats stats;
-  const recon::RectHierarchy& h = on_adaptive(m) ? *s.adaptive : *s.hierarchy;
-  if (m == Method::ftb || m == Method::ftb_first || m == Method::ftb_kd) {
+  const recon::RectHierarchy& h = on_balanced(m) ? *s.balanced : *s.hierarchy;
+  if (m == Method::ftb || m == Method::ftb_first || m == Method::ftb_balanced) {
     recon::FtbOptions o{tolerance};
     o.first_order = m == Method::ftb_first;
     r.image = recon::render_ftb(h, s.camera, g_size, g_size, o, &stats);
@@ -278,10 +287,10 @@ void BM_Render(benchmark::State& state, std::string scene_name, Method method, i
       std::move(r.image);
 }
 
-void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool adaptive) {
+void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool balanced) {
   const grid::RectVolume volume = make_volume(scene_name);
   recon::RectHierarchy::Options options;
-  options.adaptive_planes = adaptive;
+  options.adaptive_planes = !balanced;
   std::size_t bytes = 0;
   for (auto _ : state) {
     const recon::RectHierarchy h(volume, options);
@@ -333,17 +342,18 @@ void BM_Progressive(benchmark::State& state, std::string scene_name, bool resume
 void register_all() {
   const char* scenes[] = {"cloud", "bone", "density"};
   for (const char* sc : scenes)
-    for (bool adaptive : {false, true})
+    for (bool balanced : {false, true})
       benchmark::RegisterBenchmark(
-          (std::string("BM_Hierarchy/") + sc + (adaptive ? "/kd" : "")).c_str(), BM_Hierarchy,
-          std::string(sc), adaptive)
+          (std::string("BM_Hierarchy/") + sc + (balanced ? "/balanced" : "")).c_str(), BM_Hierarchy,
+          std::string(sc), balanced)
           ->Unit(benchmark::kMillisecond)
           ->UseRealTime();
   const Method methods[] = {Method::ftb,         Method::aeb_thesis,     Method::aeb_adaptive,
                             Method::aeb_cost,    Method::aeb_whole,      Method::aeb_reuse,
                             Method::aeb_zero,    Method::aeb_best,       Method::aeb_best_noreuse,
                             Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first,
-                            Method::cp,          Method::ftb_kd,         Method::aeb_best_kd};
+                            Method::cp,          Method::ftb_balanced,   Method::aeb_best_balanced,
+                            Method::aeb_nowalk};
   for (const char* sc : scenes)
     for (Method m : methods)
       for (int i = 0; i < static_cast<int>(kRelative.size()); ++i) {
@@ -355,8 +365,8 @@ void register_all() {
             ->Iterations(1);
       }
   for (Method m : {Method::ftb, Method::aeb_zero, Method::aeb_best, Method::aeb_best_noreuse,
-                   Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first, Method::ftb_kd,
-                   Method::aeb_best_kd})
+                   Method::aeb_noratio, Method::aeb_own_models, Method::ftb_first,
+                   Method::ftb_balanced, Method::aeb_best_balanced, Method::aeb_nowalk})
     benchmark::RegisterBenchmark(
         (std::string("BM_Render/cloud/") + method_name(m) + "/target1pct").c_str(), BM_Render,
         std::string("cloud"), m, -1)
@@ -384,7 +394,7 @@ void diagnose(const std::string& scene_name, Method method, double relative) {
     recon::RefinementPattern pattern;
     for (int x = 0; x < g_size; ++x) {
       const recon::BracketResult r =
-          recon::cast_aeb(on_adaptive(method) ? *s.adaptive : *s.hierarchy,
+          recon::cast_aeb(on_balanced(method) ? *s.balanced : *s.hierarchy,
                           s.camera.pixel_ray(x, y, g_size, g_size), o, nullptr,
                           o.reuse_pattern ? &pattern : nullptr);
       quadratures += static_cast<double>(r.quadratures);
@@ -455,7 +465,7 @@ int main(int argc, char** argv) {
   if (diagnose_only) {
     for (const char* sc : {"cloud", "bone"})
       for (Method m : {Method::aeb_best, Method::aeb_best_noreuse, Method::aeb_noratio,
-                       Method::aeb_own_models, Method::aeb_best_kd})
+                       Method::aeb_own_models, Method::aeb_best_balanced, Method::aeb_nowalk})
         for (double relative : {1.7, 0.01}) diagnose(sc, m, relative);
     return 0;
   }

@@ -84,8 +84,10 @@ class RectHierarchy {
     bool first_order = true;     // also store affine models of σ (LinearBound)
     bool emission_ratio = true;  // also store ε/σ ratio bounds (RatioBound), 8 bytes a node
     // The data-adaptive layout (recon/adaptive_layout.h) instead of the balanced one;
-    // implicit_levels is then unused (nodes of at most 8 cells are computed).
-    bool adaptive_planes = false;
+    // implicit_levels is then unused (nodes of at most 8 cells are computed). The default: on
+    // the AEB benchmark scenes it is 0.7× the balanced tree's time on the cloud, the same on bone
+    // and density, with 30% less memory, for a build about 2× slower (docs/results/aeb.md).
+    bool adaptive_planes = true;
     AdaptiveLayout::Options adaptive;  // the adaptive layout's knobs
   };
 

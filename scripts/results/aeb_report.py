@@ -19,24 +19,25 @@ SCENES = [
     ("density", "blobby electron density, 97×97×116 (thesis Fig. 5.26)"),
 ]
 METHODS = ["ftb", "aeb_thesis", "aeb_adaptive", "aeb_cost", "aeb_whole", "aeb_reuse", "aeb_zero",
-           "aeb_best", "aeb_best_noreuse", "aeb_noratio", "aeb_own_models", "ftb_first", "cp",
-           "ftb_kd", "aeb_best_kd"]
+           "aeb_best", "aeb_best_noreuse", "aeb_noratio", "aeb_own_models", "aeb_nowalk",
+           "ftb_first", "cp", "ftb_balanced", "aeb_best_balanced"]
 LABELS = {
     "ftb": "FTB (certified front-to-back)",
-    "aeb_thesis": "AEB as in the thesis (leaves to machine precision)",
+    "aeb_thesis": "AEB as in the thesis (balanced tree, PCB only, leaves to machine precision)",
     "aeb_adaptive": "AEB, adaptive leaves (cheaper intermediate refinement)",
     "aeb_cost": "AEB, adaptive + cost-aware selection",
     "aeb_whole": "AEB, adaptive + depth limited (nodes ≤ 4 cells whole)",
     "aeb_reuse": "AEB, adaptive + neighbour's pattern reused",
-    "aeb_zero": "AEB, kept combination without first-order bounds (the previous default)",
+    "aeb_zero": "AEB, kept combination without first-order and ratio bounds",
     "aeb_best": "AEB, kept combination (library default: first-order T, ε/σ ratio I bounds)",
     "aeb_best_noreuse": "AEB, kept combination without pattern reuse",
     "aeb_noratio": "AEB, kept combination without the ε/σ ratio intensity bounds",
     "aeb_own_models": "AEB, kept combination + σ models fitted for implicit nodes",
     "ftb_first": "FTB with the first-order transparency bounds in its termination test",
     "cp": "cp (issue 4, front-to-back per cell, δ/n)",
-    "ftb_kd": "FTB over the data-adaptive hierarchy (split planes at kinks)",
-    "aeb_best_kd": "AEB, kept combination, over the data-adaptive hierarchy",
+    "aeb_nowalk": "AEB, kept combination without the transparency walk (the previous default)",
+    "ftb_balanced": "FTB over the balanced hierarchy",
+    "aeb_best_balanced": "AEB, kept combination, over the balanced hierarchy",
 }
 
 
@@ -59,8 +60,8 @@ def load(path):
             scene, method, index = parts[1], parts[2], int(parts[3])
             runs[(scene, method, index)] = b
         elif parts[0] == "BM_Hierarchy":
-            # BM_Hierarchy/<scene>[/kd]: the balanced layout, or the data-adaptive one.
-            hierarchy[parts[1] + ("/kd" if parts[2] == "kd" else "")] = b
+            # BM_Hierarchy/<scene>[/balanced]: the default data-adaptive layout, or the balanced one.
+            hierarchy[parts[1] + ("/balanced" if parts[2] == "balanced" else "")] = b
         elif parts[0] == "BM_Progressive":
             progressive[(parts[1], parts[2])] = b
     return data, runs, hierarchy, targets, progressive
@@ -97,25 +98,26 @@ def main():
     md.append("| scene | layout | voxels | memory | bytes per voxel | build (1 thread) |")
     md.append("|---|---|---|---|---|---|")
     for scene, _ in SCENES:
-        for key, layout in [(scene, "balanced"), (scene + "/kd", "adaptive")]:
+        for key, layout in [(scene, "adaptive (default)"), (scene + "/balanced", "balanced")]:
             h = hierarchy.get(key)
             if not h:
                 continue
             md.append(f"| {scene} | {layout} | {int(h['voxels'])} | {h['bytes'] / 1e6:.2f} MB | "
                       f"{h['bytes_per_voxel']:.2f} | {cpu_ms(h):.0f} ms |")
     md.append(
-        "\nImplicit balanced k-d tree (no pointers), float bounds rounded outward, the deepest three "
-        "levels (bricks of ≤ 8 cells down to single cells) computed from the samples on demand. "
-        "Each stored node holds [min, mean, max] of σ and ε (24 bytes) and the first-order model "
-        "of σ (value, gradient, certified deviation: 20 bytes) and bounds of ε/σ (8 bytes); nodes "
-        "below the stored depths use their stored ancestor's model and ratio bounds. Without the "
-        "models and ratios it is about 6 bytes per voxel. "
+        "\nThe default layout is data-adaptive (RectHierarchy::Options::adaptive_planes, "
+        "recon/adaptive_layout.h): split planes at distinct planar kinks of σ and ε in the top "
+        "levels (the cloud's bar slab top at z = 11 and its ramps at z = 23, 25, 55, so the cloud's "
+        "interior z ∈ [25, 55] is one exactly affine node), balanced below; nodes of more than 8 "
+        "cells are stored, with 20 bytes of box and split each. The balanced layout (rows "
+        "`balanced`, methods `aeb_thesis` and `*_balanced`) is an implicit k-d tree (no pointers) "
+        "whose deepest three levels (bricks of ≤ 8 cells down to single cells) are computed from "
+        "the samples on demand. In both, each stored node holds float bounds rounded outward: "
+        "[min, mean, max] of σ and ε (24 bytes), the first-order model of σ (value, gradient, "
+        "certified deviation: 20 bytes) and bounds of ε/σ (8 bytes); computed nodes use their "
+        "stored ancestor's model and ratio bounds. "
         "The thesis's tree: 2N−1 nodes × 36 bytes = 72 bytes per voxel. (The volume itself holds "
-        "σ and ε as doubles, 16 bytes per voxel, not counted.) Rows `adaptive` (methods `*_kd`): "
-        "the data-adaptive layout (RectHierarchy::Options::adaptive_planes, "
-        "recon/adaptive_layout.h), split planes at distinct planar kinks of σ and ε in the top "
-        "levels, balanced below; the same per-node data plus 20 bytes of box and split, nodes of "
-        "more than 8 cells stored.\n")
+        "σ and ε as doubles, 16 bytes per voxel, not counted.)\n")
 
     everything = list(runs.values()) + list(targets.values()) + list(progressive.values())
     total_violations = sum(int(b["violations"]) for b in everything)
@@ -217,7 +219,7 @@ def main():
         md.append("| method | CPU ms | quadratures | refinements | splits (incl. presplits) |")
         md.append("|---|---|---|---|---|")
         for m in ["ftb", "ftb_first", "aeb_zero", "aeb_noratio", "aeb_best", "aeb_best_noreuse",
-                  "aeb_own_models", "ftb_kd", "aeb_best_kd"]:
+                  "aeb_own_models", "aeb_nowalk", "ftb_balanced", "aeb_best_balanced"]:
             b = targets.get(("cloud", m))
             if b:
                 md.append(f"| {m} | {cpu_ms(b):.0f} | {b['quadratures'] / 1e3:.1f}k | "

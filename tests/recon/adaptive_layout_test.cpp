@@ -112,7 +112,9 @@ TEST(AdaptiveLayout, CloudInteriorIsOneAffineStoredNode) {
     EXPECT_EQ(h.adaptive_layout().kink_splits() > 100, all_kinks);
   }
   // The balanced layout has no such node (its planes are at multiples of powers of two).
-  const RectHierarchy balanced(v);
+  RectHierarchy::Options balanced_options;
+  balanced_options.adaptive_planes = false;
+  const RectHierarchy balanced(v, balanced_options);
   std::vector<HierarchyNode> balanced_nodes;
   stored_nodes(balanced, balanced.root(), balanced_nodes);
   for (const HierarchyNode& n : balanced_nodes) {

@@ -228,15 +228,18 @@ BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
 }
 
 // The random cases of the step-by-step tests: 60 volumes from `make_volume`, each with a
-// hierarchy of random implicit depth and one ray of every kind at a random tolerance.
+// hierarchy (balanced of random implicit depth on even trials, data-adaptive on odd ones) and one
+// ray of every kind at a random tolerance.
 template <class MakeVolume, class Body>
 void for_each_case(std::mt19937& rng, MakeVolume make_volume, Body body) {
   const RayKind kinds[] = {RayKind::through, RayKind::axis_aligned, RayKind::in_plane,
                            RayKind::inside, RayKind::missing};
   for (int trial = 0; trial < 60; ++trial) {
     const grid::RectVolume v = make_volume(rng);
+    // Both layouts: the balanced one (at a random implicit depth) and the data-adaptive one.
     RectHierarchy::Options options;
     options.implicit_levels = static_cast<int>(rng() % 4);
+    options.adaptive_planes = trial % 2 == 1;
     const RectHierarchy h(v, options);
     for (const RayKind kind : kinds) {
       const render::Ray ray = random_ray(rng, v, kind);
