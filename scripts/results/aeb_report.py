@@ -193,7 +193,8 @@ def main():
     exact = []
     if ("cloud", "ftb") in targets:
         f = cpu_ms(targets[("cloud", "ftb")])
-        for m in ["aeb_zero", "aeb_noratio", "aeb_best", "aeb_best_noreuse", "aeb_own_models"]:
+        for m in ["aeb_zero", "aeb_noratio", "aeb_nowalk", "aeb_best", "aeb_best_noreuse",
+                  "aeb_own_models", "aeb_best_balanced"]:
             if ("cloud", m) in targets:
                 exact.append((m, f / cpu_ms(targets[("cloud", m)])))
     if exact:
@@ -201,8 +202,9 @@ def main():
                   ", ".join(f"{r:.2f}× ({m})" for m, r in exact) + "; on the ladder " +
                   ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
                   (" — **met**" if dict(exact).get("aeb_best", 0) >= 10 else " — **not met**") +
-                  " (aeb_zero: without first-order and ratio bounds; aeb_noratio: the previous "
-                  "default)")
+                  " (aeb_zero: without first-order and ratio bounds; aeb_nowalk: without the "
+                  "transparency walk, the previous default; aeb_best_balanced: on the balanced "
+                  "hierarchy)")
     else:
         md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB/AEB = " +
                   ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
