@@ -31,7 +31,7 @@ constexpr double kMachineFloor = 0x1p-44;
 // leaf is integrated a handful of times at most.
 constexpr double kRevisitFactor = 16;
 // The transparency walk looks at stored nodes every kWalkEvery-th depth (see transparency_walk).
-constexpr int kWalkEvery = 2;
+constexpr int kWalkEvery = 3;
 // Rays of a row that skip the mixed walk after it failed on their left neighbour.
 constexpr int kMixedWalkWait = 7;
 // A segment of several classes is walked only if its error estimate exceeds this many δ.
