@@ -392,13 +392,23 @@ class Geometry {
                    next_up(b.sigma.upper * length * (1 + 0x1p-50)), b.sigma.mean * length};
               done = true;
               exact = false;
-            } else if (first_order_) {  // or its affine model is
-              const LinearBound lb = h_.linear_sigma(seg.node);
-              if (lb.valid && 2 * lb.deviation * length <= piece_budget) {
-                d = affine_depth(seg, lb);
-                done = d.upper - d.lower <= piece_budget;
-                if (done) exact = false;
+            } else if (first_order_) {
+              // Or its multilinear model is (the hierarchy stores one for some layouts; it fits
+              // whatever the affine one fits), else its affine model.
+              const MultilinearBound mb = h_.multilinear_sigma(seg.node);
+              if (mb.valid) {
+                if (2 * mb.deviation * length <= piece_budget) {
+                  d = multilinear_depth(seg, mb);
+                  done = d.upper - d.lower <= piece_budget;
+                }
+              } else {
+                const LinearBound lb = h_.linear_sigma(seg.node);
+                if (lb.valid && 2 * lb.deviation * length <= piece_budget) {
+                  d = affine_depth(seg, lb);
+                  done = d.upper - d.lower <= piece_budget;
+                }
               }
+              if (done) exact = false;
             }
           }
         }
@@ -463,6 +473,56 @@ class Geometry {
     flush();
     out = total;
     return true;
+  }
+
+  // τ ∈ L·(mean ± ρ') for the node's multilinear model m of deviation ρ (RectHierarchy::
+  // multilinear_sigma): along the ideal line m is a cubic in t, so Simpson's rule on its values at
+  // t0, the midpoint and t1 is its exact mean. ρ' adds what moves the certified path's value from
+  // that, as in affine_depth: the pieces' points and the three evaluation points lie within
+  // `pos` of the ideal line per coordinate, where m's slope along an axis is at most its largest
+  // corner difference along that axis over the box's extent (2·G·pos for both), and the
+  // evaluations' rounding (a few dozen operations on magnitudes up to Σ|corner|: 2^-44 of it).
+  DepthBound multilinear_depth(const Segment& s, const MultilinearBound& m) const {
+    constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
+    const double length = s.t1 - s.t0;
+    const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
+    const double length_hi = next_up(length * (1 + kLengthMargin));
+    const double pos =
+        0x1p-44 * (1 + line_.g0.cwiseAbs().maxCoeff() +
+                   std::max(std::fabs(s.t0), std::fabs(s.t1)) * line_.dg.cwiseAbs().maxCoeff());
+    std::array<double, 3> extent{};
+    for (int a = 0; a < 3; ++a) extent[a] = m.box.hi[a] - m.box.lo[a];
+    const auto at = [&](double t) {
+      double u[3];
+      for (int a = 0; a < 3; ++a) u[a] = (line_.g0[a] + t * line_.dg[a] - m.box.lo[a]) / extent[a];
+      double value = 0;
+      for (int corner = 0; corner < 8; ++corner) {
+        double w = m.corner[static_cast<std::size_t>(corner)];
+        for (int a = 0; a < 3; ++a) w *= (corner >> a) & 1 ? u[a] : 1 - u[a];
+        value += w;
+      }
+      return value;
+    };
+    const double mean = (at(s.t0) + 4 * at(0.5 * (s.t0 + s.t1)) + at(s.t1)) / 6;
+    double magnitude = 0, slope = 0;
+    for (double c : m.corner) magnitude += std::fabs(c);
+    for (int a = 0; a < 3; ++a) {
+      double largest = 0;
+      for (int corner = 0; corner < 8; ++corner)
+        if (!((corner >> a) & 1))
+          largest =
+              std::max(largest, std::fabs(m.corner[static_cast<std::size_t>(corner | (1 << a))] -
+                                          m.corner[static_cast<std::size_t>(corner)]));
+      slope += largest / extent[a];
+    }
+    const double rho =
+        next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude));
+    const double low = render::next_down(mean - rho);
+    DepthBound d;
+    d.lower = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
+    d.upper = next_up(next_up(mean + rho) * length_hi);
+    d.estimate = std::max(0.0, mean) * length;
+    return d;
   }
 
   // A run's composite from its class and the bounds of its summed optical depth.

@@ -19,6 +19,7 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
   has_linear_ = options.first_order;
   has_ratio_ = options.emission_ratio;
   if (has_linear_ || has_ratio_) extra_.resize(count);
+  if (adaptive_ && options.first_order && options.multilinear) multilinear_.resize(count);
   if (adaptive_)
     build_adaptive(options.parallel);
   else
@@ -27,6 +28,7 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
 
 std::size_t RectHierarchy::memory_bytes() const {
   return stored_.capacity() * sizeof(StoredFieldBounds) + extra_.capacity() * sizeof(StoredExtra) +
+         multilinear_.capacity() * sizeof(StoredMultilinear) +
          (adaptive_ ? adaptive_layout_.memory_bytes() : layout_.memory_bytes()) + sizeof(*this);
 }
 
@@ -255,7 +257,91 @@ void RectHierarchy::build_adaptive(bool parallel) {
     stored_[slot] = StoredFieldBounds::quantise(f);
     if (has_ratio_) extra_[slot].ratio = ratio;
     if (has_linear_) extra_[slot].linear = linear_from_samples(b);
+    if (!multilinear_.empty()) multilinear_[slot] = multilinear_from_samples(b);
   });
+}
+
+MultilinearBound RectHierarchy::multilinear_sigma(const HierarchyNode& node) const {
+  MultilinearBound out;
+  if (multilinear_.empty() || !is_stored(node)) return out;
+  const std::size_t slot = adaptive_layout_.storage_index(node);
+  const StoredMultilinear& m = multilinear_[slot];
+  out.valid = true;
+  out.box = adaptive_layout_.stored_box(slot);
+  for (int c = 0; c < 8; ++c) out.corner[static_cast<std::size_t>(c)] = m.corner[c];
+  out.deviation = m.deviation;
+  return out;
+}
+
+RectHierarchy::StoredMultilinear RectHierarchy::multilinear_from_samples(const CellBox& b) const {
+  const grid::RectVolume& v = *volume_;
+  const std::vector<double>& sigma = v.sigma_values();
+  std::array<double, 3> c{}, n{}, half{};
+  for (int a = 0; a < 3; ++a) {
+    c[a] = 0.5 * (b.lo[a] + b.hi[a]);
+    n[a] = b.hi[a] - b.lo[a] + 1;  // samples along the axis, >= 2
+    half[a] = 0.5 * (b.hi[a] - b.lo[a]);
+  }
+  // Least squares on a full tensor grid of samples with the basis X^a·Y^b·Z^c (a, b, c ∈ {0, 1},
+  // X = x − centre): the basis is orthogonal there, so each coefficient is Σ s·φ / Σ φ² (the fit
+  // only needs to be good; the deviation below is what is certified).
+  std::array<double, 8> sum{};
+  for (int k = b.lo[2]; k <= b.hi[2]; ++k)
+    for (int j = b.lo[1]; j <= b.hi[1]; ++j)
+      for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
+        const double s = sigma[v.index(i, j, k)];
+        const double x = i - c[0], y = j - c[1], z = k - c[2];
+        sum[0] += s;
+        sum[1] += x * s;
+        sum[2] += y * s;
+        sum[3] += x * y * s;
+        sum[4] += z * s;
+        sum[5] += x * z * s;
+        sum[6] += y * z * s;
+        sum[7] += x * y * z * s;
+      }
+  const auto second_moment = [&](int a) { return n[a] * (n[a] * n[a] - 1) / 12; };
+  std::array<double, 8> coefficient{};
+  for (int t = 0; t < 8; ++t) {
+    double norm = 1;
+    for (int a = 0; a < 3; ++a) norm *= (t >> a) & 1 ? second_moment(a) : n[a];
+    coefficient[static_cast<std::size_t>(t)] = sum[static_cast<std::size_t>(t)] / norm;
+  }
+  // The model's values at the box corners (X = ±half), stored as floats.
+  StoredMultilinear m{};
+  for (int corner = 0; corner < 8; ++corner) {
+    double value = 0;
+    for (int t = 0; t < 8; ++t) {
+      double phi = coefficient[static_cast<std::size_t>(t)];
+      for (int a = 0; a < 3; ++a)
+        if ((t >> a) & 1) phi *= (corner >> a) & 1 ? half[a] : -half[a];
+      value += phi;
+    }
+    m.corner[corner] = static_cast<float>(value);
+  }
+  // The deviation of the float model, evaluated in double as its users do (trilinear weights
+  // from u = (x − lo)/(hi − lo)): a few dozen roundings of magnitudes up to Σ|corner| and |s|;
+  // 2^-46 of their sum covers them with room.
+  double magnitude = 0;
+  for (float f : m.corner) magnitude += std::fabs(static_cast<double>(f));
+  double deviation = 0;
+  for (int k = b.lo[2]; k <= b.hi[2]; ++k)
+    for (int j = b.lo[1]; j <= b.hi[1]; ++j)
+      for (int i = b.lo[0]; i <= b.hi[0]; ++i) {
+        const double s = sigma[v.index(i, j, k)];
+        const double u[3] = {(i - b.lo[0]) / (2 * half[0]), (j - b.lo[1]) / (2 * half[1]),
+                             (k - b.lo[2]) / (2 * half[2])};
+        double model = 0;
+        for (int corner = 0; corner < 8; ++corner) {
+          double w = m.corner[corner];
+          for (int a = 0; a < 3; ++a) w *= (corner >> a) & 1 ? u[a] : 1 - u[a];
+          model += w;
+        }
+        deviation =
+            std::max(deviation, std::fabs(s - model) + 0x1p-46 * (magnitude + std::fabs(s)));
+      }
+  m.deviation = render::float_up(render::next_up(deviation));
+  return m;
 }
 
 }  // namespace echo4d::recon

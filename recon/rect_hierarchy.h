@@ -34,6 +34,15 @@
 // stored depths use their deepest stored ancestor's model, valid in every sub-box (or, asked
 // with their box, fit their own from their samples).
 //
+// Multilinear bounds of σ (beyond the thesis; Options::multilinear, adaptive layout only): every
+// stored node also keeps the trilinear interpolant m over its whole box of 8 corner values,
+// fitted to its samples by least squares, and a certified deviation |σ − m| <= ρ in the box
+// (m restricted to a cell is trilinear, so σ − m is the cell's trilinear interpolant of the
+// sample differences and its extremes are at samples). A field bilinear across a box (the
+// cloud's soft faces: a linear density times a ramp) is fitted exactly, where no affine model
+// fits. 36 bytes a stored node (about 4.6 bytes per voxel on the AEB scenes); AEB's
+// transparency walk integrates it exactly along a chord (a cubic).
+//
 // Emission ratio bounds (beyond the thesis; Options::emission_ratio, RatioBound): every stored
 // node also keeps float bounds of ε/σ over its samples, which bound ε between multiples of σ at
 // every point of its box; two more floats (52 bytes a node, about 13 bytes per voxel).
@@ -71,6 +80,16 @@ struct LinearBound {
 // intensity of any piece of path in the box obeys lower·(1 − T) <= I <= upper·(1 − T), since
 // ∫σ e^{−τ} = 1 − T (albedo-type bound: the intensity of a node of any length stays below
 // `upper`, where PCB's grows with the length when σ can be 0).
+// |σ(p) − m(p)| <= deviation at every point p of `box` (grid coordinates), m the trilinear
+// interpolant over the whole box of `corner` (box corner i + 2j + 4k takes x from hi if i, y from
+// hi if j, z from hi if k), including the rounding of the stored floats.
+struct MultilinearBound {
+  bool valid = false;  // false: no model (not stored for this node, or Options::multilinear off)
+  CellBox box;
+  std::array<double, 8> corner{};
+  double deviation = 0;
+};
+
 struct RatioBound {
   double lower = 0;
   double upper = std::numeric_limits<double>::infinity();
@@ -83,6 +102,11 @@ class RectHierarchy {
     bool parallel = true;        // OpenMP build; the result is identical either way
     bool first_order = true;     // also store affine models of σ (LinearBound)
     bool emission_ratio = true;  // also store ε/σ ratio bounds (RatioBound), 8 bytes a node
+    // With adaptive_planes and first_order: also store multilinear models of σ
+    // (MultilinearBound), 36 bytes a
+    // stored node (the balanced layout stores twice the nodes, which would pass 16 bytes a
+    // voxel).
+    bool multilinear = true;
     // The data-adaptive layout (recon/adaptive_layout.h) instead of the balanced one;
     // implicit_levels is then unused (nodes of at most 8 cells are computed). The default: on
     // the AEB benchmark scenes it is 0.7× the balanced tree's time on the cloud, the same on bone
@@ -137,6 +161,9 @@ class RectHierarchy {
   // bends inside the stored ancestor (a kink) but is nearly affine over the small node.
   // `node_box` must be box(node).
   LinearBound linear_sigma(const HierarchyNode& node, const CellBox& node_box) const;
+  // The multilinear bound of σ of a stored node (invalid for computed nodes, or when none are
+  // stored).
+  MultilinearBound multilinear_sigma(const HierarchyNode& node) const;
 
   // How a node divides: along `axis` at grid plane `plane` (a sample index) into the child below
   // (`low`, cells < plane) and above (`high`). Near the volume's far faces one child can be
@@ -170,6 +197,11 @@ class RectHierarchy {
   // `ratio` (if non-null) gets the box's ratio bounds in the same pass.
   FieldBounds bounds_from_samples(const CellBox& box, StoredRatio* ratio) const;
   StoredLinear linear_from_samples(const CellBox& box) const;
+  struct StoredMultilinear {
+    float corner[8];
+    float deviation;  // rounded up, covers the float model's evaluation
+  };
+  StoredMultilinear multilinear_from_samples(const CellBox& box) const;
   void build(bool parallel);
   void build_adaptive(bool parallel);
   // The slot of a stored node (requires is_stored(node)).
@@ -192,6 +224,7 @@ class RectHierarchy {
     StoredRatio ratio;
   };
   std::vector<StoredExtra> extra_;
+  std::vector<StoredMultilinear> multilinear_;  // parallel to stored_ (adaptive, if on)
   bool has_linear_ = false;
   bool has_ratio_ = false;
 };

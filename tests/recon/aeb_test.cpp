@@ -407,9 +407,10 @@ TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
 }
 
 // Where the transparency walk applies: slabs (along a random axis) that are empty, absorb
-// without emitting (σ affine, with a kink or noise in some), emit with a constant albedo
-// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), or emit
-// with a noisy albedo (the walk must not apply there: the ratio bounds are wide).
+// without emitting (σ affine, with a kink, a bilinear term or noise in some), emit with a constant
+// albedo
+// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), or
+// emit with a noisy albedo (the walk must not apply there: the ratio bounds are wide).
 grid::RectVolume walk_volume(std::mt19937& rng) {
   const std::array<int, 3> dims{3 + static_cast<int>(rng() % 12), 3 + static_cast<int>(rng() % 12),
                                 3 + static_cast<int>(rng() % 12)};
@@ -422,6 +423,9 @@ grid::RectVolume walk_volume(std::mt19937& rng) {
   const double base = g.cwiseAbs().dot(Eigen::Vector3d(dims[0], dims[1], dims[2]));
   const double kink_at = uniform(rng, 0, dims[(axis + 1) % 3]);
   const double noise = rng() % 2 ? 0 : std::pow(10.0, uniform(rng, -6, -2));
+  // In half the volumes a bilinear term across two axes (the cloud's soft faces: a ramp times a
+  // gradient), which only a multilinear model fits.
+  const double bilinear = rng() % 2 ? 0 : uniform(rng, 0.05, 0.5);
   std::vector<int> slab_type(static_cast<std::size_t>(dims[axis]));
   std::vector<double> albedo(slab_type.size());
   for (std::size_t n = 0; n < slab_type.size();) {  // runs of 1–4 samples of one type
@@ -439,7 +443,8 @@ grid::RectVolume walk_volume(std::mt19937& rng) {
         const std::size_t slab = static_cast<std::size_t>(p[axis]);
         const double kink = std::max(0.0, p[(axis + 1) % 3] - kink_at);
         const double sigma = density / (1 + base) *
-                             (base + g.dot(Eigen::Vector3d(i, j, k)) + 2 * kink) *
+                             (base + g.dot(Eigen::Vector3d(i, j, k)) + 2 * kink +
+                              bilinear * p[axis] * p[(axis + 2) % 3]) *
                              (1 + noise * uniform(rng, -1, 1));
         switch (slab_type[slab]) {
           case 0:

@@ -362,6 +362,71 @@ std::pair<long double, long double> interpolate(const grid::RectVolume& v,
   return {sigma, emission};
 }
 
+// The multilinear bounds (adaptive layout, stored nodes) against the interpolant in long double
+// at dense points of each stored node's box, on rough, kinked, near-affine and bilinear fields
+// (σ = a + b·x·z + noise: the cloud's soft faces); on an exactly bilinear field the root's model
+// is exact to rounding, where the affine one is not.
+TEST_P(RectHierarchyLayouts, MultilinearBoundsHoldAtDenselySampledPoints) {
+  std::mt19937 rng(kSeed + 11);
+  int checked = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const double noise = trial % 4 == 0 ? 0 : std::pow(10.0, uniform(rng, -6, -1));
+    grid::RectVolume v = trial % 5 == 4   ? random_volume(rng, 12)
+                         : trial % 5 == 3 ? kinked_volume(rng, 12)
+                                          : near_affine_volume(rng, 12, noise);
+    const bool bilinear = trial % 5 < 2;
+    if (bilinear) {  // σ = base + g·p + b·x·z (times the noise), no kink
+      const Eigen::Vector3d g(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      const double b = uniform(rng, 0.01, 0.3), base = 1 + g.cwiseAbs().sum() * 12;
+      for (int k = 0; k < v.dims()[2]; ++k)
+        for (int j = 0; j < v.dims()[1]; ++j)
+          for (int i = 0; i < v.dims()[0]; ++i)
+            v.set(i, j, k,
+                  (base + g.dot(Eigen::Vector3d(i, j, k)) + b * i * k) *
+                      (1 + noise * uniform(rng, -1, 1)),
+                  v.emission(i, j, k));
+    }
+    const RectHierarchy h(v, options());
+    const std::string where = "seed " + std::to_string(kSeed + 11) + " trial " +
+                              std::to_string(trial) + replay("MultilinearBounds*");
+    std::vector<HierarchyNode> nodes;
+    all_nodes(h, h.root(), nodes);
+    for (const HierarchyNode& n : nodes) {
+      const MultilinearBound m = h.multilinear_sigma(n);
+      // Stored for the adaptive layout's stored nodes only.
+      ASSERT_EQ(m.valid, GetParam() && h.is_stored(n)) << describe(n, h.box(n)) << " " << where;
+      if (!m.valid) continue;
+      const CellBox b = h.box(n);
+      ASSERT_TRUE(b.lo == m.box.lo && b.hi == m.box.hi) << describe(n, b) << " " << where;
+      ASSERT_GE(m.deviation, 0) << where;
+      for (int p = 0; p < 60; ++p) {
+        const Eigen::Vector3d g = box_point(rng, b, p);
+        const long double sigma = interpolate(v, g).first;
+        long double model = 0;
+        for (int corner = 0; corner < 8; ++corner) {
+          long double w = m.corner[static_cast<std::size_t>(corner)];
+          for (int a = 0; a < 3; ++a) {
+            const long double u = (static_cast<long double>(g[a]) - b.lo[a]) / (b.hi[a] - b.lo[a]);
+            w *= (corner >> a) & 1 ? u : 1 - u;
+          }
+          model += w;
+        }
+        ASSERT_LE(std::fabs(sigma - model), static_cast<long double>(m.deviation))
+            << describe(n, b) << " at " << g.transpose() << " " << where;
+        ++checked;
+      }
+      if (bilinear && noise == 0 && n.depth == 0) {
+        double sigma_max = 0;
+        for (double x : v.sigma_values()) sigma_max = std::max(sigma_max, x);
+        EXPECT_LE(m.deviation, 1e-6 * sigma_max) << "bilinear field not fitted " << where;
+      }
+    }
+  }
+  if (GetParam()) {
+    EXPECT_GT(checked, 10000);
+  }
+}
+
 // lower·σ <= ε <= upper·σ at dense random points (corners, faces, interior) of every node's box,
 // stored or inheriting its stored ancestor's bounds, in long double with no slack; and tight:
 // with ε = k·σ exactly (no noise, no odd samples) the bounds are k up to float rounding.
