@@ -213,15 +213,8 @@ class Geometry {
 
   // τ ∈ L·(a(m) ± ρ') for the node's affine model a of deviation ρ (see tighten_transparency).
   DepthBound affine_depth(const Segment& s, const LinearBound& lb) const {
-    constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
-    const double length = s.t1 - s.t0;
-    const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
-    const double length_hi = next_up(length * (1 + kLengthMargin));
     const double t_mid = 0.5 * (s.t0 + s.t1);
-    // Generous: 2^8 times the rounding of g0 + t·dg and of the plane crossings.
-    const double pos =
-        0x1p-44 * (1 + line_.g0.cwiseAbs().maxCoeff() +
-                   std::max(std::fabs(s.t0), std::fabs(s.t1)) * line_.dg.cwiseAbs().maxCoeff());
+    const double pos = position_error(s);
     double model = lb.value, evaluated = std::fabs(lb.value), node_magnitude = std::fabs(lb.value);
     double gradient_sum = 0;
     for (int a = 0; a < 3; ++a) {
@@ -236,11 +229,27 @@ class Geometry {
     // The model's spread over the node weights the pieces' relative length errors.
     const double rho = next_up(next_up(lb.deviation + gradient_sum * pos + 0x1p-48 * evaluated +
                                        0x1p-50 * (node_magnitude + lb.deviation)));
-    const double low = render::next_down(model - rho);
+    return depth_from_mean(s, model, rho);
+  }
+
+  // Generous: 2^8 times the rounding of g0 + t·dg and of the plane crossings, per coordinate.
+  double position_error(const Segment& s) const {
+    return 0x1p-44 * (1 + line_.g0.cwiseAbs().maxCoeff() +
+                      std::max(std::fabs(s.t0), std::fabs(s.t1)) * line_.dg.cwiseAbs().maxCoeff());
+  }
+
+  // τ ∈ L·(mean ± ρ) rounded outward, L within constant_bounds's length margin of the pieces'
+  // total length (ρ covers every error of the mean value along the certified path).
+  static DepthBound depth_from_mean(const Segment& s, double mean, double rho) {
+    constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
+    const double length = s.t1 - s.t0;
+    const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
+    const double length_hi = next_up(length * (1 + kLengthMargin));
+    const double low = render::next_down(mean - rho);
     DepthBound d;
     d.lower = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
-    d.upper = next_up(next_up(model + rho) * length_hi);
-    d.estimate = std::max(0.0, model) * length;
+    d.upper = next_up(next_up(mean + rho) * length_hi);
+    d.estimate = std::max(0.0, mean) * length;
     return d;
   }
 
@@ -481,15 +490,10 @@ class Geometry {
   // that, as in affine_depth: the pieces' points and the three evaluation points lie within
   // `pos` of the ideal line per coordinate, where m's slope along an axis is at most its largest
   // corner difference along that axis over the box's extent (2·G·pos for both), and the
-  // evaluations' rounding (a few dozen operations on magnitudes up to Σ|corner|: 2^-44 of it).
+  // evaluations' rounding (a few dozen operations on magnitudes up to Σ|corner|: 2^-44 of it),
+  // and the pieces' length errors.
   DepthBound multilinear_depth(const Segment& s, const MultilinearBound& m) const {
-    constexpr double kLengthMargin = 0x1p-50;  // as constant_bounds
-    const double length = s.t1 - s.t0;
-    const double length_lo = std::max(0.0, render::next_down(length * (1 - kLengthMargin)));
-    const double length_hi = next_up(length * (1 + kLengthMargin));
-    const double pos =
-        0x1p-44 * (1 + line_.g0.cwiseAbs().maxCoeff() +
-                   std::max(std::fabs(s.t0), std::fabs(s.t1)) * line_.dg.cwiseAbs().maxCoeff());
+    const double pos = position_error(s);
     std::array<double, 3> extent{};
     for (int a = 0; a < 3; ++a) extent[a] = m.box.hi[a] - m.box.lo[a];
     const auto at = [&](double t) {
@@ -515,14 +519,14 @@ class Geometry {
                                           m.corner[static_cast<std::size_t>(corner)]));
       slope += largest / extent[a];
     }
+    // As in affine_depth, the pieces' relative length errors weigh m's largest value in the
+    // box (at most its largest corner: inside, m is a convex combination of the corners).
+    double largest_value = 0;
+    for (double c : m.corner) largest_value = std::max(largest_value, std::fabs(c));
     const double rho =
-        next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude));
-    const double low = render::next_down(mean - rho);
-    DepthBound d;
-    d.lower = low > 0 ? std::max(0.0, render::next_down(low * length_lo)) : 0.0;
-    d.upper = next_up(next_up(mean + rho) * length_hi);
-    d.estimate = std::max(0.0, mean) * length;
-    return d;
+        next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude +
+                        0x1p-50 * (largest_value + m.deviation)));
+    return depth_from_mean(s, mean, rho);
   }
 
   // A run's composite from its class and the bounds of its summed optical depth.
