@@ -339,6 +339,42 @@ class Geometry {
       tau_lo = tau_hi = tau_estimate = 0;
       run_pieces = 0;
     };
+    const auto add_piece = [&](const WalkClass& cls, const DepthBound& d) {
+      // A piece of another class ends the run (ratio runs merge while their hull stays tight).
+      const bool joins = run_pieces > 0 && run.dark == cls.dark &&
+                         (run.dark || tight({std::min(run.ratio.lower, cls.ratio.lower),
+                                             std::max(run.ratio.upper, cls.ratio.upper)}));
+      if (!joins) {
+        flush();
+        run = cls;
+      } else if (!run.dark) {
+        run.ratio = {std::min(run.ratio.lower, cls.ratio.lower),
+                     std::max(run.ratio.upper, cls.ratio.upper)};
+      }
+      ++pieces;
+      ++run_pieces;
+      tau_lo += d.lower;
+      tau_hi += d.upper;
+      tau_estimate += d.estimate;
+    };
+    // The piece [t0, t1] of the ray in cell c, its end points clamped into the cell (as
+    // integrate_cell): false if the cell has no class (then the walk gives up).
+    const auto cell_piece = [&](const std::array<int, 3>& c, double t0, double t1, WalkClass& cls) {
+      const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
+      if (!cls.known) {
+        cls = cell_class(values);
+        if (!cls.known) return false;
+      }
+      bool zero = true;
+      for (double v : values.sigma) zero = zero && v == 0;
+      if (zero) return true;  // τ = 0 exactly (and ε = 0 by the class)
+      const Eigen::Vector3d corner(c[0], c[1], c[2]);
+      const Eigen::Vector3d from = (line_.g0 + t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+      const Eigen::Vector3d to = (line_.g0 + t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
+      const render::Interval tau = render::segment_optical_depth(values, from, to, t1 - t0);
+      add_piece(cls, {tau.lo(), tau.hi(), 0.5 * (tau.lo() + tau.hi())});
+      return true;
+    };
     while (!stack.empty()) {
       Entry top = stack.back();
       stack.pop_back();
@@ -353,25 +389,23 @@ class Geometry {
         DepthBound d;
         bool done = false;
         if (seg.box.is_cell()) {
-          const std::array<int, 3>& c = seg.box.lo;
-          const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
-          if (!top.cls.known) {
-            top.cls = cell_class(values);
-            if (!top.cls.known) return false;
-          }
-          bool zero = true;
-          for (double v : values.sigma) zero = zero && v == 0;
-          if (zero) break;  // τ = 0 exactly (and ε = 0 by the class)
-          const Eigen::Vector3d corner(c[0], c[1], c[2]);
-          const Eigen::Vector3d from =
-              (line_.g0 + seg.t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
-          const Eigen::Vector3d to =
-              (line_.g0 + seg.t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
-          const render::Interval tau = render::segment_optical_depth(values, from, to, length);
-          d = {tau.lo(), tau.hi(), 0.5 * (tau.lo() + tau.hi())};
-          done = true;
-        } else if (h_.is_stored(seg.node) &&
-                   (seg.node.depth % kWalkEvery == 0 || seg.node.depth == h_.stored_depths() - 1)) {
+          if (!cell_piece(seg.box.lo, seg.t0, seg.t1, top.cls)) return false;
+          break;
+        }
+        if (!h_.is_stored(seg.node)) {
+          // A computed node (at most a brick): nothing below it is looked at but its cells, so
+          // walk them in ray order directly (a DDA over the box, the same plane crossings as
+          // the descent computes) instead of descending the sub-tree for each.
+          // Each cell starts from the node's class (a class a cell finds is its own).
+          if (!cells_in_ray_order(seg, [&](const std::array<int, 3>& c, double t0, double t1) {
+                WalkClass cls = top.cls;
+                return cell_piece(c, t0, t1, cls);
+              }))
+            return false;
+          break;
+        }
+        if (h_.is_stored(seg.node) &&
+            (seg.node.depth % kWalkEvery == 0 || seg.node.depth == h_.stored_depths() - 1)) {
           const FieldBounds b = h_.bounds(seg.node, seg.box);
           if (!top.cls.known) {
             if (b.emission.upper == 0) {
@@ -422,23 +456,7 @@ class Geometry {
           }
         }
         if (done) {
-          // A piece of another class ends the run (ratio runs merge while their hull stays
-          // tight).
-          const bool joins = run_pieces > 0 && run.dark == top.cls.dark &&
-                             (run.dark || tight({std::min(run.ratio.lower, top.cls.ratio.lower),
-                                                 std::max(run.ratio.upper, top.cls.ratio.upper)}));
-          if (!joins) {
-            flush();
-            run = top.cls;
-          } else if (!run.dark) {
-            run.ratio = {std::min(run.ratio.lower, top.cls.ratio.lower),
-                         std::max(run.ratio.upper, top.cls.ratio.upper)};
-          }
-          ++pieces;
-          ++run_pieces;
-          tau_lo += d.lower;
-          tau_hi += d.upper;
-          tau_estimate += d.estimate;
+          add_piece(top.cls, d);
           break;
         }
         // One level down, in place (as step(), without building both children's boxes): into
@@ -527,6 +545,50 @@ class Geometry {
         next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude +
                         0x1p-50 * (largest_value + m.deviation)));
     return depth_from_mean(s, mean, rho);
+  }
+
+  // Calls piece(cell, t0, t1) for the cells of s.box that s crosses, front to back, cut at the
+  // cells' planes by the same computed crossings (plane − g0)/dg as the descent (step) uses;
+  // stops early (returning false) when piece does.
+  template <class Piece>
+  bool cells_in_ray_order(const Segment& s, Piece&& piece) const {
+    std::array<int, 3> c{}, step{};
+    std::array<double, 3> t_next{};
+    const auto crossing = [&](int a) {
+      if (line_.dg[a] == 0) return kInf;
+      const int plane = step[a] > 0 ? c[a] + 1 : c[a];
+      // The box's own faces end the segment (it lies in the box).
+      if (plane <= s.box.lo[a] || plane >= s.box.hi[a]) return kInf;
+      return (plane - line_.g0[a]) / line_.dg[a];
+    };
+    for (int a = 0; a < 3; ++a) {
+      step[a] = line_.dg[a] > 0 ? 1 : -1;
+      // The cell holding the segment's start: as the descent decides, a crossing at or before
+      // t0 puts the start behind that plane.
+      c[a] = step[a] > 0 ? s.box.lo[a] : s.box.hi[a] - 1;
+      if (line_.dg[a] == 0) {
+        c[a] = std::clamp(static_cast<int>(std::floor(line_.g0[a])), s.box.lo[a], s.box.hi[a] - 1);
+        continue;
+      }
+      for (;;) {
+        const double t = crossing(a);
+        if (!(t <= s.t0)) break;
+        c[a] += step[a];
+      }
+    }
+    for (int a = 0; a < 3; ++a) t_next[a] = crossing(a);
+    double t = s.t0;
+    for (;;) {
+      const double exit = std::min({s.t1, t_next[0], t_next[1], t_next[2]});
+      if (exit > t && !piece(c, t, exit)) return false;
+      if (!(exit < s.t1)) return true;
+      for (int a = 0; a < 3; ++a)
+        if (t_next[a] == exit) {
+          c[a] += step[a];
+          t_next[a] = crossing(a);
+        }
+      t = exit;
+    }
   }
 
   // A run's composite from its class and the bounds of its summed optical depth.
