@@ -49,6 +49,13 @@
 //   segment, where PCB's grows as ε_max·L when σ can be 0 in the node (the cloud's grid bars:
 //   ε = σ, so r = 1). Applied to segments above the bottom only, and only where the field
 //   bounds leave room for it to tighten.
+// - transparency_walk: a segment that emits nothing, or whose ε/σ bounds pin one albedo, is
+//   refined in one step by walking its pieces (cut at its descendants' planes, as refinement
+//   would) down to nodes whose σ is constant, exactly affine or multilinear, or narrow enough for
+//   its share of δ, or to cells (exact τ of the cubic; a computed node's cells in ray order):
+//   T = e^{−Στ} per run of one class and I from the ratio bounds, no quadrature. Once per ray,
+//   where the error is well above δ, it is tried on a segment of several classes, classifying
+//   the pieces on the way down (and giving up where a cell has no class).
 #pragma once
 
 #include <algorithm>
