@@ -14,9 +14,9 @@
 //                   splits, quadratures, evaluations, final leaves, span-tree depth) of
 //                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%, and
 //                   aeb_best on the balanced hierarchy (aeb_best_balanced).
-// Methods run on the default, data-adaptive hierarchy (RectHierarchy::Options::adaptive_planes,
+// Methods run on the data-adaptive hierarchy (RectHierarchy::Options::adaptive_planes,
 // recon/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on the
-// balanced implicit k-d layout (recon/hierarchy_layout.h).
+// balanced implicit k-d layout (recon/hierarchy_layout.h, the library's default).
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -80,7 +80,11 @@ Scene& scene(const std::string& name) {
   Scene& s = *slot;
   s.name = name;
   s.volume = make_volume(name);
-  s.hierarchy = std::make_unique<recon::RectHierarchy>(s.volume);
+  // Built once and rendered many times (as issue 5 sets it up): the data-adaptive layout, the
+  // one for that use (the library's default, the balanced layout, builds faster).
+  recon::RectHierarchy::Options adaptive;
+  adaptive.adaptive_planes = true;
+  s.hierarchy = std::make_unique<recon::RectHierarchy>(s.volume, adaptive);
   recon::RectHierarchy::Options balanced;
   balanced.adaptive_planes = false;
   s.balanced = std::make_unique<recon::RectHierarchy>(s.volume, balanced);

@@ -108,10 +108,12 @@ class RectHierarchy {
     // voxel).
     bool multilinear = true;
     // The data-adaptive layout (recon/adaptive_layout.h) instead of the balanced one;
-    // implicit_levels is then unused (nodes of at most 8 cells are computed). The default: on
-    // the AEB benchmark scenes it is 0.7× the balanced tree's time on the cloud, the same on bone
-    // and density, with 30% less memory, for a build about 2× slower (docs/results/aeb.md).
-    bool adaptive_planes = true;
+    // implicit_levels is then unused (nodes of at most 8 cells are computed). Worth it where a
+    // hierarchy serves many renders (views, progressive passes): on the AEB benchmark scenes AEB
+    // takes 0.6× the balanced tree's time on the cloud and the same on bone and density, but
+    // the build (with the multilinear models) is ~3× slower, which outweighs the gain for one
+    // render per volume (echo4d demo: resample-aeb 0.25 → 0.8 s a phase), hence not the default.
+    bool adaptive_planes = false;
     AdaptiveLayout::Options adaptive;  // the adaptive layout's knobs
   };
 

@@ -98,20 +98,23 @@ def main():
     md.append("| scene | layout | voxels | memory | bytes per voxel | build (1 thread) |")
     md.append("|---|---|---|---|---|---|")
     for scene, _ in SCENES:
-        for key, layout in [(scene, "adaptive (default)"), (scene + "/balanced", "balanced")]:
+        for key, layout in [(scene, "adaptive"), (scene + "/balanced", "balanced (library default)")]:
             h = hierarchy.get(key)
             if not h:
                 continue
             md.append(f"| {scene} | {layout} | {int(h['voxels'])} | {h['bytes'] / 1e6:.2f} MB | "
                       f"{h['bytes_per_voxel']:.2f} | {cpu_ms(h):.0f} ms |")
     md.append(
-        "\nThe default layout is data-adaptive (RectHierarchy::Options::adaptive_planes, "
+        "\nThe benchmark's layout (built once, rendered many times) is data-adaptive "
+        "(RectHierarchy::Options::adaptive_planes, "
         "recon/adaptive_layout.h): split planes at distinct planar kinks of σ and ε in the top "
         "levels (the cloud's bar slab top at z = 11 and its ramps at z = 23, 25, 55, so the cloud's "
         "interior z ∈ [25, 55] is one exactly affine node), balanced below; nodes of more than 8 "
         "cells are stored, with 20 bytes of box and split and a multilinear model of σ (36 bytes) "
         "each. The balanced layout (rows "
-        "`balanced`, methods `aeb_thesis` and `*_balanced`) is an implicit k-d tree (no pointers) "
+        "`balanced`, methods `aeb_thesis` and `*_balanced`; the library's default, since it builds "
+        "2–3× faster: for one render per volume that outweighs the adaptive layout's gain) is an "
+        "implicit k-d tree (no pointers) "
         "whose deepest three levels (bricks of ≤ 8 cells down to single cells) are computed from "
         "the samples on demand. In both, each stored node holds float bounds rounded outward: "
         "[min, mean, max] of σ and ε (24 bytes), the first-order model of σ (value, gradient, "
