@@ -459,41 +459,11 @@ class Geometry {
           add_piece(top.cls, d);
           break;
         }
-        // One level down, in place (as step(), without building both children's boxes): into
-        // the child holding the segment, or at the plane, pushing the back part.
-        const RectHierarchy::Split split = h_.split(seg.node);
-        const int a = split.axis;
-        bool below;
-        if (!split.has_high) {
-          below = true;
-        } else if (line_.dg[a] == 0) {
-          below = line_.g0[a] < split.plane;
-        } else {
-          const double t = (split.plane - line_.g0[a]) / line_.dg[a];
-          const bool up = line_.dg[a] > 0;
-          if (t <= seg.t0) {
-            below = !up;  // wholly behind the plane: the back child
-          } else if (t >= seg.t1) {
-            below = up;  // wholly in front: the front child
-          } else {
-            Entry& back = stack.emplace_back(top);
-            back.segment.t0 = t;
-            back.segment.node = up ? split.high : split.low;
-            if (up) {
-              back.segment.box.lo[a] = split.plane;
-            } else {
-              back.segment.box.hi[a] = std::min(back.segment.box.hi[a], split.plane);
-            }
-            seg.t1 = t;
-            below = up;
-          }
-        }
-        if (below) {
-          seg.node = split.low;
-          seg.box.hi[a] = std::min(seg.box.hi[a], split.plane);
-        } else {
-          seg.node = split.high;
-          seg.box.lo[a] = split.plane;
+        const Straddle st = step(seg);
+        if (st.straddles) {
+          const auto [front, back] = cut(seg, st);
+          stack.push_back({back, top.cls});
+          seg = front;
         }
       }
     }
