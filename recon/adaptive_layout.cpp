@@ -121,17 +121,24 @@ int encode(int lo, int hi) {
   return static_cast<int>(static_cast<unsigned>(lo) | static_cast<unsigned>(hi) << 16);
 }
 
-// Depth of the balanced sub-tree of a box (0 for a cell).
-int balanced_depth(const CellBox& b, std::map<std::array<int, 3>, int>& memo) {
+// Depth of the balanced sub-tree of a box (0 for a cell). balanced_split's planes depend on
+// where the box lies, not only on its extent, but not on multiples of 2^kPackBits (a stored
+// leaf spans fewer cells than that, so its planes are aligned to smaller powers of two): the
+// memo is keyed by the extent and the position modulo 2^kPackBits.
+int balanced_depth(const CellBox& b, std::map<std::array<int, 6>, int>& memo) {
   if (b.is_cell()) return 0;
-  const std::array<int, 3> ext{b.hi[0] - b.lo[0], b.hi[1] - b.lo[1], b.hi[2] - b.lo[2]};
-  const auto it = memo.find(ext);
+  std::array<int, 6> key{};
+  for (int a = 0; a < 3; ++a) {
+    key[static_cast<std::size_t>(a)] = b.hi[a] - b.lo[a];
+    key[static_cast<std::size_t>(a) + 3] = b.lo[a] & kPackMask;
+  }
+  const auto it = memo.find(key);
   if (it != memo.end()) return it->second;
   const auto [axis, plane] = balanced_split(b);
   CellBox low = b, high = b;
   low.hi[axis] = high.lo[axis] = plane;
   const int d = 1 + std::max(balanced_depth(low, memo), balanced_depth(high, memo));
-  memo[ext] = d;
+  memo[key] = d;
   return d;
 }
 
@@ -175,25 +182,57 @@ AdaptiveLayout::AdaptiveLayout(const grid::RectVolume& volume, const Options& op
       const long low = cells_below(b, a, p);
       return low > brick && cells_total - low > brick;
     };
-    if (depth < options.max_kink_depth) {
+    // Whether the data is affine along every axis line in the box (no kink on any interior
+    // plane): σ and ε are then exactly multilinear there.
+    const auto kink_free = [&](const CellBox& box) {
+      for (int a = 0; a < 3; ++a)
+        for (int p = box.lo[a] + 1; p < box.hi[a]; ++p)
+          if (kinks.mass(a, p, box) > 0) return false;
+      return true;
+    };
+    // Two passes: the distinct kink planes (top levels only), then, at any depth, an axis's
+    // only kink plane (all of its kink mass on one plane: the data bends along the axis there
+    // and nowhere else in the node, so both children are affine along it) if a child is then
+    // kink_free.
+    for (int pass = 0; pass < 2 && axis < 0; ++pass) {
+      if (pass == 0 && depth >= options.max_kink_depth) continue;
+      if (pass == 1 && !options.single_kinks) continue;
       double best = 0;
       for (int a = 0; a < 3; ++a) {
         const int lo = b.lo[a], hi = b.hi[a];
         if (hi - lo < 2) continue;
-        std::uint64_t sum = 0, top = 0;
-        int top_plane = -1;
+        std::uint64_t sum = 0;
+        int kinked = 0;
         for (int p = lo + 1; p < hi; ++p) {
           const std::uint64_t k = kinks.mass(a, p, b);
           sum += k;
-          if (k > top && stores_both(a, p) &&
-              (options.min_coverage <= 0 || kinks.coverage(a, p, b) >= options.min_coverage))
-            top = k, top_plane = p;
+          kinked += k > 0;
         }
-        // Distinct: top >= ratio × mean over the axis's hi − lo − 1 interior planes.
+        if (pass == 1 && kinked != 1) continue;
         const double mean = static_cast<double>(sum) / (hi - lo - 1);
-        if (top_plane < 0 || static_cast<double>(top) < options.kink_ratio * mean ||
-            static_cast<double>(top) < options.kink_share * static_cast<double>(sum))
-          continue;
+        const auto is_kink = [&](int p, std::uint64_t k) {
+          if (k == 0 || !stores_both(a, p)) return false;
+          // Distinct: K >= ratio × the mean over the axis's hi − lo − 1 interior planes.
+          if (pass == 0 && (static_cast<double>(k) < options.kink_ratio * mean ||
+                            static_cast<double>(k) < options.kink_share * static_cast<double>(sum)))
+            return false;
+          return options.min_coverage <= 0 || kinks.coverage(a, p, b) >= options.min_coverage;
+        };
+        std::uint64_t top = 0;
+        int top_plane = -1;
+        for (int p = lo + 1; p < hi; ++p) {
+          const std::uint64_t k = kinks.mass(a, p, b);
+          if (k > top && is_kink(p, k)) top = k, top_plane = p;
+        }
+        if (top_plane < 0) continue;
+        // Only where a child becomes exactly multilinear (an empty margin, a ramp's last
+        // cells): elsewhere (measured on the density scene) such planes peel thin slabs off
+        // curved fields and cost refinements.
+        if (pass == 1) {
+          CellBox low = b, high = b;
+          low.hi[a] = high.lo[a] = top_plane;
+          if (!kink_free(low) && !kink_free(high)) continue;
+        }
         const double score = options.axis_by_distinctness ? static_cast<double>(top) / mean
                                                           : static_cast<double>(top);
         if (!(score > best)) continue;
@@ -205,11 +244,7 @@ AdaptiveLayout::AdaptiveLayout(const grid::RectVolume& volume, const Options& op
         const double middle = 0.5 * (lo + hi);
         for (int p = lo + 1; p < hi; ++p) {
           if (std::fabs(p - middle) >= std::fabs(plane - middle)) continue;
-          const std::uint64_t k = kinks.mass(a, p, b);
-          if (static_cast<double>(k) >= options.kink_ratio * mean && stores_both(a, p) &&
-              static_cast<double>(k) >= options.kink_share * static_cast<double>(sum) &&
-              (options.min_coverage <= 0 || kinks.coverage(a, p, b) >= options.min_coverage))
-            plane = p;
+          if (is_kink(p, kinks.mass(a, p, b))) plane = p;
         }
       }
       if (axis >= 0) {
@@ -238,7 +273,7 @@ AdaptiveLayout::AdaptiveLayout(const grid::RectVolume& volume, const Options& op
   }
   nodes_.push_back(root);
   depth_begin_ = {0};
-  std::map<std::array<int, 3>, int> memo;
+  std::map<std::array<int, 6>, int> memo;
   // Breadth first: the nodes of one depth are [begin, end); their children are appended.
   for (std::size_t begin = 0, depth = 0; begin < nodes_.size(); ++depth) {
     const std::size_t end = nodes_.size();

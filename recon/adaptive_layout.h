@@ -14,7 +14,16 @@
 // curved surfaces, whose second differences are spread over many planes or patches of them,
 // offer none. The axis whose best kink is the most distinct (largest K / mean) is split, at its
 // kink plane nearest the middle (so a run of kinks gives a balanced tree over them, not a chain).
-// Without a kink plane, or at depths >= `max_kink_depth`, the node gets balanced_split (below).
+// Beyond `max_kink_depth` (and wherever no plane is distinct) one more kind of plane is a kink
+// plane (`single_kinks`): an axis's only plane with K > 0 (planar as above), if one of the two
+// children it makes has no kink on any interior plane along any axis (σ and ε exactly
+// multilinear in it: an empty or constant margin, a ramp's last cells). The data bends along
+// that axis there and nowhere else in the node; the ratio test cannot see it in a node of fewer
+// than `kink_ratio` interior planes (the cloud scene's top ramp ends at z = 57, which the node
+// z ∈ [55, 63) must split at to be one exactly bilinear piece and one empty one). Without the
+// multilinear-child condition such planes peel thin slabs off curved fields (measured on the
+// density scene: 15% more AEB refinements).
+// Without a kink plane the node gets balanced_split (below).
 // D is kept in fixed point (2^-20 of the range) in per-axis 2D prefix sums (with the counts of
 // D > 0), so each K is four exact integer look-ups (build-time scratch only: 36 bytes a sample)
 // and the tree does not depend on summation order.
@@ -60,7 +69,9 @@ class AdaptiveLayout {
     double kink_ratio = 8;       // a kink plane has K >= kink_ratio × its axis's mean K ...
     double kink_share = 0;       // ... and K >= kink_share × its axis's total K ...
     double min_coverage = 0.25;  // ... and D > 0 on at least this share of its samples
-    int max_kink_depth = 4;      // kink splits only at depths below this (then balanced)
+    int max_kink_depth = 4;      // distinct kink splits only at depths below this
+    // At any depth, split at an axis's only kink plane (see the header comment).
+    bool single_kinks = true;
     bool central = true;  // of an axis's kink planes the one nearest the middle (else largest K)
     bool axis_by_distinctness = true;  // the axis of the largest K / mean K (else largest K)
   };

@@ -142,6 +142,21 @@ class Geometry {
     return c;
   }
 
+  // Bounds of a segment without PCB's exponentials, for a ray expected to be walked at once
+  // (the walk's result replaces them): T ∈ [0, 1] and I <= ∫ε <= ε_max·L (L with
+  // constant_bounds's length margin), I = 0 where nothing emits.
+  Composite loose_bounds(const Segment& s, bool& empty) const {
+    const FieldBounds f = h_.bounds(s.node, s.box);
+    empty = f.empty();
+    if (empty) return Composite{};
+    const double length = next_up((s.t1 - s.t0) * (1 + 0x1p-50));
+    const double upper = next_up(f.emission.upper * length);
+    Composite c;
+    c.transparency = {0.0, 0.5, 1.0};
+    c.intensity = {0.0, 0.5 * upper, upper};
+    return c;
+  }
+
   // Whether the ratio bounds can tighten c's intensity at all, judged from the field bounds
   // alone (a heuristic: it only skips the look-up, never changes a bound that is applied). At
   // the sample where ε = εmax, ε/σ >= εmax/σmax; where σ = σmin, ε/σ >= εmin/σmin; where
@@ -756,8 +771,10 @@ struct RayState {
 // looser call (resume: the same ray, a new tolerance).
 class AebRay {
  public:
+  // loose_root: the root segment starts from Geometry::loose_bounds (see
+  // RefinementPattern::root_walked).
   AebRay(const RectHierarchy& h, const Line& line, const AebOptions& options, double t_enter,
-         double t_exit, RayState& state, bool resume)
+         double t_exit, RayState& state, bool resume, bool loose_root = false)
       : geo_(h, line, options.first_order, options.emission_ratio, options.implicit_models),
         options_(options),
         bottom_cells_(1L << std::clamp(options.whole_levels, 0, 30)),
@@ -775,7 +792,7 @@ class AebRay {
     root.box = h.box(root.node);
     geo_.descend(root, bottom_cells_);
     segments_.push_back(root);
-    const render::SpanTree::Part part = make_part(0);
+    const render::SpanTree::Part part = make_part(0, loose_root);
     tree_.reset(part.value, 0, part.open, part.weight);
   }
 
@@ -830,11 +847,11 @@ class AebRay {
   }
 
  private:
-  render::SpanTree::Part make_part(std::uint32_t index) const {
+  render::SpanTree::Part make_part(std::uint32_t index, bool loose = false) const {
     const Segment& s = segments_[index];
     render::SpanTree::Part p;
     bool empty = false;
-    p.value = geo_.bounds(s, empty);
+    p.value = loose ? geo_.loose_bounds(s, empty) : geo_.bounds(s, empty);
     p.payload = index;
     p.open = !empty;
     // Only cost-aware selection reads the weights (skipping the division when it is off).
@@ -977,7 +994,10 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   // The refinement certifies the computed path; the allowance makes it the exact ray's.
   const GeometryAllowance allowance = allowance_of(hierarchy, line, clip);
   if (!clip.hit) {
-    if (pattern) pattern->split_nodes.clear();
+    if (pattern) {
+      pattern->split_nodes.clear();
+      pattern->root_walked = false;
+    }
     // Nothing certainly inside; a sliver of at most the clip's slack may be.
     const Composite c = allowance.widen(miss());
     if (observer) (*observer)(c);
@@ -985,7 +1005,11 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
     none.met = none.met || c.intensity.upper == 0;
     return none;
   }
-  AebRay state(hierarchy, line_of(line), options, clip.t_enter, clip.t_exit, storage, resume);
+  // Rows are coherent: a ray whose left neighbour was finished by one walk of its root is
+  // likely to be too, so PCB's root bounds (two expm1 and an exp) would only be replaced.
+  const bool loose_root = pattern && pattern->root_walked && options.transparency_walk && !resume;
+  AebRay state(hierarchy, line_of(line), options, clip.t_enter, clip.t_exit, storage, resume,
+               loose_root);
   render::SpanTree& tree = state.tree();
   // Rows are coherent: after a failed mixed walk the next few rays of the row do not try one.
   const bool wait = pattern && pattern->mixed_walk_wait > 0;
@@ -1009,6 +1033,7 @@ BracketResult run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
   if (pattern) {
     state.record(*pattern);
     if (state.mixed_walk_failed()) pattern->mixed_walk_wait = kMixedWalkWait;
+    pattern->root_walked = r.refinements == 1 && r.walked > 0 && r.met;
   }
   return r;
 }

@@ -127,6 +127,9 @@ struct BracketResult {
 struct RefinementPattern {
   std::vector<std::uint64_t> split_nodes;
   int mixed_walk_wait = 0;  // rays to come that skip the mixed transparency walk
+  // The last ray was finished by one transparency walk of its whole segment: the next one
+  // starts from loose root bounds instead of PCB's (which the walk would replace anyway).
+  bool root_walked = false;
 };
 
 // Called with the ray's current composite after the initial bounds and after every refinement

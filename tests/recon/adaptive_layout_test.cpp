@@ -82,7 +82,8 @@ TEST(AdaptiveLayout, RootSplitsAtTheKinkAndChildrenAreAffine) {
 // and [55, 57], constant 1 between them. With the default options the bars' slab is split off
 // the cloud at z = 11 and the cloud's interior z in [25, 55] is one exactly affine stored node;
 // with permissive options (any kink twice its axis's mean, at any depth) the same, and the bars'
-// periodic edges become planes too.
+// periodic edges become planes too (without single_kinks, the default options split at fewer
+// than 100 kink planes).
 TEST(AdaptiveLayout, CloudInteriorIsOneAffineStoredNode) {
   const grid::RectVolume v = cloud_grid_scene(64);
   const double sigma_max = 4.0 / 32;  // the cloud's largest σ
@@ -108,9 +109,14 @@ TEST(AdaptiveLayout, CloudInteriorIsOneAffineStoredNode) {
       }
     }
     EXPECT_TRUE(interior) << "no stored node for the cloud's interior z in [25, 55]";
-    // The bars' edges are kink planes only with the permissive options.
-    EXPECT_EQ(h.adaptive_layout().kink_splits() > 100, all_kinks);
+    // The bars' edges are distinct kink planes only with the permissive options.
+    if (all_kinks) {
+      EXPECT_GT(h.adaptive_layout().kink_splits(), 100u);
+    }
   }
+  RectHierarchy::Options distinct_only = adaptive();
+  distinct_only.adaptive.single_kinks = false;
+  EXPECT_LT(RectHierarchy(v, distinct_only).adaptive_layout().kink_splits(), 100u);
   // The balanced layout has no such node (its planes are at multiples of powers of two).
   RectHierarchy::Options balanced_options;
   balanced_options.adaptive_planes = false;
@@ -120,6 +126,80 @@ TEST(AdaptiveLayout, CloudInteriorIsOneAffineStoredNode) {
   for (const HierarchyNode& n : balanced_nodes) {
     const CellBox b = balanced.box(n);
     EXPECT_FALSE(b.lo[2] == 25 && b.hi[2] == 55);
+  }
+}
+
+// A node with fewer interior planes than kink_ratio cannot pass the ratio test, however sharp
+// its one kink: σ = 0.5 + 0.2·|z − 2| + c·x² over 7 cells along z (6 interior planes) bends
+// along z at z = 2 only. With c = 0 and single_kinks (the default) the root splits there and
+// both children are affine (first-order deviation at float rounding); without single_kinks it
+// gets the balanced split (x: the axis with the most levels). With c > 0 (curved along x: a
+// kink on every x plane) neither child would be multilinear, so the root is balanced either way.
+TEST(AdaptiveLayout, AnAxisWithOneKinkPlaneSplitsThereIfAChildBecomesMultilinear) {
+  for (const double c : {0.0, 0.01}) {
+    grid::RectVolume v({12, 10, 8}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
+    for (int k = 0; k < 8; ++k)
+      for (int j = 0; j < 10; ++j)
+        for (int i = 0; i < 12; ++i) {
+          const double s = 0.5 + 0.2 * std::abs(k - 2) + 0.01 * i + c * i * i;
+          v.set(i, j, k, s, 0.3 * s);
+        }
+    for (const bool single : {false, true}) {
+      RectHierarchy::Options o = adaptive();
+      o.adaptive.single_kinks = single;
+      const RectHierarchy h(v, o);
+      const RectHierarchy::Split s = h.split(h.root());
+      const bool at_kink = s.axis == 2 && s.plane == 2;
+      EXPECT_EQ(at_kink, single && c == 0)
+          << "c " << c << " single_kinks " << single << ": root split axis " << s.axis << " plane "
+          << s.plane;
+      if (!at_kink) {
+        EXPECT_EQ(s.axis, 0);
+        continue;
+      }
+      for (const HierarchyNode& child : {s.low, s.high}) {
+        const LinearBound l = h.linear_sigma(child);
+        ASSERT_TRUE(l.valid);
+        EXPECT_LE(l.deviation, 1e-6) << "child z " << h.box(child).lo[2];
+        EXPECT_NEAR(l.gradient[2], child.index == s.low.index ? -0.2 : 0.2, 1e-6);
+      }
+    }
+  }
+}
+
+// The cloud's top ramp (σ = c·x·(57 − z)/2 for z in [55, 57], 0 above) ends at z = 57, the only
+// kink plane along z of the node z in [55, 63) under the distinct kink planes: with single_kinks
+// that node splits into an exactly bilinear stored node z in [55, 57] (its multilinear model's
+// deviation at float rounding) and an empty one, so the transparency walk takes the ramp as one
+// piece; without, neither node exists.
+TEST(AdaptiveLayout, CloudTopRampIsOneBilinearNodeAndEmptySpaceAbove) {
+  const grid::RectVolume v = cloud_grid_scene(64);
+  const double sigma_max = 4.0 / 32;
+  for (const bool single : {false, true}) {
+    RectHierarchy::Options o = adaptive();
+    o.adaptive.single_kinks = single;
+    const RectHierarchy h(v, o);
+    std::vector<HierarchyNode> nodes;
+    stored_nodes(h, h.root(), nodes);
+    bool ramp = false, empty = false;
+    for (const HierarchyNode& n : nodes) {
+      const CellBox b = h.box(n);
+      if (!(b.lo[0] == 0 && b.hi[0] == 63 && b.lo[1] == 0 && b.hi[1] == 63)) continue;
+      if (b.lo[2] == 55 && b.hi[2] == 57) {
+        ramp = true;
+        const MultilinearBound m = h.multilinear_sigma(n);
+        ASSERT_TRUE(m.valid);
+        EXPECT_LE(m.deviation, 1e-6 * sigma_max);
+      }
+      if (b.lo[2] == 57 && b.hi[2] == 63) {
+        empty = true;
+        const FieldBounds f = h.bounds(n);
+        EXPECT_EQ(f.sigma.upper, 0);
+        EXPECT_EQ(f.emission.upper, 0);
+      }
+    }
+    EXPECT_EQ(ramp, single) << "single_kinks " << single;
+    EXPECT_EQ(empty, single) << "single_kinks " << single;
   }
 }
 

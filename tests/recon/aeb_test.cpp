@@ -204,7 +204,8 @@ std::vector<Variant> variants() {
 // reference. The caller checks the returned final result.
 BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
                           const testing::RefIntegral& ref, double tolerance, const Variant& variant,
-                          const std::string& where, int& checked_steps) {
+                          const std::string& where, int& checked_steps,
+                          RefinementPattern* pattern = nullptr) {
   int step = 0;
   const BracketObserver observer = [&](const render::Composite& c) {
     ++step;
@@ -224,7 +225,7 @@ BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
   }
   AebOptions options = variant.aeb;
   options.tolerance = tolerance;
-  return cast_aeb(h, ray, options, &observer);
+  return cast_aeb(h, ray, options, &observer, pattern);
 }
 
 // The random cases of the step-by-step tests: 60 volumes from `make_volume`, each with a
@@ -409,7 +410,8 @@ TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
 // Where the transparency walk applies: slabs (along a random axis) that are empty, absorb
 // without emitting (σ affine, with a kink, a bilinear term or noise in some), emit with a constant
 // albedo
-// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), or
+// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), are
+// constant (σ = c, ε = k·c: the bars' cores), or
 // emit with a noisy albedo (the walk must not apply there: the ratio bounds are wide).
 grid::RectVolume walk_volume(std::mt19937& rng) {
   const std::array<int, 3> dims{3 + static_cast<int>(rng() % 12), 3 + static_cast<int>(rng() % 12),
@@ -429,7 +431,7 @@ grid::RectVolume walk_volume(std::mt19937& rng) {
   std::vector<int> slab_type(static_cast<std::size_t>(dims[axis]));
   std::vector<double> albedo(slab_type.size());
   for (std::size_t n = 0; n < slab_type.size();) {  // runs of 1–4 samples of one type
-    const int type = static_cast<int>(rng() % 4);
+    const int type = static_cast<int>(rng() % 5);
     const double k = std::pow(10.0, uniform(rng, -1.5, 0.5));
     for (int run = 1 + static_cast<int>(rng() % 4); run > 0 && n < slab_type.size(); --run, ++n) {
       slab_type[n] = type;
@@ -456,6 +458,9 @@ grid::RectVolume walk_volume(std::mt19937& rng) {
           case 2:
             v.set(i, j, k, sigma, albedo[slab] * sigma);
             break;
+          case 3:
+            v.set(i, j, k, density, albedo[slab] * density);
+            break;
           default:
             v.set(i, j, k, sigma, albedo[slab] * sigma * (1 + 0.3 * uniform(rng, 0, 1)));
             break;
@@ -476,7 +481,7 @@ TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
     if (!variant.ftb && variant.aeb.transparency_walk) walking.push_back(variant);
   ASSERT_GE(walking.size(), 5u);
   int checked_steps = 0;
-  long walked = 0, quadratures_with = 0, quadratures_without = 0;
+  long walked = 0, quadratures_with = 0, quadratures_without = 0, loose_root_walks = 0;
   for_each_case(
       rng, [](std::mt19937& r) { return walk_volume(r); },
       [&](int trial, const RectHierarchy& h, RayKind kind, const render::Ray& ray,
@@ -499,11 +504,28 @@ TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
           without.tolerance = tolerance;
           without.transparency_walk = false;
           quadratures_without += cast_aeb(h, ray, without).quadratures;
+          // Again as the next ray of a row whose last ray was finished by one root walk: from
+          // loose root bounds (RefinementPattern::root_walked), with that ray's pattern.
+          if (!variant.aeb.reuse_pattern) continue;
+          RefinementPattern pattern;
+          AebOptions first = variant.aeb;
+          first.tolerance = tolerance;
+          cast_aeb(h, ray, first, nullptr, &pattern);
+          pattern.root_walked = true;
+          const BracketResult loose = run_checked(h, ray, ref, tolerance, variant,
+                                                  where + " (loose root)", checked_steps, &pattern);
+          ASSERT_TRUE(loose.met) << where << " (loose root)";
+          ASSERT_LE(loose.intensity.lower, ref.intensity) << where << " (loose root)";
+          ASSERT_GE(loose.intensity.upper, ref.intensity) << where << " (loose root)";
+          ASSERT_LE(loose.transparency.lower, ref.transparency) << where << " (loose root)";
+          ASSERT_GE(loose.transparency.upper, ref.transparency) << where << " (loose root)";
+          loose_root_walks += loose.refinements == 1 && loose.walked > 0 ? 1 : 0;
         }
       });
   EXPECT_GT(checked_steps, 10000);
   EXPECT_GT(walked, 1000) << "the walk is rarely used";
   EXPECT_LT(quadratures_with, quadratures_without) << "the walk spares no quadratures";
+  EXPECT_GT(loose_root_walks, 20) << "rays from loose root bounds rarely finish in one walk";
 }
 
 // AEB, FTB and cp (issue 4's certified caster, a separate code path) give overlapping intervals,
