@@ -32,6 +32,9 @@ constexpr double kMachineFloor = 0x1p-44;
 constexpr double kRevisitFactor = 16;
 // The transparency walk looks at stored nodes every kWalkEvery-th depth (see transparency_walk).
 constexpr int kWalkEvery = 3;
+// The walk takes a stored node's piece cell by cell (as a computed node's) when it crosses at
+// most this many cells: the size of the bricks that are computed, not stored.
+constexpr double kWalkCells = 8;
 // Rays of a row that skip the mixed walk after it failed on their left neighbour.
 constexpr int kMixedWalkWait = 7;
 // A segment of several classes is walked only if its error estimate exceeds this many δ.
@@ -42,6 +45,14 @@ struct Line {
   Eigen::Vector3d g0 = Eigen::Vector3d::Zero();
   Eigen::Vector3d dg = Eigen::Vector3d::Zero();
 };
+
+// An upper bound of the number of cells the ray's part [t0, t1] can cross: one plus the plane
+// crossings, at most |Δg| + 1 per axis.
+double cells_crossed_bound(const Line& line, double t0, double t1) {
+  double n = 1;
+  for (int a = 0; a < 3; ++a) n += std::floor(std::fabs(line.dg[a]) * (t1 - t0)) + 1;
+  return n;
+}
 
 // One segment [t0, t1] of the ray and the smallest node known to contain it.
 struct Segment {
@@ -268,6 +279,13 @@ class Geometry {
     return d;
   }
 
+  // τ ∈ L·[lower, upper] for σ within [lower, upper] along a piece of length L, rounded outward
+  // with constant_bounds's length margin; estimate L·mean.
+  static DepthBound range_depth(double lower, double upper, double mean, double length) {
+    return {std::max(0.0, render::next_down(lower * length * (1 - 0x1p-50))),
+            next_up(upper * length * (1 + 0x1p-50)), mean * length};
+  }
+
   // What bounds a walk piece's intensity by its transparency: nothing emitted (I = 0), or ε/σ
   // bounds r_lo·σ <= ε <= r_hi·σ narrow enough to pin the albedo. Unknown until a stored node's
   // bounds (or a cell's corners) tell; a node's class holds in all its sub-boxes.
@@ -314,15 +332,18 @@ class Geometry {
   // quadrature). Cuts the segment at its descendants' planes, as refinement would, but keeps
   // only each piece's certified optical depth: a node whose σ is constant, or whose constant or
   // affine bounds (LinearBound, τ = L·a(m) ± ρ') are narrow enough for the budget, gives its τ
-  // whole, a cell the exact integral of its cubic (render::segment_optical_depth), a node without
-  // σ nothing. Consecutive pieces of one class (`WalkClass`: dark, or one pinned albedo) make a
-  // run with T = e^{−Στ} and, from the ratio bounds (valid in every sub-box of the node that
-  // gave them), I ∈ [r_lo(1 − T_hi), r_hi(1 − T_lo)] by the telescoping of tighten_intensity
-  // (I = 0 for a dark run); runs are composited front to back. So a run costs two exponentials,
-  // a piece a descent and a few flops. `inherited`: the segment's own class if known. Returns
-  // false (nothing to use) if some part of the segment has no class down to its cells (emission
-  // without absorption, or a varying albedo): then the segment is refined as usual. `exact`: only
-  // exact pieces were used (no budget spent).
+  // whole, a cell L·[min, max] of its corners if that fits the budget (exact where σ is
+  // constant, the cloud's bar cores) else the exact integral of its cubic
+  // (render::segment_optical_depth), a node without σ nothing. The cells of a computed node, or
+  // of a stored one that bounds nothing and whose piece crosses at most kWalkCells cells, are
+  // visited in ray order by a DDA over its box (cells_in_ray_order). Consecutive pieces of one
+  // class (`WalkClass`: dark, or one pinned albedo) make a run with T = e^{−Στ} and, from the ratio
+  // bounds (valid in every sub-box of the node that gave them), I ∈ [r_lo(1 − T_hi), r_hi(1 −
+  // T_lo)] by the telescoping of tighten_intensity (I = 0 for a dark run); runs are composited
+  // front to back. So a run costs two exponentials, a piece a descent and a few flops. `inherited`:
+  // the segment's own class if known. Returns false (nothing to use) if some part of the segment
+  // has no class down to its cells (emission without absorption, or a varying albedo): then the
+  // segment is refined as usual. `exact`: only exact pieces were used (no budget spent).
   bool transparency_walk(const Segment& s, const WalkClass& inherited, double tau_budget,
                          Composite& out, long& pieces, bool& exact) const {
     exact = true;
@@ -380,9 +401,19 @@ class Geometry {
         cls = cell_class(values);
         if (!cls.known) return false;
       }
-      bool zero = true;
-      for (double v : values.sigma) zero = zero && v == 0;
-      if (zero) return true;  // τ = 0 exactly (and ε = 0 by the class)
+      double lowest = values.sigma[0], highest = values.sigma[0];
+      for (double v : values.sigma) {
+        lowest = std::min(lowest, v);
+        highest = std::max(highest, v);
+      }
+      if (highest == 0) return true;  // τ = 0 exactly (and ε = 0 by the class)
+      const double length = t1 - t0;
+      if ((highest - lowest) * length <= per_length * length) {
+        // The cell's range is narrow enough for the budget (exact where σ is constant).
+        add_piece(cls, range_depth(lowest, highest, 0.5 * (lowest + highest), length));
+        exact = exact && lowest == highest;
+        return true;
+      }
       const Eigen::Vector3d corner(c[0], c[1], c[2]);
       const Eigen::Vector3d from = (line_.g0 + t0 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
       const Eigen::Vector3d to = (line_.g0 + t1 * line_.dg - corner).cwiseMax(0.0).cwiseMin(1.0);
@@ -419,8 +450,9 @@ class Geometry {
             return false;
           break;
         }
-        if (h_.is_stored(seg.node) &&
-            (seg.node.depth % kWalkEvery == 0 || seg.node.depth == h_.stored_depths() - 1)) {
+        const bool checked = h_.is_stored(seg.node) && (seg.node.depth % kWalkEvery == 0 ||
+                                                        seg.node.depth == h_.stored_depths() - 1);
+        if (checked) {
           const FieldBounds b = h_.bounds(seg.node, seg.box);
           if (!top.cls.known) {
             if (b.emission.upper == 0) {
@@ -446,8 +478,7 @@ class Geometry {
               done = true;
             } else if ((b.sigma.upper - b.sigma.lower) * length <= piece_budget) {
               // The node's constant bounds are narrow enough for the budget.
-              d = {std::max(0.0, render::next_down(b.sigma.lower * length * (1 - 0x1p-50))),
-                   next_up(b.sigma.upper * length * (1 + 0x1p-50)), b.sigma.mean * length};
+              d = range_depth(b.sigma.lower, b.sigma.upper, b.sigma.mean, length);
               done = true;
               exact = false;
             } else if (first_order_) {
@@ -472,6 +503,18 @@ class Geometry {
         }
         if (done) {
           add_piece(top.cls, d);
+          break;
+        }
+        // A stored node that could not bound its piece and whose piece crosses at most a
+        // brick's worth of cells is walked like a computed node, cell by cell in ray order:
+        // descending its sub-tree would mostly end at those cells anyway (measured on the
+        // cloud scene's bars: the same pieces, 7% less time; bone 3% less).
+        if (checked && top.cls.known && cells_crossed_bound(line_, seg.t0, seg.t1) <= kWalkCells) {
+          if (!cells_in_ray_order(seg, [&](const std::array<int, 3>& c, double t0, double t1) {
+                WalkClass cls = top.cls;
+                return cell_piece(c, t0, t1, cls);
+              }))
+            return false;
           break;
         }
         const Straddle st = step(seg);
@@ -697,14 +740,6 @@ GeometryAllowance allowance_of(const RectHierarchy& h, const GridLine& line, con
   }
   a.add_piece(next_up((clip.t_exit - clip.t_enter) * (1 + 0x1p-50)), next_up(eta * 1.0001));
   return a;
-}
-
-// An upper bound of the number of cells the ray's part [t0, t1] can cross: one plus the plane
-// crossings, at most |Δg| + 1 per axis.
-double cells_crossed_bound(const Line& line, double t0, double t1) {
-  double n = 1;
-  for (int a = 0; a < 3; ++a) n += std::floor(std::fabs(line.dg[a]) * (t1 - t0)) + 1;
-  return n;
 }
 
 // What the quadratures of a bottom segment gave.
