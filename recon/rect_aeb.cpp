@@ -592,11 +592,22 @@ class Geometry {
     for (int a = 0; a < 3; ++a) {
       step[a] = line_.dg[a] > 0 ? 1 : -1;
       // The cell holding the segment's start: as the descent decides, a crossing at or before
-      // t0 puts the start behind that plane.
-      c[a] = step[a] > 0 ? s.box.lo[a] : s.box.hi[a] - 1;
+      // t0 puts the start behind that plane. From the cell of the computed start point, moved
+      // back while the plane behind it is crossed after t0 and then forward while the plane
+      // ahead is crossed at or before (the crossings are monotone in the plane), so a wide box
+      // costs no scan from its face.
+      const double start = std::floor(line_.g0[a] + s.t0 * line_.dg[a]);
+      c[a] = static_cast<int>(std::clamp(start, static_cast<double>(s.box.lo[a]),
+                                         static_cast<double>(s.box.hi[a] - 1)));
       if (line_.dg[a] == 0) {
         c[a] = std::clamp(static_cast<int>(std::floor(line_.g0[a])), s.box.lo[a], s.box.hi[a] - 1);
         continue;
+      }
+      for (;;) {
+        const int behind = step[a] > 0 ? c[a] : c[a] + 1;
+        if (behind <= s.box.lo[a] || behind >= s.box.hi[a]) break;
+        if ((behind - line_.g0[a]) / line_.dg[a] <= s.t0) break;
+        c[a] -= step[a];
       }
       for (;;) {
         const double t = crossing(a);
