@@ -20,9 +20,11 @@
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstring>
+#include <ctime>
 #include <filesystem>
 #include <map>
 #include <memory>
@@ -291,6 +293,58 @@ void BM_Render(benchmark::State& state, std::string scene_name, Method method, i
       std::move(r.image);
 }
 
+// The target measured robustly on a shared machine: FTB and AEB (aeb_best, and
+// aeb_best_noreuse) at exactly 1% on the cloud, alternated for kRounds rounds in one benchmark,
+// so a slow phase of the machine slows both; counters are the medians of each method's CPU time
+// and of the per-round FTB/AEB ratios.
+constexpr int kRounds = 7;
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  const std::size_t n = v.size();
+  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+double cpu_seconds() {
+  return static_cast<double>(std::clock()) / CLOCKS_PER_SEC;
+}
+
+void BM_Interleaved(benchmark::State& state) {
+  Scene& s = scene("cloud");
+  const double tolerance = 0.01 * s.brightest;
+  const Method methods[] = {Method::ftb, Method::aeb_best, Method::aeb_best_noreuse};
+  std::map<Method, std::vector<double>> ms;
+  std::vector<double> ratio, ratio_noreuse;
+  long violated = 0, unmet = 0, images = 0;
+  for (auto _ : state) {
+    for (int round = 0; round < kRounds; ++round) {
+      std::map<Method, double> t;
+      for (Method m : methods) {
+        const double start = cpu_seconds();
+        const Rendered r = render_with(s, m, tolerance);
+        t[m] = 1e3 * (cpu_seconds() - start);
+        ms[m].push_back(t[m]);
+        violated += violations(r.image, s.reference);
+        unmet += r.unmet;
+        ++images;
+      }
+      ratio.push_back(t[Method::ftb] / t[Method::aeb_best]);
+      ratio_noreuse.push_back(t[Method::ftb] / t[Method::aeb_best_noreuse]);
+    }
+  }
+  state.counters["rounds"] = kRounds;
+  state.counters["ftb_ms"] = median(ms[Method::ftb]);
+  state.counters["aeb_best_ms"] = median(ms[Method::aeb_best]);
+  state.counters["aeb_best_noreuse_ms"] = median(ms[Method::aeb_best_noreuse]);
+  state.counters["ratio"] = median(ratio);
+  state.counters["ratio_min"] = *std::min_element(ratio.begin(), ratio.end());
+  state.counters["ratio_max"] = *std::max_element(ratio.begin(), ratio.end());
+  state.counters["ratio_noreuse"] = median(ratio_noreuse);
+  state.counters["violations"] = static_cast<double>(violated);
+  state.counters["unmet"] = static_cast<double>(unmet);
+  state.counters["images"] = static_cast<double>(images);
+}
+
 void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool balanced) {
   const grid::RectVolume volume = make_volume(scene_name);
   recon::RectHierarchy::Options options;
@@ -377,6 +431,10 @@ void register_all() {
         ->Unit(benchmark::kMillisecond)
         ->UseRealTime()
         ->Iterations(1);
+  benchmark::RegisterBenchmark("BM_Interleaved/cloud/target1pct", BM_Interleaved)
+      ->Unit(benchmark::kMillisecond)
+      ->UseRealTime()
+      ->Iterations(1);
   for (const char* sc : scenes)
     for (bool resume : {false, true})
       benchmark::RegisterBenchmark(

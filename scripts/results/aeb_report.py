@@ -54,7 +54,9 @@ def load(path):
     runs, hierarchy, targets, progressive = {}, {}, {}, {}
     for b in data["benchmarks"]:
         parts = b["name"].split("/")
-        if parts[0] == "BM_Render" and parts[3] == "target1pct":
+        if parts[0] == "BM_Interleaved":
+            targets[("cloud", "interleaved")] = b
+        elif parts[0] == "BM_Render" and parts[3] == "target1pct":
             targets[(parts[1], parts[2])] = b
         elif parts[0] == "BM_Render":
             scene, method, index = parts[1], parts[2], int(parts[3])
@@ -126,8 +128,10 @@ def main():
     everything = list(runs.values()) + list(targets.values()) + list(progressive.values())
     total_violations = sum(int(b["violations"]) for b in everything)
     total_unmet = sum(int(b["unmet"]) for b in everything)
+    # The interleaved benchmark's counters sum over all its renders.
+    images = sum(int(b.get("images", 1)) for b in everything)
     md.append("## Certification\n")
-    md.append(f"Over all {len(everything)} images ({len(everything) * size * size} pixels, "
+    md.append(f"Over all {images} images ({images * size * size} pixels, "
               "progressive runs counted by their final image): "
               f"**{total_violations} violations**, {total_unmet} unmet pixels.\n")
 
@@ -201,11 +205,24 @@ def main():
                   "aeb_own_models", "aeb_best_balanced"]:
             if ("cloud", m) in targets:
                 exact.append((m, f / cpu_ms(targets[("cloud", m)])))
+    inter = targets.get(("cloud", "interleaved"))
+    if inter:
+        # The verdict: FTB and AEB alternated in one benchmark (a slow phase of the shared
+        # machine slows both), the median of the per-round ratios.
+        md.append(f"- Cloud, AEB ≥ 10× faster than FTB at 1%: FTB and AEB alternated at exactly "
+                  f"1%, {int(inter['rounds'])} rounds, medians: FTB {inter['ftb_ms']:.0f} ms, "
+                  f"aeb_best {inter['aeb_best_ms']:.1f} ms, FTB/AEB **{inter['ratio']:.2f}×** "
+                  f"(rounds {inter['ratio_min']:.2f}–{inter['ratio_max']:.2f}×; without pattern "
+                  f"reuse {inter['ratio_noreuse']:.2f}×)" +
+                  (" — **met**" if inter["ratio"] >= 10 else " — **not met**") +
+                  ". Single runs below.")
     if exact:
-        md.append("- Cloud, AEB ≥ 10× faster than FTB at 1%: at exactly 1%, FTB/AEB = " +
+        md.append(("  - Single runs" if inter else
+                   "- Cloud, AEB ≥ 10× faster than FTB at 1%") + ": at exactly 1%, FTB/AEB = " +
                   ", ".join(f"{r:.2f}× ({m})" for m, r in exact) + "; on the ladder " +
                   ", ".join(f"{r:.2f}× at {100 * rel_all[i]:.2g}%" for r, i in zip(cloud, near)) +
-                  (" — **met**" if dict(exact).get("aeb_best", 0) >= 10 else " — **not met**") +
+                  ("" if inter else
+                   " — **met**" if dict(exact).get("aeb_best", 0) >= 10 else " — **not met**") +
                   " (aeb_zero: without first-order and ratio bounds; aeb_nowalk: without the "
                   "transparency walk, the previous default; aeb_best_balanced: on the balanced "
                   "hierarchy)")
