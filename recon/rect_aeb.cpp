@@ -508,7 +508,7 @@ class Geometry {
         // A stored node that could not bound its piece and whose piece crosses at most a
         // brick's worth of cells is walked like a computed node, cell by cell in ray order:
         // descending its sub-tree would mostly end at those cells anyway (measured on the
-        // cloud scene's bars: the same pieces, 7% less time; bone 3% less).
+        // cloud scene's bars: the same pieces, 5% less time; bone 3% less).
         if (checked && top.cls.known && cells_crossed_bound(line_, seg.t0, seg.t1) <= kWalkCells) {
           if (!cells_in_ray_order(seg, [&](const std::array<int, 3>& c, double t0, double t1) {
                 WalkClass cls = top.cls;
