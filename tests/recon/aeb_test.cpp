@@ -408,11 +408,10 @@ TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
 }
 
 // Where the transparency walk applies: slabs (along a random axis) that are empty, absorb
-// without emitting (σ affine, with a kink, a bilinear term or noise in some), emit with a constant
-// albedo
-// (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars do), are
-// constant (σ = c, ε = k·c: the bars' cores), or
-// emit with a noisy albedo (the walk must not apply there: the ratio bounds are wide).
+// without emitting (σ affine, with a kink, a bilinear term or noise in some), emit with a
+// constant albedo (ε = k·σ exactly, σ varying, stepping from 0 together as the cloud scene's bars
+// do), are constant (σ = c, ε = k·c: the bars' cores), or emit with a noisy albedo (the walk
+// must not apply there: the ratio bounds are wide).
 grid::RectVolume walk_volume(std::mt19937& rng) {
   const std::array<int, 3> dims{3 + static_cast<int>(rng() % 12), 3 + static_cast<int>(rng() % 12),
                                 3 + static_cast<int>(rng() % 12)};
@@ -472,7 +471,9 @@ grid::RectVolume walk_volume(std::mt19937& rng) {
 // The transparency walk at every step of every variant that walks, against the long-double
 // reference (no slack), and it is really used: it bounds many pieces and spares quadratures
 // against the same variants without it (on these small volumes, 3–14 cells a side with slabs
-// of 1–4 samples, about 15% of them: most segments mix slab types until they are small).
+// of 1–4 samples, about 15% of them: most segments mix slab types until they are small). The
+// variants that reuse patterns run each ray again from loose root bounds
+// (RefinementPattern::root_walked), as the next ray of a row after a one-walk ray does.
 TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
   constexpr unsigned seed = kSeed + 9;
   std::mt19937 rng(seed);
