@@ -15,6 +15,7 @@
 #include "recon/rect_aeb.h"
 #include "recon/rect_hierarchy.h"
 #include "recon/synthetic_volumes.h"
+#include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon {
@@ -22,9 +23,7 @@ namespace {
 
 constexpr unsigned kSeed = 9091u;
 
-double uniform(std::mt19937& rng, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
-}
+using testing::uniform;
 
 // Random dims (3..14 per axis); either rough random samples with empty regions, or a piecewise
 // linear field: σ = base + Σ slope·|x_a − p| and ε = ratio·σ or its own kinks.

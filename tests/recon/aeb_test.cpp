@@ -20,6 +20,7 @@
 #include "recon/rect_raycast.h"
 #include "recon/rect_traversal.h"
 #include "recon/synthetic_volumes.h"
+#include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon {
@@ -27,9 +28,7 @@ namespace {
 
 constexpr unsigned kSeed = 31337u;
 
-double uniform(std::mt19937& rng, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
-}
+using testing::uniform;
 
 // Random volume: smooth blobs plus noise, empty regions, varied density (optical depths from
 // clear to opaque), anisotropic spacing.

@@ -23,14 +23,14 @@
 #include <set>
 #include <vector>
 
+#include "tests/random_uniform.h"
+
 namespace echo4d::recon {
 namespace {
 
 constexpr unsigned kSeed = 5150u;
 
-double uniform(std::mt19937& rng, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
-}
+using testing::uniform;
 
 // Random dims (2..max per axis), spacing, and values with empty regions and exact zeros.
 grid::RectVolume random_volume(std::mt19937& rng, int max_dim) {

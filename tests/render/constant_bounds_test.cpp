@@ -11,14 +11,14 @@
 #include <random>
 #include <string>
 
+#include "tests/random_uniform.h"
+
 namespace echo4d::render {
 namespace {
 
 constexpr unsigned kSeed = 777u;
 
-double uniform(std::mt19937& rng, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
-}
+using testing::uniform;
 
 long double exact_intensity(long double sigma, long double emission, long double length) {
   if (sigma == 0) return emission * length;

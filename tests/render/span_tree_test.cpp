@@ -14,14 +14,14 @@
 #include <string>
 #include <vector>
 
+#include "tests/random_uniform.h"
+
 namespace echo4d::render {
 namespace {
 
 constexpr unsigned kSeed = 20240605u;
 
-double uniform(std::mt19937& rng, double lo, double hi) {
-  return lo + (hi - lo) * (static_cast<double>(rng()) / 4294967296.0);
-}
+using testing::uniform;
 
 // A random leaf: intensity within [0, 2], transparency within [0, 1], widths from 0 up.
 Composite random_leaf(std::mt19937& rng) {
