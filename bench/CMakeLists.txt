@@ -3,7 +3,8 @@ file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cp
 foreach(src ${bench_sources})
   get_filename_component(name ${src} NAME_WE)
   add_executable(${name} ${src})
-  target_link_libraries(${name} PRIVATE echo4d_cli benchmark::benchmark echo4d_options)
+  target_link_libraries(${name} PRIVATE echo4d_cli echo4d_test_support benchmark::benchmark
+                        echo4d_options)
 endforeach()
 
 # raycast_bench compares against VTK's vtkFixedPointVolumeRayCastMapper (issue 4's speed-against-

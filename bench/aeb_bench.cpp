@@ -15,8 +15,8 @@
 //                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%, and
 //                   aeb_best on the balanced hierarchy (aeb_best_balanced).
 // Methods run on the data-adaptive hierarchy (RectHierarchy::Options::adaptive_planes,
-// recon/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on the
-// balanced implicit k-d layout (recon/hierarchy_layout.h, the library's default).
+// recon/hierarchy/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on the
+// balanced implicit k-d layout (recon/hierarchy/hierarchy_layout.h, the library's default).
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -31,11 +31,11 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_aeb.h"
-#include "recon/rect_hierarchy.h"
-#include "recon/rect_raycast.h"
-#include "recon/synthetic_scenes_aeb.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_aeb.h"
+#include "recon/rectilinear/rect_hierarchy.h"
+#include "recon/rectilinear/rect_raycast.h"
+#include "tests/support/synthetic_scenes_aeb.h"
+#include "tests/support/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "render/montage.h"
 
@@ -231,7 +231,7 @@ struct Rendered {
 Rendered render_with(const Scene& s, Method m, double tolerance) {
   Rendered r;
   if (m == Method::cp) {
-    recon::RenderStats stats;
+    render::RenderStats stats;
     r.image =
         recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{tolerance}, &stats);
     r.quadratures = stats.quadratures;
@@ -239,7 +239,7 @@ Rendered render_with(const Scene& s, Method m, double tolerance) {
     r.unmet = stats.unmet_pixels;
     return r;
   }
-  recon::BracketStats stats;
+  render::RenderStats stats;
   const recon::RectHierarchy& h = on_balanced(m) ? *s.balanced : *s.hierarchy;
   if (m == Method::ftb || m == Method::ftb_first || m == Method::ftb_balanced) {
     recon::FtbOptions o{tolerance};
@@ -379,7 +379,7 @@ void BM_Progressive(benchmark::State& state, std::string scene_name, bool resume
     passes = 0;
     image = recon::render_progressive(
         *s.hierarchy, s.camera, g_size, g_size, o,
-        [&](const render::Image&, int, double, const recon::BracketStats& st) {
+        [&](const render::Image&, int, double, const render::RenderStats& st) {
           ++passes;
           quadratures += st.quadratures;
           refinements += st.refinements;
@@ -455,7 +455,7 @@ void diagnose(const std::string& scene_name, Method method, double relative) {
   for (int y = 0; y < g_size; ++y) {
     recon::RefinementPattern pattern;
     for (int x = 0; x < g_size; ++x) {
-      const recon::BracketResult r =
+      const render::CertifiedRay r =
           recon::cast_aeb(on_balanced(method) ? *s.balanced : *s.hierarchy,
                           s.camera.pixel_ray(x, y, g_size, g_size), o, nullptr,
                           o.reuse_pattern ? &pattern : nullptr);

@@ -6,7 +6,7 @@
 // largest and mean distance of its estimate from the certified interval (grey levels, 255 =
 // brightest certified lower bound), computed against the cylcp image rendered once.
 //
-// BM_CylCp/0 is the default certified method (Taylor models per cell piece, recon/cyl_piece.h),
+// BM_CylCp/0 is the default certified method (Taylor models per cell piece, recon/cylindrical/cyl_piece.h),
 // BM_CylCp/1 the first-order baseline (PCB bisection over the whole ray), side by side on the
 // same image and tolerance. BM_CylCpThesis renders a thesis-scale phase (256 radii × 512 depths
 // × 124 half-planes, same shell, same physical extent) with the default method at
@@ -28,12 +28,12 @@
 #include <vector>
 
 #include "bench/cyl_scene.h"
-#include "recon/cyl_raycast.h"
-#include "recon/cyl_traversal.h"
-#include "recon/echo_mapping.h"
+#include "recon/cylindrical/cyl_raycast.h"
+#include "recon/cylindrical/cyl_traversal.h"
+#include "recon/mapping/echo_mapping.h"
 #include "render/camera.h"
 #include "render/image_io.h"
-#include "render/pixel_loop.h"
+#include "render/image_driver.h"
 
 namespace {
 
@@ -90,7 +90,7 @@ const Reference& reference() {
   return ref;
 }
 
-void report(benchmark::State& state, const recon::RenderStats& stats, const Reference& ref,
+void report(benchmark::State& state, const render::RenderStats& stats, const Reference& ref,
             int size, long evaluations) {
   const double pixels = static_cast<double>(size) * size;
   state.counters["unmet_pixels"] = static_cast<double>(stats.unmet_pixels);
@@ -108,7 +108,7 @@ long sampled_work(const Scene& s, int size, const recon::CylCpOptions& options) 
   for (int y = 0; y < size; y += 4)
     for (int x = 0; x < size; x += 4)
       work += recon::cast_cylcp(*s.field, s.camera.pixel_ray(x, y, size, size), options)
-                  .box_evaluations;
+                  .evaluations;
   return work * 16;
 }
 
@@ -127,7 +127,7 @@ void BM_CylCp(benchmark::State& state) {
   recon::CylCpOptions options{ref.tolerance};
   options.method =
       state.range(0) == 0 ? recon::CylCpOptions::Method::taylor : recon::CylCpOptions::Method::pcb;
-  recon::RenderStats stats;
+  render::RenderStats stats;
   for (auto _ : state) {
     render::Image image = recon::render_cylcp(*s.field, s.camera, g_size, g_size, options, &stats);
     benchmark::DoNotOptimize(image);
@@ -141,7 +141,7 @@ void BM_CylCpThesis(benchmark::State& state) {
   Scene& s = thesis_scene();
   static Reference* ref = make_reference(s, g_thesis_size);
   recon::CylCpOptions options{ref->tolerance};
-  recon::RenderStats stats;
+  render::RenderStats stats;
   for (auto _ : state) {
     render::Image image =
         recon::render_cylcp(*s.field, s.camera, g_thesis_size, g_thesis_size, options, &stats);
@@ -158,7 +158,7 @@ void BM_CylTraversalThesis(benchmark::State& state) {
   const int n = g_thesis_size;
   std::vector<long> segments(static_cast<std::size_t>(n) * n), clear(segments.size());
   for (auto _ : state) {
-    render::for_each_pixel(n, n, false, "traversal", [&](int x, int y) {
+    render::for_each_pixel(n, n, {}, [&](int x, int y) {
       const std::size_t p = static_cast<std::size_t>(y) * n + x;
       segments[p] = clear[p] = 0;
       recon::traverse_cylindrical(
@@ -220,7 +220,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
   std::vector<double> intensity(static_cast<std::size_t>(n) * n);
   std::vector<long> samples(intensity.size());
   for (auto _ : state) {
-    render::for_each_pixel(n, n, false, "cylpc skip", [&](int x, int y) {
+    render::for_each_pixel(n, n, {}, [&](int x, int y) {
       const std::size_t p = static_cast<std::size_t>(y) * n + x;
       const recon::PcResult r =
           recon::cast_cylpc(*s.field, s.camera.pixel_ray(x, y, n, n), options, &occupancy);

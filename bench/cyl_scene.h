@@ -8,8 +8,8 @@
 #include <cmath>
 #include <memory>
 
-#include "recon/cyl_raycast.h"
-#include "recon/echo_mapping.h"
+#include "recon/cylindrical/cyl_raycast.h"
+#include "recon/mapping/echo_mapping.h"
 #include "render/camera.h"
 
 namespace echo4d::bench {

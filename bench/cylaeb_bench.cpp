@@ -1,5 +1,5 @@
-// Certified cylindrical rendering: cylaeb (AEB on the cylindrical grid, recon/cyl_aeb.h) against
-// cylcp (recon/cyl_raycast.h) at half a grey level, side by side on the shell scene of
+// Certified cylindrical rendering: cylaeb (AEB on the cylindrical grid, recon/cylindrical/cyl_aeb.h) against
+// cylcp (recon/cylindrical/cyl_raycast.h) at half a grey level, side by side on the shell scene of
 // bench/cyl_scene.h (64 × 128 × 124 grid), and both on a thesis-scale 256 × 512 × 124 grid.
 // Half a grey level: δ = 0.5/255 of a certified lower bound of the brightest pixel
 // (cyl_relative_tolerance), the same δ for both methods.
@@ -22,8 +22,8 @@
 #include <string>
 
 #include "bench/cyl_scene.h"
-#include "recon/cyl_aeb.h"
-#include "recon/cyl_hierarchy.h"
+#include "recon/cylindrical/cyl_aeb.h"
+#include "recon/cylindrical/cyl_hierarchy.h"
 
 namespace {
 
@@ -63,7 +63,7 @@ Setup& setup(int nr, int ny, int size) {
 void run_cylaeb(benchmark::State& state, int nr, int ny, int size) {
   Setup& s = setup(nr, ny, size);
   const recon::CylAebOptions options{0.5 * s.grey};
-  recon::BracketStats stats;
+  render::RenderStats stats;
   for (auto _ : state) {
     s.cylaeb = recon::render_cylaeb(*s.scene->field, *s.hierarchy, s.scene->camera, size, size,
                                     options, &stats);
@@ -91,7 +91,7 @@ void BM_CylAebThesis(benchmark::State& state) {
 void run_cylcp(benchmark::State& state, int nr, int ny, int size) {
   Setup& s = setup(nr, ny, size);
   const recon::CylCpOptions options{0.5 * s.grey};
-  recon::RenderStats stats;
+  render::RenderStats stats;
   render::Image image;
   for (auto _ : state) {
     image = recon::render_cylcp(*s.scene->field, s.scene->camera, size, size, options, &stats);

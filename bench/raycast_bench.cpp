@@ -66,12 +66,12 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_raycast.h"
-#include "recon/rect_traversal.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_raycast.h"
+#include "recon/rectilinear/rect_traversal.h"
+#include "tests/support/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "render/montage.h"
-#include "render/pixel_loop.h"
+#include "render/image_driver.h"
 #include "render/util/atomic_file.h"
 
 namespace {
@@ -134,7 +134,7 @@ struct CpRun {
   Image image;
   double tolerance = 0;
   double seconds = 0;
-  echo4d::recon::RenderStats stats;
+  echo4d::render::RenderStats stats;
 };
 
 CpRun render_cp_relative(const RectVolume& volume, const Camera& camera, int w, int h,
@@ -625,7 +625,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   for (double step : {2.0, 1.5, 1.0, 0.75, 0.5, 0.25, 0.1}) {
     Image pc;
     const double t = best_of_two([&] {
-      pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}, false, &occupancy);
+      pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}, {}, &occupancy);
     });
     add("pc", "step", step, t, pc.layer("estimate"),
         ", \"occupancy_seconds\": " + num(occupancy_seconds));
@@ -646,7 +646,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
     cut.cutoff = 1e-3;
     Image pc;
     const double t = best_of_two(
-        [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, cut, false, &occupancy); });
+        [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, cut, {}, &occupancy); });
     add("pc_cutoff", "step", step, t, pc.layer("estimate"),
         ", \"occupancy_seconds\": " + num(occupancy_seconds));
   }
@@ -835,10 +835,10 @@ int pc_quick(int n, int w, const std::string& variant, int repeats) {
       Image current, legacy(w, w);
       auto& legacy_estimate = legacy.add_layer("estimate");
       const auto run_current = [&] {
-        current = echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy);
+        current = echo4d::recon::render_pc(volume, camera, w, w, options, {}, &occupancy);
       };
       const auto run_legacy = [&] {
-        echo4d::render::for_each_pixel(w, w, false, "legacy pc", [&](int x, int y) {
+        echo4d::render::for_each_pixel(w, w, {}, [&](int x, int y) {
           legacy_estimate[legacy.index(x, y)] = static_cast<float>(
               bench_legacy_cast_pc(volume, camera.pixel_ray(x, y, w, w), options, occupancy)
                   .intensity);
@@ -884,12 +884,12 @@ int pc_vs_vtk(const fs::path& out, int n, int w, const std::string& variant, int
     for (int r = 0; r < repeats; ++r) {
       t_vtk.push_back(seconds([&] { vtk.window->Render(); }));
       t_old.push_back(seconds([&] {
-        echo4d::render::for_each_pixel(w, w, false, "legacy pc", [&](int x, int y) {
+        echo4d::render::for_each_pixel(w, w, {}, [&](int x, int y) {
           bench_legacy_cast_pc(volume, camera.pixel_ray(x, y, w, w), options, occupancy);
         });
       }));
       t_new.push_back(seconds(
-          [&] { echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy); }));
+          [&] { echo4d::recon::render_pc(volume, camera, w, w, options, {}, &occupancy); }));
     }
     std::printf(
         "pc_vs_vtk: vtk d %g %.3f s | pc_cutoff step %g: earlier %.3f s (vtk/earlier %.2f), now "
@@ -920,7 +920,7 @@ int pc_profile(int n, int w, const std::string& variant, double step, double cut
   std::vector<double> cpu;
   for (int r = 0; r < repeats; ++r)
     cpu.push_back(cpu_seconds(
-        [&] { echo4d::recon::render_pc(volume, camera, w, w, options, false, &occupancy); }));
+        [&] { echo4d::recon::render_pc(volume, camera, w, w, options, {}, &occupancy); }));
   std::sort(cpu.begin(), cpu.end());
   std::printf("pc_profile %s step %g cutoff %g: median CPU %.3f s per image (%d images)\n",
               variant.c_str(), step, cutoff, cpu[cpu.size() / 2], repeats);

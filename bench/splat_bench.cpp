@@ -27,11 +27,11 @@
 
 #include "acquisition/sorter.h"
 #include "acquisition/study.h"
-#include "recon/cyl_raycast.h"
-#include "recon/cyl_resample.h"
-#include "recon/cyl_splat.h"
-#include "recon/echo_mapping.h"
-#include "recon/rect_raycast.h"
+#include "recon/cylindrical/cyl_raycast.h"
+#include "recon/resample/cyl_resample.h"
+#include "recon/splat/cyl_splat.h"
+#include "recon/mapping/echo_mapping.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "render/image_io.h"
 #include "render/montage.h"
 
@@ -130,7 +130,7 @@ void write_figures() {
   const grid::RectVolume rect = recon::resample_to_rectilinear(volume);
   const render::Image pc = recon::render_pc(rect, camera, g_size, g_size,
                                             recon::PcOptions{0.5 * rect.spacing().minCoeff()});
-  // The native cylindrical renderers of the same model (recon/cyl_raycast.h): cylpc at a quarter
+  // The native cylindrical renderers of the same model (recon/cylindrical/cyl_raycast.h): cylpc at a quarter
   // of the radial spacing and the certified cylcp to half a grey level of the pc image.
   const recon::CylField field(volume);
   const render::Image cylpc =
@@ -138,7 +138,7 @@ void write_figures() {
   const double white = render::brightest(pc);
   recon::CylCpOptions cp;
   cp.tolerance = 0.5 * white / 255.0;
-  recon::RenderStats cp_stats;
+  render::RenderStats cp_stats;
   const render::Image cylcp = recon::render_cylcp(field, camera, g_size, g_size, cp, &cp_stats);
   const fs::path dir(g_figures);
   fs::create_directories(dir);

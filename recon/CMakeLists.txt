@@ -9,6 +9,14 @@ add_library(echo4d_grid STATIC ${ECHO4D_GRID_SOURCES})
 target_link_libraries(echo4d_grid PUBLIC echo4d_render Eigen3::Eigen PRIVATE ZLIB::ZLIB
   VTK::CommonCore VTK::CommonDataModel VTK::IOXML VTK::IOImage)
 
-file(GLOB ECHO4D_RECON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp)
+# The renderers, one sub-folder per concern (docs/architecture.md gives the include order the
+# test `module_order` enforces): mapping (echo -> σ, ε), hierarchy (k-d layouts), rectilinear
+# (traversal, cp, pc, hierarchy, aeb/ftb), cylindrical (native casting), resample, splat.
+set(ECHO4D_RECON_FOLDERS mapping hierarchy rectilinear cylindrical resample splat methods)
+set(ECHO4D_RECON_SOURCES)
+foreach(folder ${ECHO4D_RECON_FOLDERS})
+  file(GLOB folder_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cpp)
+  list(APPEND ECHO4D_RECON_SOURCES ${folder_sources})
+endforeach()
 add_library(echo4d_recon STATIC ${ECHO4D_RECON_SOURCES})
 target_link_libraries(echo4d_recon PUBLIC echo4d_grid echo4d_render)

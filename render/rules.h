@@ -46,7 +46,7 @@ Rule automatic_rule(double tolerance);
 // The certified optical depth τ = ∫σ over the segment: the exact integral of its cubic
 // (the Bernstein mean), widened by the coefficients' rounding, so lower <= exact <= upper, lower
 // >= 0. What every rule's T is exp(−·) of; alone it serves refinements that need only the
-// transparency (AEB's transparency walk, recon/rect_aeb.cpp).
+// transparency (AEB's transparency walk, recon/rectilinear/rect_aeb.cpp).
 Interval optical_depth(const SegmentPolynomials& segment);
 
 // Dispatch (Rule::automatic resolved by automatic_rule).

@@ -2,6 +2,12 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
+# Test fixtures shared by the suites and the benchmarks (synthetic volumes and AEB scenes):
+# never part of the product's libraries.
+file(GLOB ECHO4D_TEST_SUPPORT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/support/*.cpp)
+add_library(echo4d_test_support STATIC ${ECHO4D_TEST_SUPPORT_SOURCES})
+target_link_libraries(echo4d_test_support PUBLIC echo4d_recon)
+
 # Each suite gets the source tree (for tests/data and sample_data); the app suite also gets the
 # built echo4d binary (for the command-line contract tests).
 function(echo4d_test_suite name)
@@ -10,7 +16,7 @@ function(echo4d_test_suite name)
     return()
   endif()
   add_executable(${name}_tests ${sources})
-  target_link_libraries(${name}_tests PRIVATE ${ARGN} GTest::gtest GTest::gtest_main echo4d_options)
+  target_link_libraries(${name}_tests PRIVATE ${ARGN} echo4d_test_support GTest::gtest GTest::gtest_main echo4d_options)
   target_compile_definitions(${name}_tests PRIVATE
     ECHO4D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   if(name STREQUAL "app")

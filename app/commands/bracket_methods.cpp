@@ -4,7 +4,7 @@
 #include <cstdio>
 
 #include "app/commands/json_lines.h"
-#include "recon/rect_raycast.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "render/util/error.h"
 
 namespace echo4d::cli {
@@ -41,7 +41,7 @@ BracketCaster::BracketCaster(const grid::RectVolume& volume, BracketMethod metho
 BracketCaster::~BracketCaster() = default;
 
 std::string BracketCaster::json_fields(const render::Ray& ray) const {
-  recon::BracketResult r;
+  render::CertifiedRay r;
   if (method_ == BracketMethod::aeb) {
     recon::AebOptions options;
     options.tolerance = tolerance_;
@@ -70,16 +70,18 @@ render::Image render_bracketed(const grid::RectVolume& volume, const render::Cam
     std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%.2f s)\n", relative,
                  tolerance, seconds());
   }
-  recon::BracketStats stats;
+  render::RenderStats stats;
   render::Image image;
+  render::RenderControl bar;
+  bar.progress_bar = true;
   if (method == BracketMethod::aeb) {
     recon::AebOptions options;
     options.tolerance = tolerance;
     options.rule = rule;
-    image = recon::render_aeb(hierarchy, camera, width, height, options, &stats, true);
+    image = recon::render_aeb(hierarchy, camera, width, height, options, &stats, bar);
   } else {
     image = recon::render_ftb(hierarchy, camera, width, height, recon::FtbOptions{tolerance},
-                              &stats, true);
+                              &stats, bar);
   }
   std::fprintf(stderr,
                "render: %s %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
@@ -115,7 +117,7 @@ render::Image render_bracketed_progressive(const grid::RectVolume& volume,
   return recon::render_progressive(
       hierarchy, camera, width, height, options,
       [&](const render::Image& pass_image, int pass, double tolerance,
-          const recon::BracketStats& stats) {
+          const render::RenderStats& stats) {
         std::fprintf(stderr,
                      "render: aeb pass %d tolerance %.17g: widest interval %.6g, %ld pixels not "
                      "met, %ld pixels refined (%ld resumed), %ld quadratures (%.2f s)\n",

@@ -10,7 +10,7 @@
 #include <string>
 
 #include "recon/grid/rect_volume.h"
-#include "recon/rect_aeb.h"
+#include "recon/rectilinear/rect_aeb.h"
 #include "render/camera.h"
 #include "render/image.h"
 

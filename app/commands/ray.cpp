@@ -22,12 +22,12 @@
 #include "app/cli/commands.h"
 #include "app/commands/bracket_methods.h"
 #include "app/commands/json_lines.h"
-#include "recon/cyl_aeb.h"
-#include "recon/cyl_hierarchy.h"
-#include "recon/cyl_raycast.h"
+#include "recon/cylindrical/cyl_aeb.h"
+#include "recon/cylindrical/cyl_hierarchy.h"
+#include "recon/cylindrical/cyl_raycast.h"
 #include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
-#include "recon/rect_raycast.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "render/camera.h"
 
 namespace echo4d::cli {
@@ -232,15 +232,15 @@ int run_ray(const QStringList& args) {
       const recon::CylHierarchy hierarchy(cyl.volume);
       const recon::CylAebOptions options{cp.tolerance};
       return answer_batch(requests, [&](const render::Ray& ray) {
-        const recon::BracketResult r = recon::cast_cylaeb(field, hierarchy, ray, options);
+        const render::CertifiedRay r = recon::cast_cylaeb(field, hierarchy, ray, options);
         return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures,
                                     r.refinements);
       });
     }
     const recon::CylCpOptions cyl_cp{cp.tolerance};
     return answer_batch(requests, [&](const render::Ray& ray) {
-      const recon::CylCpResult r = recon::cast_cylcp(field, ray, cyl_cp);
-      return certified_ray_fields(r.intensity, r.transparency, r.met, r.pieces, r.segments);
+      const render::CertifiedRay r = recon::cast_cylcp(field, ray, cyl_cp);
+      return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.segments);
     });
   }
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
@@ -258,7 +258,7 @@ int run_ray(const QStringList& args) {
       return uncertified_ray_fields(r.intensity, r.transparency);
     });
   return answer_batch(requests, [&](const render::Ray& ray) {
-    const recon::CpResult r = recon::cast_cp(volume, ray, cp);
+    const render::CertifiedRay r = recon::cast_cp(volume, ray, cp);
     return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.segments);
   });
 }

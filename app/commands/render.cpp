@@ -12,7 +12,7 @@
 #include "app/cli/commands.h"
 #include "app/commands/bracket_methods.h"
 #include "recon/grid/rect_volume.h"
-#include "recon/rect_raycast.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "render/camera.h"
 #include "render/image_io.h"
 #include "render/util/progress.h"
@@ -132,6 +132,8 @@ int run_render(const QStringList& args) {
                                                       static_cast<double>(size[0]) / size[1]);
   const auto start = std::chrono::steady_clock::now();
   render::Image image;
+  render::RenderControl bar;
+  bar.progress_bar = true;
   if (progressive) {
     image = render_bracketed_progressive(
         volume, camera, size[0], size[1], relative, start_relative, factor, rule,
@@ -154,9 +156,9 @@ int run_render(const QStringList& args) {
       std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%s)\n", relative,
                    tolerance, seconds_since(start).c_str());
     }
-    recon::RenderStats stats;
+    render::RenderStats stats;
     image = recon::render_cp(volume, camera, size[0], size[1], recon::CpOptions{tolerance, rule},
-                             &stats, true);
+                             &stats, bar);
     std::fprintf(stderr,
                  "render: cp %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
                  "%ld quadratures, %ld segments, brightest lower bound %.6g (%s)\n",
@@ -166,7 +168,7 @@ int run_render(const QStringList& args) {
   } else {
     const double step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
     if (!(step > 0)) usage("--step must be > 0");
-    image = recon::render_pc(volume, camera, size[0], size[1], recon::PcOptions{step}, true);
+    image = recon::render_pc(volume, camera, size[0], size[1], recon::PcOptions{step}, bar);
     std::fprintf(stderr, "render: pc %dx%d step %.6g (%s)\n", size[0], size[1], step,
                  seconds_since(start).c_str());
   }

@@ -14,17 +14,17 @@
 #include <sstream>
 
 #include "acquisition/study.h"
-#include "recon/cyl_aeb.h"
-#include "recon/cyl_hierarchy.h"
-#include "recon/cyl_mip.h"
-#include "recon/cyl_raycast.h"
-#include "recon/cyl_splat.h"
-#include "recon/rect_aeb.h"
-#include "recon/rect_hierarchy.h"
-#include "recon/rect_raycast.h"
+#include "recon/cylindrical/cyl_aeb.h"
+#include "recon/cylindrical/cyl_hierarchy.h"
+#include "recon/cylindrical/cyl_mip.h"
+#include "recon/cylindrical/cyl_raycast.h"
+#include "recon/splat/cyl_splat.h"
+#include "recon/rectilinear/rect_aeb.h"
+#include "recon/rectilinear/rect_hierarchy.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "render/image_io.h"
 #include "render/montage.h"
-#include "render/pixel_loop.h"
+#include "render/image_driver.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -233,7 +233,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.setup_seconds = r.seconds;
     m.memory_bytes = rect->sample_count() * 2 * sizeof(double);
   }
-  // RenderStats and BracketStats both say how many pixels missed and the widest interval.
+  // render::RenderStats and render::RenderStats both say how many pixels missed and the widest interval.
   auto take_stats = [&m](const auto& s) {
     m.unmet_pixels = s.unmet_pixels;
     m.certified_width = s.widest_error;
@@ -244,7 +244,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.memory_bytes = cyl_bytes;
     recon::CylCpOptions o;
     o.tolerance = tolerance;
-    recon::RenderStats s;
+    render::RenderStats s;
     m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
     take_stats(s);
   } else if (spec.family == "cylaeb") {
@@ -253,7 +253,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     const recon::CylHierarchy hierarchy(*scene.mapped);
     recon::CylAebOptions o;
     o.tolerance = tolerance;
-    recon::BracketStats s;
+    render::RenderStats s;
     m.image = recon::render_cylaeb(*scene.field, hierarchy, *scene.camera, w, h, o, &s);
     m.memory_bytes = cyl_bytes + hierarchy.memory_bytes();
     take_stats(s);
@@ -261,7 +261,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.certified_for = "resampled";
     recon::CpOptions o;
     o.tolerance = tolerance;
-    recon::RenderStats s;
+    render::RenderStats s;
     m.image = recon::render_cp(*rect, *scene.camera, w, h, o, &s);
     take_stats(s);
   } else if (spec.family == "resample-aeb") {
@@ -270,7 +270,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     const recon::RectHierarchy hierarchy(*rect);
     recon::AebOptions o;
     o.tolerance = tolerance;
-    recon::BracketStats s;
+    render::RenderStats s;
     m.image = recon::render_aeb(hierarchy, *scene.camera, w, h, o, &s);
     m.memory_bytes += hierarchy.memory_bytes();
     take_stats(s);
@@ -289,7 +289,7 @@ MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
     m.memory_bytes = cyl_bytes;
     recon::CylMipOptions o;
     o.tolerance = tolerance;
-    recon::RenderStats s;
+    render::RenderStats s;
     m.image = recon::render_cylmip(*scene.field, *scene.camera, w, h, o, &s);
     take_stats(s);
   } else if (spec.family == "cylmip-steps") {
@@ -384,7 +384,7 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
     scene.tolerance = render::anchored_tolerance(
         quick, camera, scene.rel_tol, [&](const render::Ray& ray, double quick_value) {
           return recon::cast_cylmip(field, ray, recon::CylMipOptions{0.01 * quick_value})
-              .maximum.lower;
+              .intensity.lower;
         });
   } else if (reference.family == "cylcp" || reference.family == "cylaeb") {
     const render::Image quick =

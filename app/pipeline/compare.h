@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include "recon/cyl_resample.h"
-#include "recon/echo_mapping.h"
+#include "recon/resample/cyl_resample.h"
+#include "recon/mapping/echo_mapping.h"
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
 #include "render/image.h"

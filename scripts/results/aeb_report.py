@@ -109,7 +109,7 @@ def main():
     md.append(
         "\nThe benchmark's layout (built once, rendered many times) is data-adaptive "
         "(RectHierarchy::Options::adaptive_planes, "
-        "recon/adaptive_layout.h): split planes at distinct planar kinks of σ and ε in the top "
+        "recon/hierarchy/adaptive_layout.h): split planes at distinct planar kinks of σ and ε in the top "
         "levels (the cloud's bar slab top at z = 11 and its ramps at z = 23, 25, 55, so the cloud's "
         "interior z ∈ [25, 55] is one exactly affine node) and, at any depth, an axis's only kink "
         "plane where a child then is exactly multilinear (the top ramp's end at z = 57), balanced "

@@ -75,7 +75,7 @@ if t:
               f"({ms(t) / 1000:.1f} s at {thesis_size}²)."]
 lines += ["", "## Reading", "",
 "- Both methods certify the same quantity (the interpolant's emission-absorption integral along",
-"  the exact ray) with the same leaf integrator (`integrate_cyl_piece`, recon/cyl_piece.h), so",
+"  the exact ray) with the same leaf integrator (`integrate_cyl_piece`, recon/cylindrical/cyl_piece.h), so",
 "  their intervals must intersect at every pixel (`intervals disjoint` must be 0).",
 "- cylcp walks every cell of the ray with the cylindrical DDA, integrates each at a share of δ",
 "  and stops once the front is opaque; cylaeb starts from piecewise-constant bounds of whole",

@@ -15,7 +15,7 @@
 #include <vector>
 
 #include "recon/grid/rect_volume.h"
-#include "recon/synthetic_volumes.h"
+#include "tests/support/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "tests/app/cli_harness.h"
 

@@ -1,4 +1,4 @@
-// Where the adaptive layout (recon/adaptive_layout.h, RectHierarchy::Options::adaptive_planes)
+// Where the adaptive layout (recon/hierarchy/adaptive_layout.h, RectHierarchy::Options::adaptive_planes)
 // puts its planes, against closed forms: on a field with one kink plane the root splits exactly
 // there and both children are affine (first-order deviation at float rounding), which the
 // balanced layout cannot do; on the cloud scene the cloud's interior (σ = c·x, exactly affine
@@ -6,7 +6,7 @@
 // the three AEB benchmark scenes fit issue 5's 16 bytes per voxel. The certified properties
 // (bounds, partition, models, ratios, parallel build) are checked for both layouts in
 // rect_hierarchy_test.cpp.
-#include "recon/adaptive_layout.h"
+#include "recon/hierarchy/adaptive_layout.h"
 
 #include <gtest/gtest.h>
 
@@ -14,9 +14,9 @@
 #include <random>
 #include <vector>
 
-#include "recon/rect_hierarchy.h"
-#include "recon/synthetic_scenes_aeb.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_hierarchy.h"
+#include "tests/support/synthetic_scenes_aeb.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::recon {
 namespace {
@@ -77,7 +77,7 @@ TEST(AdaptiveLayout, RootSplitsAtTheKinkAndChildrenAreAffine) {
   }
 }
 
-// The cloud scene at 64³ (recon/synthetic_volumes.cpp): bars of σ = ε = 0.3 at samples
+// The cloud scene at 64³ (tests/support/synthetic_volumes.cpp): bars of σ = ε = 0.3 at samples
 // x or y ≡ 0, 7 (mod 8) for z in [4, 10]; the cloud σ = c·x·ramp(z), ramps over z in [23, 25]
 // and [55, 57], constant 1 between them. With the default options the bars' slab is split off
 // the cloud at z = 11 and the cloud's interior z in [25, 55] is one exactly affine stored node;

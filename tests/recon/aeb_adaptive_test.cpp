@@ -12,9 +12,9 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_aeb.h"
-#include "recon/rect_hierarchy.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_aeb.h"
+#include "recon/rectilinear/rect_hierarchy.h"
+#include "tests/support/synthetic_volumes.h"
 #include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
 
@@ -109,7 +109,7 @@ std::vector<Variant> variants() {
 }
 
 // Runs the variant with an observer that checks every intermediate interval.
-BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
+render::CertifiedRay run_checked(const RectHierarchy& h, const render::Ray& ray,
                           const testing::RefIntegral& ref, double tolerance, const Variant& variant,
                           const std::string& where) {
   int step = 0;
@@ -150,7 +150,7 @@ TEST(AebAdaptive, EveryIntervalEnclosesReference) {
                                   std::to_string(trial) + " ray " + std::to_string(r) + " " +
                                   variant.name +
                                   " (replay: --gtest_filter=AebAdaptive.EveryInterval*)";
-        const BracketResult result = run_checked(h, ray, ref, tolerance, variant, where);
+        const render::CertifiedRay result = run_checked(h, ray, ref, tolerance, variant, where);
         if (HasFatalFailure()) return;
         ++checked;
         ASSERT_TRUE(result.met) << where << " width " << result.intensity.width();
@@ -179,7 +179,7 @@ TEST(AebAdaptive, CloudSceneEnclosesReference) {
       const std::string where = "seed " + std::to_string(kSeed + 1) + " ray " + std::to_string(r) +
                                 " " + variant.name +
                                 " (replay: --gtest_filter=AebAdaptive.CloudScene*)";
-      const BracketResult result = run_checked(h, ray, ref, tolerance, variant, where);
+      const render::CertifiedRay result = run_checked(h, ray, ref, tolerance, variant, where);
       if (HasFatalFailure()) return;
       ASSERT_TRUE(result.met) << where;
       ASSERT_LE(result.intensity.lower, ref.intensity) << where;

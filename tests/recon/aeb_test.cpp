@@ -7,7 +7,7 @@
 //
 // No slack against the reference: every interval (intermediate ones too) must contain the
 // integral along the exact ray, which AEB and FTB certify by widening their path bounds with the
-// geometry allowance (recon/rect_traversal.h); the long-double reference is exact to ~1e-19.
+// geometry allowance (recon/rectilinear/rect_traversal.h); the long-double reference is exact to ~1e-19.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -16,10 +16,10 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_aeb.h"
-#include "recon/rect_raycast.h"
-#include "recon/rect_traversal.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_aeb.h"
+#include "recon/rectilinear/rect_raycast.h"
+#include "recon/rectilinear/rect_traversal.h"
+#include "tests/support/synthetic_volumes.h"
 #include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
 
@@ -201,7 +201,7 @@ std::vector<Variant> variants() {
 // Runs `variant` on the ray, asserting through the observer that every intermediate interval
 // (intensity; transparency too for AEB, FTB bounds only the part it has integrated) contains the
 // reference. The caller checks the returned final result.
-BracketResult run_checked(const RectHierarchy& h, const render::Ray& ray,
+render::CertifiedRay run_checked(const RectHierarchy& h, const render::Ray& ray,
                           const testing::RefIntegral& ref, double tolerance, const Variant& variant,
                           const std::string& where, int& checked_steps,
                           RefinementPattern* pattern = nullptr) {
@@ -264,7 +264,7 @@ TEST(Aeb, EveryIntermediateIntervalEnclosesReference) {
               "seed " + std::to_string(kSeed) + " trial " + std::to_string(trial) + " ray " +
               kind_name(kind) + " variant " + variant.name +
               " (replay: --gtest_filter=Aeb.EveryIntermediateIntervalEnclosesReference)";
-          const BracketResult result =
+          const render::CertifiedRay result =
               run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
           ASSERT_TRUE(result.met) << where << " width " << result.intensity.width() << " tol "
                                   << tolerance;
@@ -336,7 +336,7 @@ void check_extra_bound(unsigned seed, const std::string& test, MakeVolume make_v
                                               std::to_string(trial) + " ray " + kind_name(kind) +
                                               " variant " + variant.name +
                                               " (replay: --gtest_filter=Aeb." + test + ")";
-                    const BracketResult result =
+                    const render::CertifiedRay result =
                         run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
                     ASSERT_TRUE(result.met) << where;
                     ASSERT_LE(result.intensity.lower, ref.intensity) << where;
@@ -346,7 +346,7 @@ void check_extra_bound(unsigned seed, const std::string& test, MakeVolume make_v
                   AebOptions with, without;
                   with.tolerance = without.tolerance = 1e300;  // no refinement: the root's bounds
                   disable(without);
-                  const BracketResult a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
+                  const render::CertifiedRay a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
                   ASSERT_LE(width(a), width(b)) << "seed " << seed << " trial " << trial;
                   ++rays;
                   tighter += width(a) < 0.5 * width(b) ? 1 : 0;
@@ -363,7 +363,7 @@ TEST(Aeb, FirstOrderIntermediateIntervalsEncloseReference) {
       [](std::mt19937& r) { return near_affine_volume(r); },
       [](const Variant& v) { return v.ftb ? v.ftb_options.first_order : v.aeb.first_order; },
       [](AebOptions& o) { o.first_order = false; },
-      [](const BracketResult& r) { return r.transparency.width(); });
+      [](const render::CertifiedRay& r) { return r.transparency.width(); });
 }
 
 // Emission that follows absorption, as in the cloud scene's grid bars: ε = k·σ·(1 + noise)
@@ -403,7 +403,7 @@ TEST(Aeb, RatioIntermediateIntervalsEncloseReference) {
       [](std::mt19937& r) { return ratio_volume(r); },
       [](const Variant& v) { return !v.ftb && v.aeb.emission_ratio; },
       [](AebOptions& o) { o.emission_ratio = false; },
-      [](const BracketResult& r) { return r.intensity.width(); });
+      [](const render::CertifiedRay& r) { return r.intensity.width(); });
 }
 
 // Where the transparency walk applies: slabs (along a random axis) that are empty, absorb
@@ -491,7 +491,7 @@ TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
               "seed " + std::to_string(seed) + " trial " + std::to_string(trial) + " ray " +
               kind_name(kind) + " variant " + variant.name +
               " (replay: --gtest_filter=Aeb.TransparencyWalkIntermediateIntervalsEncloseReference)";
-          const BracketResult result =
+          const render::CertifiedRay result =
               run_checked(h, ray, ref, tolerance, variant, where, checked_steps);
           ASSERT_TRUE(result.met) << where;
           ASSERT_LE(result.intensity.lower, ref.intensity) << where;
@@ -512,7 +512,7 @@ TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
           first.tolerance = tolerance;
           cast_aeb(h, ray, first, nullptr, &pattern);
           pattern.root_walked = true;
-          const BracketResult loose = run_checked(h, ray, ref, tolerance, variant,
+          const render::CertifiedRay loose = run_checked(h, ray, ref, tolerance, variant,
                                                   where + " (loose root)", checked_steps, &pattern);
           ASSERT_TRUE(loose.met) << where << " (loose root)";
           ASSERT_LE(loose.intensity.lower, ref.intensity) << where << " (loose root)";
@@ -539,9 +539,9 @@ TEST(Aeb, AgreesWithFtbAndCp) {
     const double tolerance = std::pow(10.0, uniform(rng, -9, -2));
     AebOptions options;
     options.tolerance = tolerance;
-    const BracketResult aeb = cast_aeb(h, ray, options);
-    const BracketResult ftb = cast_ftb(h, ray, FtbOptions{tolerance});
-    const CpResult cp = cast_cp(v, ray, CpOptions{tolerance});
+    const render::CertifiedRay aeb = cast_aeb(h, ray, options);
+    const render::CertifiedRay ftb = cast_ftb(h, ray, FtbOptions{tolerance});
+    const render::CertifiedRay cp = cast_cp(v, ray, CpOptions{tolerance});
     const std::string where =
         "seed " + std::to_string(kSeed + 1) + " trial " + std::to_string(trial);
     ASSERT_TRUE(aeb.met && ftb.met && cp.met) << where;
@@ -573,7 +573,7 @@ TEST(Aeb, ConstantVolumeClosedForm) {
     for (double tolerance : {1e-1, 1e-6, 1e-10}) {
       AebOptions options;
       options.tolerance = tolerance;
-      const BracketResult r = cast_aeb(h, ray, options);
+      const render::CertifiedRay r = cast_aeb(h, ray, options);
       EXPECT_TRUE(r.met);
       EXPECT_LE(r.intensity.lower, exact) << "trial " << trial << " tol " << tolerance;
       EXPECT_GE(r.intensity.upper, exact) << "trial " << trial << " tol " << tolerance;
@@ -640,7 +640,7 @@ TEST(Aeb, PatternReuseKeepsBounds) {
     AebOptions options;
     options.tolerance = std::pow(10.0, uniform(rng, -6, -2));
     options.reuse_pattern = true;
-    BracketStats stats;
+    render::RenderStats stats;
     const render::Image image = render_aeb(h, camera, 12, 12, options, &stats);
     EXPECT_EQ(stats.unmet_pixels, 0);
     for (int y = 0; y < 12; y += 3)
@@ -678,7 +678,7 @@ TEST(Aeb, ProgressiveResumeIsCertifiedAndThreadIndependent) {
         omp_set_num_threads(threads);
         render_progressive(
             h, camera, kW, kH, options,
-            [&](const render::Image& image, int pass, double tolerance, const BracketStats& st) {
+            [&](const render::Image& image, int pass, double tolerance, const render::RenderStats& st) {
               const std::string where = "seed " + std::to_string(kSeed + 7) + " trial " +
                                         std::to_string(trial) + " budget " +
                                         std::to_string(budget) + " threads " +
@@ -725,7 +725,7 @@ TEST(Aeb, ProgressivePassesStayCertifiedAndTighten) {
   std::vector<double> tolerances;
   const render::Image final_image = render_progressive(
       h, camera, 10, 10, options,
-      [&](const render::Image& image, int pass, double tolerance, const BracketStats& stats) {
+      [&](const render::Image& image, int pass, double tolerance, const render::RenderStats& stats) {
         EXPECT_EQ(pass, static_cast<int>(tolerances.size()));
         tolerances.push_back(tolerance);
         EXPECT_EQ(stats.unmet_pixels, 0) << "pass " << pass;

@@ -7,8 +7,8 @@
 #include <algorithm>
 #include <array>
 
-#include "recon/rect_raycast.h"
-#include "recon/synthetic_volumes.h"
+#include "recon/rectilinear/rect_raycast.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::recon {
 namespace {

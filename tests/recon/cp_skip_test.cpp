@@ -1,4 +1,4 @@
-// cp with exact empty-space skipping (cast_cp with a RectOccupancy, recon/rect_raycast.h): on
+// cp with exact empty-space skipping (cast_cp with a RectOccupancy, recon/rectilinear/rect_raycast.h): on
 // random sparse volumes, with and without skipping, the certified intervals both contain the
 // independent long-double reference of the exact ray (tests/recon/ray_reference.h) for random
 // rays and for the rays where skipping could go wrong: axis-aligned and in block faces (a few
@@ -14,8 +14,8 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_occupancy.h"
-#include "recon/rect_raycast.h"
+#include "recon/rectilinear/rect_occupancy.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon {
@@ -193,8 +193,8 @@ TEST(CpSkip, ContainsTheReferenceWithAndWithoutSkipping) {
       for (double tol : {1e-3, 1e-8}) {
         CpOptions options = base;  // (the reference, not cp, is the cost of each ray)
         options.tolerance = tol;
-        const CpResult with = cast_cp(v, t.ray, options, &occupancy);
-        const CpResult without = cast_cp(v, t.ray, options);
+        const render::CertifiedRay with = cast_cp(v, t.ray, options, &occupancy);
+        const render::CertifiedRay without = cast_cp(v, t.ray, options);
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " block " + std::to_string(block) + " " + t.tag + " tol " +
                                 std::to_string(tol) +
@@ -261,11 +261,11 @@ TEST(CpSkip, AnOccupancyWithoutTheHaloIsCaught) {
   ASSERT_GT(ref.intensity, 1.0L);  // the exact ray really sees the halo's emission
   CpOptions options;
   options.tolerance = 1e-6;
-  const CpResult right = cast_cp(v, ray, options, &truth);
+  const render::CertifiedRay right = cast_cp(v, ray, options, &truth);
   EXPECT_TRUE(contains(right.intensity, ref.intensity))
       << "[" << right.intensity.lower << ", " << right.intensity.upper << "] exact "
       << static_cast<double>(ref.intensity);
-  const CpResult skipped_wrongly = cast_cp(v, ray, options, &wrong);
+  const render::CertifiedRay skipped_wrongly = cast_cp(v, ray, options, &wrong);
   EXPECT_FALSE(contains(skipped_wrongly.intensity, ref.intensity))
       << "a halo-less occupancy went unnoticed: [" << skipped_wrongly.intensity.lower << ", "
       << skipped_wrongly.intensity.upper << "] exact " << static_cast<double>(ref.intensity);
@@ -281,8 +281,8 @@ TEST(CpSkip, AnInexactOrForeignOccupancyIsIgnored) {
   ASSERT_NE(std::fma(0.1, 3, -(0.1 * 3)), 0.0);
   for (const RectOccupancy& occupancy : {RectOccupancy(v, 3), RectOccupancy(other, 4)}) {
     for (const TaggedRay& t : block_rays(v, RectOccupancy(v, 4), rng, 10)) {
-      const CpResult with = cast_cp(v, t.ray, CpOptions{1e-6}, &occupancy);
-      const CpResult without = cast_cp(v, t.ray, CpOptions{1e-6});
+      const render::CertifiedRay with = cast_cp(v, t.ray, CpOptions{1e-6}, &occupancy);
+      const render::CertifiedRay without = cast_cp(v, t.ray, CpOptions{1e-6});
       EXPECT_EQ(with.segments, without.segments) << t.tag;
       EXPECT_EQ(with.intensity.lower, without.intensity.lower) << t.tag;
       EXPECT_EQ(with.intensity.upper, without.intensity.upper) << t.tag;
@@ -296,11 +296,11 @@ TEST(CpSkip, RenderedPixelsContainTheReference) {
   const RectVolume v = sparse_volume(rng, {17, 15, 16}, {0, 0, 0}, {1, 1, 1});
   const render::Camera camera = render::Camera::framing(v.bounds(), 1.0);
   const int w = 12;
-  RenderStats built_stats, given_stats;
+  render::RenderStats built_stats, given_stats;
   const render::Image built = render_cp(v, camera, w, w, CpOptions{1e-6}, &built_stats);
   const RectOccupancy occupancy(v, kCpSkipBlock);
   const render::Image given =
-      render_cp(v, camera, w, w, CpOptions{1e-6}, &given_stats, false, &occupancy);
+      render_cp(v, camera, w, w, CpOptions{1e-6}, &given_stats, {}, &occupancy);
   EXPECT_EQ(built.layer("lower"), given.layer("lower"));
   EXPECT_EQ(built.layer("upper"), given.layer("upper"));
   EXPECT_EQ(built_stats.unmet_pixels, 0);

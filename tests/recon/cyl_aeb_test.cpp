@@ -7,7 +7,7 @@
 //   long-double reference of tests/recon/cyl_reference.h, and the final ones meet the tolerance;
 // - agreement with cylcp within the two tolerances; exact zeros for empty volumes and misses;
 //   images that do not depend on the thread count.
-#include "recon/cyl_aeb.h"
+#include "recon/cylindrical/cyl_aeb.h"
 
 #include <gtest/gtest.h>
 #include <omp.h>
@@ -140,7 +140,7 @@ TEST(CylAebSplits, HardRaysPiecesLieInTheirNodes) {
 
 struct Check {
   long steps = 0;
-  BracketResult result;
+  render::CertifiedRay result;
 };
 
 Check expect_contains(const grid::CylindricalVolume& v, const CylField& field,
@@ -164,7 +164,7 @@ Check expect_contains(const grid::CylindricalVolume& v, const CylField& field,
                     << double(ref.intensity_error) << " T " << double(transparency);
   };
   check.result = cast_cylaeb(field, h, ray, options, &observer);
-  const BracketResult& r = check.result;
+  const render::CertifiedRay& r = check.result;
   EXPECT_TRUE(r.met) << "width " << r.intensity.upper - r.intensity.lower;
   EXPECT_LE(r.intensity.upper - r.intensity.lower, options.tolerance);
   EXPECT_LE(r.intensity.lower, value + ref.intensity_error);
@@ -240,8 +240,8 @@ TEST(CylAeb, AgreesWithCylcp) {
                                     Eigen::Vector3d(4 * u(rng), 1.5 * u(rng), 4 * u(rng)));
     SCOPED_TRACE("ray " + std::to_string(n) + ": " + cyl_reference::describe(ray) +
                  " (replay: --gtest_filter=CylAeb.AgreesWithCylcp)");
-    const BracketResult a = cast_cylaeb(field, h, ray, CylAebOptions{tolerance});
-    const CylCpResult c = cast_cylcp(field, ray, CylCpOptions{tolerance});
+    const render::CertifiedRay a = cast_cylaeb(field, h, ray, CylAebOptions{tolerance});
+    const render::CertifiedRay c = cast_cylcp(field, ray, CylCpOptions{tolerance});
     ASSERT_TRUE(a.met && c.met);
     // Both enclose the same value: the intervals intersect, the estimates are within both
     // tolerances of each other.
@@ -259,13 +259,13 @@ TEST(CylAeb, EmptyVolumesAndMissesAreExactlyZero) {
   const grid::CylindricalVolume empty = random_volume(kSeed, 0.0, 0.0);
   const CylField field(empty);
   const CylHierarchy h(empty);
-  const BracketResult r = cast_cylaeb(field, h, towards({-10, 0.5, -7}, {3, -1, 2}), {1e-6});
+  const render::CertifiedRay r = cast_cylaeb(field, h, towards({-10, 0.5, -7}, {3, -1, 2}), {1e-6});
   EXPECT_TRUE(r.met);
   EXPECT_EQ(r.intensity.upper, 0.0);
   EXPECT_EQ(r.transparency.lower, 1.0);
   EXPECT_EQ(r.quadratures, 0);
   const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
-  const BracketResult miss =
+  const render::CertifiedRay miss =
       cast_cylaeb(CylField(v), CylHierarchy(v), render::Ray{{20, 0, -20}, {0, 0, 1}}, {1e-3});
   EXPECT_TRUE(miss.met);
   EXPECT_EQ(miss.intensity.upper, 0.0);
@@ -279,7 +279,7 @@ TEST(CylAeb, ImagesDoNotDependOnTheThreadCount) {
   const render::Camera camera = render::Camera::framing(cylindrical_bounds(v.grid()), 1.5);
   const int threads = omp_get_max_threads();
   omp_set_num_threads(1);
-  BracketStats stats;
+  render::RenderStats stats;
   const render::Image one = render_cylaeb(field, h, camera, 24, 16, CylAebOptions{1e-2}, &stats);
   omp_set_num_threads(2);
   const render::Image two = render_cylaeb(field, h, camera, 24, 16, CylAebOptions{1e-2});

@@ -3,7 +3,7 @@
 // cells grown by one cell (φ wrapping) and, for nodes at the axis, cell i = 0 at every φ —
 // for random volumes, stored and computed levels; tight for single cells; the children
 // partitioning their parent; identical serial and parallel builds; the memory per voxel.
-#include "recon/cyl_hierarchy.h"
+#include "recon/cylindrical/cyl_hierarchy.h"
 
 #include <gtest/gtest.h>
 

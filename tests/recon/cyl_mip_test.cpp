@@ -7,7 +7,7 @@
 // Random fields: the true maximum lies between the densest sampled maximum of an independent
 // long-double interpolant (a lower bound of it, up to that interpolant's Lipschitz gap between
 // samples) and nothing certifiable above the upper bound.
-#include "recon/cyl_mip.h"
+#include "recon/cylindrical/cyl_mip.h"
 
 #include <gtest/gtest.h>
 
@@ -15,7 +15,7 @@
 #include <cmath>
 #include <random>
 
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_traversal.h"
 #include "tests/recon/cyl_reference.h"
 
 namespace echo4d::recon {
@@ -82,9 +82,9 @@ TEST(CylMip, LinearRadialDepthFieldMaximumIsAtTheEndsClosedForm) {
     const CylClip clip = clip_to_cylinder(g, ray);
     CylMipOptions options;
     options.tolerance = n % 2 ? 1e-3 : 1e-6;
-    const CylMipResult r = cast_cylmip(field, ray, options);
+    const render::CertifiedRay r = cast_cylmip(field, ray, options);
     if (!clip.hit) {
-      EXPECT_EQ(r.maximum.upper, 0.0);
+      EXPECT_EQ(r.intensity.upper, 0.0);
       continue;
     }
     ++hits;
@@ -99,12 +99,12 @@ TEST(CylMip, LinearRadialDepthFieldMaximumIsAtTheEndsClosedForm) {
     }
     // The clip's end points are rounded (t_error): allow the field's change over that distance.
     const Real slack = (std::fabs(b) + std::fabs(c)) * Real(clip.t_error) + 1e-15L;
-    EXPECT_LE(Real(r.maximum.lower), best + slack)
+    EXPECT_LE(Real(r.intensity.lower), best + slack)
         << "ray " << n << " (seed " << kSeed
         << "); replay: recon_tests --gtest_filter=CylMip.LinearRadialDepthField*";
-    EXPECT_GE(Real(r.maximum.upper), best - slack) << "ray " << n << " (seed " << kSeed << ")";
+    EXPECT_GE(Real(r.intensity.upper), best - slack) << "ray " << n << " (seed " << kSeed << ")";
     EXPECT_TRUE(r.met) << "ray " << n;
-    EXPECT_LE(r.maximum.upper - r.maximum.lower, options.tolerance);
+    EXPECT_LE(r.intensity.upper - r.intensity.lower, options.tolerance);
   }
   EXPECT_GT(hits, 100);
 }
@@ -136,7 +136,7 @@ TEST(CylMip, RandomFieldsBracketTheDenselySampledMaximum) {
     ++checked;
     CylMipOptions options;
     options.tolerance = 1e-4;
-    const CylMipResult r = cast_cylmip(field, ray, options);
+    const render::CertifiedRay r = cast_cylmip(field, ray, options);
     // Dense samples: their maximum is below the true one; the interpolant changes by at most
     // max|∂f/∂index|·|Δindex| between neighbouring samples, which bounds how far below.
     const int samples = 20000;
@@ -148,13 +148,13 @@ TEST(CylMip, RandomFieldsBracketTheDenselySampledMaximum) {
     const Real dt = (clip.t_exit - clip.t_enter) / Real(samples);
     // |Δindex| per unit t: 1/dr radially, 1/dy along y, r·Δφ-scaled tangentially (≤ 1/(ρ·Δφ)).
     const Real gap = dt * (1 / Real(g.dr) + 1 / Real(g.dy) + 50);
-    EXPECT_GE(Real(r.maximum.upper), dense - 1e-12L)
+    EXPECT_GE(Real(r.intensity.upper), dense - 1e-12L)
         << "ray " << n << " (seed " << kSeed + 1
         << "); replay: recon_tests --gtest_filter=CylMip.RandomFieldsBracket*";
-    EXPECT_LE(Real(r.maximum.lower), dense + gap) << "ray " << n << " (seed " << kSeed + 1 << ")";
-    EXPECT_TRUE(r.met) << "ray " << n << " width " << r.maximum.upper - r.maximum.lower;
+    EXPECT_LE(Real(r.intensity.lower), dense + gap) << "ray " << n << " (seed " << kSeed + 1 << ")";
+    EXPECT_TRUE(r.met) << "ray " << n << " width " << r.intensity.upper - r.intensity.lower;
     // The even-step MIP never exceeds the certified upper bound.
-    EXPECT_LE(cast_cylmip_steps(field, ray, 0.05), r.maximum.upper + 1e-12) << "ray " << n;
+    EXPECT_LE(cast_cylmip_steps(field, ray, 0.05), r.intensity.upper + 1e-12) << "ray " << n;
   }
   EXPECT_GT(checked, 60);
 }

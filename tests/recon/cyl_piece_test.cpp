@@ -1,4 +1,4 @@
-// The per-piece numerics of cylcp (recon/cyl_piece.h) against an independent long-double
+// The per-piece numerics of cylcp (recon/cylindrical/cyl_piece.h) against an independent long-double
 // reference: the interpolant evaluated directly at exact points of the ray (hypotl, atan2l,
 // nested linear interpolation of the raw samples), the coordinate models checked at dense points
 // of each piece, and the piece integrals by composite Gauss–Legendre in long double with a nested
@@ -7,7 +7,7 @@
 // Long double carries 11 more bits than double, so its own rounding (~1e-19 relative) is far below
 // the bounds under test; where a check compares a bound to a long-double value a slack of
 // 64·LDBL_EPSILON·scale covers the reference's rounding, nothing else.
-#include "recon/cyl_piece.h"
+#include "recon/cylindrical/cyl_piece.h"
 
 #include <gtest/gtest.h>
 
@@ -19,7 +19,7 @@
 #include <string>
 #include <vector>
 
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_traversal.h"
 #include "tests/recon/cyl_reference.h"
 #include "tests/recon/ray_reference.h"
 
@@ -267,7 +267,7 @@ void expect_piece_contains(const grid::CylindricalVolume& v, const CylField& fie
   EXPECT_LE(r.intensity.estimate, r.intensity.upper);
   // Reachable tolerances are met (the reference's own error must stay far below them). Pieces
   // passing within 1% of a radial spacing of the axis are finished by PCB bisection with a
-  // bounded budget (recon/cyl_piece.cpp), which reaches only moderate tolerances there.
+  // bounded budget (recon/cylindrical/cyl_piece.cpp), which reaches only moderate tolerances there.
   Real rho_min = INFINITY;
   for (int q = 0; q <= 256; ++q)
     rho_min =

@@ -2,7 +2,7 @@
 // tests/recon/cyl_reference.h (shares no code with recon/cyl_raycast), and the cylpc baseline
 // converging to it as its step shrinks. The reference's own error is estimated by halving its
 // sub-intervals; the certified interval must contain it within that estimate.
-#include "recon/cyl_raycast.h"
+#include "recon/cylindrical/cyl_raycast.h"
 
 #include <gtest/gtest.h>
 #include <omp.h>
@@ -13,7 +13,7 @@
 #include <sstream>
 #include <vector>
 
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_traversal.h"
 #include "render/util/error.h"
 #include "tests/recon/cyl_reference.h"
 
@@ -42,7 +42,7 @@ void expect_contains(const grid::CylindricalVolume& v, const CylField& field,
   const Real t_error = std::fabs(fine.transparency - coarse.transparency) + 1e-15L;
   CylCpOptions options{tolerance};
   options.method = method;
-  const CylCpResult r = cast_cylcp(field, ray, options);
+  const render::CertifiedRay r = cast_cylcp(field, ray, options);
   // A ray nearly tangent to the outer cylinder has clip parameters uncertain by t_error, whose
   // effect (the volume's largest σ and ε over that length) can exceed a tight tolerance: then
   // the result is rightly unmet and only containment is checked.
@@ -152,7 +152,7 @@ TEST(CylCp, ZeroAndDenseAbsorption) {
 TEST(CylCp, MissesAreExactlyZero) {
   const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
   const CylField field(v);
-  const CylCpResult r = cast_cylcp(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, CylCpOptions{1e-3});
+  const render::CertifiedRay r = cast_cylcp(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, CylCpOptions{1e-3});
   EXPECT_TRUE(r.met);
   EXPECT_EQ(r.intensity.upper, 0.0);
   EXPECT_EQ(r.transparency.lower, 1.0);
@@ -171,7 +171,7 @@ TEST(CylPc, ConvergesToTheCertifiedValue) {
   const grid::CylindricalVolume v = random_volume(kSeed + 4, 1.0, 1.0);
   const CylField field(v);
   const render::Ray ray = towards({-10, 0.5, -7}, {3, -0.5, 2});
-  const CylCpResult cp = cast_cylcp(field, ray, CylCpOptions{1e-4});
+  const render::CertifiedRay cp = cast_cylcp(field, ray, CylCpOptions{1e-4});
   ASSERT_TRUE(cp.met);
   ASSERT_GT(cp.intensity.lower, 0.1);  // a ray with something to get wrong
   double previous = 1e300;

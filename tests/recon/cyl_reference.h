@@ -17,7 +17,7 @@
 #include <string>
 #include <vector>
 
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_traversal.h"
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
 #include "tests/recon/ray_reference.h"

@@ -5,7 +5,7 @@
 // between any two neighbouring samples of different cells, and (5) never split a cell into two
 // consecutive long segments of the same cell. Random rays plus the hard families: through the
 // axis, tangent to a cylinder, along y, on the axis, eye inside, crossing the φ wrap.
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_traversal.h"
 
 #include <gtest/gtest.h>
 

@@ -1,4 +1,4 @@
-// cylpc's empty-space skipping (recon/cyl_occupancy.h, cast_cylpc) and early ray termination:
+// cylpc's empty-space skipping (recon/cylindrical/cyl_occupancy.h, cast_cylpc) and early ray termination:
 // - skipping is exact: the skipped march equals the plain march (march_piecewise_constant)
 //   bit for bit, on random sparse volumes, blob volumes and hard rays, for several block sizes;
 // - the occupancy grid is conservative, checked by brute force on the raw samples;
@@ -12,9 +12,9 @@
 #include <sstream>
 #include <string>
 
-#include "recon/cyl_occupancy.h"
-#include "recon/cyl_raycast.h"
-#include "recon/cyl_traversal.h"
+#include "recon/cylindrical/cyl_occupancy.h"
+#include "recon/cylindrical/cyl_raycast.h"
+#include "recon/cylindrical/cyl_traversal.h"
 #include "tests/recon/cyl_reference.h"
 
 namespace echo4d::recon {

@@ -1,14 +1,14 @@
 // Echo mapping and cylindrical resampling against closed forms: linear Cartesian fields have
 // known gradients, linear (r, y) fields are reproduced exactly by trilinear interpolation, and
 // Levoy's opacity of a linear ramp is a tent of known width.
-#include "recon/echo_mapping.h"
+#include "recon/mapping/echo_mapping.h"
 
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <numbers>
 
-#include "recon/cyl_resample.h"
+#include "recon/resample/cyl_resample.h"
 #include "render/util/error.h"
 
 namespace echo4d::recon {

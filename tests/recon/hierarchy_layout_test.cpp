@@ -4,7 +4,7 @@
 // reached exactly once; node ids are unique and dense per depth; storage slots are unique and
 // dense over the stored depths; stored_ancestor is the real ancestor; the bottom-up build visits
 // every slot once, children before parents. Random cell counts include 1 and non-powers of two.
-#include "recon/hierarchy_layout.h"
+#include "recon/hierarchy/hierarchy_layout.h"
 
 #include <gtest/gtest.h>
 

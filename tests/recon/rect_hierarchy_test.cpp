@@ -11,7 +11,7 @@
 // (the balanced implicit k-d layout and the data-adaptive one, Options::adaptive_planes), on
 // random, rough and piecewise-linear volumes with kinks; adaptive_layout_test.cpp checks where the
 // adaptive planes go.
-#include "recon/rect_hierarchy.h"
+#include "recon/rectilinear/rect_hierarchy.h"
 
 #include <gtest/gtest.h>
 
@@ -216,7 +216,7 @@ TEST_P(RectHierarchyLayouts, ChildrenPartitionParentAndCellsAreReachedOnce) {
       long children = lo.cell_count();
       ASSERT_EQ(lo.lo, b.lo);
       // Balanced: one level down. Both: depth < stored_depths() says stored (adaptive: a
-      // computed node's depth field is not its depth, recon/adaptive_layout.h).
+      // computed node's depth field is not its depth, recon/hierarchy/adaptive_layout.h).
       if (!GetParam()) {
         ASSERT_EQ(s.low.depth, n.depth + 1);
       }

@@ -3,7 +3,7 @@
 // non-zero sample is never clear, and the marking is not vacuous on sparse volumes. Its lean
 // coarse walk yields exactly the non-clear cells' parameter ranges. And pc's empty-space
 // skipping over it is exact: bit for bit the full march.
-#include "recon/rect_occupancy.h"
+#include "recon/rectilinear/rect_occupancy.h"
 
 #include <gtest/gtest.h>
 
@@ -13,8 +13,8 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_pc.h"
-#include "recon/rect_traversal.h"
+#include "recon/rectilinear/rect_pc.h"
+#include "recon/rectilinear/rect_traversal.h"
 
 namespace echo4d::recon {
 namespace {
@@ -289,7 +289,7 @@ TEST(RectOccupancy, BusySpansAreTheNonClearCellsAndSkipOnlyExactZeros) {
   EXPECT_GT(missed, 500);
 }
 
-// cast_pc with exact empty-space skipping (recon/pc_march.h, over a RectOccupancy) against the
+// cast_pc with exact empty-space skipping (render/pc_march.h, over a RectOccupancy) against the
 // full march: bit for bit equal on sparse random volumes and the hard rays above, without and
 // with early termination, with skipping actually happening.
 TEST(RectPcSkip, EqualsTheFullMarchBitForBit) {

@@ -1,4 +1,4 @@
-// recon::cast_pc and render_pc compute what pc always computed: the march of recon/pc_march.h
+// recon::cast_pc and render_pc compute what pc always computed: the march of render/pc_march.h
 // sampled by RectVolume::sample_grid at g0 + t·dg (the ray in grid coordinates), bit for bit,
 // with and without early termination, on dense random volumes (every corner of every cell
 // live) and hard rays; and render_pc is cast_pc per pixel, with and without skipping. This pins
@@ -9,8 +9,8 @@
 #include <string>
 #include <vector>
 
-#include "recon/rect_pc.h"
-#include "recon/rect_traversal.h"
+#include "recon/rectilinear/rect_pc.h"
+#include "recon/rectilinear/rect_traversal.h"
 
 namespace echo4d::recon {
 namespace {
@@ -119,7 +119,7 @@ TEST(RectPcSample, RenderIsCastPerPixelWithAndWithoutSkipping) {
   for (const bool skip : {false, true}) {
     PcOptions options{0.45};
     options.skip_empty = skip;
-    const render::Image image = render_pc(v, camera, w, h, options, false, &occupancy);
+    const render::Image image = render_pc(v, camera, w, h, options, {}, &occupancy);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
         const PcResult want = reference_pc(v, camera.pixel_ray(x, y, w, h), 0.45, 0);

@@ -1,7 +1,7 @@
 // cp and pc ray casting against closed forms (constant volumes; linear σ with ε = c·σ), against
 // the independent long-double reference of tests/recon/ray_reference.h on random volumes and
 // rays, the measured convergence order of pc, and thread-count independence of images.
-#include "recon/rect_raycast.h"
+#include "recon/rectilinear/rect_raycast.h"
 
 #include <gtest/gtest.h>
 #include <omp.h>
@@ -10,7 +10,7 @@
 #include <cstring>
 #include <random>
 
-#include "recon/synthetic_volumes.h"
+#include "tests/support/synthetic_volumes.h"
 #include "tests/recon/ray_reference.h"
 
 namespace echo4d::recon {
@@ -31,7 +31,7 @@ Real inside_length(const RectVolume& v, const Ray& ray) {
 }
 
 // Direct containment, no slack: the certified interval must hold the integral along the exact
-// ray (cp widens its traversal path's bounds by the geometry allowance, recon/rect_traversal.h),
+// ray (cp widens its traversal path's bounds by the geometry allowance, recon/rectilinear/rect_traversal.h),
 // and the long-double references are exact to ~1e-19 relative, far inside any interval's
 // outward rounding.
 void expect_contains(const render::Amended& a, Real exact, const std::string& ctx) {
@@ -140,7 +140,7 @@ TEST(CpRaycast, ConstantVolumeContainsTheClosedFormAndMeetsTheTolerance) {
       const Real L = inside_length(v, ray);
       const Real exact = sigma == 0 ? 1.7L * L : 1.7L / sigma * -std::expm1(-sigma * L);
       for (double tol : {1e-2, 1e-6, 1e-10, 1e-12}) {
-        const CpResult r = cast_cp(v, ray, CpOptions{tol});
+        const render::CertifiedRay r = cast_cp(v, ray, CpOptions{tol});
         const std::string ctx = "sigma " + std::to_string(sigma) + " tol " + std::to_string(tol);
         expect_contains(r.intensity, exact, ctx);
         expect_contains(r.transparency, std::exp(-sigma * L), ctx);
@@ -173,7 +173,7 @@ TEST(CpRaycast, LinearAbsorptionWithProportionalEmission) {
     const Real sigma_mid = 0.125L + g.x() * mid[0] + g.y() * mid[1] + g.z() * mid[2];
     const Real T = std::exp(-(cells.t_exit - cells.t_enter) * sigma_mid);
     for (double tol : {1e-3, 1e-9}) {
-      const CpResult r = cast_cp(v, ray, CpOptions{tol});
+      const render::CertifiedRay r = cast_cp(v, ray, CpOptions{tol});
       expect_contains(r.intensity, c * (1 - T), "tol " + std::to_string(tol));
       expect_contains(r.transparency, T, "tol " + std::to_string(tol));
       EXPECT_TRUE(r.met);
@@ -194,7 +194,7 @@ TEST(CpRaycast, ContainsTheReferenceOnRandomVolumes) {
                                 render::Rule::trapezoid}) {
         for (double tol : {1e-2, 1e-6, 1e-10}) {
           if (rule == render::Rule::trapezoid && tol < 1e-8) continue;  // work cap of R's rule
-          const CpResult r = cast_cp(v, ray, CpOptions{tol, rule});
+          const render::CertifiedRay r = cast_cp(v, ray, CpOptions{tol, rule});
           const std::string ctx =
               "seed " + std::to_string(seed) + " trial " + std::to_string(trial) + " rule " +
               std::string(render::rule_name(rule)) + " tol " + std::to_string(tol);
@@ -318,7 +318,7 @@ TEST(CpRaycast, HardRaysContainTheReference) {
       const auto ref = testing::reference_integral(v, t.ray);
       hits += ref.intensity > 0 ? 1 : 0;
       for (double tol : {1e-3, 1e-9}) {
-        const CpResult r = cast_cp(v, t.ray, CpOptions{tol});
+        const render::CertifiedRay r = cast_cp(v, t.ray, CpOptions{tol});
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " " + t.tag + " tol " + std::to_string(tol) +
                                 " (replay: --gtest_filter=CpRaycast.HardRaysContainTheReference)";
@@ -349,7 +349,7 @@ TEST(CpRaycast, GeometryAllowanceIsTiny) {
       if (t.tag.rfind("ill-conditioned", 0) == 0) continue;
       const auto ref = testing::reference_integral(v, t.ray);
       const double tolerance = 1e-11 * (1 + static_cast<double>(ref.intensity));
-      const CpResult r = cast_cp(v, t.ray, CpOptions{tolerance});
+      const render::CertifiedRay r = cast_cp(v, t.ray, CpOptions{tolerance});
       EXPECT_TRUE(r.met) << t.tag << " width " << r.intensity.width() << " tolerance " << tolerance;
       ++checked;
     }
@@ -362,7 +362,7 @@ TEST(CpRaycast, GeometryAllowanceIsTiny) {
 TEST(CpRaycast, OpaqueRaysTerminateEarlyWithValidBounds) {
   const RectVolume v = constant_volume({40, 3, 3}, {0, 0, 0}, {1, 1, 1}, 3.0, 1.0);
   const Ray ray = make_ray({-1, 1.5, 1.5}, {1, 0, 0});
-  const CpResult r = cast_cp(v, ray, CpOptions{1e-6});
+  const render::CertifiedRay r = cast_cp(v, ray, CpOptions{1e-6});
   const Real exact = 1.0L / 3 * -std::expm1(-3.0L * 39);
   expect_contains(r.intensity, exact, "opaque");
   EXPECT_TRUE(r.met);
@@ -390,9 +390,9 @@ TEST(CpRaycast, EmissionBoundStopsTheTraversalWithValidBounds) {
       const auto ref = testing::reference_integral(v, ray);
       for (double tol : {1e-3, 1e-8}) {
         CpOptions options{tol};
-        const CpResult full = cast_cp(v, ray, options);
+        const render::CertifiedRay full = cast_cp(v, ray, options);
         options.emission_bound = bound;
-        const CpResult r = cast_cp(v, ray, options);
+        const render::CertifiedRay r = cast_cp(v, ray, options);
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " tol " + std::to_string(tol);
         expect_contains(full.intensity, ref.intensity, ctx);
@@ -423,7 +423,7 @@ TEST(CpRaycast, CornerBoundedSegmentsContainTheReference) {
     for (const Ray& ray : probe_rays(v, seed + trial, 8)) {
       const auto ref = testing::reference_integral(v, ray);
       for (double tol : {1e-3, 1e-7}) {
-        const CpResult r = cast_cp(v, ray, CpOptions{tol});
+        const render::CertifiedRay r = cast_cp(v, ray, CpOptions{tol});
         const std::string ctx = "seed " + std::to_string(seed) + " trial " + std::to_string(trial) +
                                 " tol " + std::to_string(tol);
         expect_contains(r.intensity, ref.intensity, ctx);
@@ -438,7 +438,7 @@ TEST(CpRaycast, CornerBoundedSegmentsContainTheReference) {
 
 TEST(CpRaycast, MissingRayIsExactlyEmpty) {
   const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 1.0, 1.0);
-  const CpResult r = cast_cp(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), CpOptions{1e-9});
+  const render::CertifiedRay r = cast_cp(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), CpOptions{1e-9});
   EXPECT_EQ(r.intensity.lower, 0.0);
   EXPECT_EQ(r.intensity.upper, 0.0);
   EXPECT_EQ(r.transparency.lower, 1.0);
@@ -450,7 +450,7 @@ TEST(CpRaycast, MissingRayIsExactlyEmpty) {
 TEST(CpRaycast, PcConvergesToTheCertifiedValue) {
   const RectVolume v = random_volume(99, {5, 5, 5}, 1.0, 1.0);
   const Ray ray = make_ray({-3, 0.4, 0.7}, {1, 0.2, 0.3});
-  const CpResult cp = cast_cp(v, ray, CpOptions{1e-12});
+  const render::CertifiedRay cp = cast_cp(v, ray, CpOptions{1e-12});
   ASSERT_TRUE(cp.met);
   double previous = INFINITY;
   for (int m = 0; m < 6; ++m) {

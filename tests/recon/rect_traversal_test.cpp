@@ -1,7 +1,7 @@
 // Snyder–Barr traversal against a brute-force crossing search (tests/recon/ray_reference.h) and
 // against hand-worked special cases: axis-aligned rays, zero direction components, rays in a
 // face or along an edge, through corners, origin inside, misses.
-#include "recon/rect_traversal.h"
+#include "recon/rectilinear/rect_traversal.h"
 
 #include <gtest/gtest.h>
 

@@ -1,0 +1,29 @@
+// What the bracketing casters (aeb, ftb on the rectilinear hierarchy; cylaeb on the cylindrical
+// one) share about a ray's answer: the observer every refinement step reports to, and how the
+// final composite becomes a CertifiedRay.
+#pragma once
+
+#include <algorithm>
+#include <functional>
+
+#include "render/compositing.h"
+#include "render/ray_result.h"
+
+namespace echo4d::render {
+
+// Called with the ray's current composite after the initial bounds and after every refinement
+// (tests check that every intermediate interval encloses the reference).
+using BracketObserver = std::function<void(const Composite&)>;
+
+// Fills r's intervals from the ray's final composite (estimates clamped into their intervals)
+// and `met` (intensity width <= tolerance).
+inline void finish_bracket(CertifiedRay& r, const Composite& c, double tolerance) {
+  r.intensity = c.intensity;
+  r.transparency = c.transparency;
+  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
+  r.transparency.estimate =
+      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
+  r.met = r.intensity.upper - r.intensity.lower <= tolerance;
+}
+
+}  // namespace echo4d::render
