@@ -14,19 +14,37 @@ endif()
 option(ECHO4D_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(ECHO4D_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(ECHO4D_BUILD_BENCH "Build the Google Benchmark programs" ON)
+# Warnings as errors: for developers and CI (the CMakePresets.json presets, hence scripts/build.sh,
+# scripts/test.sh and .ci/run, turn it ON). OFF for a plain `cmake -S . -B build`, so a newer
+# compiler's new warnings never stop a user's build.
+option(ECHO4D_WERROR "Treat compiler warnings as errors (developers and CI)" OFF)
 
 include(cmake/Echo4dOptions.cmake)
 
-# Third-party libraries (Debian 12 packages only). VTK modules are always named explicitly:
-# without COMPONENTS, Debian's VTK pulls in its Qt5 modules, which must never meet Qt6.
+# Third-party libraries (Debian 12 packages only). Each is found where it is used: a package only
+# one folder needs is found in that folder's CMakeLists.txt (ZLIB in recon/, Google Benchmark and
+# VTK's rendering modules in bench/, GoogleTest in tests/); the ones below are used by several
+# folders and so are found here, where every folder sees their imported targets.
+#   Eigen3: render/, recon/, acquisition/ and tests/ (in public headers: vectors and matrices).
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
-find_package(Qt6 REQUIRED COMPONENTS Core Gui Widgets)
+#   Qt6 Core: acquisition/ (probe and study JSON), app/ (command line), tests/ (JSON references).
+find_package(Qt6 REQUIRED COMPONENTS Core)
+#   OpenCV: render/ (PNG, montage), acquisition/ (frame sources), app/, tests/ (image read-back).
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+#   OpenEXR: render/ (image_io) and the render and app suites in tests/ (EXR read-back).
 find_package(OpenEXR REQUIRED)
-find_package(ZLIB REQUIRED)
-find_package(VTK REQUIRED COMPONENTS
-  CommonCore CommonDataModel CommonExecutionModel IOXML IOImage IOLegacy ImagingCore
-  RenderingCore RenderingVolume RenderingVolumeOpenGL2 RenderingOpenGL2)
+#   VTK data and XML/image I/O: recon/grid (.vti, NRRD), acquisition/ (ParaView export), tests/.
+# VTK modules are always named explicitly: without COMPONENTS, Debian's VTK pulls in its Qt5
+# modules, which must never meet Qt6. The rendering modules are linked by bench/raycast_bench
+# alone, but they are requested here, and only when the benchmarks are built: the first
+# find_package(VTK) defines every VTK imported target in this directory, so the packages the
+# rendering modules link (X11, OpenGL, GLEW) must be found in this same directory too.
+set(ECHO4D_VTK_COMPONENTS CommonCore CommonDataModel IOXML IOImage)
+if(ECHO4D_BUILD_BENCH)
+  list(APPEND ECHO4D_VTK_COMPONENTS
+    RenderingCore RenderingVolume RenderingVolumeOpenGL2 RenderingOpenGL2)
+endif()
+find_package(VTK REQUIRED COMPONENTS ${ECHO4D_VTK_COMPONENTS})
 
 add_subdirectory(render)
 add_subdirectory(recon)
@@ -41,6 +59,5 @@ if(ECHO4D_BUILD_BENCH)
   if(NOT ECHO4D_BUILD_TESTS)
     message(FATAL_ERROR "the benchmarks use the test fixtures (tests/support): ECHO4D_BUILD_TESTS=ON")
   endif()
-  find_package(benchmark REQUIRED)
   add_subdirectory(bench)
 endif()

@@ -1,4 +1,9 @@
 # Google Benchmark programs (never tests). Each bench/*_bench.cpp becomes build/bin/<name>.
+# Google Benchmark is used here alone, so found here. (VTK's rendering modules, which only
+# raycast_bench links, are found by the top-level CMakeLists.txt when ECHO4D_BUILD_BENCH is ON:
+# see the comment there for why they cannot be found here.)
+find_package(benchmark REQUIRED)
+
 file(GLOB bench_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_bench.cpp)
 foreach(src ${bench_sources})
   get_filename_component(name ${src} NAME_WE)

@@ -500,7 +500,7 @@ struct VtkScene {
   // Renders at sample distance d; grey values in [0, 1] per pixel (colour = ε/σ unscaled, so
   // a value is the intensity itself).
   Frame render(double d, double* seconds_taken) {
-    mapper->SetSampleDistance(d);
+    mapper->SetSampleDistance(static_cast<float>(d));
     window->Render();  // warm-up: table building for the new distance is not counted
     *seconds_taken = best_of_two([&] { window->Render(); });
     const int* size = window->GetSize();
@@ -878,7 +878,7 @@ int pc_vs_vtk(const fs::path& out, int n, int w, const std::string& variant, int
   for (const auto& [d, step] : {std::pair{1.0, 2.0}, std::pair{0.5, 1.0}}) {
     PcOptions options{step};
     options.cutoff = 1e-3;
-    vtk.mapper->SetSampleDistance(d);
+    vtk.mapper->SetSampleDistance(static_cast<float>(d));
     vtk.window->Render();  // warm-up, as in VtkScene::render
     std::vector<double> t_vtk, t_old, t_new;
     for (int r = 0; r < repeats; ++r) {

@@ -185,7 +185,7 @@ void write_figures() {
       "  |splat - pc|: %s\n  inside the silhouette (%ld px): mean splat - pc %.3f grey\n"
       "  |hierarchical - plain|: %s\n",
       g_size, g_size, white, render::brightest(plain), sum_s, sum_p, summary(grey).c_str(), inside,
-      inside > 0 ? inside_sum / inside : 0.0, summary(grey_h).c_str());
+      inside > 0 ? inside_sum / static_cast<double>(inside) : 0.0, summary(grey_h).c_str());
   const auto grey_against = [&](const render::Image& a, const render::Image& b) {
     std::vector<double> g(a.pixel_count());
     for (std::size_t n = 0; n < g.size(); ++n)

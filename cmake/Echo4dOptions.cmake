@@ -1,11 +1,17 @@
 # Compile options shared by every echo4d target (never by third-party code).
 #
+# -Wpedantic: the tree is clean with it (issue 14); -Wshadow and -Wconversion are not yet.
 # -ffp-contract=off: a fused multiply-add changes rounding, and the certified bounds in render/
 # account for rounding operation by operation, so contraction would silently void them.
 # -ffast-math is never used for the same reason.
 add_library(echo4d_options INTERFACE)
 target_compile_options(echo4d_options INTERFACE
-  -Wall -Wextra -Werror -ffp-contract=off -fno-fast-math)
+  -Wall -Wextra -Wpedantic -ffp-contract=off -fno-fast-math)
+# -Werror only when asked (ECHO4D_WERROR, ON in every CMakePresets.json preset, i.e. for developers
+# and CI); a plain configure warns but builds.
+if(ECHO4D_WERROR)
+  target_compile_options(echo4d_options INTERFACE -Werror)
+endif()
 target_include_directories(echo4d_options INTERFACE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(echo4d_options INTERFACE
   ECHO4D_VERSION="${PROJECT_VERSION}")

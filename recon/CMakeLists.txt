@@ -4,6 +4,8 @@
 # The grid types alone, shared by acquisition/ (which produces cylindrical volumes) and recon/
 # (which renders them). Their one home is recon/grid/. A rectilinear volume hands out its cells
 # as render::CellValues (render/segment.h), hence the link to echo4d_render.
+# ZLIB (the NRRD reader's gzip encoding, recon/grid/nrrd_io) is used here alone, so found here.
+find_package(ZLIB REQUIRED)
 file(GLOB ECHO4D_GRID_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/grid/*.cpp)
 add_library(echo4d_grid STATIC ${ECHO4D_GRID_SOURCES})
 target_link_libraries(echo4d_grid PUBLIC echo4d_render Eigen3::Eigen PRIVATE ZLIB::ZLIB

@@ -8,12 +8,29 @@
 
 #include "render/compositing.h"
 #include "render/ray_result.h"
+#include "render/span_tree.h"
 
 namespace echo4d::render {
 
 // Called with the ray's current composite after the initial bounds and after every refinement
 // (tests check that every intermediate interval encloses the reference).
 using BracketObserver = std::function<void(const Composite&)>;
+
+// The bracketing loop of every adaptive-error-bracketing caster (aeb on the rectilinear
+// hierarchy, cylaeb on the cylindrical one; thesis §5.2): while the ray's composite is wider
+// than `target` and some leaf can still be refined, refine the leaf the span tree selects (the
+// one whose refinement can narrow the total most; `weighted`: per unit of estimated cost). The
+// refiner splits or integrates that leaf and updates the tree. The observer gets every
+// intermediate composite, widened (`widen`) as the final one will be.
+template <class Refiner, class Widen>
+void refine_until_met(SpanTree& tree, Refiner& refiner, double target, bool weighted,
+                      const BracketObserver* observer, const Widen& widen) {
+  while (!(tree.total().intensity.upper - tree.total().intensity.lower <= target) &&
+         tree.any_open()) {
+    refiner.refine(tree.select(weighted));
+    if (observer) (*observer)(widen(tree.total()));
+  }
+}
 
 // Fills r's intervals from the ray's final composite (estimates clamped into their intervals)
 // and `met` (intensity width <= tolerance).

@@ -13,6 +13,7 @@
 #pragma once
 
 #include "render/compositing.h"
+#include "render/rounding_margins.h"
 
 namespace echo4d::render {
 
@@ -26,12 +27,12 @@ struct ConstantRange {
 // 0 <= lower <= mean <= upper for both and length >= 0 (all finite, except upper = +inf,
 // which gives I upper = +inf where ε+ = inf and T lower = 0 where σ+ = inf).
 Composite constant_bounds(const ConstantRange& sigma, const ConstantRange& emission, double length,
-                          double length_margin = 0x1p-50);
+                          double length_margin = kLengthMargin);
 
 // The transparency part of constant_bounds alone (the same bounds and estimate), for pieces
 // known to emit nothing (I = 0 exactly), where computing I's bounds would be wasted work.
 Amended constant_transparency(const ConstantRange& sigma, double length,
-                              double length_margin = 0x1p-50);
+                              double length_margin = kLengthMargin);
 
 // Certified bounds of g(σ, Δ) = (1 − e^{−σΔ})/σ for σ >= 0, Δ >= 0 (g = Δ at σ = 0). The
 // one-sided forms take one expm1 each (the Interval form two): use them where one end is needed.

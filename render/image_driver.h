@@ -5,7 +5,7 @@
 //   left and throws render::Cancelled, so the caller writes nothing;
 // - reports progress: rows done, to a callback and/or a terminal bar;
 // - passes per-thread scratch explicitly: each worker thread owns one default-constructed
-//   Scratch for the whole loop and hands it to every row it computes (no hidden thread_local
+//   Scratch for the whole loop and hands it to every row it computes (no hidden per-thread
 //   state in library code).
 // Every pixel is computed from its own ray, and a row's pixels in order by one thread, so images
 // never depend on the thread count.
@@ -51,7 +51,7 @@ class Cancelled : public std::runtime_error {
 struct RenderControl {
   const CancelToken* cancel = nullptr;
   // Called after each finished row with (rows done, rows in all), from worker threads but never
-  // concurrently; must be cheap and must not throw.
+  // concurrently; must be cheap. An exception it throws fails the render like a worker's.
   std::function<void(std::size_t done, std::size_t total)> progress;
   bool progress_bar = false;  // a bar on stderr (only when it is a terminal)
   const char* label = "render";
@@ -113,10 +113,10 @@ void for_each_row(int height, const RenderControl& control, Row&& row) {
       if (loop.stopping()) continue;
       try {
         row(y, scratch);
+        loop.row_done();  // inside the try: a failing progress callback fails the render
       } catch (...) {
         loop.fail(std::current_exception());
       }
-      loop.row_done();
     }
   }
   loop.finish();

@@ -141,10 +141,12 @@ void SpanTree::recompute_all() {
 }
 
 int SpanTree::depth() const {
-  // Parents precede children, so one forward pass gives every node's depth. The scratch is
-  // reused: this runs once per ray (statistics), and a fresh vector per ray was a malloc per
-  // pixel.
-  thread_local std::vector<int> d;
+  std::vector<int> scratch;
+  return depth(scratch);
+}
+
+int SpanTree::depth(std::vector<int>& d) const {
+  // Parents precede children, so one forward pass gives every node's depth.
   d.assign(nodes_.size(), 0);
   int deepest = 0;
   for (std::size_t n = 1; n < nodes_.size(); ++n) {

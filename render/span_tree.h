@@ -79,7 +79,10 @@ class SpanTree {
   // Recomposites every internal node (children always come after their parent in the array).
   void recompute_all();
 
-  // Largest number of edges from the root to a leaf (for statistics).
+  // Largest number of edges from the root to a leaf (for statistics). `scratch` is working
+  // memory the caller keeps between rays (a fresh vector per ray was a malloc per pixel); the
+  // form without it allocates its own.
+  int depth(std::vector<int>& scratch) const;
   int depth() const;
 
   // Heap bytes held (the node array's capacity), e.g. to budget trees kept between passes.

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Installs echo4d's Debian 12 packages if any is missing, then configures and builds.
 #   scripts/build.sh [PRESET]     PRESET: release (default, into build/), debug, asan
+# Every preset is a developer build: warnings are errors (ECHO4D_WERROR=ON, CMakePresets.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 preset="${1:-release}"

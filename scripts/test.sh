@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Builds echo4d (installing packages if needed) and runs the whole CTest suite twice: the
-# Release build, then an ASan+UBSan build. Tests run under Xvfb because VTK renders through X11.
-#   scripts/test.sh            both builds
+# Builds echo4d with scripts/build.sh (its presets turn -Werror on; Debian packages installed if
+# missing) and runs CTest under Xvfb (VTK renders through X11): every test on the Release build,
+# then, on an ASan+UBSan build, every test but those labelled `slow` (tests/CMakeLists.txt names
+# them; CI runs them in the Release pass).
+#   scripts/test.sh                      both builds
 #   ECHO4D_SKIP_ASAN=1 scripts/test.sh   release only (quick local loop)
 set -euo pipefail
 cd "$(dirname "$0")/.."

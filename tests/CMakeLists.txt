@@ -24,9 +24,28 @@ function(echo4d_test_suite name)
     target_compile_definitions(${name}_tests PRIVATE ECHO4D_BINARY="$<TARGET_FILE:echo4d>")
     add_dependencies(${name}_tests echo4d)
   endif()
-  gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 60
-    PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1")
+  # The tests named in ECHO4D_SLOW_TESTS_<suite> (below) get the CTest label `slow`, which the
+  # ASan run of scripts/test.sh leaves out (`-LE slow`); the Release run and CI run them all.
+  # They are registered by a second discovery with the complementary --gtest_filter. (One label
+  # only: gtest_discover_tests flattens a list value in PROPERTIES, so "suite;slow" would break.)
+  set(slow "${ECHO4D_SLOW_TESTS_${name}}")
+  if(slow)
+    list(JOIN slow ":" slow_filter)
+    gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow_filter}"
+      PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1")
+    gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 60 TEST_FILTER "${slow_filter}"
+      PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1" LABELS slow)
+  else()
+    gtest_discover_tests(${name}_tests DISCOVERY_TIMEOUT 60
+      PROPERTIES ENVIRONMENT "ECHO4D_NO_PROGRESS=1")
+  endif()
 endfunction()
+
+# The slow tests, by suite (gtest names, Suite.Test; `*` patterns allowed): over 5 s each in the
+# Release build on the 2-core machine under `ctest -j2`, in every measurement (issue 14: 35 s and
+# 7 s on a loaded machine, 17 s and 5 s on a quieter one).
+set(ECHO4D_SLOW_TESTS_render Rules.AbsoluteErrorOfAnApproximatedFieldIsEnclosed)
+set(ECHO4D_SLOW_TESTS_app CompareCli.BadPhaseOrConflictingOptionsExitTwoAndWriteNothing)
 
 # render: OpenEXR and OpenCV to read written images back independently of render/image_io;
 # Qt6::Core to parse the JSON reference integrals, quadmath for __float128 references.
@@ -36,3 +55,6 @@ echo4d_test_suite(render echo4d_render OpenEXR::OpenEXR ${OpenCV_LIBS} Qt6::Core
 echo4d_test_suite(recon echo4d_recon VTK::IOXML VTK::CommonDataModel VTK::IOImage)
 echo4d_test_suite(acquisition echo4d_acquisition ${OpenCV_LIBS})
 echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel OpenEXR::OpenEXR)
+
+# The one-way module order of docs/architecture.md, on every #include of the libraries.
+add_test(NAME module_order COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_module_order.sh)

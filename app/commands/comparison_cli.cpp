@@ -1,6 +1,8 @@
 #include "app/commands/comparison_cli.h"
 
 #include <algorithm>
+
+#include "recon/methods/registry.h"
 #include <cstdio>
 #include <set>
 #include <sstream>
@@ -21,12 +23,12 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "with knobs as in --methods",
             "METHOD", "cylcp");
   cl.option("methods",
-            "methods besides the reference, comma-separated, from: "
-            "resample-cp,resample-aeb,resample-pc,splat,cylpc,cylcp,cylaeb (resample alone means "
-            "resample-cp; mip mode: cylmip, cylmip-steps); each may carry knobs "
-            "after ':' (e.g. cylpc:step=0.25, cylpc:step=1:cutoff=0.002 (stop a ray once its "
-            "transparency is below 0.002), resample-pc:spacing=0.5:step=0.5, "
-            "splat:overlap=0.4:hierarchical=1, resample-aeb:rel-tol=0.02; see docs/formats.md)",
+            "methods besides the reference, comma-separated, from the registry (resample alone "
+            "means resample-cp); each may carry knobs after ':' (e.g. cylpc:step=0.25, "
+            "cylpc:step=1:cutoff=0.002 (stop a ray once its transparency is below 0.002), "
+            "resample-pc:spacing=0.5:step=0.5, splat:overlap=0.4:hierarchical=1, "
+            "resample-aeb:rel-tol=0.02; see docs/formats.md). The methods and their knobs:\n" +
+                methods::MethodRegistry::builtin().help(methods::GridKind::cylindrical),
             "LIST", "cylaeb,resample-cp,resample-aeb,resample-pc,splat,cylpc");
   cl.option("mode",
             "composite (the emission-absorption model; the default) or mip (maximum-intensity "
@@ -62,7 +64,7 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
   // Specs are checked here so a typo fails before any rendering.
   auto spec = [&](const std::string& text) {
     try {
-      return app::parse_method_spec(text);
+      return app::parse_comparison_method(text);
     } catch (const InputError& e) {
       throw UsageError(std::string(e.what()) + " (see 'echo4d " + cl.name() + " --help')");
     }
@@ -70,9 +72,10 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
   options.mode = cl.choice("mode", {"composite", "mip"});
   const bool mip = options.mode == "mip";
   options.reference = mip && !cl.has("reference") ? "cylmip" : cl.text("reference");
-  const app::MethodSpec reference = spec(options.reference);
-  if (mip ? reference.family != "cylmip"
-          : !reference.certified() || reference.family == "resample-aeb" || reference.mip())
+  const app::ComparisonMethod reference = spec(options.reference);
+  const std::string& ref_name = reference.method->info().name;
+  if (mip ? ref_name != "cylmip"
+          : !reference.certified() || ref_name == "resample-aeb" || reference.mip())
     throw UsageError("--reference " + options.reference + ": the reference must be " +
                      (mip ? "cylmip in mip mode" : "cylaeb, cylcp or resample-cp"));
   options.methods.clear();

@@ -20,14 +20,10 @@
 
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
-#include "app/commands/bracket_methods.h"
 #include "app/commands/json_lines.h"
-#include "recon/cylindrical/cyl_aeb.h"
-#include "recon/cylindrical/cyl_hierarchy.h"
-#include "recon/cylindrical/cyl_raycast.h"
 #include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
-#include "recon/rectilinear/rect_raycast.h"
+#include "recon/methods/registry.h"
 #include "render/camera.h"
 
 namespace echo4d::cli {
@@ -84,8 +80,6 @@ RayRequest parse_line(const QByteArray& line, long line_number) {
   }
   return request;
 }
-
-enum class Method { cp, pc };
 
 // What a method answers for one ray: the JSON fields after the id (json_lines.h).
 using RayAnswerer = std::function<std::string(const render::Ray&)>;
@@ -145,15 +139,22 @@ int run_ray(const QStringList& args) {
             "cylpc/cylcp/cylaeb: the volume's coverage NRRD (default: the volume's name with "
             "'_coverage' before '.nrrd', as in a study)",
             "COV.nrrd");
+  const methods::MethodRegistry& registry = methods::MethodRegistry::builtin();
+  std::vector<std::string> names;
+  std::string choices;
+  for (const methods::Method* m : registry.methods())
+    if (m->info().single_rays) {
+      names.push_back(m->info().name);
+      choices += (choices.empty() ? "" : "|") + m->info().name;
+    }
   cl.option("method",
-            "cp: controlled precision, certified [lower, upper] with upper - lower <= --tol; "
-            "pc: uncertified piecewise-constant marching at --step (estimate and transparency); "
-            "aeb, ftb: certified like cp, by adaptive error bracketing or front-to-back over a "
-            "hierarchy of the volume (segments = refinements); cylpc, cylcp, cylaeb: the pc, cp "
-            "and aeb contracts natively on a cylindrical volume (cylcp: each cell piece by Taylor "
-            "models and the certified rules, quadratures = pieces; cylaeb: adaptive error "
-            "bracketing over a hierarchy of the cylindrical cells, segments = refinements)",
-            "cp|pc|aeb|ftb|cylpc|cylcp|cylaeb");
+            "certified methods answer [lower, upper] with upper - lower <= --tol, uncertified "
+            "ones an estimate and transparency at --step; the cyl* methods take a cylindrical "
+            "volume. Output 'quadratures' counts rule applications (cylcp: pieces), "
+            "'segments' cell segments (cp, cylcp) or refinements (aeb, ftb, cylaeb). Methods:\n" +
+                registry.help(methods::GridKind::rectilinear) +
+                registry.help(methods::GridKind::cylindrical),
+            choices);
   cl.option("tol", "cp: absolute tolerance of each ray's intensity interval (> 0)", "T");
   cl.option("step", "pc: world step length (> 0; default half the smallest grid spacing)", "S");
   cl.option("rule", "cp: the rule for each cell segment", "pcb|trapezoid|simpson|power|auto",
@@ -167,25 +168,22 @@ int run_ray(const QStringList& args) {
   cl.option("direction", "one ray without --batch: its direction", "x,y,z");
   if (!cl.parse(args)) return 0;
 
-  const std::string method_name =
-      cl.choice("method", {"cp", "pc", "aeb", "ftb", "cylpc", "cylcp", "cylaeb"});
-  const bool cylindrical =
-      method_name == "cylpc" || method_name == "cylcp" || method_name == "cylaeb";
-  // aeb and ftb take cp's options (certified, --tol).
-  const std::optional<BracketMethod> bracket_method = parse_bracket_method(method_name);
-  const Method method = (method_name == "pc" || method_name == "cylpc") ? Method::pc : Method::cp;
+  const std::string method_name = cl.choice("method", names);
+  const methods::Method& method = *registry.find(method_name);
+  const bool cylindrical = method.info().grid == methods::GridKind::cylindrical;
+  const bool certified = method.info().certified;
   const auto usage = [&](const std::string& message) {
     throw UsageError(message + "\n(see 'echo4d ray --help')");
   };
-  recon::CpOptions cp;
-  recon::PcOptions pc;
-  if (method == Method::cp) {
+  double tolerance = 0;
+  render::Rule rule = render::Rule::automatic;
+  if (certified) {
     if (cl.has("step")) usage("--step applies to --method pc; cp chooses its own steps");
-    cp.tolerance = cl.number("tol");
-    if (!(cp.tolerance > 0)) usage("--tol must be > 0");
+    tolerance = cl.number("tol");
+    if (!(tolerance > 0)) usage("--tol must be > 0");
     if (cylindrical && cl.has("rule"))
       usage("--rule does not apply to " + method_name + " (it chooses its own rules)");
-    cp.rule = render::parse_rule(cl.text("rule"));
+    rule = render::parse_rule(cl.text("rule"));
   } else {
     if (cl.has("tol")) usage("--tol applies to --method cp; pc is uncertified (use --step)");
     if (cl.has("rule")) usage("--rule applies to --method cp");
@@ -214,53 +212,40 @@ int run_ray(const QStringList& args) {
   }
   if (cl.has("coverage") && !cylindrical)
     usage("--coverage applies to --method cylpc|cylcp|cylaeb");
+  // One answer per ray, from the registry's caster.
+  const auto answer = [&](const methods::Prepared& prepared) {
+    return answer_batch(requests, [&](const render::Ray& ray) {
+      const render::CertifiedRay r = method.cast(prepared, ray, tolerance, rule);
+      if (!certified) return uncertified_ray_fields(r.intensity.estimate, r.transparency.estimate);
+      // Each method counts its work in one of segments (cp, cylcp) and refinements (aeb,
+      // ftb, cylaeb) and leaves the other 0.
+      return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures,
+                                  r.segments + r.refinements);
+    });
+  };
+  methods::MethodSpec spec;
+  spec.family = spec.text = method_name;
+  methods::MethodDefaults defaults;
   if (cylindrical) {
     const std::string volume_path = cl.required_text("volume");
     const std::string coverage_path =
         cl.has("coverage") ? cl.text("coverage") : default_coverage_path(volume_path);
     const grid::CylindricalNrrd cyl = grid::read_cylindrical_nrrd(volume_path, coverage_path);
-    const recon::CylField field(cyl.volume);  // InputError unless absorption, emission >= 0
+    const methods::Scene scene(cyl.volume);
+    scene.field();  // InputError unless absorption, emission >= 0, before any ray
     const grid::CylindricalGrid& g = cyl.volume.grid();
-    pc.step = cl.has("step") ? cl.number("step") : 0.5 * std::min(g.dr, g.dy);
-    if (!(pc.step > 0)) usage("--step must be > 0");
-    if (method == Method::pc)
-      return answer_batch(requests, [&](const render::Ray& ray) {
-        const recon::PcResult r = recon::cast_cylpc(field, ray, pc);
-        return uncertified_ray_fields(r.intensity, r.transparency);
-      });
-    if (method_name == "cylaeb") {
-      const recon::CylHierarchy hierarchy(cyl.volume);
-      const recon::CylAebOptions options{cp.tolerance};
-      return answer_batch(requests, [&](const render::Ray& ray) {
-        const render::CertifiedRay r = recon::cast_cylaeb(field, hierarchy, ray, options);
-        return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures,
-                                    r.refinements);
-      });
-    }
-    const recon::CylCpOptions cyl_cp{cp.tolerance};
-    return answer_batch(requests, [&](const render::Ray& ray) {
-      const render::CertifiedRay r = recon::cast_cylcp(field, ray, cyl_cp);
-      return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.segments);
-    });
+    defaults.step_world = cl.has("step") ? cl.number("step") : 0.5 * std::min(g.dr, g.dy);
+    if (!certified && !(defaults.step_world > 0)) usage("--step must be > 0");
+    return answer(*method.prepare(scene, spec, defaults));
   }
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));
-  if (method == Method::pc)
-    pc.step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
-  if (!(pc.step > 0)) usage("--step must be > 0");
-
-  if (bracket_method) {  // aeb, ftb (issue 5)
-    const BracketCaster bracket(volume, *bracket_method, cp.tolerance);
-    return answer_batch(requests, [&](const render::Ray& ray) { return bracket.json_fields(ray); });
+  if (!certified) {
+    const double step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
+    if (!(step > 0)) usage("--step must be > 0");
+    spec.knobs.emplace_back("step", step);
   }
-  if (method == Method::pc)
-    return answer_batch(requests, [&](const render::Ray& ray) {
-      const recon::PcResult r = recon::cast_pc(volume, ray, pc);
-      return uncertified_ray_fields(r.intensity, r.transparency);
-    });
-  return answer_batch(requests, [&](const render::Ray& ray) {
-    const render::CertifiedRay r = recon::cast_cp(volume, ray, cp);
-    return certified_ray_fields(r.intensity, r.transparency, r.met, r.quadratures, r.segments);
-  });
+  const methods::Scene scene(volume);
+  return answer(*method.prepare(scene, spec, defaults));
 }
 
 }  // namespace echo4d::cli

@@ -10,9 +10,8 @@
 
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
-#include "app/commands/bracket_methods.h"
 #include "recon/grid/rect_volume.h"
-#include "recon/rectilinear/rect_raycast.h"
+#include "recon/methods/registry.h"
 #include "render/camera.h"
 #include "render/image_io.h"
 #include "render/util/progress.h"
@@ -48,11 +47,16 @@ int run_render(const QStringList& args) {
   CommandLine cl("render", "render an image of a .vti volume (certified cp, or pc)");
   cl.option("volume", "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear)",
             "V.vti");
+  const methods::MethodRegistry& registry = methods::MethodRegistry::builtin();
+  const std::vector<std::string> names =
+      registry.names(methods::GridKind::rectilinear, methods::Mode::composite);
+  std::string choices;
+  for (const std::string& n : names) choices += (choices.empty() ? "" : "|") + n;
   cl.option("method",
-            "cp: controlled precision, every pixel certified to --tol or --rel-tol; pc: "
-            "uncertified piecewise-constant marching at --step; aeb, ftb: certified like cp, by "
-            "adaptive error bracketing or front-to-back over a hierarchy of the volume",
-            "cp|pc|aeb|ftb");
+            "the rendering method (certified ones take --tol or --rel-tol, uncertified ones "
+            "--step; the registry's rectilinear methods):\n" +
+                registry.help(methods::GridKind::rectilinear),
+            choices);
   cl.option("tol", "cp: absolute tolerance of every pixel's intensity interval (> 0)", "T");
   cl.option("rel-tol", kRelTolHelp, "R");
   cl.option("step", "pc: world step length (> 0; default half the smallest grid spacing)", "S");
@@ -80,10 +84,9 @@ int run_render(const QStringList& args) {
     throw UsageError(message + "\n(see 'echo4d render --help')");
   };
 
-  const std::string method_name = cl.choice("method", {"cp", "pc", "aeb", "ftb"});
-  // aeb and ftb (issue 5) take cp's options: certified, --tol or --rel-tol.
-  const std::optional<BracketMethod> bracket = parse_bracket_method(method_name);
-  const bool cp = method_name != "pc";
+  const std::string method_name = cl.choice("method", names);
+  const methods::Method& method = *registry.find(method_name);
+  const bool cp = method.info().certified;
   const std::filesystem::path out = cl.required_text("out");
   {
     const std::string ext = out.extension().string();
@@ -104,7 +107,7 @@ int run_render(const QStringList& args) {
     if (cl.has("rule")) usage("--rule applies to --method cp");
   }
   const bool progressive = cl.has("progressive");
-  if (progressive && (method_name != "aeb" || !cl.has("rel-tol")))
+  if (progressive && (!method.info().progressive || !cl.has("rel-tol")))
     usage("--progressive needs --method aeb and --rel-tol");
   if (!progressive && (cl.has("start-rel-tol") || cl.has("factor")))
     usage("--start-rel-tol and --factor apply to --progressive");
@@ -131,24 +134,58 @@ int run_render(const QStringList& args) {
   const render::Camera camera = render::Camera::parse(cl.text("camera"), volume.bounds(),
                                                       static_cast<double>(size[0]) / size[1]);
   const auto start = std::chrono::steady_clock::now();
+  const methods::Scene scene(volume);
+  methods::MethodSpec spec;
+  spec.family = spec.text = method_name;
+  if (!cp) {
+    const double step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
+    if (!(step > 0)) usage("--step must be > 0");
+    spec.knobs.emplace_back("step", step);
+  }
+  const std::unique_ptr<methods::Prepared> prepared =
+      method.prepare(scene, spec, methods::MethodDefaults{});
+  if (prepared->seconds > 0.05)
+    std::fprintf(stderr, "render: %s prepared %.1f MB (%.2f bytes per voxel) in %.2f s\n",
+                 method_name.c_str(), static_cast<double>(prepared->memory_bytes) / 1e6,
+                 static_cast<double>(prepared->memory_bytes) /
+                     static_cast<double>(volume.sample_count()),
+                 prepared->seconds);
+  methods::RenderRequest request(camera, size[0], size[1]);
+  request.rule = rule;
+  request.control.progress_bar = true;
   render::Image image;
-  render::RenderControl bar;
-  bar.progress_bar = true;
   if (progressive) {
-    image = render_bracketed_progressive(
-        volume, camera, size[0], size[1], relative, start_relative, factor, rule,
-        [&](const render::Image& pass_image, int pass, double) {
-          std::filesystem::path pass_path = out;
-          pass_path.replace_extension(".pass" + std::to_string(pass) + out.extension().string());
-          render::write_image(pass_path, pass_image, png_scale);
-        });
-  } else if (bracket) {
-    image = render_bracketed(volume, camera, size[0], size[1], *bracket, tolerance, relative, rule);
+    // The passes' tolerances are relative to a certified lower bound of the brightest pixel; a
+    // view with none cannot honour a relative request, so refuse it up front.
+    if (!(method.anchor_tolerance(*prepared, request, 1.0) > 0))
+      throw InputError(
+          "--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
+          "use --tol for an absolute tolerance");
+    methods::RenderRequest::Progressive passes;
+    passes.relative = relative;
+    passes.start_relative = start_relative;
+    passes.factor = factor;
+    passes.on_pass = [&](const render::Image& pass_image, int pass, double pass_tolerance,
+                         const render::RenderStats& stats) {
+      std::fprintf(stderr,
+                   "render: %s pass %d tolerance %.17g: widest interval %.6g, %ld pixels not "
+                   "met, %ld pixels refined (%ld resumed), %ld quadratures (%s)\n",
+                   method_name.c_str(), pass, pass_tolerance, stats.widest_error,
+                   stats.unmet_pixels, stats.rays, stats.resumed, stats.quadratures,
+                   seconds_since(start).c_str());
+      std::filesystem::path pass_path = out;
+      pass_path.replace_extension(".pass" + std::to_string(pass) + out.extension().string());
+      render::write_image(pass_path, pass_image, png_scale);
+      return true;
+    };
+    request.progressive = &passes;
+    request.control.progress_bar = false;  // the pass lines say how far it is
+    image = method.render(*prepared, request).image;
   } else if (cp) {
     if (relative > 0) {
       // A certified lower bound of the brightest pixel first, so the absolute tolerance is
       // never looser than the relative one asked for (see --help).
-      tolerance = recon::relative_tolerance(volume, camera, size[0], size[1], relative, rule);
+      tolerance = method.anchor_tolerance(*prepared, request, relative);
       if (!(tolerance > 0))
         throw InputError(
             "--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "
@@ -156,21 +193,21 @@ int run_render(const QStringList& args) {
       std::fprintf(stderr, "render: --rel-tol %g -> absolute tolerance %.6g (%s)\n", relative,
                    tolerance, seconds_since(start).c_str());
     }
-    render::RenderStats stats;
-    image = recon::render_cp(volume, camera, size[0], size[1], recon::CpOptions{tolerance, rule},
-                             &stats, bar);
+    request.tolerance = tolerance;
+    const methods::MethodImage result = method.render(*prepared, request);
+    image = result.image;
+    const render::RenderStats& stats = result.stats;
     std::fprintf(stderr,
-                 "render: cp %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
-                 "%ld quadratures, %ld segments, brightest lower bound %.6g (%s)\n",
-                 size[0], size[1], tolerance, stats.widest_error, stats.unmet_pixels,
-                 stats.quadratures, stats.segments, stats.brightest_lower,
-                 seconds_since(start).c_str());
+                 "render: %s %dx%d tolerance %.6g: widest interval %.6g, %ld pixels not met, "
+                 "%ld quadratures, %ld segments, %ld refinements, brightest lower bound %.6g "
+                 "(%s)\n",
+                 method_name.c_str(), size[0], size[1], tolerance, stats.widest_error,
+                 stats.unmet_pixels, stats.quadratures, stats.segments, stats.refinements,
+                 stats.brightest_lower, seconds_since(start).c_str());
   } else {
-    const double step = cl.has("step") ? cl.number("step") : 0.5 * volume.spacing().minCoeff();
-    if (!(step > 0)) usage("--step must be > 0");
-    image = recon::render_pc(volume, camera, size[0], size[1], recon::PcOptions{step}, bar);
-    std::fprintf(stderr, "render: pc %dx%d step %.6g (%s)\n", size[0], size[1], step,
-                 seconds_since(start).c_str());
+    image = method.render(*prepared, request).image;
+    std::fprintf(stderr, "render: %s %dx%d step %.6g (%s)\n", method_name.c_str(), size[0],
+                 size[1], spec.knob("step", 0), seconds_since(start).c_str());
   }
   render::write_image(out, image, png_scale);
   return 0;

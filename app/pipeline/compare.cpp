@@ -14,14 +14,9 @@
 #include <sstream>
 
 #include "acquisition/study.h"
-#include "recon/cylindrical/cyl_aeb.h"
-#include "recon/cylindrical/cyl_hierarchy.h"
+#include "recon/cylindrical/cyl_field.h"
 #include "recon/cylindrical/cyl_mip.h"
-#include "recon/cylindrical/cyl_raycast.h"
-#include "recon/splat/cyl_splat.h"
-#include "recon/rectilinear/rect_aeb.h"
-#include "recon/rectilinear/rect_hierarchy.h"
-#include "recon/rectilinear/rect_raycast.h"
+#include "recon/methods/registry.h"
 #include "render/image_io.h"
 #include "render/montage.h"
 #include "render/image_driver.h"
@@ -32,107 +27,24 @@
 namespace echo4d::app {
 namespace fs = std::filesystem;
 
-const std::vector<std::string>& known_methods() {
-  static const std::vector<std::string> names = {"resample-cp", "resample-aeb", "resample-pc",
-                                                 "splat",       "cylpc",        "cylcp",
-                                                 "cylaeb",      "cylmip",       "cylmip-steps"};
+ComparisonMethod parse_comparison_method(const std::string& text) {
+  const methods::MethodRegistry& registry = methods::MethodRegistry::builtin();
+  const std::string family = text.substr(0, text.find(':'));
+  const methods::Method* found = registry.find(family == "resample" ? "resample-cp" : family);
+  if (!found || found->info().grid != methods::GridKind::cylindrical)
+    throw InputError("method '" + text + "': unknown method '" + family + "' (known: " +
+                     methods::join_names(comparison_method_names()) + ")");
+  auto [method, spec] = registry.parse(text);
+  return {method, spec};
+}
+
+std::vector<std::string> comparison_method_names() {
+  const methods::MethodRegistry& registry = methods::MethodRegistry::builtin();
+  std::vector<std::string> names =
+      registry.names(methods::GridKind::cylindrical, methods::Mode::composite);
+  for (const std::string& m : registry.names(methods::GridKind::cylindrical, methods::Mode::mip))
+    names.push_back(m);
   return names;
-}
-
-namespace {
-
-// The knobs each family takes (see MethodSpec).
-const std::vector<std::string>& knobs_of(const std::string& family) {
-  static const std::vector<std::string> resample_cert = {"spacing", "rel-tol"};
-  static const std::vector<std::string> resample_pc = {"spacing", "step"};
-  static const std::vector<std::string> splat = {"overlap", "hierarchical", "merge"};
-  static const std::vector<std::string> step = {"step"};
-  static const std::vector<std::string> cylpc = {"step", "cutoff"};
-  static const std::vector<std::string> tol = {"rel-tol"};
-  if (family == "resample-cp" || family == "resample-aeb") return resample_cert;
-  if (family == "resample-pc") return resample_pc;
-  if (family == "splat") return splat;
-  if (family == "cylpc") return cylpc;
-  if (family == "cylmip-steps") return step;
-  return tol;  // cylcp, cylaeb, cylmip
-}
-
-}  // namespace
-
-double MethodSpec::knob(const std::string& key, double fallback) const {
-  for (const auto& [k, v] : knobs)
-    if (k == key) return v;
-  return fallback;
-}
-
-std::string MethodSpec::file_stem() const {
-  std::string stem = text;
-  for (char& c : stem) {
-    if (c == ':') c = '_';
-    if (c == '=') c = '-';
-  }
-  return stem;
-}
-
-bool MethodSpec::certified() const {
-  return family == "resample-cp" || family == "resample-aeb" || family == "cylcp" ||
-         family == "cylaeb" || family == "cylmip";
-}
-
-bool MethodSpec::mip() const {
-  return family == "cylmip" || family == "cylmip-steps";
-}
-
-MethodSpec parse_method_spec(const std::string& text) {
-  MethodSpec spec;
-  spec.text = text;
-  std::stringstream parts(text);
-  std::getline(parts, spec.family, ':');
-  // `resample` alone (as the and the thesis's name for method 1) means resampling then
-  // the certified rectilinear caster; the spec keeps its text for labels and file names.
-  if (spec.family == "resample") spec.family = "resample-cp";
-  const auto& known = known_methods();
-  if (std::find(known.begin(), known.end(), spec.family) == known.end()) {
-    std::string list;
-    for (const std::string& m : known) list += (list.empty() ? "" : ", ") + m;
-    throw InputError("method '" + text + "': unknown method '" + spec.family + "' (known: " + list +
-                     ")");
-  }
-  const auto& allowed = knobs_of(spec.family);
-  for (std::string pair; std::getline(parts, pair, ':');) {
-    const std::size_t eq = pair.find('=');
-    const std::string key = pair.substr(0, eq);
-    if (eq == std::string::npos ||
-        std::find(allowed.begin(), allowed.end(), key) == allowed.end()) {
-      std::string list;
-      for (const std::string& k : allowed) list += (list.empty() ? "" : ", ") + k + "=VALUE";
-      throw InputError("method '" + text + "': '" + pair + "' is not a knob of " + spec.family +
-                       " (it takes " + list + ")");
-    }
-    const std::string value = pair.substr(eq + 1);
-    char* end = nullptr;
-    const double v = std::strtod(value.c_str(), &end);
-    bool ok = !value.empty() && end == value.c_str() + value.size() && std::isfinite(v);
-    if (key == "hierarchical")
-      ok = ok && (v == 0 || v == 1);
-    else if (key == "overlap")
-      ok = ok && v >= 0 && v <= 0.95;
-    else if (key == "rel-tol")
-      ok = ok && v > 0 && v < 1;
-    else if (key == "cutoff")
-      ok = ok && v >= 0 && v < 1;
-    else
-      ok = ok && v > 0;
-    if (!ok)
-      throw InputError("method '" + text + "': bad value '" + value + "' for " + key +
-                       (key == "hierarchical" ? " (0 or 1)"
-                        : key == "overlap"    ? " (0 to 0.95)"
-                        : key == "rel-tol"    ? " (in (0, 1))"
-                        : key == "cutoff"     ? " (in [0, 1))"
-                                              : " (a number > 0)"));
-    spec.knobs.emplace_back(key, v);
-  }
-  return spec;
 }
 
 namespace {
@@ -186,151 +98,51 @@ void measure_errors(MethodOutcome& m, const render::Image& reference, double gre
 
 namespace {
 
-// Everything the methods of one phase share.
-struct PhaseScene {
-  const grid::CylindricalVolume* mapped = nullptr;
-  const recon::CylField* field = nullptr;
-  const render::Camera* camera = nullptr;
-  int width = 0, height = 0;
-  double tolerance = 0;  // absolute, for every certified method (at the reference's rel-tol)
-  double rel_tol = 0;    // the relative request `tolerance` answers
-  double pc_step = 0.5;
-  // Resampled grids by spacing (mm), made on first use, with the time each took.
-  struct Resampled {
-    grid::RectVolume volume;
-    double seconds = 0;
-  };
-  std::map<double, Resampled>* resampled = nullptr;
-  double default_spacing = 0;  // CompareOptions::resample.spacing_mm (0: the radial spacing)
-
-  const Resampled& rect(double spacing_mm) const {
-    auto it = resampled->find(spacing_mm);
-    if (it == resampled->end()) {
-      const auto start = Clock::now();
-      Resampled r;
-      r.volume = recon::resample_to_rectilinear(*mapped, recon::ResampleOptions{spacing_mm});
-      r.seconds = seconds_since(start);
-      it = resampled->emplace(spacing_mm, std::move(r)).first;
-    }
-    return it->second;
+// Renders one method of the comparison at `tolerance` (certified methods), timed as the
+// comparison always reported it: `seconds` is the method's own preparation (hierarchy,
+// occupancy: once per volume) plus its render; resampling is `setup_seconds`.
+MethodOutcome render_method(const ComparisonMethod& m, const methods::Prepared& prepared,
+                            const methods::RenderRequest& request) {
+  const methods::MethodInfo& info = m.method->info();
+  MethodOutcome out;
+  out.method = m.spec.text;
+  out.file_stem = m.spec.file_stem();
+  out.certified = info.certified;
+  out.certified_for = info.certified_for;
+  methods::MethodImage image = m.method->render(prepared, request);
+  out.image = std::move(image.image);
+  out.seconds = prepared.seconds + image.seconds;
+  out.setup_seconds = prepared.setup_seconds;
+  out.memory_bytes = prepared.memory_bytes;
+  if (info.certified) {
+    out.unmet_pixels = image.stats.unmet_pixels;
+    out.certified_width = image.stats.widest_error;
   }
-};
-
-MethodOutcome render_method(const MethodSpec& spec, const PhaseScene& scene) {
-  const grid::CylindricalGrid& g = scene.mapped->grid();
-  const std::size_t cyl_bytes = g.sample_count() * 2 * sizeof(float);
-  const int w = scene.width, h = scene.height;
-  MethodOutcome m;
-  m.method = spec.text;
-  m.file_stem = spec.file_stem();
-  m.certified = spec.certified();
-  // A certified method's own rel-tol scales the shared absolute tolerance (same anchor).
-  const double tolerance = scene.tolerance * spec.knob("rel-tol", scene.rel_tol) / scene.rel_tol;
-  const grid::RectVolume* rect = nullptr;
-  if (spec.family.rfind("resample-", 0) == 0) {
-    const auto& r = scene.rect(spec.knob("spacing", scene.default_spacing));
-    rect = &r.volume;
-    m.setup_seconds = r.seconds;
-    m.memory_bytes = rect->sample_count() * 2 * sizeof(double);
-  }
-  // render::RenderStats and render::RenderStats both say how many pixels missed and the widest interval.
-  auto take_stats = [&m](const auto& s) {
-    m.unmet_pixels = s.unmet_pixels;
-    m.certified_width = s.widest_error;
-  };
-  const auto start = Clock::now();
-  if (spec.family == "cylcp") {
-    m.certified_for = "cylindrical";
-    m.memory_bytes = cyl_bytes;
-    recon::CylCpOptions o;
-    o.tolerance = tolerance;
-    render::RenderStats s;
-    m.image = recon::render_cylcp(*scene.field, *scene.camera, w, h, o, &s);
-    take_stats(s);
-  } else if (spec.family == "cylaeb") {
-    // The hierarchy build (once per volume) is part of the time.
-    m.certified_for = "cylindrical";
-    const recon::CylHierarchy hierarchy(*scene.mapped);
-    recon::CylAebOptions o;
-    o.tolerance = tolerance;
-    render::RenderStats s;
-    m.image = recon::render_cylaeb(*scene.field, hierarchy, *scene.camera, w, h, o, &s);
-    m.memory_bytes = cyl_bytes + hierarchy.memory_bytes();
-    take_stats(s);
-  } else if (spec.family == "resample-cp") {
-    m.certified_for = "resampled";
-    recon::CpOptions o;
-    o.tolerance = tolerance;
-    render::RenderStats s;
-    m.image = recon::render_cp(*rect, *scene.camera, w, h, o, &s);
-    take_stats(s);
-  } else if (spec.family == "resample-aeb") {
-    // The hierarchy build (once per volume) is part of the time.
-    m.certified_for = "resampled";
-    const recon::RectHierarchy hierarchy(*rect);
-    recon::AebOptions o;
-    o.tolerance = tolerance;
-    render::RenderStats s;
-    m.image = recon::render_aeb(hierarchy, *scene.camera, w, h, o, &s);
-    m.memory_bytes += hierarchy.memory_bytes();
-    take_stats(s);
-  } else if (spec.family == "resample-pc") {
-    const double step = spec.knob("step", scene.pc_step) * rect->spacing().minCoeff();
-    m.image = recon::render_pc(*rect, *scene.camera, w, h, recon::PcOptions{step});
-  } else if (spec.family == "splat") {
-    m.memory_bytes = cyl_bytes;
-    recon::SplatOptions o;
-    o.overlap = spec.knob("overlap", o.overlap);
-    o.hierarchical = spec.knob("hierarchical", o.hierarchical ? 1 : 0) != 0;
-    o.merge_sd_px = spec.knob("merge", o.merge_sd_px);
-    m.image = recon::render_splat(*scene.mapped, *scene.camera, w, h, o);
-  } else if (spec.family == "cylmip") {
-    m.certified_for = "cylindrical";
-    m.memory_bytes = cyl_bytes;
-    recon::CylMipOptions o;
-    o.tolerance = tolerance;
-    render::RenderStats s;
-    m.image = recon::render_cylmip(*scene.field, *scene.camera, w, h, o, &s);
-    take_stats(s);
-  } else if (spec.family == "cylmip-steps") {
-    m.memory_bytes = cyl_bytes;
-    const double step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
-    m.image = recon::render_cylmip_steps(*scene.field, *scene.camera, w, h, step);
-  } else if (spec.family == "cylpc") {
-    m.memory_bytes = cyl_bytes;
-    recon::PcOptions o;
-    o.step = spec.knob("step", scene.pc_step) * std::min(g.dr, g.dy);
-    o.cutoff = spec.knob("cutoff", o.cutoff);
-    m.image = recon::render_cylpc(*scene.field, *scene.camera, w, h, o);
-  } else {
-    throw InternalError("render_method: no method " + spec.family);
-  }
-  m.seconds = seconds_since(start);
-  return m;
+  return out;
 }
 
 }  // namespace
 
 PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
-                           const CompareOptions& options) {
+                           const CompareOptions& options, const render::RenderControl& control) {
   const bool mip = options.mode == "mip";
   if (!mip && options.mode != "composite")
     throw InputError("unknown mode '" + options.mode + "' (composite or mip)");
-  const MethodSpec reference = parse_method_spec(options.reference);
-  if (mip ? reference.family != "cylmip"
-          : reference.family != "cylcp" && reference.family != "cylaeb" &&
-                reference.family != "resample-cp")
+  const ComparisonMethod reference = parse_comparison_method(options.reference);
+  const std::string& ref_name = reference.method->info().name;
+  if (mip ? ref_name != "cylmip"
+          : ref_name != "cylcp" && ref_name != "cylaeb" && ref_name != "resample-cp")
     throw InputError(std::string("the reference must be certified: ") +
                      (mip ? "cylmip" : "cylaeb, cylcp or resample-cp") + ", not '" +
                      options.reference + "'");
   // The reference first, then the other methods in the order asked (the reference's own spec
   // is not rendered twice).
-  std::vector<MethodSpec> methods = {reference};
+  std::vector<ComparisonMethod> methods = {reference};
   for (const std::string& m : options.methods)
-    if (m != options.reference) methods.push_back(parse_method_spec(m));
-  for (const MethodSpec& m : methods)
+    if (m != options.reference) methods.push_back(parse_comparison_method(m));
+  for (const ComparisonMethod& m : methods)
     if (m.mip() != mip)
-      throw InputError("method '" + m.text + "' does not belong to the " + options.mode +
+      throw InputError("method '" + m.spec.text + "' does not belong to the " + options.mode +
                        " mode (mip: cylmip, cylmip-steps; composite: the others)");
 
   PhaseOutcome out;
@@ -352,61 +164,46 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
       mip ? recon::mip_volume(echo, options.mapping)
           : recon::map_echo(echo, options.mapping.for_view(camera));
   out.mapping_seconds = seconds_since(start);
-  const recon::CylField field(mapped);
+  control.check();
 
-  std::map<double, PhaseScene::Resampled> resampled;
-  PhaseScene scene;
-  scene.mapped = &mapped;
-  scene.field = &field;
-  scene.camera = &camera;
-  scene.width = options.width;
-  scene.height = options.height;
-  scene.pc_step = options.pc_step;
-  scene.resampled = &resampled;
-  scene.default_spacing = options.resample.spacing_mm;
-  scene.rel_tol = reference.knob("rel-tol", options.rel_tol);
-  for (const MethodSpec& m : methods)
-    if (m.family.rfind("resample-", 0) == 0) {
-      const auto& r = scene.rect(m.knob("spacing", scene.default_spacing));
+  const methods::Scene scene(mapped);
+  methods::MethodDefaults defaults;
+  defaults.step_fraction = options.pc_step;
+  defaults.resample_spacing_mm = options.resample.spacing_mm;
+  for (const ComparisonMethod& m : methods)
+    if (m.method->info().family == "resampling") {
+      const methods::Scene::Resampled r =
+          scene.resampled(m.spec.knob("spacing", defaults.resample_spacing_mm));
       out.resample_seconds = r.seconds;
-      out.rect_samples = r.volume.sample_count();
-      out.samples_per_cell = recon::samples_per_cell_histogram(mapped.grid(), r.volume, 16);
+      out.rect_samples = r.volume->sample_count();
+      out.samples_per_cell = recon::samples_per_cell_histogram(mapped.grid(), *r.volume, 16);
       break;
     }
 
+  methods::RenderRequest request(camera, options.width, options.height);
+  request.control = control;
   // One absolute tolerance for every certified method: the relative request anchored on a
-  // certified lower bound of the reference's brightest pixel.
-  const grid::CylindricalGrid& g = mapped.grid();
-  const double step = std::min(g.dr, g.dy);
-  if (mip) {
-    const render::Image quick =
-        recon::render_cylmip_steps(field, camera, options.width, options.height, step);
-    scene.tolerance = render::anchored_tolerance(
-        quick, camera, scene.rel_tol, [&](const render::Ray& ray, double quick_value) {
-          return recon::cast_cylmip(field, ray, recon::CylMipOptions{0.01 * quick_value})
-              .intensity.lower;
-        });
-  } else if (reference.family == "cylcp" || reference.family == "cylaeb") {
-    const render::Image quick =
-        recon::render_cylpc(field, camera, options.width, options.height, recon::PcOptions{step});
-    scene.tolerance = render::anchored_tolerance(
-        quick, camera, scene.rel_tol, [&](const render::Ray& ray, double quick_value) {
-          // A coarse tolerance: 1% of the candidate's own brightness is enough to anchor on.
-          return recon::cast_cylcp(field, ray, recon::CylCpOptions{0.01 * quick_value})
-              .intensity.lower;
-        });
-  } else {
-    scene.tolerance = recon::relative_tolerance(
-        scene.rect(reference.knob("spacing", scene.default_spacing)).volume, camera, options.width,
-        options.height, scene.rel_tol, render::Rule::automatic);
-  }
-  if (!(scene.tolerance > 0)) scene.tolerance = 1e-9;  // an empty image: anything certifies it
+  // certified lower bound of the reference's brightest pixel (the reference's own rule:
+  // recon::cylcp_relative_tolerance, cylmip_relative_tolerance or relative_tolerance on the
+  // resampled grid).
+  const double rel_tol = reference.spec.knob("rel-tol", options.rel_tol);
+  std::unique_ptr<methods::Prepared> prepared =
+      reference.method->prepare(scene, reference.spec, defaults);
+  out.tolerance = reference.method->anchor_tolerance(*prepared, request, rel_tol);
+  if (!(out.tolerance > 0)) out.tolerance = 1e-9;  // an empty image: anything certifies it
 
-  for (const MethodSpec& m : methods) out.methods.push_back(render_method(m, scene));
+  for (const ComparisonMethod& m : methods) {
+    // Each method's data is prepared just before its render and dropped after it (the
+    // reference's was prepared for the anchoring).
+    if (!prepared) prepared = m.method->prepare(scene, m.spec, defaults);
+    // A certified method's own rel-tol scales the shared absolute tolerance (same anchor).
+    request.tolerance = out.tolerance * m.spec.knob("rel-tol", rel_tol) / rel_tol;
+    out.methods.push_back(render_method(m, *prepared, request));
+    prepared.reset();
+  }
   const render::Image& reference_image = out.methods.front().image;
   const double brightest = render::brightest(reference_image, "estimate");
   out.grey_level = brightest > 0 ? brightest / 255.0 : 1.0;
-  out.tolerance = scene.tolerance;
   for (MethodOutcome& m : out.methods) {
     m.certified_width /= out.grey_level;
     measure_errors(m, reference_image, out.grey_level);

@@ -17,11 +17,13 @@
 #include <string>
 #include <vector>
 
+#include "recon/methods/registry.h"
 #include "recon/resample/cyl_resample.h"
 #include "recon/mapping/echo_mapping.h"
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
 #include "render/image.h"
+#include "render/image_driver.h"
 
 namespace echo4d::app {
 
@@ -31,7 +33,7 @@ struct CompareOptions {
   std::string camera;      // --camera string; empty: a side view of the heart, apex at the top
   double rel_tol = 0.002;  // reference tolerance relative to its brightest pixel (½ grey level)
   double pc_step = 0.5;    // pc and cylpc step as a fraction of the smallest grid spacing
-  // Method specs (parse_method_spec). The reference (cylaeb, cylcp or resample-cp; cylmip in
+  // Method specs (parse_comparison_method). The reference (cylaeb, cylcp or resample-cp; cylmip in
   // mip mode; any knobs) is always rendered first.
   std::string reference = "cylcp";
   // "composite": the emission-absorption model (σ, ε from the echo mapping); "mip":
@@ -44,38 +46,20 @@ struct CompareOptions {
   recon::ResampleOptions resample;
 };
 
-// Method families known to compare_phase.
-const std::vector<std::string>& known_methods();
-
-// A method with its knobs, written "family[:key=value]...", e.g. "cylpc:step=0.25",
-// "resample-pc:spacing=0.5:step=0.25", "splat:overlap=0.4:hierarchical=1". Knobs left out take
-// the comparison's defaults. Knobs per family:
-//   resample-cp, resample-aeb   spacing (mm, rectilinear grid; default the radial spacing),
-//                               rel-tol (this method's tolerance relative to the reference's
-//                               brightest pixel; default --rel-tol)
-//   resample-pc                 spacing, step (fraction of the spacing; default --pc-step)
-//   splat                       overlap (kernel overlap fraction, 0..0.95), hierarchical (0|1),
-//                               merge (hierarchical: largest merged footprint, px)
-//   cylpc                       step (fraction of min(dr, dy); default --pc-step), cutoff
-//                               (early ray termination below this transparency, [0, 1); 0,
-//                               the default, never: see recon::PcOptions)
-//   cylcp, cylaeb               rel-tol
-//   cylmip (mip mode)           rel-tol
-//   cylmip-steps (mip mode)     step (fraction of min(dr, dy); default --pc-step)
-// The spec text is the method's name in reports and, with ':' → '_' and '=' → '-', its file
-// name.
-struct MethodSpec {
-  std::string family;
-  std::vector<std::pair<std::string, double>> knobs;  // as given
-  std::string text;
-
-  double knob(const std::string& key, double fallback) const;
-  std::string file_stem() const;
-  bool certified() const;
-  bool mip() const;  // a method of the mip mode
+// The comparison's methods are the registry's cylindrical ones (recon/methods/registry.h): a
+// method spec is "family[:key=value]...", e.g. "cylpc:step=0.25", with the knobs of the family's
+// schema (`echo4d compare --help` lists them). The spec text is the method's name in reports and,
+// with ':' → '_' and '=' → '-', its file name. Throws InputError naming the spec and listing the
+// comparison's methods if the family is unknown or renders rectilinear volumes.
+struct ComparisonMethod {
+  const methods::Method* method = nullptr;
+  methods::MethodSpec spec;
+  bool certified() const { return method->info().certified; }
+  bool mip() const { return method->info().mode == methods::Mode::mip; }
 };
-// Throws InputError naming the spec and the bad family, key or value.
-MethodSpec parse_method_spec(const std::string& text);
+ComparisonMethod parse_comparison_method(const std::string& text);
+// The comparison's method names (composite, then mip), from the registry.
+std::vector<std::string> comparison_method_names();
 
 struct MethodOutcome {
   std::string method;  // the spec text
@@ -113,8 +97,10 @@ struct PhaseOutcome {
 };
 
 // Renders phase `phase` (its echo volume, field "intensity") with every requested method.
+// `control` cancels (render::Cancelled) and reports each method's rows.
 PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
-                           const CompareOptions& options);
+                           const CompareOptions& options,
+                           const render::RenderControl& control = {});
 
 // Writes DIR/phase_KK/<method>.exr and .png (PNG scaled to the reference's brightest pixel).
 void write_phase_images(const std::filesystem::path& dir, const PhaseOutcome& outcome);

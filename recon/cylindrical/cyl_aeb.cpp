@@ -3,9 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <numeric>
+#include <optional>
 #include <vector>
 
+#include "recon/cylindrical/cyl_clip_margin.h"
 #include "recon/cylindrical/cyl_piece.h"
 #include "recon/cylindrical/cyl_traversal.h"
 #include "render/constant_bounds.h"
@@ -13,6 +16,7 @@
 #include "render/interval.h"
 #include "render/image_driver.h"
 #include "render/span_tree.h"
+#include "render/tolerance_share.h"
 #include "render/util/error.h"
 
 namespace echo4d::recon {
@@ -178,47 +182,6 @@ class Surfaces {
   double a_ = 0, t_star_ = 0, rho_star_ = kInf, scale_ = 0, axis_radius_ = 0;
 };
 
-// The clip's uncertainty, as cylcp accounts for it: the exact ray may hold up to `slack` more or
-// less of the volume at each end (outside, σ = ε = 0).
-struct ClipMargin {
-  double slack = 0;
-  double sigma_max = 0, emission_max = 0;
-
-  // A bound of what the slack can change the intensity by (part of the tolerance).
-  double estimate(double length) const {
-    if (emission_max == 0) return 0;
-    return emission_max * slack +
-           (sigma_max == 0 ? 0.0 : std::expm1(sigma_max * slack)) * emission_max * (length + slack);
-  }
-
-  // A front or back sliver of length <= slack adds at most ε_max·slack and changes the
-  // attenuation of the rest by a factor within e^{±σ_max·slack}.
-  Composite widen(const Composite& c) const {
-    if (slack == 0) return c;
-    Composite out = c;
-    const double depth = sigma_max == 0 ? 0.0 : next_up(sigma_max * slack);
-    const double grow = depth == 0 ? 1.0 : render::exp(render::Interval(depth)).hi();
-    const double shrink = depth == 0 ? 1.0 : render::exp(render::Interval(-depth)).lo();
-    const double extra = emission_max == 0 ? 0.0 : next_up(emission_max * slack);
-    // Factors of exactly 1 and terms of exactly 0 change nothing (and must not round outward:
-    // an empty ray stays exactly I = 0, T = 1).
-    if (grow != 1) {
-      out.intensity.upper = next_up(out.intensity.upper * grow);
-      out.transparency.upper = std::min(1.0, next_up(out.transparency.upper * grow));
-    }
-    if (shrink != 1) {
-      out.intensity.lower = next_down(out.intensity.lower * shrink);
-      out.transparency.lower = std::max(0.0, next_down(out.transparency.lower * shrink));
-    }
-    if (extra > 0) {
-      out.intensity.upper = next_up(out.intensity.upper + extra);
-      out.intensity.lower = next_down(out.intensity.lower - extra);
-    }
-    out.intensity.lower = std::max(0.0, out.intensity.lower);
-    return out;
-  }
-};
-
 // Intersection of two enclosures of the same value (both certified); the estimate from `best`.
 render::Amended intersect(const render::Amended& best, const render::Amended& other) {
   render::Amended a = best;
@@ -229,11 +192,32 @@ render::Amended intersect(const render::Amended& best, const render::Amended& ot
   return a;
 }
 
+}  // namespace
+
+struct CylAebScratch::Impl {
+  std::vector<Segment> segments;  // span-tree payloads index them
+  render::SpanTree tree;
+  CylPieceScratch piece;
+  std::vector<int> depths;  // SpanTree::depth's
+};
+CylAebScratch::CylAebScratch() : impl_(std::make_unique<Impl>()) {}
+CylAebScratch::~CylAebScratch() = default;
+CylAebScratch::CylAebScratch(CylAebScratch&&) noexcept = default;
+CylAebScratch& CylAebScratch::operator=(CylAebScratch&&) noexcept = default;
+
+namespace {
+
 class CylAebRay {
  public:
   CylAebRay(const CylField& field, const CylHierarchy& h, const render::Ray& ray, double t_enter,
-            double t_exit, double target)
-      : field_(field), surfaces_(h, ray, t_exit), geometry_(ray), target_(target) {
+            double t_exit, double target, CylAebScratch::Impl& scratch)
+      : field_(field),
+        surfaces_(h, ray, t_exit),
+        geometry_(ray),
+        target_(target),
+        segments_(scratch.segments),
+        tree_(scratch.tree),
+        piece_scratch_(scratch.piece) {
     segments_.clear();
     Segment root;
     root.t0 = t_enter;
@@ -292,18 +276,17 @@ class CylAebRay {
     const double floor = kMachineFloor * std::max(1.0, current.intensity.upper);
     // The leaf's share of δ, relaxed by what is in front of it and tightened by what is behind,
     // as rect_aeb allots it.
-    const double weight = next_up(sel.front_transparency_upper *
-                                  next_up(1 + sel.back_intensity_upper + current.intensity.upper));
     // n: the non-empty leaves of the current partition (measured ~15% faster than a bound on
     // the cells the ray crosses, which made leaves ~10× tighter than needed; a leaf that turns
     // out too loose is revisited).
     const double n = static_cast<double>(std::max(1L, non_empty_leaves_));
-    double tolerance = target_ / n / weight;
+    double tolerance = render::leaf_tolerance(target_ / n, sel.front_transparency_upper,
+                                              sel.back_intensity_upper, current.intensity.upper);
     if (s.last_tolerance < kInf) tolerance = std::min(tolerance, s.last_tolerance / kRevisitFactor);
     const bool last = !(tolerance > floor);
     if (last) tolerance = floor;
     const render::SegmentResult r =
-        integrate_cyl_piece(field_, geometry_, s.box.lo, s.t0, s.t1, tolerance);
+        integrate_cyl_piece(field_, geometry_, s.box.lo, s.t0, s.t1, tolerance, &piece_scratch_);
     s.last_tolerance = tolerance;
     ++result_.quadratures;
     result_.evaluations += r.evaluations;
@@ -318,24 +301,22 @@ class CylAebRay {
   CylRayGeometry geometry_;
   double target_;
   long non_empty_leaves_ = 1;
-  static thread_local std::vector<Segment> segments_;
-  static thread_local render::SpanTree tree_;
+  std::vector<Segment>& segments_;
+  render::SpanTree& tree_;
+  CylPieceScratch& piece_scratch_;
   render::CertifiedRay result_;
 };
-
-thread_local std::vector<Segment> CylAebRay::segments_;
-thread_local render::SpanTree CylAebRay::tree_;
 
 }  // namespace
 
 render::CertifiedRay cast_cylaeb(const CylField& field, const CylHierarchy& hierarchy,
-                          const render::Ray& ray, const CylAebOptions& options,
-                          const BracketObserver* observer) {
+                                 const render::Ray& ray, const CylAebOptions& options,
+                                 const BracketObserver* observer, CylAebScratch* scratch) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   ECHO4D_CHECK_MSG(field.grid() == hierarchy.grid(), "cylaeb: field and hierarchy grids differ");
   const CylClip clip = clip_to_cylinder(field.grid(), ray);
-  ClipMargin margin{2 * clip.t_error, field.sigma_max(), field.emission_max()};
+  CylClipMargin margin{2 * clip.t_error, field.sigma_max(), field.emission_max()};
   render::CertifiedRay r;
   if (!clip.hit) {
     // Nothing certainly inside; a sliver of at most `slack` may be.
@@ -347,21 +328,22 @@ render::CertifiedRay cast_cylaeb(const CylField& field, const CylHierarchy& hier
   }
   const double target =
       options.tolerance * (1 - 1e-9) - 2 * margin.estimate(clip.t_exit - clip.t_enter);
-  CylAebRay state(field, hierarchy, ray, clip.t_enter, clip.t_exit, std::max(target, 0.0));
+  std::optional<CylAebScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  CylAebRay state(field, hierarchy, ray, clip.t_enter, clip.t_exit, std::max(target, 0.0),
+                  scratch->impl());
   render::SpanTree& tree = state.tree();
   if (observer) (*observer)(margin.widen(tree.total()));
   // target <= 0: the clip's own uncertainty exceeds the tolerance; refining cannot help.
-  while (target > 0 && !(tree.total().intensity.upper - tree.total().intensity.lower <= target) &&
-         tree.any_open()) {
-    state.refine(tree.select());
-    if (observer) (*observer)(margin.widen(tree.total()));
-  }
+  if (target > 0)
+    render::refine_until_met(tree, state, target, false, observer,
+                             [&](const Composite& c) { return margin.widen(c); });
   r = state.result();
   finish_bracket(r, margin.widen(tree.total()), options.tolerance);
   long leaves = 0;
   for (int n = 0; n < tree.size(); ++n) leaves += tree.is_leaf(n) ? 1 : 0;
   r.leaves = leaves;
-  r.span_depth = tree.depth();
+  r.span_depth = tree.depth(scratch->impl().depths);
   return r;
 }
 
@@ -396,11 +378,12 @@ render::Image render_cylaeb(const CylField& field, const CylHierarchy& hierarchy
                             const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
                                      static_cast<std::size_t>(height));
-  render::for_each_pixel(width, height, control.labelled("cylaeb render"), [&](int x, int y) {
-    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-            static_cast<std::size_t>(x)] =
-        cast_cylaeb(field, hierarchy, camera.pixel_ray(x, y, width, height), options);
-  });
+  render::for_each_pixel_with<CylAebScratch>(
+      width, height, control.labelled("cylaeb render"), [&](int x, int y, CylAebScratch& scratch) {
+        results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                static_cast<std::size_t>(x)] = cast_cylaeb(
+            field, hierarchy, camera.pixel_ray(x, y, width, height), options, nullptr, &scratch);
+      });
   return render::certified_image(width, height, results, stats, true);
 }
 

@@ -25,6 +25,7 @@
 // intervals enclose the same value.
 #pragma once
 
+#include <memory>
 #include <vector>
 
 #include "recon/cylindrical/cyl_hierarchy.h"
@@ -47,13 +48,31 @@ struct CylAebOptions {
   double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
 };
 
-// `field` and `hierarchy` must be of the same volume. Thread-safe (per-thread scratch memory).
+// cast_cylaeb's working memory (the ray's segments and span tree, the pieces' samples), reused
+// across rays: its capacity is the point. One per thread (render_cylaeb gives each worker of the
+// image driver its own).
+class CylAebScratch {
+ public:
+  CylAebScratch();
+  ~CylAebScratch();
+  CylAebScratch(CylAebScratch&&) noexcept;
+  CylAebScratch& operator=(CylAebScratch&&) noexcept;
+  struct Impl;  // cyl_aeb.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// `field` and `hierarchy` must be of the same volume. Thread-safe with one `scratch` per thread
+// (null: a local one for this call).
 // render::CertifiedRay::quadratures counts integrate_cyl_piece calls, splits segment splits.
 // The observer gets the ray's certified composite after the initial bounds and after every
 // refinement (widened by the clip uncertainty, as the result is).
 render::CertifiedRay cast_cylaeb(const CylField& field, const CylHierarchy& hierarchy,
-                          const render::Ray& ray, const CylAebOptions& options,
-                          const BracketObserver* observer = nullptr);
+                                 const render::Ray& ray, const CylAebOptions& options,
+                                 const BracketObserver* observer = nullptr,
+                                 CylAebScratch* scratch = nullptr);
 
 // The refinement of the ray's clipped part by splits alone, as cylaeb makes it: segments are
 // descended and split until they are cells or their node is at depth >= `max_depth`. The pieces

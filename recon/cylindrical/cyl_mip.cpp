@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <queue>
 #include <vector>
 
@@ -39,8 +41,17 @@ struct Piece {
 
 }  // namespace
 
+struct CylMipScratch::Impl {
+  std::vector<Piece> heap;
+  CylPieceScratch piece;
+};
+CylMipScratch::CylMipScratch() : impl_(std::make_unique<Impl>()) {}
+CylMipScratch::~CylMipScratch() = default;
+CylMipScratch::CylMipScratch(CylMipScratch&&) noexcept = default;
+CylMipScratch& CylMipScratch::operator=(CylMipScratch&&) noexcept = default;
+
 render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
-                         const CylMipOptions& options) {
+                                 const CylMipOptions& options, CylMipScratch* scratch) {
   ECHO4D_CHECK(options.tolerance >= 0);
   render::CertifiedRay result;
   const grid::CylindricalGrid& grid = field.grid();
@@ -51,16 +62,19 @@ render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
     return result;
   }
   const CylRayGeometry geometry(ray);
+  std::optional<CylMipScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  CylPieceScratch& piece_scratch = scratch->impl().piece;
   double best_lower = 0;  // the field is >= 0 everywhere, so 0 is a valid lower bound
   auto point_lower = [&](double t) {
     ++result.quadratures;
-    return cyl_piece_bounds(field, geometry, t, t).sigma.lower;
+    return cyl_piece_bounds(field, geometry, t, t, &piece_scratch).sigma.lower;
   };
   auto piece = [&](double ta, double tb) {
     ++result.quadratures;
-    return Piece{ta, tb, cyl_piece_bounds(field, geometry, ta, tb).sigma.upper};
+    return Piece{ta, tb, cyl_piece_bounds(field, geometry, ta, tb, &piece_scratch).sigma.upper};
   };
-  thread_local std::vector<Piece> heap;
+  std::vector<Piece>& heap = scratch->impl().heap;
   heap.clear();
   double settled_upper = 0;  // uppers of pieces dropped for being within tolerance of the lower
   // The exact part inside the volume may extend past the computed clip by t_error.
@@ -133,11 +147,12 @@ render::Image render_cylmip(const CylField& field, const render::Camera& camera,
                             const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
                                     static_cast<std::size_t>(height));
-  render::for_each_pixel(width, height, control.labelled("cylmip render"), [&](int x, int y) {
-    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-            static_cast<std::size_t>(x)] =
-        cast_cylmip(field, camera.pixel_ray(x, y, width, height), options);
-  });
+  render::for_each_pixel_with<CylMipScratch>(
+      width, height, control.labelled("cylmip render"), [&](int x, int y, CylMipScratch& scratch) {
+        results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                static_cast<std::size_t>(x)] =
+            cast_cylmip(field, camera.pixel_ray(x, y, width, height), options, &scratch);
+      });
   return render::certified_image(width, height, results, stats, false);
 }
 

@@ -16,6 +16,8 @@
 // A ray that misses the volume has maximum 0 (the background).
 #pragma once
 
+#include <memory>
+
 #include "recon/cylindrical/cyl_raycast.h"
 #include "recon/mapping/echo_mapping.h"
 #include "recon/grid/cylindrical.h"
@@ -40,9 +42,26 @@ struct CylMipOptions {
 // maximum <= upper; estimate = lower; transparency unused), met, segments (cell pieces of the
 // ray) and quadratures (bound evaluations, pieces and points, over all refinement).
 
-// Certified maximum of field.sigma along the ray (thread-safe).
+// cast_cylmip's working memory (the refinement's heap of pieces, the piece bounds' samples),
+// reused across rays: its capacity is the point. One per thread (render_cylmip gives each
+// worker of the image driver its own).
+class CylMipScratch {
+ public:
+  CylMipScratch();
+  ~CylMipScratch();
+  CylMipScratch(CylMipScratch&&) noexcept;
+  CylMipScratch& operator=(CylMipScratch&&) noexcept;
+  struct Impl;  // cyl_mip.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// Certified maximum of field.sigma along the ray (thread-safe with one `scratch` per thread;
+// null: a local one for this call).
 render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
-                         const CylMipOptions& options);
+                                 const CylMipOptions& options, CylMipScratch* scratch = nullptr);
 // Uncertified: the largest value at the midpoints of even steps from the entry point.
 double cast_cylmip_steps(const CylField& field, const render::Ray& ray, double step);
 

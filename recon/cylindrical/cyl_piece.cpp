@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <numbers>
+#include <optional>
 #include <vector>
 
 #include "render/ball.h"
@@ -78,7 +79,7 @@ void axis_points(double lo, double hi, std::vector<double>& out) {
 }  // namespace
 
 CylPieceBounds cyl_piece_bounds(const CylField& field, const CylRayGeometry& ray, double ta,
-                                double tb) {
+                                double tb, CylPieceScratch* scratch) {
   const grid::CylindricalGrid& grid = field.grid();
   const Point pa = point_at(grid, ray, ta), pb = point_at(grid, ray, tb);
   // Rounding of a computed point o + t·d: at most ~2u per coordinate of |o| + |t|; 4× margin.
@@ -126,7 +127,9 @@ CylPieceBounds cyl_piece_bounds(const CylField& field, const CylRayGeometry& ray
     if (p_hi - p_lo >= n) full_turn = true;
   }
 
-  thread_local std::vector<double> rs, ys, ps;
+  std::optional<CylPieceScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  std::vector<double>&rs = scratch->rs, &ys = scratch->ys, &ps = scratch->ps;
   axis_points(ri_lo, ri_hi, rs);
   axis_points(yj_lo, yj_hi, ys);
   if (full_turn) {
@@ -200,6 +203,7 @@ Composite split_in_halves(Integrate&& integrate, double ta, double mid, double t
 struct PcbState {
   const CylField& field;
   const CylRayGeometry& ray;
+  CylPieceScratch& scratch;
   long evaluations = 0;
   long pieces = 0;
 };
@@ -207,7 +211,7 @@ struct PcbState {
 constexpr long kMaxPcbPiecesPerCall = 1L << 16;
 
 Composite pcb_bisect(PcbState& st, double ta, double tb, double tolerance) {
-  const CylPieceBounds b = cyl_piece_bounds(st.field, st.ray, ta, tb);
+  const CylPieceBounds b = cyl_piece_bounds(st.field, st.ray, ta, tb, &st.scratch);
   st.evaluations += b.evaluations;
   ++st.pieces;
   if (b.sigma.upper == 0 && b.emission.upper == 0) return Composite{};  // exactly I = 0, T = 1
@@ -237,10 +241,13 @@ render::SegmentResult as_result(const Composite& c, double tolerance, long evalu
 }  // namespace
 
 render::SegmentResult integrate_cyl_piece_pcb(const CylField& field, const CylRayGeometry& ray,
-                                              double ta, double tb, double tolerance) {
+                                              double ta, double tb, double tolerance,
+                                              CylPieceScratch* scratch) {
   ECHO4D_CHECK_MSG(std::isfinite(ta) && std::isfinite(tb) && ta <= tb,
                    "piece " << ta << ", " << tb);
-  PcbState st{field, ray};
+  std::optional<CylPieceScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  PcbState st{field, ray, *scratch};
   const Composite c = pcb_bisect(st, ta, tb, tolerance);
   return as_result(c, tolerance, st.evaluations);
 }
@@ -672,12 +679,14 @@ CylPieceModels cyl_piece_models(const CylField& field, const CylRayGeometry& ray
 
 render::SegmentResult integrate_cyl_piece(const CylField& field, const CylRayGeometry& ray,
                                           const CylCell& cell, double ta, double tb,
-                                          double tolerance) {
+                                          double tolerance, CylPieceScratch* scratch) {
   ECHO4D_CHECK_MSG(std::isfinite(ta) && std::isfinite(tb) && ta <= tb,
                    "piece " << ta << ", " << tb);
   ECHO4D_CHECK_MSG(std::isfinite(tolerance) && tolerance > 0, "tolerance " << tolerance);
   if (!(tb > ta)) return as_result(Composite{}, tolerance, 0);
-  PieceState st{field, ray, cell, 0, 0, PcbState{field, ray}};
+  std::optional<CylPieceScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  PieceState st{field, ray, cell, 0, 0, PcbState{field, ray, *scratch}};
   st.pcb.pieces = kMaxPcbPiecesPerCall - kMaxFallbackPcbPieces;
   const Composite c = integrate_recursive(st, ta, tb, tolerance, kMaxTaylorDepth);
   return as_result(c, tolerance, st.evaluations + st.pcb.evaluations);

@@ -37,6 +37,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <vector>
 
 #include "recon/cylindrical/cyl_field.h"
 #include "render/camera.h"
@@ -69,9 +70,16 @@ struct CylPieceBounds {
   long evaluations = 0;  // interpolant evaluations spent
 };
 
+// Working memory of cyl_piece_bounds (the sample coordinates of a piece's index box), reused
+// across pieces and rays: its capacity is the point. One per thread; the casters that call the
+// functions below keep one in their own scratch and pass it on. Null: a local one for the call.
+struct CylPieceScratch {
+  std::vector<double> rs, ys, ps;
+};
+
 // Requires ta <= tb, both finite.
 CylPieceBounds cyl_piece_bounds(const CylField& field, const CylRayGeometry& ray, double ta,
-                                double tb);
+                                double tb, CylPieceScratch* scratch = nullptr);
 
 // Certified I and T of the piece [ta, tb] (ta < tb, finite) of a ray that lies in cell `cell`
 // (see above for what happens when it does not). `met` when both widths are <= tolerance;
@@ -79,7 +87,7 @@ CylPieceBounds cyl_piece_bounds(const CylField& field, const CylRayGeometry& ray
 // valid. `evaluations` counts Taylor-model builds, rule evaluations and PCB box evaluations.
 render::SegmentResult integrate_cyl_piece(const CylField& field, const CylRayGeometry& ray,
                                           const CylCell& cell, double ta, double tb,
-                                          double tolerance);
+                                          double tolerance, CylPieceScratch* scratch = nullptr);
 
 // The models behind integrate_cyl_piece, exposed for tests and for callers that want the
 // polynomial form. For h = s − 1/2 ∈ [−1/2, 1/2] (t = ta + s·(tb − ta)), each local cell
@@ -104,6 +112,7 @@ CylPieceModels cyl_piece_models(const CylField& field, const CylRayGeometry& ray
 // The same by PCB bisection only (the first-order method: the baseline for benchmarks and the
 // fallback near the axis).
 render::SegmentResult integrate_cyl_piece_pcb(const CylField& field, const CylRayGeometry& ray,
-                                              double ta, double tb, double tolerance);
+                                              double ta, double tb, double tolerance,
+                                              CylPieceScratch* scratch = nullptr);
 
 }  // namespace echo4d::recon

@@ -5,13 +5,17 @@
 #include <exception>
 #include <functional>
 #include <limits>
+#include <memory>
+#include <optional>
 #include <vector>
 
+#include "recon/cylindrical/cyl_clip_margin.h"
 #include "recon/cylindrical/cyl_piece.h"
 #include "recon/cylindrical/cyl_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
 #include "render/interval.h"
+#include "render/tolerance_share.h"
 #include "render/image_driver.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -34,11 +38,11 @@ struct Piece {
 };
 
 Piece make_piece(const CylField& field, const CylRayGeometry& ray, double ta, double tb,
-                 long& evaluations) {
+                 long& evaluations, CylPieceScratch& scratch) {
   Piece piece;
   piece.ta = ta;
   piece.tb = tb;
-  const CylPieceBounds b = cyl_piece_bounds(field, ray, ta, tb);
+  const CylPieceBounds b = cyl_piece_bounds(field, ray, ta, tb, &scratch);
   evaluations += b.evaluations;
   if (b.sigma.upper == 0 && b.emission.upper == 0) {
     piece.empty = true;
@@ -67,18 +71,25 @@ namespace {
 // while the width exceeds δ some piece does, so every sweep makes progress, and the widest
 // contributions are refined first. Pieces whose midpoint rounds to an end cannot be split (the
 // budget runs out only on pathological rays).
+// The pcb method's working memory.
+struct PcbScratch {
+  std::vector<Piece> pieces, next;
+  std::vector<double> front_upper, back_upper;
+};
+
 Composite refine_pcb(const CylField& field, const render::Ray& ray, const CylCpOptions& options,
-                     double target, render::CertifiedRay& result) {
+                     double target, render::CertifiedRay& result, PcbScratch& scratch,
+                     CylPieceScratch& piece_scratch) {
   CylTraversal walk(field.grid(), ray);
   const CylRayGeometry geometry(ray);
-  thread_local std::vector<Piece> pieces, next;
-  thread_local std::vector<double> front_upper, back_upper;
+  std::vector<Piece>&pieces = scratch.pieces, &next = scratch.next;
+  std::vector<double>&front_upper = scratch.front_upper, &back_upper = scratch.back_upper;
   pieces.clear();
   CylSegment segment;
   while (walk.next(segment)) {
     ++result.segments;
-    pieces.push_back(
-        make_piece(field, geometry, segment.t_enter, segment.t_exit, result.evaluations));
+    pieces.push_back(make_piece(field, geometry, segment.t_enter, segment.t_exit,
+                                result.evaluations, piece_scratch));
   }
   Composite total;
   for (;;) {
@@ -113,8 +124,10 @@ Composite refine_pcb(const CylField& field, const render::Ray& ray, const CylCpO
       const bool can_split = mid > piece.ta && mid < piece.tb &&
                              static_cast<long>(count + next.size() - p) < options.max_pieces;
       if (contribution > threshold && can_split) {
-        next.push_back(make_piece(field, geometry, piece.ta, mid, result.evaluations));
-        next.push_back(make_piece(field, geometry, mid, piece.tb, result.evaluations));
+        next.push_back(make_piece(field, geometry, piece.ta, mid, result.evaluations,
+                                  piece_scratch));
+        next.push_back(make_piece(field, geometry, mid, piece.tb, result.evaluations,
+                                  piece_scratch));
         split_any = true;
       } else {
         next.push_back(piece);
@@ -148,15 +161,15 @@ void corner_upper_bounds(const render::CellValues& c, double length, double& int
   transparency_upper = std::exp(-sigma_min * length);
 }
 
-// Method taylor (see the header). Tolerance allocation as cast_cp: with n pieces and budget
+// Method taylor (see the header). Tolerance allocation as cast_cp (render/tolerance_share.h): with n pieces and budget
 // β = δ/n, the width is at most Σ_k T̄_front(k)·(|I_k| + |T_k|·R̄_{k+1}), so asking piece k for
 // β/(T̄_front·(1 + R̄_{k+1})) keeps it <= δ when R̄ bounds the intensity behind. The R̄ used is
 // the corner heuristic (it can miss the pieces' rounding slivers outside their cells); a pass
 // whose width still exceeds δ is repeated once with the budget scaled down.
 Composite integrate_taylor(const CylField& field, const render::Ray& ray, double tolerance,
-                           double target, render::CertifiedRay& result) {
+                           double target, render::CertifiedRay& result,
+                           std::vector<CellPiece>& pieces, CylPieceScratch& piece_scratch) {
   const grid::CylindricalGrid& grid = field.grid();
-  thread_local std::vector<CellPiece> pieces;
   pieces.clear();
   CylTraversal walk(grid, ray);
   CylSegment segment;
@@ -214,10 +227,10 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
         break;
       }
       const double behind = k + 1 < n ? pieces[k + 1].rest_upper : 0.0;
-      double tolerance = budget / next_up(t_front_upper * next_up(1 + behind));
+      double tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
       if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
       const render::SegmentResult r =
-          integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, tolerance);
+          integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, tolerance, &piece_scratch);
       ++result.quadratures;
       result.evaluations += r.evaluations;
       render::composite_behind(front, Composite{r.intensity, r.transparency});
@@ -231,7 +244,18 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
 
 }  // namespace
 
-render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray, const CylCpOptions& options) {
+struct CylCpScratch::Impl {
+  PcbScratch pcb;
+  std::vector<CellPiece> cell_pieces;  // taylor
+  CylPieceScratch piece;
+};
+CylCpScratch::CylCpScratch() : impl_(std::make_unique<Impl>()) {}
+CylCpScratch::~CylCpScratch() = default;
+CylCpScratch::CylCpScratch(CylCpScratch&&) noexcept = default;
+CylCpScratch& CylCpScratch::operator=(CylCpScratch&&) noexcept = default;
+
+render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
+                                const CylCpOptions& options, CylCpScratch* scratch) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   render::CertifiedRay result;
@@ -253,20 +277,23 @@ render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray, c
     return result;
   }
 
-  // The clip margin (below) takes part of the tolerance.
+  // The clip margin (below) takes part of the tolerance (recon/cylindrical/cyl_clip_margin.h).
   const double margin_estimate =
-      emission_max == 0 ? 0.0
-                        : emission_max * length_slack +
-                              (sigma_max == 0 ? 0.0 : std::expm1(sigma_max * length_slack)) *
-                                  emission_max * (clip.t_exit - clip.t_enter + length_slack);
+      CylClipMargin{length_slack, sigma_max, emission_max}.estimate(clip.t_exit - clip.t_enter);
   const double target = options.tolerance * (1 - 1e-9) - 2 * margin_estimate;
-  const Composite total = options.method == CylCpOptions::Method::pcb
-                              ? refine_pcb(field, ray, options, target, result)
-                              : integrate_taylor(field, ray, options.tolerance, target, result);
+  std::optional<CylCpScratch> local;
+  if (!scratch) scratch = &local.emplace();
+  CylCpScratch::Impl& memory = scratch->impl();
+  const Composite total =
+      options.method == CylCpOptions::Method::pcb
+          ? refine_pcb(field, ray, options, target, result, memory.pcb, memory.piece)
+          : integrate_taylor(field, ray, options.tolerance, target, result, memory.cell_pieces,
+                             memory.piece);
 
   // Widen by the clip uncertainty: a front or back sliver of length <= length_slack adds at most
   // ε_max·length_slack and changes the attenuation of the rest by a factor within
-  // e^{±σ_max·length_slack}.
+  // e^{±σ_max·length_slack}. (CylClipMargin::widen's bounds, but rounded outward also where a
+  // factor is exactly 1 or a term 0: kept as it was, see recon/cylindrical/cyl_clip_margin.h.)
   render::Amended intensity = total.intensity, transparency = total.transparency;
   if (length_slack > 0) {
     const double depth = sigma_max == 0 ? 0.0 : next_up(sigma_max * length_slack);
@@ -372,11 +399,12 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
                            const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
                                    static_cast<std::size_t>(height));
-  render::for_each_pixel(width, height, control.labelled("cylcp render"), [&](int x, int y) {
-    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-            static_cast<std::size_t>(x)] =
-        cast_cylcp(field, camera.pixel_ray(x, y, width, height), options);
-  });
+  render::for_each_pixel_with<CylCpScratch>(
+      width, height, control.labelled("cylcp render"), [&](int x, int y, CylCpScratch& scratch) {
+        results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                static_cast<std::size_t>(x)] =
+            cast_cylcp(field, camera.pixel_ray(x, y, width, height), options, &scratch);
+      });
   return render::certified_image(width, height, results, stats, false);
 }
 

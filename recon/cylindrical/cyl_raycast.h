@@ -23,6 +23,7 @@
 
 #include <array>
 #include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "recon/cylindrical/cyl_field.h"
@@ -61,8 +62,26 @@ struct CylCpOptions {
 // bounds (pcb), model builds, rule and PCB evaluations (taylor)), terminated_early (taylor: the
 // rest bounded by T̄·ε_max·(non-clear length)).
 
-// Certified integral along one ray. Thread-safe (per-thread scratch memory, reused).
-render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray, const CylCpOptions& options);
+// cast_cylcp's working memory (the ray's pieces, the piece bounds' samples), reused across
+// rays: its capacity is the point. One per thread (render_cylcp gives each worker of the image
+// driver its own).
+class CylCpScratch {
+ public:
+  CylCpScratch();
+  ~CylCpScratch();
+  CylCpScratch(CylCpScratch&&) noexcept;
+  CylCpScratch& operator=(CylCpScratch&&) noexcept;
+  struct Impl;  // cyl_raycast.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// Certified integral along one ray. Thread-safe with one `scratch` per thread (null: a local
+// one for this call).
+render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
+                                const CylCpOptions& options, CylCpScratch* scratch = nullptr);
 
 
 // Uncertified piecewise-constant integral: steps of options.step from the entry point, the last

@@ -60,6 +60,8 @@ struct HierarchySplit {
 
 class HierarchyLayout {
  public:
+  // No cells (the unused half of a KdLayout that is adaptive).
+  HierarchyLayout() = default;
   // Requires cells >= 1 per axis and implicit_levels >= 0 (InternalError otherwise).
   HierarchyLayout(const std::array<int, 3>& cells, int implicit_levels);
 

@@ -62,6 +62,7 @@
 #include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <vector>
 
 #include "recon/rectilinear/rect_hierarchy.h"
@@ -131,14 +132,46 @@ struct RefinementPattern {
 using render::BracketObserver;
 using render::finish_bracket;
 
-// Thread-safe (per-thread scratch memory, reused). `pattern`: if non-null and
-// options.reuse_pattern, the nodes in it are split first, and on return it holds this ray's.
+// cast_aeb's working memory (the ray's segments and span tree, the walk's and the quadratures'
+// stacks), reused across rays: its capacity is the point. One per thread: render_aeb and
+// render_progressive give each worker of the image driver its own (render/image_driver.h).
+class AebScratch {
+ public:
+  AebScratch();
+  ~AebScratch();
+  AebScratch(AebScratch&&) noexcept;
+  AebScratch& operator=(AebScratch&&) noexcept;
+  struct Impl;  // rect_aeb.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// cast_ftb's working memory (its segment stack), as AebScratch.
+class FtbScratch {
+ public:
+  FtbScratch();
+  ~FtbScratch();
+  FtbScratch(FtbScratch&&) noexcept;
+  FtbScratch& operator=(FtbScratch&&) noexcept;
+  struct Impl;  // rect_aeb.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// Thread-safe with one `scratch` per thread (null: a local one for this call). `pattern`: if
+// non-null and options.reuse_pattern, the nodes in it are split first, and on return it holds
+// this ray's.
 render::CertifiedRay cast_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
-                       const AebOptions& options, const BracketObserver* observer = nullptr,
-                       RefinementPattern* pattern = nullptr);
+                              const AebOptions& options, const BracketObserver* observer = nullptr,
+                              RefinementPattern* pattern = nullptr, AebScratch* scratch = nullptr);
 
 render::CertifiedRay cast_ftb(const RectHierarchy& hierarchy, const render::Ray& ray,
-                       const FtbOptions& options, const BracketObserver* observer = nullptr);
+                              const FtbOptions& options, const BracketObserver* observer = nullptr,
+                              FtbScratch* scratch = nullptr);
 
 
 // Whole images on the image driver (render/image_driver.h): rows in parallel, each row's pixels

@@ -11,16 +11,17 @@ namespace echo4d::recon {
 
 RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
     : volume_(&volume),
-      adaptive_(options.adaptive_planes),
-      layout_(volume.cells(), options.implicit_levels) {
-  if (adaptive_) adaptive_layout_ = AdaptiveLayout(volume, options.adaptive);
-  const std::size_t count = adaptive_ ? adaptive_layout_.stored_count() : layout_.stored_count();
+      layout_(options.adaptive_planes
+                  ? KdLayout(AdaptiveLayout(volume, options.adaptive))
+                  : KdLayout(HierarchyLayout(volume.cells(), options.implicit_levels))) {
+  const std::size_t count = layout_.stored_count();
   stored_.resize(count);
   has_linear_ = options.first_order;
   has_ratio_ = options.emission_ratio;
   if (has_linear_ || has_ratio_) extra_.resize(count);
-  if (adaptive_ && options.first_order && options.multilinear) multilinear_.resize(count);
-  if (adaptive_)
+  if (layout_.adaptive() && options.first_order && options.multilinear)
+    multilinear_.resize(count);
+  if (layout_.adaptive())
     build_adaptive(options.parallel);
   else
     build(options.parallel);
@@ -29,22 +30,11 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
 std::size_t RectHierarchy::memory_bytes() const {
   return stored_.capacity() * sizeof(StoredFieldBounds) + extra_.capacity() * sizeof(StoredExtra) +
          multilinear_.capacity() * sizeof(StoredMultilinear) +
-         (adaptive_ ? adaptive_layout_.memory_bytes() : layout_.memory_bytes()) + sizeof(*this);
+         layout_.memory_bytes() + sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {
   return bounds(node, box(node));
-}
-
-std::size_t RectHierarchy::ancestor_slot(const HierarchyNode& node, CellBox* ancestor_box) const {
-  if (adaptive_) {
-    const std::size_t slot = adaptive_layout_.storage_index(node);
-    if (ancestor_box) *ancestor_box = adaptive_layout_.stored_box(slot);
-    return slot;
-  }
-  const HierarchyNode stored = layout_.stored_ancestor(node);
-  if (ancestor_box) *ancestor_box = layout_.box(stored);
-  return layout_.storage_index(stored);
 }
 
 RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
@@ -54,7 +44,7 @@ RatioBound RectHierarchy::emission_ratio(const HierarchyNode& node) const {
   // computing the node's own from its samples cost AEB ~8% on the cloud at 1% for bounds that
   // were no tighter there (measured: the same quadrature counts; on the cloud's bars the ratio
   // is 1 at every depth).
-  const StoredRatio& r = extra_[ancestor_slot(node, nullptr)].ratio;
+  const StoredRatio& r = extra_[layout_.ancestor_slot(node, nullptr)].ratio;
   if (r.lower <= r.upper) {  // else no sample with σ > 0: nothing to say
     ratio.lower = r.lower;
     ratio.upper = r.upper;
@@ -66,7 +56,7 @@ LinearBound RectHierarchy::linear_sigma(const HierarchyNode& node) const {
   LinearBound out;
   if (!has_linear_) return out;
   CellBox b;
-  const StoredLinear& l = extra_[ancestor_slot(node, &b)].linear;
+  const StoredLinear& l = extra_[layout_.ancestor_slot(node, &b)].linear;
   out.valid = true;
   out.value = l.value;
   out.deviation = l.deviation;
@@ -202,21 +192,22 @@ FieldBounds RectHierarchy::bounds_from_samples(const CellBox& b, StoredRatio* ra
 
 void RectHierarchy::build(bool parallel) {
   const auto from_samples = [&](const CellBox& b) { return bounds_from_samples(b, nullptr); };
-  build_stored_bounds(layout_, parallel, stored_, from_samples,
+  const HierarchyLayout& balanced = layout_.balanced_layout();
+  build_stored_bounds(balanced, parallel, stored_, from_samples,
                       [&](const HierarchyNode& node, std::size_t slot) {
                         if (has_linear_) extra_[slot].linear = linear_from_samples(box(node));
                         if (!has_ratio_) return;
                         // Bottom-up like the zero-order bounds: the deepest stored depth from its
                         // samples, the others from their children (already done), min of lowers and
                         // max of uppers.
-                        if (node.depth == layout_.stored_depths() - 1) {
+                        if (node.depth == balanced.stored_depths() - 1) {
                           bounds_from_samples(box(node), &extra_[slot].ratio);
                           return;
                         }
-                        const Split sp = layout_.split(node);
-                        StoredRatio r = extra_[layout_.storage_index(sp.low)].ratio;
+                        const Split sp = balanced.split(node);
+                        StoredRatio r = extra_[balanced.storage_index(sp.low)].ratio;
                         if (sp.has_high) {
-                          const StoredRatio& h = extra_[layout_.storage_index(sp.high)].ratio;
+                          const StoredRatio& h = extra_[balanced.storage_index(sp.high)].ratio;
                           r.lower = std::min(r.lower, h.lower);
                           r.upper = std::max(r.upper, h.upper);
                         }
@@ -225,7 +216,7 @@ void RectHierarchy::build(bool parallel) {
 }
 
 void RectHierarchy::build_adaptive(bool parallel) {
-  const AdaptiveLayout& layout = adaptive_layout_;
+  const AdaptiveLayout& layout = layout_.adaptive_layout();
   // Bottom-up: a stored leaf from its samples (and its ratio bounds in the same pass), every
   // other node from its two stored children (min of mins, max of maxes, means weighted by cell
   // counts; the children's floats are already outward), as build_stored_bounds does for the
@@ -264,10 +255,10 @@ void RectHierarchy::build_adaptive(bool parallel) {
 MultilinearBound RectHierarchy::multilinear_sigma(const HierarchyNode& node) const {
   MultilinearBound out;
   if (multilinear_.empty() || !is_stored(node)) return out;
-  const std::size_t slot = adaptive_layout_.storage_index(node);
+  const std::size_t slot = layout_.storage_index(node);
   const StoredMultilinear& m = multilinear_[slot];
   out.valid = true;
-  out.box = adaptive_layout_.stored_box(slot);
+  out.box = layout_.adaptive_layout().stored_box(slot);
   for (int c = 0; c < 8; ++c) out.corner[static_cast<std::size_t>(c)] = m.corner[c];
   out.deviation = m.deviation;
   return out;

@@ -57,6 +57,7 @@
 #include <vector>
 
 #include "recon/hierarchy/adaptive_layout.h"
+#include "recon/hierarchy/kd_layout.h"
 #include "recon/grid/rect_volume.h"
 #include "recon/hierarchy/hierarchy_layout.h"  // FieldBounds, CellBox, HierarchyNode
 
@@ -126,24 +127,18 @@ class RectHierarchy {
   HierarchyNode root() const { return {}; }
   // Depth of the single cells (the deepest level); adaptive: the tree's height (cells lie at
   // many depths).
-  int max_depth() const { return adaptive_ ? adaptive_layout_.max_depth() : layout_.max_depth(); }
+  int max_depth() const { return layout_.max_depth(); }
   // Depths 0 .. stored_depths()−1 are the stored nodes' (adaptive: computed nodes are numbered
   // from stored_depths() on, recon/hierarchy/adaptive_layout.h), so depth < stored_depths() is
   // is_stored() in both layouts.
-  int stored_depths() const {
-    return adaptive_ ? adaptive_layout_.stored_depths() : layout_.stored_depths();
-  }
-  bool adaptive() const { return adaptive_; }
+  int stored_depths() const { return layout_.stored_depths(); }
+  bool adaptive() const { return layout_.adaptive(); }
   // The adaptive layout (empty unless adaptive()), e.g. for its statistics.
-  const AdaptiveLayout& adaptive_layout() const { return adaptive_layout_; }
+  const AdaptiveLayout& adaptive_layout() const { return layout_.adaptive_layout(); }
   // Whether the node's bounds (and models) are stored, not computed from samples.
-  bool is_stored(const HierarchyNode& node) const {
-    return adaptive_ ? adaptive_layout_.is_stored(node) : node.depth < layout_.stored_depths();
-  }
+  bool is_stored(const HierarchyNode& node) const { return layout_.is_stored(node); }
 
-  CellBox box(const HierarchyNode& node) const {
-    return adaptive_ ? adaptive_layout_.box(node) : layout_.box(node);
-  }
+  CellBox box(const HierarchyNode& node) const { return layout_.box(node); }
   FieldBounds bounds(const HierarchyNode& node) const;
   // The same, given the node's box (== box(node)) when the caller already has it (AEB's descent
   // carries boxes down, so nodes below the stored depths need not recompute theirs).
@@ -172,14 +167,10 @@ class RectHierarchy {
   // empty (has_high false): the node's box is then the low child's.
   using Split = HierarchySplit;
   // Requires a node of more than one cell. Adaptive: has_high is always true.
-  Split split(const HierarchyNode& node) const {
-    return adaptive_ ? adaptive_layout_.split(node) : layout_.split(node);
-  }
+  Split split(const HierarchyNode& node) const { return layout_.split(node); }
 
   // A unique number for every node of every depth (stored or not), e.g. for sets of nodes.
-  std::uint64_t node_id(const HierarchyNode& node) const {
-    return adaptive_ ? adaptive_layout_.node_id(node) : layout_.node_id(node);
-  }
+  std::uint64_t node_id(const HierarchyNode& node) const { return layout_.node_id(node); }
 
   // Bytes held by the hierarchy (stored bounds and level tables; not the volume).
   std::size_t memory_bytes() const;
@@ -207,16 +198,10 @@ class RectHierarchy {
   void build(bool parallel);
   void build_adaptive(bool parallel);
   // The slot of a stored node (requires is_stored(node)).
-  std::size_t stored_slot(const HierarchyNode& node) const {
-    return adaptive_ ? adaptive_layout_.storage_index(node) : layout_.storage_index(node);
-  }
-  // The slot of the node if stored, else of its deepest stored ancestor, and that one's box.
-  std::size_t ancestor_slot(const HierarchyNode& node, CellBox* ancestor_box) const;
+  std::size_t stored_slot(const HierarchyNode& node) const { return layout_.storage_index(node); }
 
   const grid::RectVolume* volume_ = nullptr;
-  bool adaptive_ = false;
-  HierarchyLayout layout_;          // balanced (unused when adaptive)
-  AdaptiveLayout adaptive_layout_;  // adaptive_planes (empty otherwise)
+  KdLayout layout_;  // balanced, or adaptive with Options::adaptive_planes
   std::vector<StoredFieldBounds> stored_;
   // A stored node's σ model and ratio bounds side by side: AEB reads both for the same node
   // (its stored ancestor), so one cache line serves both (separate arrays cost AEB ~5% on

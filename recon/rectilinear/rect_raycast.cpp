@@ -7,6 +7,7 @@
 #include <exception>
 #include <functional>
 #include <limits>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -14,6 +15,7 @@
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
 #include "render/interval.h"
+#include "render/tolerance_share.h"
 #include "render/image_driver.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -366,23 +368,29 @@ Composite as_composite(const render::SegmentResult& r) {
 
 }  // namespace
 
-// Tolerance allocation. With n non-empty segments (empty ones are exact and skipped) and
-// per-segment budget β = δ/n, the width of the
-// composited intensity interval is at most (expanding the interval products one factor at a
-// time, all terms >= 0)
-//     Σ_k T̄_front(k) · ( |I_k| + |T_k| · R̄_{k+1} )
-// where T̄_front is the certified upper bound of the transparency in front of segment k, |·| an
-// interval's width and R̄_{k+1} a certified upper bound of everything behind it. Asking each
-// segment for tolerance β / (T̄_front · (1 + R̄_{k+1})) (integrate_segment meets it for I and T)
-// keeps the total <= δ. This is the thesis's δ/(n·T_front) with the transparency's own
-// uncertainty accounted for, which the thesis left out. Early termination: once
+struct CpScratch::Impl {
+  // Only grows: slots are reused, not value-initialised per ray (collect_segments).
+  std::vector<SegmentRecord> records;
+};
+CpScratch::CpScratch() : impl_(std::make_unique<Impl>()) {}
+CpScratch::~CpScratch() = default;
+CpScratch::CpScratch(CpScratch&&) noexcept = default;
+CpScratch& CpScratch::operator=(CpScratch&&) noexcept = default;
+
+// Tolerance allocation (render/tolerance_share.h, the rule's one home): with n non-empty
+// segments (empty ones are exact and skipped) and per-segment budget β = δ/n, segment k is asked
+// for β / (T̄_front · (1 + R̄_{k+1})), R̄_{k+1} a certified upper bound of everything behind it,
+// which keeps the composited width <= δ. Early termination: once
 // T̄_front · R̄_k is within the budget of the segments not yet integrated, the rest is enclosed
 // by [0, T̄_front · R̄_k] instead of integrated.
-render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options,
-                 const RectOccupancy* occupancy) {
+render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& ray,
+                             const CpOptions& options, const RectOccupancy* occupancy,
+                             CpScratch* cp_scratch) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
-  thread_local std::vector<SegmentRecord> scratch;
+  std::optional<CpScratch> local;
+  if (!cp_scratch) cp_scratch = &local.emplace();
+  std::vector<SegmentRecord>& scratch = cp_scratch->impl().records;
   const FieldLimits limits = options.limits ? *options.limits : field_limits(volume);
   // A stopped traversal's tail takes at most 1/64 of δ, the segments share the rest.
   const Collected collected = collect_segments(volume, ray, options.emission_bound,
@@ -418,7 +426,7 @@ render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& 
     }
     const double behind =
         k + 1 < records.size() ? records[k + 1].rest_upper : collected.tail_relative;
-    double tolerance = budget / up_nonnegative(t_front_upper * up_nonnegative(1 + behind));
+    double tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
     if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
     Composite piece;
     if (corner_bounds_fit(r, tolerance, piece)) {
@@ -457,11 +465,12 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
   // One pass over the samples, like render_pc's (and the field limits'): small beside the image.
   const RectOccupancy built = occupancy ? RectOccupancy() : RectOccupancy(volume, kCpSkipBlock);
   const RectOccupancy* skip = occupancy ? occupancy : &built;
-  render::for_each_pixel(width, height, control.labelled("cp render"), [&](int x, int y) {
-    results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-            static_cast<std::size_t>(x)] =
-        cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound, skip);
-  });
+  render::for_each_pixel_with<CpScratch>(
+      width, height, control.labelled("cp render"), [&](int x, int y, CpScratch& scratch) {
+        results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                static_cast<std::size_t>(x)] =
+            cast_cp(volume, camera.pixel_ray(x, y, width, height), with_bound, skip, &scratch);
+      });
   return render::certified_image(width, height, results, stats, false);
 }
 

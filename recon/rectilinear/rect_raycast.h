@@ -14,6 +14,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <optional>
 
 #include "recon/grid/rect_volume.h"
@@ -50,14 +51,32 @@ struct CpOptions {
 // corners instead), segments (cell segments visited, up to a stopped traversal's stop),
 // evaluations (summed SegmentResult::evaluations), terminated_early (the back part bounded).
 
-// Certified integral along one ray. Thread-safe (per-thread scratch memory, reused). With an
+// cast_cp's working memory (the ray's segment records), reused across rays: its capacity is the
+// point (no allocation per ray once it has grown). One per thread: render_cp gives each worker
+// of the image driver its own (render/image_driver.h); a caller of single rays may pass none.
+class CpScratch {
+ public:
+  CpScratch();
+  ~CpScratch();
+  CpScratch(CpScratch&&) noexcept;
+  CpScratch& operator=(CpScratch&&) noexcept;
+  struct Impl;  // rect_raycast.cpp
+  Impl& impl() { return *impl_; }
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+// Certified integral along one ray. Thread-safe with one `scratch` per thread (null: a local
+// one for this call). With an
 // occupancy grid built from `volume` (recon/rectilinear/rect_occupancy.h), runs of clear blocks are jumped
 // over: still certified, the exact ray provably sees σ = ε = 0 there (rect_raycast.cpp,
 // ClearSpans, says why). The interval may differ a little from the unskipped one's (fewer
 // pieces in the geometry allowance, a stopped traversal stopping elsewhere); both contain the
 // exact value. An occupancy of another geometry (or of an inexactly scaled spacing) is ignored.
-render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& ray, const CpOptions& options,
-                 const RectOccupancy* occupancy = nullptr);
+render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& ray,
+                             const CpOptions& options, const RectOccupancy* occupancy = nullptr,
+                             CpScratch* scratch = nullptr);
 
 // The occupancy block render_cp uses (fine cells per coarse cell and axis).
 inline constexpr int kCpSkipBlock = 8;

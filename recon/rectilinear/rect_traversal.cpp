@@ -5,6 +5,7 @@
 
 #include "render/float_bits.h"
 #include "render/interval.h"
+#include "render/rounding_margins.h"
 #include "render/util/error.h"
 
 namespace echo4d::recon {
@@ -84,8 +85,9 @@ GridLine grid_line(const grid::RectVolume& volume, const render::Ray& ray) {
     residual += (n2 - (sum - back)) + (square - back);
     n2 = sum;
   }
-  const double deviation = next_up(std::fabs((n2 - 1) + residual) * (1 + 0x1p-50) + 0x1p-100 * n2);
-  const double x_low = next_down(n2 * (1 - 0x1p-50));
+  const double deviation =
+      next_up(std::fabs((n2 - 1) + residual) * (1 + render::kRoundingMargin) + 0x1p-100 * n2);
+  const double x_low = next_down(n2 * (1 - render::kRoundingMargin));
   const double root_low = x_low > 0 ? next_down(std::sqrt(x_low)) : 0;
   const double denominator = next_down(root_low * next_down(root_low + 1));
   const double nu = denominator > 0 ? next_up(next_up(deviation / denominator) * kSafety) : kInf;
@@ -282,7 +284,7 @@ PositionErrors::PositionErrors(const GridLine& line, double reach, const std::ar
     const double reach_a = std::fabs(line.g0[a]) + reach * std::fabs(line.dg[a]);
     c += 0x1p-52 * (3 * reach_a + dims[a] + 2) + line.g0_error[a] + reach * line.dg_error[a];
   }
-  constant_ = next_up(c * kSafety * (1 + 0x1p-50));
+  constant_ = next_up(c * kSafety * (1 + render::kSumMargin));
 }
 
 namespace {

@@ -34,6 +34,7 @@
 #include "recon/grid/rect_volume.h"
 #include "render/camera.h"
 #include "render/compositing.h"
+#include "render/rounding_margins.h"
 
 namespace echo4d::recon {
 
@@ -75,7 +76,7 @@ class PositionErrors {
     for (int a = 0; a < 3; ++a)
       sum += std::fabs(((line_.g0[a] + t * line_.dg[a]) - cell[a]) - p[a]);
     // (1 + 2^-50) covers u of the last difference and the sum's own rounding.
-    return sum * (1 + 0x1p-50) + constant_;
+    return sum * (1 + render::kSumMargin) + constant_;
   }
 
  private:

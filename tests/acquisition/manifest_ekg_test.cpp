@@ -188,13 +188,13 @@ TEST(FrameSource, StillImageFormatsBecomeUnitGrey) {
     const cv::Mat u = decode(std::string("g8") + ext, grey8);
     ASSERT_EQ(u.type(), CV_32FC1) << ext;
     for (int v = 0; v < 12; ++v)
-      for (int c = 0; c < 16; ++c) ASSERT_FLOAT_EQ(u.at<float>(v, c), (v * 16 + c) / 255.0f) << ext;
+      for (int c = 0; c < 16; ++c) ASSERT_FLOAT_EQ(u.at<float>(v, c), static_cast<float>(v * 16 + c) / 255.0f) << ext;
   }
   for (const char* ext : {".png", ".tif"}) {
     const cv::Mat u = decode(std::string("g16") + ext, grey16);
     for (int v = 0; v < 12; ++v)
       for (int c = 0; c < 16; ++c)
-        ASSERT_FLOAT_EQ(u.at<float>(v, c), (v * 5000 + c * 97) / 65535.0f) << ext;
+        ASSERT_FLOAT_EQ(u.at<float>(v, c), static_cast<float>(v * 5000 + c * 97) / 65535.0f) << ext;
   }
   // Colour -> luminance 0.299 R + 0.587 G + 0.114 B (BT.601), to within OpenCV's 8-bit rounding.
   const cv::Mat lum = decode("rgb.png", colour);

@@ -211,7 +211,7 @@ double counted_cavity_ml(const Phantom& phantom, double f) {
     for (double x = -half_width + h / 2; x < half_width; x += h)
       for (double z = -half_width + h / 2; z < half_width; z += h)
         inside += phantom.inside_cavity({x, y, z}, f);
-  return inside * h * h * h / 1000.0;
+  return static_cast<double>(inside) * h * h * h / 1000.0;
 }
 
 TEST(Phantom, CavityVolumeMatchesVoxelCountAndShrinksInSystole) {
@@ -395,7 +395,7 @@ TEST(ProbeSimulation, OutsideTheSectorIsExactlyBlack) {
       // The top corners are far outside a 40° fan.
       EXPECT_EQ(image.at(0, 0), 0);
       EXPECT_EQ(image.at(size - 1, 1), 0);
-      EXPECT_GT(data_nonzero, 0.9 * data) << "size " << size;
+      EXPECT_GT(data_nonzero, 0.9 * static_cast<double>(data)) << "size " << size;
     }
   }
 }

@@ -95,8 +95,8 @@ INSTANTIATE_TEST_SUITE_P(
         BadArguments{"MissingValue", true, "--size", "--size"},
         BadArguments{"StrayArgument", true, "stray", "unexpected argument 'stray'"},
         BadArguments{"MissingOut", false, "--size 64", "missing required option --out"}),
-    [](const ::testing::TestParamInfo<BadArguments>& info) {
-      return std::string(info.param.name);
+    [](const ::testing::TestParamInfo<BadArguments>& param_info) {
+      return std::string(param_info.param.name);
     });
 
 TEST(PhantomCli, RefusesToReplaceANonEmptyFolderUnlessForced) {

@@ -93,13 +93,13 @@ TEST(SortCli, SortsAndExportsTheSampleStudy) {
       for (int j = 0; j < g.ny; ++j)
         for (int i = 0; i < g.nr; ++i, ++id) {
           // The geometry definition, written out here: x = r cos φ, y, z = r sin φ.
-          const double r = i * g.dr, y = g.y0 + j * g.dy,
+          const double radius = i * g.dr, y = g.y0 + j * g.dy,
                        phi = g.phi0 + k * 2 * std::numbers::pi / g.nphi;
           double pt[3];
           sg->GetPoint(id, pt);
-          ASSERT_NEAR(pt[0], r * std::cos(phi), 1e-9) << id;
+          ASSERT_NEAR(pt[0], radius * std::cos(phi), 1e-9) << id;
           ASSERT_NEAR(pt[1], y, 1e-9) << id;
-          ASSERT_NEAR(pt[2], r * std::sin(phi), 1e-9) << id;
+          ASSERT_NEAR(pt[2], radius * std::sin(phi), 1e-9) << id;
           const int kk = k % g.nphi;
           ASSERT_EQ(values->GetTuple1(id), volume.at(0, i, j, kk)) << id;
           ASSERT_EQ(coverage->GetTuple1(id), volume.coverage_at(i, j, kk)) << id;

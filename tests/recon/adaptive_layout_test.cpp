@@ -210,7 +210,8 @@ TEST(AdaptiveLayout, NoiseGetsBalancedSplits) {
   grid::RectVolume v({40, 31, 23}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
   for (int k = 0; k < 23; ++k)
     for (int j = 0; j < 31; ++j)
-      for (int i = 0; i < 40; ++i) v.set(i, j, k, (rng() % 1000) / 1000.0, (rng() % 1000) / 999.0);
+      for (int i = 0; i < 40; ++i) v.set(i, j, k, static_cast<double>(rng() % 1000) / 1000.0,
+                                  static_cast<double>(rng() % 1000) / 999.0);
   const RectHierarchy h(v, adaptive());
   const RectHierarchy::Split s = h.split(h.root());
   EXPECT_EQ(s.axis, 0) << "seed 777";

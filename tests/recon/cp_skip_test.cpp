@@ -78,7 +78,7 @@ std::vector<TaggedRay> block_rays(const RectVolume& v, const RectOccupancy& occu
     for (int m : block_planes(a)) {
       for (int nudge : {-1, 0, 1}) {
         double face = plane(a, m);
-        if (nudge != 0) face = std::nextafter(face, nudge * INFINITY);
+        if (nudge != 0) face = std::nextafter(face, static_cast<float>(nudge) * INFINITY);
         const std::string where =
             " a" + std::to_string(a) + " m" + std::to_string(m) + " nudge " + std::to_string(nudge);
         // In the block face, along c, both ways.

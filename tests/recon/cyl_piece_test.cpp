@@ -193,7 +193,7 @@ TEST(CylPiece, ModelsEncloseTheExactCoordinatesAndFields) {
       }
     }
     // The expansion applies almost everywhere (it fails only at the axis).
-    EXPECT_GT(with_polynomials, 0.8 * total) << checked << " models of " << total;
+    EXPECT_GT(with_polynomials, 0.8 * static_cast<double>(total)) << checked << " models of " << total;
   }
 }
 

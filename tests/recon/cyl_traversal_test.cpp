@@ -142,8 +142,8 @@ int check_ray(const grid::CylindricalGrid& g, const render::Ray& ray, const std:
     return 0;
   }
   const Real tol = 1e-9L * scale;
-  EXPECT_NEAR(segments.front().t_enter, t0, tol);
-  EXPECT_NEAR(segments.back().t_exit, t1, tol);
+  EXPECT_NEAR(segments.front().t_enter, static_cast<double>(t0), static_cast<double>(tol));
+  EXPECT_NEAR(segments.back().t_exit, static_cast<double>(t1), static_cast<double>(tol));
   int wraps = 0;
   for (std::size_t n = 0; n + 1 < segments.size(); ++n) {
     EXPECT_EQ(segments[n].t_exit, segments[n + 1].t_enter) << "gap after segment " << n;

@@ -101,8 +101,8 @@ class RectHierarchyLayouts : public ::testing::TestWithParam<bool> {
 };
 
 INSTANTIATE_TEST_SUITE_P(Layouts, RectHierarchyLayouts, ::testing::Bool(),
-                         [](const ::testing::TestParamInfo<bool>& info) {
-                           return std::string(info.param ? "adaptive" : "balanced");
+                         [](const ::testing::TestParamInfo<bool>& param_info) {
+                           return std::string(param_info.param ? "adaptive" : "balanced");
                          });
 
 // The p-th test point of a box: its 8 corners first, then random points, every fifth on a

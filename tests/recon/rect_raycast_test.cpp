@@ -231,7 +231,7 @@ std::vector<TaggedRay> hard_rays(const RectVolume& v) {
     for (int m : {0, 1, v.dims()[a] - 1}) {
       for (int nudge : {-1, 0, 1}) {
         double face = plane(a, m);
-        if (nudge != 0) face = std::nextafter(face, nudge * INFINITY);
+        if (nudge != 0) face = std::nextafter(face, static_cast<float>(nudge) * INFINITY);
         // In the face (plane a), along b, from outside, both ways.
         Eigen::Vector3d o = mid;
         o[a] = face;

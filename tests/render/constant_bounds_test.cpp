@@ -100,11 +100,11 @@ void random_sigma_length(std::mt19937& rng, int trial, double& sigma, double& le
       sigma = 0;
       break;
     case 1:
-      sigma = kDenorm * (1 + rng() % 1000000);
+      sigma = kDenorm * static_cast<double>(1 + rng() % 1000000);
       break;
     case 2:
       sigma = std::pow(10.0, uniform(rng, -6, 3));
-      length = kDenorm * (1 + rng() % 1000000);
+      length = kDenorm * static_cast<double>(1 + rng() % 1000000);
       break;
     default:
       sigma = std::pow(10.0, uniform(rng, -300, 4)) / length;

@@ -91,7 +91,7 @@ TEST(SpanTree, RootEnclosesEveryCompositeOfLeafValues) {
       ASSERT_LE(root.transparency.lower, transparency) << "seed " << kSeed << " trial " << trial;
       ASSERT_GE(root.transparency.upper, transparency) << "seed " << kSeed << " trial " << trial;
       // Estimates follow scalar compositing (different association: rounding only).
-      ASSERT_NEAR(root.intensity.estimate, static_cast<double>(est_i), 1e-12 * (1 + est_i));
+      ASSERT_NEAR(root.intensity.estimate, static_cast<double>(est_i), 1e-12 * static_cast<double>(1 + est_i));
       ASSERT_NEAR(root.transparency.estimate, static_cast<double>(est_t), 1e-12);
     }
     // Openness: the root is open iff some leaf is.
@@ -186,6 +186,22 @@ TEST(SpanTree, WeightsDecideBetweenEqualErrors) {
   tree.update(f, leaf, true, 2.0f);
   EXPECT_EQ(tree.select(true).leaf, f);
   EXPECT_EQ(tree.depth(), 1);
+}
+
+// depth with the caller's scratch (reused across trees, as the casters do) equals depth().
+TEST(SpanTree, DepthWithScratchEqualsDepth) {
+  std::mt19937 rng(kSeed + 7);
+  std::vector<int> scratch;
+  for (int trial = 0; trial < 20; ++trial) {
+    SpanTree tree;
+    tree.reset(random_leaf(rng), 0, true);
+    for (int step = 0; step < trial * 3; ++step) {
+      const int leaf = tree.select().leaf;
+      if (leaf < 0) break;
+      tree.split(leaf, {random_leaf(rng), 0, true}, {random_leaf(rng), 0, true});
+    }
+    EXPECT_EQ(tree.depth(scratch), tree.depth()) << "trial " << trial;
+  }
 }
 
 TEST(SpanTree, DeferredPropagationMatchesImmediate) {
