@@ -15,8 +15,8 @@
 //                   aeb_best and aeb_best_noreuse on cloud and bone at 170% and 1%, and
 //                   aeb_best on the balanced hierarchy (aeb_best_balanced).
 // Methods run on the data-adaptive hierarchy (RectHierarchy::Options::adaptive_planes,
-// recon/hierarchy/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on the
-// balanced implicit k-d layout (recon/hierarchy/hierarchy_layout.h, the library's default).
+// recon/hierarchy/adaptive_layout.h), except aeb_thesis and those ending in _balanced, which run on
+// the balanced implicit k-d layout (recon/hierarchy/hierarchy_layout.h, the library's default).
 // Time: run with OMP_NUM_THREADS=1 for CPU time per image (scripts/results/aeb.sh does).
 #include <benchmark/benchmark.h>
 
@@ -34,10 +34,10 @@
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_hierarchy.h"
 #include "recon/rectilinear/rect_raycast.h"
-#include "tests/support/synthetic_scenes_aeb.h"
-#include "tests/support/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "render/montage.h"
+#include "tests/support/synthetic_scenes_aeb.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace {
 

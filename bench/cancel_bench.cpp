@@ -59,15 +59,14 @@ int main(int argc, char** argv) {
   for (const methods::Method* m : methods::MethodRegistry::builtin().methods()) {
     const methods::MethodInfo& info = m->info();
     const methods::Scene& scene = info.grid == methods::GridKind::rectilinear ? rect_scene
-                                  : info.mode == methods::Mode::mip          ? mip_scene
-                                                                             : cyl_scene;
+                                  : info.mode == methods::Mode::mip           ? mip_scene
+                                                                              : cyl_scene;
     const auto prepared = m->prepare(scene, m->parse(info.name), methods::MethodDefaults{});
     const render::Camera camera = info.grid == methods::GridKind::rectilinear
                                       ? render::Camera::parse("", scene.bounds(), 1.0)
                                       : shell->camera;
     methods::RenderRequest request(camera, size, size);
-    if (info.certified)
-      request.tolerance = m->anchor_tolerance(*prepared, request, 0.002);
+    if (info.certified) request.tolerance = m->anchor_tolerance(*prepared, request, 0.002);
     std::vector<double> full, latency;
     for (int r = 0; r < reps; ++r) {
       auto start = Clock::now();
@@ -89,13 +88,13 @@ int main(int argc, char** argv) {
       } catch (const render::Cancelled&) {
         threw = true;
       }
-      if (threw)
-        latency.push_back(std::chrono::duration<double>(Clock::now() - set_at).count());
+      if (threw) latency.push_back(std::chrono::duration<double>(Clock::now() - set_at).count());
     }
-    std::printf("%s  {\"method\": \"%s\", \"size\": %d, \"threads\": %d, \"render_ms\": %.2f, "
-                "\"cancel_latency_ms\": %.2f, \"cancelled_runs\": %zu, \"runs\": %d}",
-                first ? "" : ",\n", info.name.c_str(), size, omp_get_max_threads(),
-                1e3 * median(full), 1e3 * median(latency), latency.size(), reps);
+    std::printf(
+        "%s  {\"method\": \"%s\", \"size\": %d, \"threads\": %d, \"render_ms\": %.2f, "
+        "\"cancel_latency_ms\": %.2f, \"cancelled_runs\": %zu, \"runs\": %d}",
+        first ? "" : ",\n", info.name.c_str(), size, omp_get_max_threads(), 1e3 * median(full),
+        1e3 * median(latency), latency.size(), reps);
     std::fflush(stdout);
     first = false;
   }

@@ -6,10 +6,11 @@
 // largest and mean distance of its estimate from the certified interval (grey levels, 255 =
 // brightest certified lower bound), computed against the cylcp image rendered once.
 //
-// BM_CylCp/0 is the default certified method (Taylor models per cell piece, recon/cylindrical/cyl_piece.h),
-// BM_CylCp/1 the first-order baseline (PCB bisection over the whole ray), side by side on the
-// same image and tolerance. BM_CylCpThesis renders a thesis-scale phase (256 radii × 512 depths
-// × 124 half-planes, same shell, same physical extent) with the default method at
+// BM_CylCp/0 is the default certified method (Taylor models per cell piece,
+// recon/cylindrical/cyl_piece.h), BM_CylCp/1 the first-order baseline (PCB bisection over the whole
+// ray), side by side on the same image and tolerance. BM_CylCpThesis renders a thesis-scale phase
+// (256 radii × 512 depths × 124 half-planes, same shell, same physical extent) with the default
+// method at
 // --thesis-size=N (skipped unless given); its tolerance is half a grey level of its own fine
 // cylpc pass. Time is wall time; CPU time is the whole process's (all OpenMP threads).
 //
@@ -32,8 +33,8 @@
 #include "recon/cylindrical/cyl_traversal.h"
 #include "recon/mapping/echo_mapping.h"
 #include "render/camera.h"
-#include "render/image_io.h"
 #include "render/image_driver.h"
+#include "render/image_io.h"
 
 namespace {
 
@@ -107,8 +108,8 @@ long sampled_work(const Scene& s, int size, const recon::CylCpOptions& options) 
   long work = 0;
   for (int y = 0; y < size; y += 4)
     for (int x = 0; x < size; x += 4)
-      work += recon::cast_cylcp(*s.field, s.camera.pixel_ray(x, y, size, size), options)
-                  .evaluations;
+      work +=
+          recon::cast_cylcp(*s.field, s.camera.pixel_ray(x, y, size, size), options).evaluations;
   return work * 16;
 }
 

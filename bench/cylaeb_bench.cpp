@@ -1,8 +1,8 @@
-// Certified cylindrical rendering: cylaeb (AEB on the cylindrical grid, recon/cylindrical/cyl_aeb.h) against
-// cylcp (recon/cylindrical/cyl_raycast.h) at half a grey level, side by side on the shell scene of
-// bench/cyl_scene.h (64 × 128 × 124 grid), and both on a thesis-scale 256 × 512 × 124 grid.
-// Half a grey level: δ = 0.5/255 of a certified lower bound of the brightest pixel
-// (cyl_relative_tolerance), the same δ for both methods.
+// Certified cylindrical rendering: cylaeb (AEB on the cylindrical grid,
+// recon/cylindrical/cyl_aeb.h) against cylcp (recon/cylindrical/cyl_raycast.h) at half a grey
+// level, side by side on the shell scene of bench/cyl_scene.h (64 × 128 × 124 grid), and both on a
+// thesis-scale 256 × 512 × 124 grid. Half a grey level: δ = 0.5/255 of a certified lower bound of
+// the brightest pixel (cyl_relative_tolerance), the same δ for both methods.
 //
 // Counters: unmet pixels, quadratures (integrate_cyl_piece calls) per pixel, widest interval in
 // grey levels, hierarchy bytes per voxel; BM_CylCp* also `disjoint_from_cylaeb`, the pixels whose

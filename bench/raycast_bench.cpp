@@ -68,11 +68,11 @@
 
 #include "recon/rectilinear/rect_raycast.h"
 #include "recon/rectilinear/rect_traversal.h"
-#include "tests/support/synthetic_volumes.h"
+#include "render/image_driver.h"
 #include "render/image_io.h"
 #include "render/montage.h"
-#include "render/image_driver.h"
 #include "render/util/atomic_file.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace {
 

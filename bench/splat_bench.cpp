@@ -28,10 +28,10 @@
 #include "acquisition/sorter.h"
 #include "acquisition/study.h"
 #include "recon/cylindrical/cyl_raycast.h"
-#include "recon/resample/cyl_resample.h"
-#include "recon/splat/cyl_splat.h"
 #include "recon/mapping/echo_mapping.h"
 #include "recon/rectilinear/rect_raycast.h"
+#include "recon/resample/cyl_resample.h"
+#include "recon/splat/cyl_splat.h"
 #include "render/image_io.h"
 #include "render/montage.h"
 
@@ -130,8 +130,8 @@ void write_figures() {
   const grid::RectVolume rect = recon::resample_to_rectilinear(volume);
   const render::Image pc = recon::render_pc(rect, camera, g_size, g_size,
                                             recon::PcOptions{0.5 * rect.spacing().minCoeff()});
-  // The native cylindrical renderers of the same model (recon/cylindrical/cyl_raycast.h): cylpc at a quarter
-  // of the radial spacing and the certified cylcp to half a grey level of the pc image.
+  // The native cylindrical renderers of the same model (recon/cylindrical/cyl_raycast.h): cylpc at
+  // a quarter of the radial spacing and the certified cylcp to half a grey level of the pc image.
   const recon::CylField field(volume);
   const render::Image cylpc =
       recon::render_cylpc(field, camera, g_size, g_size, recon::PcOptions{0.25 * volume.grid().dr});

@@ -1,12 +1,13 @@
 # Compile options shared by every echo4d target (never by third-party code).
 #
-# -Wpedantic: the tree is clean with it (issue 14); -Wshadow and -Wconversion are not yet.
+# -Wpedantic -Wshadow -Wconversion: the tree is clean with them (issue 14); -Wconversion catches
+# the silent narrowings (long -> double, double -> float) that matter in certified numerics.
 # -ffp-contract=off: a fused multiply-add changes rounding, and the certified bounds in render/
 # account for rounding operation by operation, so contraction would silently void them.
 # -ffast-math is never used for the same reason.
 add_library(echo4d_options INTERFACE)
 target_compile_options(echo4d_options INTERFACE
-  -Wall -Wextra -Wpedantic -ffp-contract=off -fno-fast-math)
+  -Wall -Wextra -Wpedantic -Wshadow -Wconversion -ffp-contract=off -fno-fast-math)
 # -Werror only when asked (ECHO4D_WERROR, ON in every CMakePresets.json preset, i.e. for developers
 # and CI); a plain configure warns but builds.
 if(ECHO4D_WERROR)

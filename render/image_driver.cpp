@@ -94,8 +94,8 @@ std::vector<std::size_t> brightest_candidates(const Image& quick, int candidates
                     [&](std::size_t a, std::size_t b) { return values[a] > values[b]; });
   order.resize(keep);
   // Stop at the first non-positive value, as the loop over candidates always did.
-  const auto dark = std::find_if(order.begin(), order.end(),
-                                 [&](std::size_t n) { return !(values[n] > 0); });
+  const auto dark =
+      std::find_if(order.begin(), order.end(), [&](std::size_t n) { return !(values[n] > 0); });
   order.erase(dark, order.end());
   return order;
 }

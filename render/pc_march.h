@@ -1,14 +1,15 @@
-// The uncertified piecewise-constant march shared by `pc` (rectilinear, recon/rectilinear/rect_raycast.h)
-// and `cylpc` (cylindrical, recon/cylindrical/cyl_raycast.h): fixed world steps of `step` from the entry
-// point, the last one shortened to end exactly at the exit, each sampled at its midpoint and
-// composited front to back with the step's exact integral for those constants,
-// (ε/σ)(1 − e^{−σS}).
+// The uncertified piecewise-constant march shared by `pc` (rectilinear,
+// recon/rectilinear/rect_raycast.h) and `cylpc` (cylindrical, recon/cylindrical/cyl_raycast.h):
+// fixed world steps of `step` from the entry point, the last one shortened to end exactly at the
+// exit, each sampled at its midpoint and composited front to back with the step's exact integral
+// for those constants, (ε/σ)(1 − e^{−σS}).
 //
 // Empty-space skipping (StepMarch::march_span): a caller that knows where the data is exactly
-// zero (an occupancy grid: recon/rectilinear/rect_occupancy.h, recon/cylindrical/cyl_occupancy.h) marches only the steps
-// overlapping the other parts. A skipped step would have sampled σ = ε = 0 exactly, added exactly
-// 0 to the intensity and multiplied the transparency by exactly e^0 = 1, so the result is bit for
-// bit the full march's: same lattice (step ends from the step index), same arithmetic.
+// zero (an occupancy grid: recon/rectilinear/rect_occupancy.h, recon/cylindrical/cyl_occupancy.h)
+// marches only the steps overlapping the other parts. A skipped step would have sampled σ = ε = 0
+// exactly, added exactly 0 to the intensity and multiplied the transparency by exactly e^0 = 1, so
+// the result is bit for bit the full march's: same lattice (step ends from the step index), same
+// arithmetic.
 #pragma once
 
 #include <algorithm>

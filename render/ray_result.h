@@ -10,24 +10,24 @@
 namespace echo4d::render {
 
 struct CertifiedRay {
-  Amended intensity;                // lower <= exact <= upper, estimate inside (cylmip: the maximum)
-  Amended transparency{1, 1, 1};    // of the whole ray through the volume (cylmip: unused)
-  bool met = false;                 // intensity.upper − intensity.lower <= the tolerance asked
-  long quadratures = 0;             // rule applications (cylcp: integrated pieces; cylmip: bound
-                                    // evaluations)
-  long segments = 0;                // traversal cell segments visited (cp, cylcp, cylmip)
-  long refinements = 0;             // refine steps: splits and quadrature steps (aeb, ftb, cylaeb)
-  long splits = 0;                  // segment splits / descents into a child node
-  long leaves = 0;                  // segments of the final partition (aeb)
-  long evaluations = 0;             // summed rule evaluations (cylcp: model builds and bounds too)
-  long corner_bounded = 0;          // cp: segments bounded by PCB from their corners
-  long walked = 0;                  // aeb: pieces bounded by transparency walks
-  int span_depth = 0;               // aeb: depth of the final span tree
-  bool terminated_early = false;    // cp, cylcp: the back part bounded instead of integrated
+  Amended intensity;              // lower <= exact <= upper, estimate inside (cylmip: the maximum)
+  Amended transparency{1, 1, 1};  // of the whole ray through the volume (cylmip: unused)
+  bool met = false;               // intensity.upper − intensity.lower <= the tolerance asked
+  long quadratures = 0;           // rule applications (cylcp: integrated pieces; cylmip: bound
+                                  // evaluations)
+  long segments = 0;              // traversal cell segments visited (cp, cylcp, cylmip)
+  long refinements = 0;           // refine steps: splits and quadrature steps (aeb, ftb, cylaeb)
+  long splits = 0;                // segment splits / descents into a child node
+  long leaves = 0;                // segments of the final partition (aeb)
+  long evaluations = 0;           // summed rule evaluations (cylcp: model builds and bounds too)
+  long corner_bounded = 0;        // cp: segments bounded by PCB from their corners
+  long walked = 0;                // aeb: pieces bounded by transparency walks
+  int span_depth = 0;             // aeb: depth of the final span tree
+  bool terminated_early = false;  // cp, cylcp: the back part bounded instead of integrated
 };
 
 struct RenderStats {
-  long rays = 0;               // certified rays cast
+  long rays = 0;  // certified rays cast
   long quadratures = 0;
   long segments = 0;
   long refinements = 0;

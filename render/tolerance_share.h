@@ -19,8 +19,8 @@ namespace echo4d::render {
 // down). All arguments >= 0; an infinite or NaN result is the caller's to handle.
 inline double leaf_tolerance(double share, double front_transparency_upper, double behind_upper,
                              double own_upper = 0) {
-  return share / up_nonnegative(front_transparency_upper *
-                                up_nonnegative(1 + behind_upper + own_upper));
+  return share /
+         up_nonnegative(front_transparency_upper * up_nonnegative(1 + behind_upper + own_upper));
 }
 
 }  // namespace echo4d::render

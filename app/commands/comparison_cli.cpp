@@ -1,11 +1,11 @@
 #include "app/commands/comparison_cli.h"
 
 #include <algorithm>
-
-#include "recon/methods/registry.h"
 #include <cstdio>
 #include <set>
 #include <sstream>
+
+#include "recon/methods/registry.h"
 
 namespace echo4d::cli {
 

@@ -145,11 +145,11 @@ int run_render(const QStringList& args) {
   const std::unique_ptr<methods::Prepared> prepared =
       method.prepare(scene, spec, methods::MethodDefaults{});
   if (prepared->seconds > 0.05)
-    std::fprintf(stderr, "render: %s prepared %.1f MB (%.2f bytes per voxel) in %.2f s\n",
-                 method_name.c_str(), static_cast<double>(prepared->memory_bytes) / 1e6,
-                 static_cast<double>(prepared->memory_bytes) /
-                     static_cast<double>(volume.sample_count()),
-                 prepared->seconds);
+    std::fprintf(
+        stderr, "render: %s prepared %.1f MB (%.2f bytes per voxel) in %.2f s\n",
+        method_name.c_str(), static_cast<double>(prepared->memory_bytes) / 1e6,
+        static_cast<double>(prepared->memory_bytes) / static_cast<double>(volume.sample_count()),
+        prepared->seconds);
   methods::RenderRequest request(camera, size[0], size[1]);
   request.rule = rule;
   request.control.progress_bar = true;
@@ -206,8 +206,8 @@ int run_render(const QStringList& args) {
                  stats.brightest_lower, seconds_since(start).c_str());
   } else {
     image = method.render(*prepared, request).image;
-    std::fprintf(stderr, "render: %s %dx%d step %.6g (%s)\n", method_name.c_str(), size[0],
-                 size[1], spec.knob("step", 0), seconds_since(start).c_str());
+    std::fprintf(stderr, "render: %s %dx%d step %.6g (%s)\n", method_name.c_str(), size[0], size[1],
+                 spec.knob("step", 0), seconds_since(start).c_str());
   }
   render::write_image(out, image, png_scale);
   return 0;

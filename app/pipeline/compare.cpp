@@ -17,9 +17,9 @@
 #include "recon/cylindrical/cyl_field.h"
 #include "recon/cylindrical/cyl_mip.h"
 #include "recon/methods/registry.h"
+#include "render/image_driver.h"
 #include "render/image_io.h"
 #include "render/montage.h"
-#include "render/image_driver.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
@@ -32,8 +32,8 @@ ComparisonMethod parse_comparison_method(const std::string& text) {
   const std::string family = text.substr(0, text.find(':'));
   const methods::Method* found = registry.find(family == "resample" ? "resample-cp" : family);
   if (!found || found->info().grid != methods::GridKind::cylindrical)
-    throw InputError("method '" + text + "': unknown method '" + family + "' (known: " +
-                     methods::join_names(comparison_method_names()) + ")");
+    throw InputError("method '" + text + "': unknown method '" + family +
+                     "' (known: " + methods::join_names(comparison_method_names()) + ")");
   auto [method, spec] = registry.parse(text);
   return {method, spec};
 }

@@ -17,10 +17,10 @@
 #include <string>
 #include <vector>
 
+#include "recon/grid/cylindrical.h"
+#include "recon/mapping/echo_mapping.h"
 #include "recon/methods/registry.h"
 #include "recon/resample/cyl_resample.h"
-#include "recon/mapping/echo_mapping.h"
-#include "recon/grid/cylindrical.h"
 #include "render/camera.h"
 #include "render/image.h"
 #include "render/image_driver.h"

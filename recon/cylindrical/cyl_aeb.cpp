@@ -13,8 +13,8 @@
 #include "recon/cylindrical/cyl_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
-#include "render/interval.h"
 #include "render/image_driver.h"
+#include "render/interval.h"
 #include "render/span_tree.h"
 #include "render/tolerance_share.h"
 #include "render/util/error.h"
@@ -377,12 +377,13 @@ render::Image render_cylaeb(const CylField& field, const CylHierarchy& hierarchy
                             const CylAebOptions& options, render::RenderStats* stats,
                             const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
-                                     static_cast<std::size_t>(height));
+                                            static_cast<std::size_t>(height));
   render::for_each_pixel_with<CylAebScratch>(
       width, height, control.labelled("cylaeb render"), [&](int x, int y, CylAebScratch& scratch) {
         results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-                static_cast<std::size_t>(x)] = cast_cylaeb(
-            field, hierarchy, camera.pixel_ray(x, y, width, height), options, nullptr, &scratch);
+                static_cast<std::size_t>(x)] =
+            cast_cylaeb(field, hierarchy, camera.pixel_ray(x, y, width, height), options, nullptr,
+                        &scratch);
       });
   return render::certified_image(width, height, results, stats, true);
 }

@@ -1,6 +1,6 @@
 // Adaptive error bracketing directly on the cylindrical grid (`cylaeb`, issue 6 method 3c; the
-// thesis's named next step, method notes §7): AEB (recon/rectilinear/rect_aeb.h, method notes §5) over a
-// CylHierarchy with render::SpanTree.
+// thesis's named next step, method notes §7): AEB (recon/rectilinear/rect_aeb.h, method notes §5)
+// over a CylHierarchy with render::SpanTree.
 //
 // A leaf segment is a ray parameter range [ta, tb] and a hierarchy node known to contain it. It
 // starts as the ray clipped to the volume (clip_to_cylinder) at the root. Refining a segment
@@ -12,16 +12,16 @@
 // midpoint as far as it lies in one child (a part between two crossings of the same surface
 // stays a separate leaf). Each segment gets PCB bounds (render/constant_bounds.h) from its
 // node's bounds. A segment inside one cell is integrated by integrate_cyl_piece
-// (recon/cylindrical/cyl_piece.h) at the tolerance it needs now, δ/(n·T̄_front·(1 + Ī_back)) as AEB's
-// adaptive leaves (n here the number of non-empty leaves of the current partition, not a bound
-// on the cells crossed: measured faster), and revisited at a tighter one if needed. Exactly empty
-// nodes (σ = ε = 0 over their cover) are closed with I = 0, T = 1.
+// (recon/cylindrical/cyl_piece.h) at the tolerance it needs now, δ/(n·T̄_front·(1 + Ī_back)) as
+// AEB's adaptive leaves (n here the number of non-empty leaves of the current partition, not a
+// bound on the cells crossed: measured faster), and revisited at a tighter one if needed. Exactly
+// empty nodes (σ = ε = 0 over their cover) are closed with I = 0, T = 1.
 //
 // What is certified: the emission-absorption integral of the interpolant along the exact ray
-// p(t) = o + t·d, as cylcp (recon/cylindrical/cyl_raycast.h) does. Node bounds cover the rounding of the
-// crossing parameters (the hierarchy's halo and axis cover); the leaves have their own margins;
-// the clip's uncertainty (CylClip::t_error) takes part of the tolerance and widens the interval
-// as in cylcp. Every PCB bound covers every refinement of its segment, so all intermediate
+// p(t) = o + t·d, as cylcp (recon/cylindrical/cyl_raycast.h) does. Node bounds cover the rounding
+// of the crossing parameters (the hierarchy's halo and axis cover); the leaves have their own
+// margins; the clip's uncertainty (CylClip::t_error) takes part of the tolerance and widens the
+// interval as in cylcp. Every PCB bound covers every refinement of its segment, so all intermediate
 // intervals enclose the same value.
 #pragma once
 
@@ -32,9 +32,9 @@
 #include "recon/cylindrical/cyl_raycast.h"
 #include "render/bracketing.h"
 #include "render/camera.h"
+#include "render/image.h"
 #include "render/image_driver.h"
 #include "render/ray_result.h"
-#include "render/image.h"
 
 namespace echo4d::recon {
 

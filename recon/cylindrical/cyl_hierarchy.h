@@ -1,6 +1,6 @@
 // The view-independent hierarchy of cylindrical AEB (issue 6, method 3c): the layout of
-// recon/hierarchy/hierarchy_layout.h (as in RectHierarchy) over the cells of a cylindrical grid in index
-// space — i along r (nr−1 cells), j along y (ny−1 cells), k along φ (nphi cells, the last one
+// recon/hierarchy/hierarchy_layout.h (as in RectHierarchy) over the cells of a cylindrical grid in
+// index space — i along r (nr−1 cells), j along y (ny−1 cells), k along φ (nphi cells, the last one
 // wrapping to sample 0) — every node bounding σ and ε by amended intervals [min, mean, max].
 //
 // Soundness: the interpolant is trilinear in index space, a convex combination of its cell's

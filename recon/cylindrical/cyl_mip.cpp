@@ -146,7 +146,7 @@ render::Image render_cylmip(const CylField& field, const render::Camera& camera,
                             int height, const CylMipOptions& options, render::RenderStats* stats,
                             const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
-                                    static_cast<std::size_t>(height));
+                                            static_cast<std::size_t>(height));
   render::for_each_pixel_with<CylMipScratch>(
       width, height, control.labelled("cylmip render"), [&](int x, int y, CylMipScratch& scratch) {
         results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
@@ -157,8 +157,7 @@ render::Image render_cylmip(const CylField& field, const render::Camera& camera,
 }
 
 render::Image render_cylmip_steps(const CylField& field, const render::Camera& camera, int width,
-                                  int height, double step,
-                                  const render::RenderControl& control) {
+                                  int height, double step, const render::RenderControl& control) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   render::for_each_pixel(width, height, control.labelled("cylmip steps"), [&](int x, int y) {
@@ -171,9 +170,8 @@ render::Image render_cylmip_steps(const CylField& field, const render::Camera& c
 double cylmip_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
                                  int height, double relative,
                                  const render::RenderControl& control) {
-  const render::Image quick =
-      render_cylmip_steps(field, camera, width, height,
-                          std::min(field.grid().dr, field.grid().dy), control.quiet());
+  const render::Image quick = render_cylmip_steps(
+      field, camera, width, height, std::min(field.grid().dr, field.grid().dy), control.quiet());
   return render::anchored_tolerance(
       quick, camera, relative, [&](const render::Ray& ray, double quick_value) {
         return cast_cylmip(field, ray, CylMipOptions{0.01 * quick_value}).intensity.lower;

@@ -6,9 +6,9 @@
 // - cylmip, certified: [lower, upper] contains the exact maximum of the interpolant over the
 //   ray's part inside the volume. Lower bounds are certified values of the interpolant at points
 //   of the ray (each the lower end of cyl_piece_bounds over a single point); upper bounds are
-//   cyl_piece_bounds over the ray's cell pieces (recon/cylindrical/cyl_piece.h: every rounding of positions,
-//   radii and angles included), the clip's own uncertainty added to the first and last pieces.
-//   Pieces whose upper bound exceeds the best lower bound by more than the tolerance are
+//   cyl_piece_bounds over the ray's cell pieces (recon/cylindrical/cyl_piece.h: every rounding of
+//   positions, radii and angles included), the clip's own uncertainty added to the first and last
+//   pieces. Pieces whose upper bound exceeds the best lower bound by more than the tolerance are
 //   bisected, the highest first, until upper − lower <= tolerance. The estimate is the lower
 //   bound: the largest value found at a point of the ray.
 // - cylmip at an even step (uncertified, the usual MIP): the largest interpolated value at the
@@ -19,8 +19,8 @@
 #include <memory>
 
 #include "recon/cylindrical/cyl_raycast.h"
-#include "recon/mapping/echo_mapping.h"
 #include "recon/grid/cylindrical.h"
+#include "recon/mapping/echo_mapping.h"
 #include "render/camera.h"
 #include "render/image.h"
 #include "render/image_driver.h"

@@ -222,8 +222,9 @@ Composite pcb_bisect(PcbState& st, double ta, double tb, double tolerance) {
   if ((width(value.intensity) <= tolerance && width(value.transparency) <= tolerance) ||
       !(mid > ta && mid < tb) || st.pieces >= kMaxPcbPiecesPerCall)
     return value;
-  return split_in_halves([&](double a, double b, double tol) { return pcb_bisect(st, a, b, tol); },
-                         ta, mid, tb, tolerance, value.intensity.upper);
+  return split_in_halves(
+      [&](double from, double to, double tol) { return pcb_bisect(st, from, to, tol); }, ta, mid,
+      tb, tolerance, value.intensity.upper);
 }
 
 render::SegmentResult as_result(const Composite& c, double tolerance, long evaluations) {

@@ -1,5 +1,6 @@
 // Certified integration of one piece of a ray inside one cylindrical cell (issue 6, method 3c):
-// the per-piece numerics behind cylcp (recon/cylindrical/cyl_raycast.h) and cylaeb (recon/cylindrical/cyl_aeb.h).
+// the per-piece numerics behind cylcp (recon/cylindrical/cyl_raycast.h) and cylaeb
+// (recon/cylindrical/cyl_aeb.h).
 //
 // The exact ray is p(t) = o + t·d with the doubles of the render::Ray taken as exact. Along it
 // the exact fields are the grid's interpolant (trilinear in the index coordinates

@@ -14,9 +14,9 @@
 #include "recon/cylindrical/cyl_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
+#include "render/image_driver.h"
 #include "render/interval.h"
 #include "render/tolerance_share.h"
-#include "render/image_driver.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
 
@@ -124,10 +124,10 @@ Composite refine_pcb(const CylField& field, const render::Ray& ray, const CylCpO
       const bool can_split = mid > piece.ta && mid < piece.tb &&
                              static_cast<long>(count + next.size() - p) < options.max_pieces;
       if (contribution > threshold && can_split) {
-        next.push_back(make_piece(field, geometry, piece.ta, mid, result.evaluations,
-                                  piece_scratch));
-        next.push_back(make_piece(field, geometry, mid, piece.tb, result.evaluations,
-                                  piece_scratch));
+        next.push_back(
+            make_piece(field, geometry, piece.ta, mid, result.evaluations, piece_scratch));
+        next.push_back(
+            make_piece(field, geometry, mid, piece.tb, result.evaluations, piece_scratch));
         split_any = true;
       } else {
         next.push_back(piece);
@@ -161,11 +161,11 @@ void corner_upper_bounds(const render::CellValues& c, double length, double& int
   transparency_upper = std::exp(-sigma_min * length);
 }
 
-// Method taylor (see the header). Tolerance allocation as cast_cp (render/tolerance_share.h): with n pieces and budget
-// β = δ/n, the width is at most Σ_k T̄_front(k)·(|I_k| + |T_k|·R̄_{k+1}), so asking piece k for
-// β/(T̄_front·(1 + R̄_{k+1})) keeps it <= δ when R̄ bounds the intensity behind. The R̄ used is
-// the corner heuristic (it can miss the pieces' rounding slivers outside their cells); a pass
-// whose width still exceeds δ is repeated once with the budget scaled down.
+// Method taylor (see the header). Tolerance allocation as cast_cp (render/tolerance_share.h): with
+// n pieces and budget β = δ/n, the width is at most Σ_k T̄_front(k)·(|I_k| + |T_k|·R̄_{k+1}), so
+// asking piece k for β/(T̄_front·(1 + R̄_{k+1})) keeps it <= δ when R̄ bounds the intensity behind.
+// The R̄ used is the corner heuristic (it can miss the pieces' rounding slivers outside their
+// cells); a pass whose width still exceeds δ is repeated once with the budget scaled down.
 Composite integrate_taylor(const CylField& field, const render::Ray& ray, double tolerance,
                            double target, render::CertifiedRay& result,
                            std::vector<CellPiece>& pieces, CylPieceScratch& piece_scratch) {
@@ -227,10 +227,10 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
         break;
       }
       const double behind = k + 1 < n ? pieces[k + 1].rest_upper : 0.0;
-      double tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
-      if (!std::isfinite(tolerance)) tolerance = std::numeric_limits<double>::max();
+      double piece_tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
+      if (!std::isfinite(piece_tolerance)) piece_tolerance = std::numeric_limits<double>::max();
       const render::SegmentResult r =
-          integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, tolerance, &piece_scratch);
+          integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, piece_tolerance, &piece_scratch);
       ++result.quadratures;
       result.evaluations += r.evaluations;
       render::composite_behind(front, Composite{r.intensity, r.transparency});
@@ -398,7 +398,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
                            int height, const CylCpOptions& options, render::RenderStats* stats,
                            const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
-                                   static_cast<std::size_t>(height));
+                                            static_cast<std::size_t>(height));
   render::for_each_pixel_with<CylCpScratch>(
       width, height, control.labelled("cylcp render"), [&](int x, int y, CylCpScratch& scratch) {
         results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
@@ -424,16 +424,15 @@ render::Image render_cylpc(const CylField& field, const render::Camera& camera, 
 
 double cylcp_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
                                 int height, double relative, const render::RenderControl& control) {
-  const render::Image quick = render_cylpc(field, camera, width, height,
-                                           PcOptions{std::min(field.grid().dr, field.grid().dy)},
-                                           control.quiet());
-  return render::anchored_tolerance(quick, camera, relative,
-                                    [&](const render::Ray& ray, double quick_value) {
-                                      // A coarse tolerance: 1% of the candidate's own
-                                      // brightness is enough to anchor on.
-                                      return cast_cylcp(field, ray, CylCpOptions{0.01 * quick_value})
-                                          .intensity.lower;
-                                    });
+  const render::Image quick =
+      render_cylpc(field, camera, width, height,
+                   PcOptions{std::min(field.grid().dr, field.grid().dy)}, control.quiet());
+  return render::anchored_tolerance(
+      quick, camera, relative, [&](const render::Ray& ray, double quick_value) {
+        // A coarse tolerance: 1% of the candidate's own
+        // brightness is enough to anchor on.
+        return cast_cylcp(field, ray, CylCpOptions{0.01 * quick_value}).intensity.lower;
+      });
 }
 
 }  // namespace echo4d::recon

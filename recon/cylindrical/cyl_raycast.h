@@ -5,15 +5,17 @@
 //   Empty space is skipped exactly (the steps whose midpoints lie in coarse cells that are clear
 //   in the sense of CylField::clear are never sampled; same result bit for bit), and an optional
 //   early ray termination (PcOptions::cutoff, render/pc_march.h) trades a bounded error for time.
-// - `cylcp`, certified: the ray is cut at its cell crossings (recon/cylindrical/cyl_traversal.h). Default
+// - `cylcp`, certified: the ray is cut at its cell crossings (recon/cylindrical/cyl_traversal.h).
+// Default
 //   method (taylor): cells whose neighbourhood is all zero are skipped exactly (CylField::clear);
-//   every other piece is integrated by integrate_cyl_piece (recon/cylindrical/cyl_piece.h: Taylor models of
-//   the cylindrical coordinates composed with the cell's multilinear function, the certified
-//   rules, PCB bisection near the axis) with tolerance δ/(n·T̄_front·(1 + R̄_back)) as cast_cp
-//   (recon/rectilinear/rect_raycast.cpp); once T̄_front·ε_max·(length of the non-clear pieces left) fits the
-//   remaining budget the rest of the ray is enclosed by [0, that] instead of integrated. Method
-//   pcb, the first-order baseline: pieces bounded by piecewise-constant bounds (cyl_piece_bounds)
-//   and bisected, the widest contributions first, until the interval is narrow enough.
+//   every other piece is integrated by integrate_cyl_piece (recon/cylindrical/cyl_piece.h: Taylor
+//   models of the cylindrical coordinates composed with the cell's multilinear function, the
+//   certified rules, PCB bisection near the axis) with tolerance δ/(n·T̄_front·(1 + R̄_back)) as
+//   cast_cp (recon/rectilinear/rect_raycast.cpp); once T̄_front·ε_max·(length of the non-clear
+//   pieces left) fits the remaining budget the rest of the ray is enclosed by [0, that] instead of
+//   integrated. Method pcb, the first-order baseline: pieces bounded by piecewise-constant bounds
+//   (cyl_piece_bounds) and bisected, the widest contributions first, until the interval is narrow
+//   enough.
 //
 // Soundness with rounding: all per-piece bounds account for the rounding of points, radii,
 // angles and evaluations (recon/cylindrical/cyl_piece.h); compositing uses outward-rounded interval
@@ -46,13 +48,13 @@ using render::PcOptions;
 using render::PcResult;
 using render::StepMarch;
 
-
 struct CylCpOptions {
   double tolerance = 1e-3;     // absolute: width of the ray's intensity interval
   long max_pieces = 1L << 18;  // refinement budget per ray (pcb); beyond it the result is unmet
-  // taylor: each cell piece integrated by integrate_cyl_piece (recon/cylindrical/cyl_piece.h: Taylor models
-  // and the certified rules) with the tolerance allocated per piece; pcb: the first-order
-  // baseline, piecewise-constant bounds bisected over the whole ray (kept for comparison).
+  // taylor: each cell piece integrated by integrate_cyl_piece (recon/cylindrical/cyl_piece.h:
+  // Taylor models and the certified rules) with the tolerance allocated per piece; pcb: the
+  // first-order baseline, piecewise-constant bounds bisected over the whole ray (kept for
+  // comparison).
   enum class Method { taylor, pcb } method = Method::taylor;
 };
 
@@ -83,7 +85,6 @@ class CylCpScratch {
 render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
                                 const CylCpOptions& options, CylCpScratch* scratch = nullptr);
 
-
 // Uncertified piecewise-constant integral: steps of options.step from the entry point, the last
 // one shortened to end exactly at the exit (march_piecewise_constant's lattice and arithmetic).
 // Empty-space skipping: the ray walks the coarsest occupancy level (`levels`, finest first;
@@ -106,7 +107,6 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
                            int height, const PcOptions& options,
                            const render::RenderControl& control = {});
-
 
 // The tolerance for a relative request on cylcp (and on the comparison's cylindrical
 // references): δ = relative · (a certified lower bound of the brightest pixel). A cylpc pass at

@@ -1,7 +1,7 @@
 // A data-adaptive k-d layout for RectHierarchy (Options::adaptive_planes): the split planes are
 // placed at the data's kinks, so nodes become (nearly) affine and AEB's first-order bounds are
-// tight over large nodes, where the balanced layout (recon/hierarchy/hierarchy_layout.h) must descend to
-// single cells to isolate a feature that is thin along one axis.
+// tight over large nodes, where the balanced layout (recon/hierarchy/hierarchy_layout.h) must
+// descend to single cells to isolate a feature that is thin along one axis.
 //
 // Split choice (top-down, breadth first). For a node and an axis a, the kink mass of an interior
 // sample plane p (lo < p < hi) is K_a(p) = Σ over the node's samples s on the plane of
@@ -133,8 +133,8 @@ class AdaptiveLayout {
 // levels left (ceil(log2(cells)); ties x, y, z), at the plane inside it that is a multiple of
 // the largest power of two (the middle of a
 // power-of-two box; elsewhere it returns to the balanced layout's planes as soon as it can, so
-// sub-trees below kink planes stay aligned like recon/hierarchy/hierarchy_layout.h's). Returns {axis,
-// plane}.
+// sub-trees below kink planes stay aligned like recon/hierarchy/hierarchy_layout.h's). Returns
+// {axis, plane}.
 std::array<int, 2> balanced_split(const CellBox& box);
 
 }  // namespace echo4d::recon

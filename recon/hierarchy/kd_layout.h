@@ -1,8 +1,9 @@
 // The k-d layout of a hierarchy behind one type: the implicit balanced layout
-// (recon/hierarchy/hierarchy_layout.h) or the data-adaptive one (recon/hierarchy/adaptive_layout.h).
-// A hierarchy asks it for boxes, splits, ids and storage slots and never branches on which layout
-// it has; the one branch per query is here (a predictable one: a hierarchy never changes layout).
-// Both layouts number the stored nodes' slots so that depth < stored_depths() is is_stored().
+// (recon/hierarchy/hierarchy_layout.h) or the data-adaptive one
+// (recon/hierarchy/adaptive_layout.h). A hierarchy asks it for boxes, splits, ids and storage slots
+// and never branches on which layout it has; the one branch per query is here (a predictable one: a
+// hierarchy never changes layout). Both layouts number the stored nodes' slots so that depth <
+// stored_depths() is is_stored().
 #pragma once
 
 #include <cstddef>
@@ -17,8 +18,7 @@ class KdLayout {
  public:
   KdLayout() = default;
   explicit KdLayout(HierarchyLayout balanced) : balanced_(std::move(balanced)) {}
-  explicit KdLayout(AdaptiveLayout adaptive)
-      : is_adaptive_(true), adaptive_(std::move(adaptive)) {}
+  explicit KdLayout(AdaptiveLayout adaptive) : is_adaptive_(true), adaptive_(std::move(adaptive)) {}
 
   bool adaptive() const { return is_adaptive_; }
   // The layouts themselves, for what only one of them has (the balanced one's bottom-up build,

@@ -12,22 +12,32 @@ namespace echo4d::methods {
 bool KnobSchema::accepts(double v) const {
   if (!std::isfinite(v)) return false;
   switch (range) {
-    case KnobRange::positive: return v > 0;
-    case KnobRange::open_unit: return v > 0 && v < 1;
-    case KnobRange::half_open_unit: return v >= 0 && v < 1;
-    case KnobRange::overlap: return v >= 0 && v <= 0.95;
-    case KnobRange::boolean: return v == 0 || v == 1;
+    case KnobRange::positive:
+      return v > 0;
+    case KnobRange::open_unit:
+      return v > 0 && v < 1;
+    case KnobRange::half_open_unit:
+      return v >= 0 && v < 1;
+    case KnobRange::overlap:
+      return v >= 0 && v <= 0.95;
+    case KnobRange::boolean:
+      return v == 0 || v == 1;
   }
   return false;
 }
 
 std::string KnobSchema::range_text() const {
   switch (range) {
-    case KnobRange::positive: return " (a number > 0)";
-    case KnobRange::open_unit: return " (in (0, 1))";
-    case KnobRange::half_open_unit: return " (in [0, 1))";
-    case KnobRange::overlap: return " (0 to 0.95)";
-    case KnobRange::boolean: return " (0 or 1)";
+    case KnobRange::positive:
+      return " (a number > 0)";
+    case KnobRange::open_unit:
+      return " (in (0, 1))";
+    case KnobRange::half_open_unit:
+      return " (in [0, 1))";
+    case KnobRange::overlap:
+      return " (0 to 0.95)";
+    case KnobRange::boolean:
+      return " (0 or 1)";
   }
   return "";
 }

@@ -13,11 +13,11 @@ namespace echo4d::methods {
 
 // What values a knob accepts.
 enum class KnobRange {
-  positive,         // a number > 0
-  open_unit,        // in (0, 1)
-  half_open_unit,   // in [0, 1)
-  overlap,          // 0 to 0.95
-  boolean,          // 0 or 1
+  positive,        // a number > 0
+  open_unit,       // in (0, 1)
+  half_open_unit,  // in [0, 1)
+  overlap,         // 0 to 0.95
+  boolean,         // 0 or 1
 };
 
 struct KnobSchema {

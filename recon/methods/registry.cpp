@@ -112,8 +112,7 @@ std::unique_ptr<PreparedRect> rect_volume_of(const Scene& scene, const MethodSpe
                                              const MethodDefaults& defaults, bool resampled) {
   auto p = std::make_unique<PreparedRect>();
   if (resampled) {
-    const Scene::Resampled r =
-        scene.resampled(spec.knob("spacing", defaults.resample_spacing_mm));
+    const Scene::Resampled r = scene.resampled(spec.knob("spacing", defaults.resample_spacing_mm));
     p->owned = r.volume;
     p->volume = r.volume.get();
     p->setup_seconds = r.seconds;
@@ -299,7 +298,8 @@ class CylMethod : public Method {
         p->splat.validate();
         break;
       case Kind::cylcp:
-      case Kind::cylmip: break;
+      case Kind::cylmip:
+        break;
     }
     p->seconds = seconds_since(start);
     return p;
@@ -311,7 +311,8 @@ class CylMethod : public Method {
     return timed([&](render::RenderStats& stats) -> render::Image {
       const recon::CylField& f = *p.field;
       switch (kind_) {
-        case Kind::cylpc: return recon::render_cylpc(f, q.camera, q.width, q.height, p.pc, q.control);
+        case Kind::cylpc:
+          return recon::render_cylpc(f, q.camera, q.width, q.height, p.pc, q.control);
         case Kind::cylcp: {
           recon::CylCpOptions o;
           o.tolerance = q.tolerance;
@@ -357,8 +358,10 @@ class CylMethod : public Method {
         o.tolerance = tolerance;
         return recon::cast_cylmip(f, ray, o);
       }
-      case Kind::cylmip_steps: return uncertified(recon::cast_cylmip_steps(f, ray, p.pc.step), 1);
-      case Kind::splat: break;
+      case Kind::cylmip_steps:
+        return uncertified(recon::cast_cylmip_steps(f, ray, p.pc.step), 1);
+      case Kind::splat:
+        break;
     }
     throw InputError(info().name + " renders whole images only (no single rays)");
   }
@@ -380,8 +383,8 @@ class CylMethod : public Method {
   Kind kind_;
 };
 
-MethodInfo info(std::string name, std::string family, std::string summary, GridKind grid,
-                Mode mode, std::string certified_for, std::vector<KnobSchema> knobs) {
+MethodInfo info(std::string name, std::string family, std::string summary, GridKind grid, Mode mode,
+                std::string certified_for, std::vector<KnobSchema> knobs) {
   MethodInfo i;
   i.name = std::move(name);
   i.family = std::move(family);
@@ -404,13 +407,13 @@ MethodRegistry make_builtin() {
   using CK = CylMethod::Kind;
   // The comparison's methods, in the order it lists them.
   r.add(std::make_unique<CpMethod>(
-      info("resample-cp", "resampling", "resample onto a rectilinear grid, then certified cp",
-           cyl, comp, "resampled", {spacing_knob(), rel_tol_knob()}),
+      info("resample-cp", "resampling", "resample onto a rectilinear grid, then certified cp", cyl,
+           comp, "resampled", {spacing_knob(), rel_tol_knob()}),
       true));
   r.add(std::make_unique<BracketMethod>(
       info("resample-aeb", "resampling",
-           "resample onto a rectilinear grid, then certified adaptive error bracketing", cyl,
-           comp, "resampled", {spacing_knob(), rel_tol_knob()}),
+           "resample onto a rectilinear grid, then certified adaptive error bracketing", cyl, comp,
+           "resampled", {spacing_knob(), rel_tol_knob()}),
       BracketMethod::Kind::aeb, true));
   r.add(std::make_unique<PcMethod>(
       info("resample-pc", "resampling", "resample onto a rectilinear grid, then plain pc", cyl,
@@ -442,14 +445,13 @@ MethodRegistry make_builtin() {
       CK::cylaeb));
   r.add(std::make_unique<CylMethod>(
       info("cylmip", "maximum-intensity projection",
-           "certified maximum of the speckle-reduced echo along each ray", cyl, mip,
-           "cylindrical", {rel_tol_knob()}),
+           "certified maximum of the speckle-reduced echo along each ray", cyl, mip, "cylindrical",
+           {rel_tol_knob()}),
       CK::cylmip));
-  r.add(std::make_unique<CylMethod>(
-      info("cylmip-steps", "maximum-intensity projection",
-           "largest value at the midpoints of even steps", cyl, mip, "",
-           {step_fraction_knob("min(dr, dy)")}),
-      CK::cylmip_steps));
+  r.add(std::make_unique<CylMethod>(info("cylmip-steps", "maximum-intensity projection",
+                                         "largest value at the midpoints of even steps", cyl, mip,
+                                         "", {step_fraction_knob("min(dr, dy)")}),
+                                    CK::cylmip_steps));
   // Rectilinear volumes (.vti).
   r.add(std::make_unique<CpMethod>(
       info("cp", "rectilinear ray casting",
@@ -553,8 +555,8 @@ std::pair<const Method*, MethodSpec> MethodRegistry::parse(const std::string& te
   if (!m) {
     std::vector<std::string> all;
     for (const auto& method : methods_) all.push_back(method->info().name);
-    throw InputError("method '" + text + "': unknown method '" + family + "' (known: " +
-                     join_names(all) + ")");
+    throw InputError("method '" + text + "': unknown method '" + family +
+                     "' (known: " + join_names(all) + ")");
   }
   MethodSpec spec = m->parse(text);
   spec.family = family;

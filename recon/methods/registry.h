@@ -13,9 +13,9 @@
 
 #include <Eigen/Geometry>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
-#include <map>
 #include <string>
 #include <vector>
 

@@ -16,8 +16,8 @@
 #include "recon/rectilinear/rect_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
-#include "render/interval.h"
 #include "render/image_driver.h"
+#include "render/interval.h"
 #include "render/rounding_margins.h"
 #include "render/span_tree.h"
 #include "render/tolerance_share.h"
@@ -49,10 +49,10 @@ Line line_of(const GridLine& line) {
   return {line.g0, line.dg};
 }
 
-// The geometry allowance of a ray (recon/rectilinear/rect_traversal.h), a priori since the partition is
-// built as the ray is refined. Every piece end is clamp(fl(fl(g0 + fl(t·dg)) − corner)) at a
-// split or clip parameter t, |t| <= T = max(|t_enter|, |t_exit|). Per axis, against the exact
-// ray's point at t: the rounding of the point (u of each of three results, each <= M_a =
+// The geometry allowance of a ray (recon/rectilinear/rect_traversal.h), a priori since the
+// partition is built as the ray is refined. Every piece end is clamp(fl(fl(g0 + fl(t·dg)) −
+// corner)) at a split or clip parameter t, |t| <= T = max(|t_enter|, |t_exit|). Per axis, against
+// the exact ray's point at t: the rounding of the point (u of each of three results, each <= M_a =
 // |g0| + T·|dg| + n, n the axis's sample count), GridLine's errors (e0 + T·e_d), and the
 // clamping, which moves the point at most as far as the exact point lies outside the cell: the
 // piece lies, by the descent's comparisons, between the computed parameters of the cell's planes
@@ -161,8 +161,7 @@ class AebRay {
   // loose_root: the root segment starts from Geometry::loose_bounds (see
   // RefinementPattern::root_walked).
   AebRay(const RectHierarchy& h, const Line& line, const AebOptions& options, double t_enter,
-         double t_exit, RayState& state, AebBuffers& buffers, bool resume,
-         bool loose_root = false)
+         double t_exit, RayState& state, AebBuffers& buffers, bool resume, bool loose_root = false)
       : geo_(h, line, options.first_order, options.emission_ratio, options.implicit_models),
         options_(options),
         bottom_cells_(1L << std::clamp(options.whole_levels, 0, 30)),
@@ -373,9 +372,9 @@ class AebRay {
 // earlier call for the same ray at a looser tolerance (then the neighbour's pattern splits the
 // current leaves that it lists).
 render::CertifiedRay run_aeb(const RectHierarchy& hierarchy, const render::Ray& ray,
-                      const AebOptions& options, const BracketObserver* observer,
-                      RefinementPattern* pattern, RayState& storage, AebBuffers& buffers,
-                      bool resume) {
+                             const AebOptions& options, const BracketObserver* observer,
+                             RefinementPattern* pattern, RayState& storage, AebBuffers& buffers,
+                             bool resume) {
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   render::CertifiedRay none;
@@ -530,7 +529,7 @@ render::Image render_aeb(const RectHierarchy& hierarchy, const render::Camera& c
                          int height, const AebOptions& options, render::RenderStats* stats,
                          const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
-                                     static_cast<std::size_t>(height));
+                                            static_cast<std::size_t>(height));
   // Each row's pixels in order by one thread, so reuse_pattern only links pixels of the same row.
   render::for_each_row<AebScratch>(
       height, control.labelled("aeb render"), [&](int y, AebScratch& scratch) {
@@ -548,7 +547,7 @@ render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& c
                          int height, const FtbOptions& options, render::RenderStats* stats,
                          const render::RenderControl& control) {
   std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
-                                     static_cast<std::size_t>(height));
+                                            static_cast<std::size_t>(height));
   render::for_each_pixel_with<FtbScratch>(
       width, height, control.labelled("ftb render"), [&](int x, int y, FtbScratch& scratch) {
         results[static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
@@ -560,7 +559,8 @@ render::Image render_ftb(const RectHierarchy& hierarchy, const render::Camera& c
 
 render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
                                  int width, int height, const ProgressiveOptions& options,
-                                 const PassCallback& on_pass, const render::RenderControl& control) {
+                                 const PassCallback& on_pass,
+                                 const render::RenderControl& control) {
   ECHO4D_CHECK_MSG(
       options.relative > 0 && options.start_relative >= options.relative && options.factor > 1,
       "progressive relative " << options.relative << " start " << options.start_relative
@@ -587,45 +587,45 @@ render::Image render_progressive(const RectHierarchy& hierarchy, const render::C
         row_resumed(static_cast<std::size_t>(height), 0),
         row_quadratures(static_cast<std::size_t>(height), 0),
         row_refinements(static_cast<std::size_t>(height), 0);
-    render::for_each_row<AebScratch>(height, control.labelled("aeb pass"), [&](int y,
-                                                                               AebScratch& work) {
-      RayState& scratch = work.impl().ray;
-      RefinementPattern pattern;
-      std::size_t row_used = 0;  // kept bytes of this row's pixels before x
-      const std::size_t row = static_cast<std::size_t>(y);
-      for (int x = 0; x < width; ++x) {
-        const std::size_t n = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
-                              static_cast<std::size_t>(x);
-        std::unique_ptr<RayState>& state = kept[n];
-        const render::CertifiedRay& old = results[n];
-        if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) {
-          if (state) row_used += state->memory_bytes();
-          continue;
-        }
-        const bool resume = state != nullptr;
-        RayState& storage = resume ? *state : scratch;
-        const long q0 = resume ? storage.result.quadratures : 0;
-        const long r0 = resume ? storage.result.refinements : 0;
-        results[n] = run_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,
-                             aeb.reuse_pattern ? &pattern : nullptr, storage, work.impl().buffers,
-                             resume);
-        done[n] = 1;
-        ++row_recomputed[row];
-        row_resumed[row] += resume ? 1 : 0;
-        row_quadratures[row] += results[n].quadratures - q0;
-        row_refinements[row] += results[n].refinements - r0;
-        // Keep the refinement while a later pass may need it (wider than the target and still
-        // refinable; a missed ray has width 0) and the row's share of the budget allows.
-        const bool more = results[n].intensity.upper - results[n].intensity.lower > target &&
-                          storage.tree.any_open();
-        if (more && !resume) state = std::make_unique<RayState>(scratch);
-        if (more && row_used + state->memory_bytes() <= row_budget) {
-          row_used += state->memory_bytes();
-        } else {
-          state.reset();
-        }
-      }
-    });
+    render::for_each_row<AebScratch>(
+        height, control.labelled("aeb pass"), [&](int y, AebScratch& work) {
+          RayState& scratch = work.impl().ray;
+          RefinementPattern pattern;
+          std::size_t row_used = 0;  // kept bytes of this row's pixels before x
+          const std::size_t row = static_cast<std::size_t>(y);
+          for (int x = 0; x < width; ++x) {
+            const std::size_t n = static_cast<std::size_t>(y) * static_cast<std::size_t>(width) +
+                                  static_cast<std::size_t>(x);
+            std::unique_ptr<RayState>& state = kept[n];
+            const render::CertifiedRay& old = results[n];
+            if (done[n] && old.intensity.upper - old.intensity.lower <= tolerance) {
+              if (state) row_used += state->memory_bytes();
+              continue;
+            }
+            const bool resume = state != nullptr;
+            RayState& storage = resume ? *state : scratch;
+            const long q0 = resume ? storage.result.quadratures : 0;
+            const long r0 = resume ? storage.result.refinements : 0;
+            results[n] = run_aeb(hierarchy, camera.pixel_ray(x, y, width, height), aeb, nullptr,
+                                 aeb.reuse_pattern ? &pattern : nullptr, storage,
+                                 work.impl().buffers, resume);
+            done[n] = 1;
+            ++row_recomputed[row];
+            row_resumed[row] += resume ? 1 : 0;
+            row_quadratures[row] += results[n].quadratures - q0;
+            row_refinements[row] += results[n].refinements - r0;
+            // Keep the refinement while a later pass may need it (wider than the target and still
+            // refinable; a missed ray has width 0) and the row's share of the budget allows.
+            const bool more = results[n].intensity.upper - results[n].intensity.lower > target &&
+                              storage.tree.any_open();
+            if (more && !resume) state = std::make_unique<RayState>(scratch);
+            if (more && row_used + state->memory_bytes() <= row_budget) {
+              row_used += state->memory_bytes();
+            } else {
+              state.reset();
+            }
+          }
+        });
     for (int y = 0; y < height; ++y) {
       const std::size_t row = static_cast<std::size_t>(y);
       recomputed += row_recomputed[row];

@@ -17,9 +17,9 @@
 // points clamped into its cell: every PCB bound covers every refinement of its segment, and the
 // refinement of a segment down to cells is unique (split planes depend only on the node), so all
 // intermediate intervals enclose the same value. Each reported interval (the observer's too) is
-// then widened by the ray's geometry allowance (recon/rectilinear/rect_traversal.h, GeometryAllowance, here
-// bounded a priori), which covers the path's distance from the exact ray and the clip's rounding;
-// the refinement stops at the tolerance less that allowance's share.
+// then widened by the ray's geometry allowance (recon/rectilinear/rect_traversal.h,
+// GeometryAllowance, here bounded a priori), which covers the path's distance from the exact ray
+// and the clip's rounding; the refinement stops at the tolerance less that allowance's share.
 //
 // Beyond the thesis (each measured in docs/results/aeb.md):
 // - leaf_precision = adaptive: a cell segment is integrated by `rule` at the tolerance it needs
@@ -173,7 +173,6 @@ render::CertifiedRay cast_ftb(const RectHierarchy& hierarchy, const render::Ray&
                               const FtbOptions& options, const BracketObserver* observer = nullptr,
                               FtbScratch* scratch = nullptr);
 
-
 // Whole images on the image driver (render/image_driver.h): rows in parallel, each row's pixels
 // in order by one thread (so reuse_pattern only links pixels of the same row and results do not
 // depend on the thread count). Layers `estimate`, `lower`, `upper`, `error` (upper − lower;
@@ -205,9 +204,8 @@ struct ProgressiveOptions {
   // Bytes of kept per-pixel state in all; 0: every pass restarts its pixels from the root.
   std::size_t resume_memory = std::size_t{256} << 20;
 };
-using PassCallback =
-    std::function<bool(const render::Image&, int pass, double tolerance,
-                       const render::RenderStats&)>;
+using PassCallback = std::function<bool(const render::Image&, int pass, double tolerance,
+                                        const render::RenderStats&)>;
 // `control` cancels between and within passes (render::Cancelled) and reports each pass's rows.
 render::Image render_progressive(const RectHierarchy& hierarchy, const render::Camera& camera,
                                  int width, int height, const ProgressiveOptions& options,

@@ -52,12 +52,10 @@ bool Geometry::ratio_may_tighten(const FieldBounds& f, const Composite& c) {
   if (!(f.sigma.upper > 0)) return false;  // σ = 0: no finite ratio
   const double absorbed_max = 1 - c.transparency.lower, absorbed_min = 1 - c.transparency.upper;
   const bool both = f.sigma.lower > 0;  // else εmin/σmin says nothing
-  const bool upper =
-      f.emission.upper * absorbed_max < c.intensity.upper * f.sigma.upper &&
-      (!both || f.emission.lower * absorbed_max < c.intensity.upper * f.sigma.lower);
-  const bool lower =
-      f.emission.upper * absorbed_min > c.intensity.lower * f.sigma.upper &&
-      (!both || f.emission.lower * absorbed_min > c.intensity.lower * f.sigma.lower);
+  const bool upper = f.emission.upper * absorbed_max < c.intensity.upper * f.sigma.upper &&
+                     (!both || f.emission.lower * absorbed_max < c.intensity.upper * f.sigma.lower);
+  const bool lower = f.emission.upper * absorbed_min > c.intensity.lower * f.sigma.upper &&
+                     (!both || f.emission.lower * absorbed_min > c.intensity.lower * f.sigma.lower);
   return upper || lower;
 }
 

@@ -191,8 +191,7 @@ class Geometry {
   // total length (ρ covers every error of the mean value along the certified path).
   static DepthBound depth_from_mean(const Segment& s, double mean, double rho) {
     const double length = s.t1 - s.t0;
-    const double length_lo =
-        std::max(0.0, render::next_down(length * (1 - render::kLengthMargin)));
+    const double length_lo = std::max(0.0, render::next_down(length * (1 - render::kLengthMargin)));
     const double length_hi = next_up(length * (1 + render::kLengthMargin));
     const double low = render::next_down(mean - rho);
     DepthBound d;
@@ -321,8 +320,7 @@ class Geometry {
   }
 
   // Certified integral of a one-cell segment; its end points are clamped into the cell.
-  render::SegmentResult integrate_cell(const Segment& s, render::Rule rule,
-                                       double tolerance) const;
+  render::SegmentResult integrate_cell(const Segment& s, render::Rule rule, double tolerance) const;
 
  private:
   const RectHierarchy& h_;

@@ -101,9 +101,8 @@ Geometry::DepthBound Geometry::multilinear_depth(const Segment& s,
   // box (at most its largest corner: inside, m is a convex combination of the corners).
   double largest_value = 0;
   for (double c : m.corner) largest_value = std::max(largest_value, std::fabs(c));
-  const double rho =
-      next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude +
-                      render::kLengthMargin * (largest_value + m.deviation)));
+  const double rho = next_up(next_up(m.deviation + next_up(2 * slope * pos) + 0x1p-44 * magnitude +
+                                     render::kLengthMargin * (largest_value + m.deviation)));
   return depth_from_mean(s, mean, rho);
 }
 
@@ -126,8 +125,8 @@ bool Geometry::cells_in_ray_order(const Segment& s, Piece&& piece) const {
     // ahead is crossed at or before (the crossings are monotone in the plane), so a wide box
     // costs no scan from its face.
     const double start = std::floor(line_.g0[a] + s.t0 * line_.dg[a]);
-    c[a] = static_cast<int>(std::clamp(start, static_cast<double>(s.box.lo[a]),
-                                       static_cast<double>(s.box.hi[a] - 1)));
+    c[a] = static_cast<int>(
+        std::clamp(start, static_cast<double>(s.box.lo[a]), static_cast<double>(s.box.hi[a] - 1)));
     if (line_.dg[a] == 0) {
       c[a] = std::clamp(static_cast<int>(std::floor(line_.g0[a])), s.box.lo[a], s.box.hi[a] - 1);
       continue;
@@ -178,10 +177,13 @@ bool Geometry::transparency_walk(const Segment& s, const WalkClass& inherited, d
     // Sums of non-negative bounds: n additions round by at most n·2^-53 of the sum.
     const double lo =
         run_pieces > 1
-            ? std::max(0.0, render::next_down(tau_lo * (1 - render::kSumMargin * run_pieces)))
+            ? std::max(0.0, render::next_down(tau_lo * (1 - render::kSumMargin *
+                                                                static_cast<double>(run_pieces))))
             : tau_lo;
     const double hi =
-        run_pieces > 1 ? next_up(tau_hi * (1 + render::kSumMargin * run_pieces)) : tau_hi;
+        run_pieces > 1
+            ? next_up(tau_hi * (1 + render::kSumMargin * static_cast<double>(run_pieces)))
+            : tau_hi;
     total = render::over(total, run_composite(run, lo, hi, tau_estimate));
     per_length = unit / std::max(total.transparency.upper, 0x1p-20);
     tau_lo = tau_hi = tau_estimate = 0;
@@ -284,8 +286,7 @@ bool Geometry::transparency_walk(const Segment& s, const WalkClass& inherited, d
             LinearBound constant;
             constant.valid = true;
             constant.value = b.sigma.upper;
-            for (int a = 0; a < 3; ++a)
-              constant.centre[a] = 0.5 * (seg.box.lo[a] + seg.box.hi[a]);
+            for (int a = 0; a < 3; ++a) constant.centre[a] = 0.5 * (seg.box.lo[a] + seg.box.hi[a]);
             d = affine_depth(seg, constant);
             done = true;
           } else if ((b.sigma.upper - b.sigma.lower) * length <= piece_budget) {

@@ -19,8 +19,7 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
   has_linear_ = options.first_order;
   has_ratio_ = options.emission_ratio;
   if (has_linear_ || has_ratio_) extra_.resize(count);
-  if (layout_.adaptive() && options.first_order && options.multilinear)
-    multilinear_.resize(count);
+  if (layout_.adaptive() && options.first_order && options.multilinear) multilinear_.resize(count);
   if (layout_.adaptive())
     build_adaptive(options.parallel);
   else
@@ -29,8 +28,8 @@ RectHierarchy::RectHierarchy(const grid::RectVolume& volume, Options options)
 
 std::size_t RectHierarchy::memory_bytes() const {
   return stored_.capacity() * sizeof(StoredFieldBounds) + extra_.capacity() * sizeof(StoredExtra) +
-         multilinear_.capacity() * sizeof(StoredMultilinear) +
-         layout_.memory_bytes() + sizeof(*this);
+         multilinear_.capacity() * sizeof(StoredMultilinear) + layout_.memory_bytes() +
+         sizeof(*this);
 }
 
 FieldBounds RectHierarchy::bounds(const HierarchyNode& node) const {

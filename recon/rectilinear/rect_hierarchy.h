@@ -7,13 +7,13 @@
 // attained at samples, and min/max over the node's samples bound every value it takes. The mean
 // is the average over the node's cells of the cells' corner means (an estimate only).
 //
-// Layout: the implicit k-d layout of recon/hierarchy/hierarchy_layout.h over the volume's cells (ties x, y,
-// z), shared with CylHierarchy; or, with Options::adaptive_planes, the data-adaptive k-d layout
-// of recon/hierarchy/adaptive_layout.h (split planes at the data's kinks, nodes of at most 8 cells not
-// stored, their balanced sub-trees computed on demand; every stored node keeps the same bounds,
-// model and ratios as below, plus 20 bytes of box and split: about 9 bytes per voxel on the AEB
-// benchmark scenes, since stored nodes have more than 8 cells). HierarchyNode is opaque: pass
-// back what root() and split() hand out; is_stored() and box() say what a node is in either
+// Layout: the implicit k-d layout of recon/hierarchy/hierarchy_layout.h over the volume's cells
+// (ties x, y, z), shared with CylHierarchy; or, with Options::adaptive_planes, the data-adaptive
+// k-d layout of recon/hierarchy/adaptive_layout.h (split planes at the data's kinks, nodes of at
+// most 8 cells not stored, their balanced sub-trees computed on demand; every stored node keeps the
+// same bounds, model and ratios as below, plus 20 bytes of box and split: about 9 bytes per voxel
+// on the AEB benchmark scenes, since stored nodes have more than 8 cells). HierarchyNode is opaque:
+// pass back what root() and split() hand out; is_stored() and box() say what a node is in either
 // layout.
 //
 // Memory: the deepest `implicit_levels` depths (bricks of up to 2^implicit_levels cells and
@@ -56,10 +56,10 @@
 #include <limits>
 #include <vector>
 
-#include "recon/hierarchy/adaptive_layout.h"
-#include "recon/hierarchy/kd_layout.h"
 #include "recon/grid/rect_volume.h"
+#include "recon/hierarchy/adaptive_layout.h"
 #include "recon/hierarchy/hierarchy_layout.h"  // FieldBounds, CellBox, HierarchyNode
+#include "recon/hierarchy/kd_layout.h"
 
 namespace echo4d::recon {
 

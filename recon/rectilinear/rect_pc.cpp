@@ -110,8 +110,8 @@ PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const P
 }
 
 render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options,
-                        const render::RenderControl& control, const RectOccupancy* occupancy) {
+                        int height, const PcOptions& options, const render::RenderControl& control,
+                        const RectOccupancy* occupancy) {
   check(options);
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");

@@ -5,11 +5,11 @@
 #pragma once
 
 #include "recon/grid/rect_volume.h"
-#include "render/pc_march.h"
 #include "recon/rectilinear/rect_occupancy.h"
 #include "render/camera.h"
 #include "render/image.h"
 #include "render/image_driver.h"
+#include "render/pc_march.h"
 
 namespace echo4d::recon {
 

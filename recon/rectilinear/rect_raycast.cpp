@@ -14,9 +14,9 @@
 #include "recon/rectilinear/rect_traversal.h"
 #include "render/constant_bounds.h"
 #include "render/float_bits.h"
+#include "render/image_driver.h"
 #include "render/interval.h"
 #include "render/tolerance_share.h"
-#include "render/image_driver.h"
 #include "render/util/error.h"
 #include "render/util/progress.h"
 
@@ -130,8 +130,8 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
   transparency = std::exp(-sigma * length);
 }
 
-// The spans of a ray that cp skips over an occupancy grid (recon/rectilinear/rect_occupancy.h): runs of
-// clear coarse cells, each certified to hold the EXACT ray in its zero region.
+// The spans of a ray that cp skips over an occupancy grid (recon/rectilinear/rect_occupancy.h):
+// runs of clear coarse cells, each certified to hold the EXACT ray in its zero region.
 //
 // Why σ = ε = 0 exactly on the exact ray there: a clear coarse cell I (per axis fine planes
 // I·b … (I+1)·b, b the block) has every sample of its cells and of a one-sample halo zero, so the
@@ -149,8 +149,8 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
 // So over a skipped span the exact ray's integral is I = 0, T = 1 exactly, and so is the
 // skipped path's: the span is a piece of the parameter partition on which the computed and the
 // exact integrals agree exactly, contributing nothing to the geometry allowance's A and B (the
-// allowance compares piece by piece at equal parameters, recon/rectilinear/rect_traversal.h), and it holds
-// no segment, so it takes no share of δ — exactly like the empty cells cp already skipped.
+// allowance compares piece by piece at equal parameters, recon/rectilinear/rect_traversal.h), and
+// it holds no segment, so it takes no share of δ — exactly like the empty cells cp already skipped.
 class ClearSpans {
  public:
   ClearSpans(const RectOccupancy* occupancy, const grid::RectVolume& volume,
@@ -460,7 +460,8 @@ render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& 
 render::Image render_cp(const grid::RectVolume& volume, const render::Camera& camera, int width,
                         int height, const CpOptions& options, render::RenderStats* stats,
                         const render::RenderControl& control, const RectOccupancy* occupancy) {
-  std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) * static_cast<std::size_t>(height));
+  std::vector<render::CertifiedRay> results(static_cast<std::size_t>(width) *
+                                            static_cast<std::size_t>(height));
   const CpOptions with_bound = with_field_bounds(volume, options);
   // One pass over the samples, like render_pc's (and the field limits'): small beside the image.
   const RectOccupancy built = occupancy ? RectOccupancy() : RectOccupancy(volume, kCpSkipBlock);
@@ -491,19 +492,18 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
   quick.skip_empty = false;
   render::Image coarse(width, height);
   std::vector<float>& estimate = coarse.add_layer("estimate");
-  render::for_each_pixel((width + stride - 1) / stride, (height + stride - 1) / stride, {},
-                         [&](int x, int y) {
-                           const render::Ray ray =
-                               camera.pixel_ray(stride * x, stride * y, width, height);
-                           estimate[coarse.index(stride * x, stride * y)] =
-                               static_cast<float>(cast_pc(volume, ray, quick).intensity);
-                         });
+  render::for_each_pixel(
+      (width + stride - 1) / stride, (height + stride - 1) / stride, {}, [&](int x, int y) {
+        const render::Ray ray = camera.pixel_ray(stride * x, stride * y, width, height);
+        estimate[coarse.index(stride * x, stride * y)] =
+            static_cast<float>(cast_pc(volume, ray, quick).intensity);
+      });
   const CpOptions bound = with_field_bounds(volume, CpOptions{1.0, rule});
   return render::anchored_tolerance(
       coarse, camera, relative,
-      [&](const render::Ray& ray, double quick) {
+      [&](const render::Ray& ray, double quick_value) {
         CpOptions candidate = bound;
-        candidate.tolerance = 0.01 * quick;
+        candidate.tolerance = 0.01 * quick_value;
         return cast_cp(volume, ray, candidate).intensity.lower;
       },
       candidates);

@@ -5,8 +5,8 @@
 //   interval arithmetic, then widened by the traversal's geometry allowance, so the interval
 //   contains the integral along the exact ray (origin + t·direction over its exact part in the
 //   box), rounding of the crossings, clip and world-to-grid conversion included. Runs of clear
-//   blocks of an occupancy grid (recon/rectilinear/rect_occupancy.h) are jumped over, exactly: the exact
-//   ray provably sees σ = ε = 0 there.
+//   blocks of an occupancy grid (recon/rectilinear/rect_occupancy.h) are jumped over, exactly: the
+//   exact ray provably sees σ = ε = 0 there.
 // - `pc`, the uncertified baseline every user knows, is declared in recon/rectilinear/rect_pc.h.
 // cp integrates the whole intersection of the ray (t >= 0) with the volume's box.
 #pragma once
@@ -40,9 +40,9 @@ struct CpOptions {
   double emission_bound = std::numeric_limits<double>::infinity();
   // The data's bounds and Lipschitz constants for the geometry allowance, which makes the
   // interval hold the exact ray's integral, not only the rounded traversal path's
-  // (recon/rectilinear/rect_traversal.h). Unset: cast_cp computes them itself, one pass over the volume per
-  // call (render_cp and relative_tolerance set them once per image). Like emission_bound, they
-  // must be true bounds.
+  // (recon/rectilinear/rect_traversal.h). Unset: cast_cp computes them itself, one pass over the
+  // volume per call (render_cp and relative_tolerance set them once per image). Like
+  // emission_bound, they must be true bounds.
   std::optional<FieldLimits> limits = std::nullopt;
 };
 
@@ -69,8 +69,8 @@ class CpScratch {
 
 // Certified integral along one ray. Thread-safe with one `scratch` per thread (null: a local
 // one for this call). With an
-// occupancy grid built from `volume` (recon/rectilinear/rect_occupancy.h), runs of clear blocks are jumped
-// over: still certified, the exact ray provably sees σ = ε = 0 there (rect_raycast.cpp,
+// occupancy grid built from `volume` (recon/rectilinear/rect_occupancy.h), runs of clear blocks are
+// jumped over: still certified, the exact ray provably sees σ = ε = 0 there (rect_raycast.cpp,
 // ClearSpans, says why). The interval may differ a little from the unskipped one's (fewer
 // pieces in the geometry allowance, a stopped traversal stopping elsewhere); both contain the
 // exact value. An occupancy of another geometry (or of an inexactly scaled spacing) is ignored.

@@ -124,7 +124,6 @@ Footprint project_kernel(const SplatKernel& kernel, const render::Camera& camera
 // options are bad.
 render::Image render_splat(const grid::CylindricalVolume& volume, const render::Camera& camera,
                            int width, int height, const SplatOptions& options = {},
-                           SplatStats* stats = nullptr,
-                           const render::RenderControl& control = {});
+                           SplatStats* stats = nullptr, const render::RenderControl& control = {});
 
 }  // namespace echo4d::recon

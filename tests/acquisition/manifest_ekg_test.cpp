@@ -188,7 +188,8 @@ TEST(FrameSource, StillImageFormatsBecomeUnitGrey) {
     const cv::Mat u = decode(std::string("g8") + ext, grey8);
     ASSERT_EQ(u.type(), CV_32FC1) << ext;
     for (int v = 0; v < 12; ++v)
-      for (int c = 0; c < 16; ++c) ASSERT_FLOAT_EQ(u.at<float>(v, c), static_cast<float>(v * 16 + c) / 255.0f) << ext;
+      for (int c = 0; c < 16; ++c)
+        ASSERT_FLOAT_EQ(u.at<float>(v, c), static_cast<float>(v * 16 + c) / 255.0f) << ext;
   }
   for (const char* ext : {".png", ".tif"}) {
     const cv::Mat u = decode(std::string("g16") + ext, grey16);

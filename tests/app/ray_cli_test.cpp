@@ -15,9 +15,9 @@
 #include <vector>
 
 #include "recon/grid/rect_volume.h"
-#include "tests/support/synthetic_volumes.h"
 #include "render/image_io.h"
 #include "tests/app/cli_harness.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::testing {
 namespace {

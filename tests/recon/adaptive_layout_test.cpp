@@ -1,11 +1,11 @@
-// Where the adaptive layout (recon/hierarchy/adaptive_layout.h, RectHierarchy::Options::adaptive_planes)
-// puts its planes, against closed forms: on a field with one kink plane the root splits exactly
-// there and both children are affine (first-order deviation at float rounding), which the
-// balanced layout cannot do; on the cloud scene the cloud's interior (σ = c·x, exactly affine
-// between its ramps) and the bars' cores are single stored nodes; noise gets balanced splits;
-// the three AEB benchmark scenes fit issue 5's 16 bytes per voxel. The certified properties
-// (bounds, partition, models, ratios, parallel build) are checked for both layouts in
-// rect_hierarchy_test.cpp.
+// Where the adaptive layout (recon/hierarchy/adaptive_layout.h,
+// RectHierarchy::Options::adaptive_planes) puts its planes, against closed forms: on a field with
+// one kink plane the root splits exactly there and both children are affine (first-order deviation
+// at float rounding), which the balanced layout cannot do; on the cloud scene the cloud's interior
+// (σ = c·x, exactly affine between its ramps) and the bars' cores are single stored nodes; noise
+// gets balanced splits; the three AEB benchmark scenes fit issue 5's 16 bytes per voxel. The
+// certified properties (bounds, partition, models, ratios, parallel build) are checked for both
+// layouts in rect_hierarchy_test.cpp.
 #include "recon/hierarchy/adaptive_layout.h"
 
 #include <gtest/gtest.h>
@@ -210,8 +210,9 @@ TEST(AdaptiveLayout, NoiseGetsBalancedSplits) {
   grid::RectVolume v({40, 31, 23}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones());
   for (int k = 0; k < 23; ++k)
     for (int j = 0; j < 31; ++j)
-      for (int i = 0; i < 40; ++i) v.set(i, j, k, static_cast<double>(rng() % 1000) / 1000.0,
-                                  static_cast<double>(rng() % 1000) / 999.0);
+      for (int i = 0; i < 40; ++i)
+        v.set(i, j, k, static_cast<double>(rng() % 1000) / 1000.0,
+              static_cast<double>(rng() % 1000) / 999.0);
   const RectHierarchy h(v, adaptive());
   const RectHierarchy::Split s = h.split(h.root());
   EXPECT_EQ(s.axis, 0) << "seed 777";

@@ -14,9 +14,9 @@
 
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_hierarchy.h"
-#include "tests/support/synthetic_volumes.h"
 #include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::recon {
 namespace {
@@ -110,8 +110,8 @@ std::vector<Variant> variants() {
 
 // Runs the variant with an observer that checks every intermediate interval.
 render::CertifiedRay run_checked(const RectHierarchy& h, const render::Ray& ray,
-                          const testing::RefIntegral& ref, double tolerance, const Variant& variant,
-                          const std::string& where) {
+                                 const testing::RefIntegral& ref, double tolerance,
+                                 const Variant& variant, const std::string& where) {
   int step = 0;
   const BracketObserver observer = [&](const render::Composite& c) {
     ++step;

@@ -7,7 +7,8 @@
 //
 // No slack against the reference: every interval (intermediate ones too) must contain the
 // integral along the exact ray, which AEB and FTB certify by widening their path bounds with the
-// geometry allowance (recon/rectilinear/rect_traversal.h); the long-double reference is exact to ~1e-19.
+// geometry allowance (recon/rectilinear/rect_traversal.h); the long-double reference is exact to
+// ~1e-19.
 #include <gtest/gtest.h>
 #include <omp.h>
 
@@ -19,9 +20,9 @@
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_raycast.h"
 #include "recon/rectilinear/rect_traversal.h"
-#include "tests/support/synthetic_volumes.h"
 #include "tests/random_uniform.h"
 #include "tests/recon/ray_reference.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::recon {
 namespace {
@@ -202,9 +203,9 @@ std::vector<Variant> variants() {
 // (intensity; transparency too for AEB, FTB bounds only the part it has integrated) contains the
 // reference. The caller checks the returned final result.
 render::CertifiedRay run_checked(const RectHierarchy& h, const render::Ray& ray,
-                          const testing::RefIntegral& ref, double tolerance, const Variant& variant,
-                          const std::string& where, int& checked_steps,
-                          RefinementPattern* pattern = nullptr) {
+                                 const testing::RefIntegral& ref, double tolerance,
+                                 const Variant& variant, const std::string& where,
+                                 int& checked_steps, RefinementPattern* pattern = nullptr) {
   int step = 0;
   const BracketObserver observer = [&](const render::Composite& c) {
     ++step;
@@ -346,7 +347,8 @@ void check_extra_bound(unsigned seed, const std::string& test, MakeVolume make_v
                   AebOptions with, without;
                   with.tolerance = without.tolerance = 1e300;  // no refinement: the root's bounds
                   disable(without);
-                  const render::CertifiedRay a = cast_aeb(h, ray, with), b = cast_aeb(h, ray, without);
+                  const render::CertifiedRay a = cast_aeb(h, ray, with),
+                                             b = cast_aeb(h, ray, without);
                   ASSERT_LE(width(a), width(b)) << "seed " << seed << " trial " << trial;
                   ++rays;
                   tighter += width(a) < 0.5 * width(b) ? 1 : 0;
@@ -512,8 +514,8 @@ TEST(Aeb, TransparencyWalkIntermediateIntervalsEncloseReference) {
           first.tolerance = tolerance;
           cast_aeb(h, ray, first, nullptr, &pattern);
           pattern.root_walked = true;
-          const render::CertifiedRay loose = run_checked(h, ray, ref, tolerance, variant,
-                                                  where + " (loose root)", checked_steps, &pattern);
+          const render::CertifiedRay loose = run_checked(
+              h, ray, ref, tolerance, variant, where + " (loose root)", checked_steps, &pattern);
           ASSERT_TRUE(loose.met) << where << " (loose root)";
           ASSERT_LE(loose.intensity.lower, ref.intensity) << where << " (loose root)";
           ASSERT_GE(loose.intensity.upper, ref.intensity) << where << " (loose root)";
@@ -678,7 +680,8 @@ TEST(Aeb, ProgressiveResumeIsCertifiedAndThreadIndependent) {
         omp_set_num_threads(threads);
         render_progressive(
             h, camera, kW, kH, options,
-            [&](const render::Image& image, int pass, double tolerance, const render::RenderStats& st) {
+            [&](const render::Image& image, int pass, double tolerance,
+                const render::RenderStats& st) {
               const std::string where = "seed " + std::to_string(kSeed + 7) + " trial " +
                                         std::to_string(trial) + " budget " +
                                         std::to_string(budget) + " threads " +
@@ -725,7 +728,8 @@ TEST(Aeb, ProgressivePassesStayCertifiedAndTighten) {
   std::vector<double> tolerances;
   const render::Image final_image = render_progressive(
       h, camera, 10, 10, options,
-      [&](const render::Image& image, int pass, double tolerance, const render::RenderStats& stats) {
+      [&](const render::Image& image, int pass, double tolerance,
+          const render::RenderStats& stats) {
         EXPECT_EQ(pass, static_cast<int>(tolerances.size()));
         tolerances.push_back(tolerance);
         EXPECT_EQ(stats.unmet_pixels, 0) << "pass " << pass;

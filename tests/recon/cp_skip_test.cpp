@@ -1,11 +1,12 @@
-// cp with exact empty-space skipping (cast_cp with a RectOccupancy, recon/rectilinear/rect_raycast.h): on
-// random sparse volumes, with and without skipping, the certified intervals both contain the
-// independent long-double reference of the exact ray (tests/recon/ray_reference.h) for random
-// rays and for the rays where skipping could go wrong: axis-aligned and in block faces (a few
-// ulps either side), along block edges, through block corners, starting inside a clear block,
-// grazing the box. Skipping never visits more segments. An occupancy without the halo is caught
-// by the same containment check (so the check has the power to see a wrong skip), and an
-// occupancy whose spacing is not exactly the volume's times the block is ignored.
+// cp with exact empty-space skipping (cast_cp with a RectOccupancy,
+// recon/rectilinear/rect_raycast.h): on random sparse volumes, with and without skipping, the
+// certified intervals both contain the independent long-double reference of the exact ray
+// (tests/recon/ray_reference.h) for random rays and for the rays where skipping could go wrong:
+// axis-aligned and in block faces (a few ulps either side), along block edges, through block
+// corners, starting inside a clear block, grazing the box. Skipping never visits more segments. An
+// occupancy without the halo is caught by the same containment check (so the check has the power to
+// see a wrong skip), and an occupancy whose spacing is not exactly the volume's times the block is
+// ignored.
 #include <gtest/gtest.h>
 
 #include <algorithm>

@@ -1,8 +1,8 @@
-// The per-piece numerics of cylcp (recon/cylindrical/cyl_piece.h) against an independent long-double
-// reference: the interpolant evaluated directly at exact points of the ray (hypotl, atan2l,
-// nested linear interpolation of the raw samples), the coordinate models checked at dense points
-// of each piece, and the piece integrals by composite Gauss–Legendre in long double with a nested
-// rule for the optical depth (error estimated by doubling the panels).
+// The per-piece numerics of cylcp (recon/cylindrical/cyl_piece.h) against an independent
+// long-double reference: the interpolant evaluated directly at exact points of the ray (hypotl,
+// atan2l, nested linear interpolation of the raw samples), the coordinate models checked at dense
+// points of each piece, and the piece integrals by composite Gauss–Legendre in long double with a
+// nested rule for the optical depth (error estimated by doubling the panels).
 //
 // Long double carries 11 more bits than double, so its own rounding (~1e-19 relative) is far below
 // the bounds under test; where a check compares a bound to a long-double value a slack of
@@ -193,7 +193,8 @@ TEST(CylPiece, ModelsEncloseTheExactCoordinatesAndFields) {
       }
     }
     // The expansion applies almost everywhere (it fails only at the axis).
-    EXPECT_GT(with_polynomials, 0.8 * static_cast<double>(total)) << checked << " models of " << total;
+    EXPECT_GT(with_polynomials, 0.8 * static_cast<double>(total))
+        << checked << " models of " << total;
   }
 }
 

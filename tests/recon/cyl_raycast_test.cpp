@@ -152,7 +152,8 @@ TEST(CylCp, ZeroAndDenseAbsorption) {
 TEST(CylCp, MissesAreExactlyZero) {
   const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
   const CylField field(v);
-  const render::CertifiedRay r = cast_cylcp(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, CylCpOptions{1e-3});
+  const render::CertifiedRay r =
+      cast_cylcp(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, CylCpOptions{1e-3});
   EXPECT_TRUE(r.met);
   EXPECT_EQ(r.intensity.upper, 0.0);
   EXPECT_EQ(r.transparency.lower, 1.0);

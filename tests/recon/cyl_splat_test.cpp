@@ -1,8 +1,8 @@
-// Elliptical splatting of cylindrical volumes (recon/splat/cyl_splat.h), against independent answers:
-// the thin-medium image integral against an exact Gauss quadrature of the trilinear-cylindrical
-// emission, single footprints against the Gaussian's closed-form line integral along the
-// camera's own pixel rays, visibility order with opaque samples, thread-count independence, and
-// the hierarchical option's effect on the thin-medium total.
+// Elliptical splatting of cylindrical volumes (recon/splat/cyl_splat.h), against independent
+// answers: the thin-medium image integral against an exact Gauss quadrature of the
+// trilinear-cylindrical emission, single footprints against the Gaussian's closed-form line
+// integral along the camera's own pixel rays, visibility order with opaque samples, thread-count
+// independence, and the hierarchical option's effect on the thin-medium total.
 #include "recon/splat/cyl_splat.h"
 
 #include <gtest/gtest.h>

@@ -1,4 +1,5 @@
-// cylpc's empty-space skipping (recon/cylindrical/cyl_occupancy.h, cast_cylpc) and early ray termination:
+// cylpc's empty-space skipping (recon/cylindrical/cyl_occupancy.h, cast_cylpc) and early ray
+// termination:
 // - skipping is exact: the skipped march equals the plain march (march_piecewise_constant)
 //   bit for bit, on random sparse volumes, blob volumes and hard rays, for several block sizes;
 // - the occupancy grid is conservative, checked by brute force on the raw samples;

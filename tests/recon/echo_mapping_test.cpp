@@ -35,7 +35,8 @@ grid::CylindricalVolume volume_of(const grid::CylindricalGrid& g, std::vector<st
     for (int j = 0; j < g.ny; ++j)
       for (int i = 0; i < g.nr; ++i) {
         const Eigen::Vector3d p = g.cartesian(i, j, k);
-        for (int field = 0; field < v.field_count(); ++field) v.at(field, i, j, k) = static_cast<float>(f(p, field));
+        for (int field = 0; field < v.field_count(); ++field)
+          v.at(field, i, j, k) = static_cast<float>(f(p, field));
         v.coverage()[g.index(i, j, k)] = grid::kMeasured;
       }
   return v;
@@ -306,7 +307,8 @@ TEST(Resample, ExactAtCylindricalSamplesOnTheGridLines) {
   const int i0 = static_cast<int>(std::lround(c.x())), k0 = static_cast<int>(std::lround(c.z()));
   for (int i = 0; i < g.nr; ++i)
     for (int j = 0; j < g.ny; ++j) {
-      EXPECT_FLOAT_EQ(static_cast<float>(rect.sigma(i0 + i, j, k0)), cyl.at(0, i, j, 0)) << i << "," << j;
+      EXPECT_FLOAT_EQ(static_cast<float>(rect.sigma(i0 + i, j, k0)), cyl.at(0, i, j, 0))
+          << i << "," << j;
       EXPECT_FLOAT_EQ(static_cast<float>(rect.emission(i0 + i, j, k0)), cyl.at(1, i, j, 0));
     }
 }

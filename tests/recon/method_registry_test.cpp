@@ -47,9 +47,8 @@ struct PreparedScene {
 
 PreparedScene setup(const Method& m, const std::string& spec_text) {
   PreparedScene s;
-  s.scene = m.info().grid == GridKind::cylindrical
-                ? std::make_unique<Scene>(volumes().cylindrical)
-                : std::make_unique<Scene>(volumes().rectilinear);
+  s.scene = m.info().grid == GridKind::cylindrical ? std::make_unique<Scene>(volumes().cylindrical)
+                                                   : std::make_unique<Scene>(volumes().rectilinear);
   s.box = s.scene->bounds();
   s.prepared = m.prepare(*s.scene, m.parse(spec_text), MethodDefaults{});
   return s;
@@ -193,8 +192,7 @@ TEST(MethodRegistry, RendersWhatTheCastersCast) {
     for (int y = 0; y < q.height; y += 3)
       for (int x = 0; x < q.width; x += 3) {
         const render::CertifiedRay r =
-            m->cast(*s.prepared, q.camera.pixel_ray(x, y, q.width, q.height), q.tolerance,
-                    q.rule);
+            m->cast(*s.prepared, q.camera.pixel_ray(x, y, q.width, q.height), q.tolerance, q.rule);
         if (m->info().certified) {
           EXPECT_LE(image.at("lower", x, y), r.intensity.upper) << m->info().name;
           EXPECT_GE(image.at("upper", x, y), r.intensity.lower) << m->info().name;

@@ -48,7 +48,8 @@ class NrrdTest : public ::testing::Test {
     std::uniform_real_distribution<float> u(-2.0f, 5.0f);
     for (int f = 0; f < v.field_count(); ++f)
       for (float& x : v.field(f)) x = u(rng);
-    for (std::size_t s = 0; s < v.coverage().size(); ++s) v.coverage()[s] = static_cast<std::uint8_t>(s % 3);
+    for (std::size_t s = 0; s < v.coverage().size(); ++s)
+      v.coverage()[s] = static_cast<std::uint8_t>(s % 3);
     return v;
   }
 

@@ -10,8 +10,8 @@
 #include <cstring>
 #include <random>
 
-#include "tests/support/synthetic_volumes.h"
 #include "tests/recon/ray_reference.h"
+#include "tests/support/synthetic_volumes.h"
 
 namespace echo4d::recon {
 namespace {
@@ -31,9 +31,9 @@ Real inside_length(const RectVolume& v, const Ray& ray) {
 }
 
 // Direct containment, no slack: the certified interval must hold the integral along the exact
-// ray (cp widens its traversal path's bounds by the geometry allowance, recon/rectilinear/rect_traversal.h),
-// and the long-double references are exact to ~1e-19 relative, far inside any interval's
-// outward rounding.
+// ray (cp widens its traversal path's bounds by the geometry allowance,
+// recon/rectilinear/rect_traversal.h), and the long-double references are exact to ~1e-19 relative,
+// far inside any interval's outward rounding.
 void expect_contains(const render::Amended& a, Real exact, const std::string& ctx) {
   EXPECT_LE(static_cast<Real>(a.lower), exact) << ctx;
   EXPECT_GE(static_cast<Real>(a.upper), exact) << ctx;

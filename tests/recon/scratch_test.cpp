@@ -23,7 +23,9 @@
 namespace echo4d::recon {
 namespace {
 
-bool same(double a, double b) { return std::memcmp(&a, &b, sizeof a) == 0; }
+bool same(double a, double b) {
+  return std::memcmp(&a, &b, sizeof a) == 0;
+}
 
 void expect_same(const render::CertifiedRay& a, const render::CertifiedRay& b,
                  const std::string& where) {

@@ -91,7 +91,8 @@ TEST(SpanTree, RootEnclosesEveryCompositeOfLeafValues) {
       ASSERT_LE(root.transparency.lower, transparency) << "seed " << kSeed << " trial " << trial;
       ASSERT_GE(root.transparency.upper, transparency) << "seed " << kSeed << " trial " << trial;
       // Estimates follow scalar compositing (different association: rounding only).
-      ASSERT_NEAR(root.intensity.estimate, static_cast<double>(est_i), 1e-12 * static_cast<double>(1 + est_i));
+      ASSERT_NEAR(root.intensity.estimate, static_cast<double>(est_i),
+                  1e-12 * static_cast<double>(1 + est_i));
       ASSERT_NEAR(root.transparency.estimate, static_cast<double>(est_t), 1e-12);
     }
     // Openness: the root is open iff some leaf is.
