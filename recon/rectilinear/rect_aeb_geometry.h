@@ -331,3 +331,5 @@ class Geometry {
 };
 
 }  // namespace echo4d::recon::rect_aeb_detail
+
+#include "recon/rectilinear/rect_aeb_geometry_inline.h"

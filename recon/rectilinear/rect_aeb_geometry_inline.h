@@ -1,5 +1,8 @@
-// Segment bounds of the rectilinear AEB/FTB refinement (see rect_aeb_geometry.h, internal).
-#include "recon/rectilinear/rect_aeb_geometry.h"
+// The segment bounds and cell quadrature of the rectilinear AEB/FTB refinement (internal; see
+// rect_aeb_geometry.h). Inline, in a header of their own: they run once per refinement step,
+// and as calls into another translation unit (there is no LTO) they cost the rectilinear AEB
+// 5-9% on the bone and density scenes (docs/results/architecture.md).
+#pragma once
 
 #include <algorithm>
 #include <cmath>
@@ -11,7 +14,7 @@
 
 namespace echo4d::recon::rect_aeb_detail {
 
-Composite Geometry::bounds(const Segment& s, bool& empty) const {
+inline Composite Geometry::bounds(const Segment& s, bool& empty) const {
   const FieldBounds f = h_.bounds(s.node, s.box);
   empty = f.empty();
   if (empty) return Composite{};
@@ -36,7 +39,7 @@ Composite Geometry::bounds(const Segment& s, bool& empty) const {
   return c;
 }
 
-Composite Geometry::loose_bounds(const Segment& s, bool& empty) const {
+inline Composite Geometry::loose_bounds(const Segment& s, bool& empty) const {
   const FieldBounds f = h_.bounds(s.node, s.box);
   empty = f.empty();
   if (empty) return Composite{};
@@ -48,7 +51,7 @@ Composite Geometry::loose_bounds(const Segment& s, bool& empty) const {
   return c;
 }
 
-bool Geometry::ratio_may_tighten(const FieldBounds& f, const Composite& c) {
+inline bool Geometry::ratio_may_tighten(const FieldBounds& f, const Composite& c) {
   if (!(f.sigma.upper > 0)) return false;  // σ = 0: no finite ratio
   const double absorbed_max = 1 - c.transparency.lower, absorbed_min = 1 - c.transparency.upper;
   const bool both = f.sigma.lower > 0;  // else εmin/σmin says nothing
@@ -59,7 +62,7 @@ bool Geometry::ratio_may_tighten(const FieldBounds& f, const Composite& c) {
   return upper || lower;
 }
 
-void Geometry::tighten_intensity(const RatioBound& r, Composite& c) {
+inline void Geometry::tighten_intensity(const RatioBound& r, Composite& c) {
   render::Amended& i = c.intensity;
   const render::Amended& t = c.transparency;
   double lower = i.lower, upper = i.upper;
@@ -72,7 +75,7 @@ void Geometry::tighten_intensity(const RatioBound& r, Composite& c) {
   i.estimate = std::clamp(i.estimate, lower, upper);
 }
 
-void Geometry::tighten_transparency(const Segment& s, double sigma_range,
+inline void Geometry::tighten_transparency(const Segment& s, double sigma_range,
                                     render::Amended& t) const {
   LinearBound lb = h_.linear_sigma(s.node);
   // implicit_models: a node below the stored depths fits its own model only where the
@@ -89,7 +92,7 @@ void Geometry::tighten_transparency(const Segment& s, double sigma_range,
   t.estimate = std::clamp(std::exp(-d.estimate), t.lower, t.upper);
 }
 
-render::SegmentResult Geometry::integrate_cell(const Segment& s, render::Rule rule,
+inline render::SegmentResult Geometry::integrate_cell(const Segment& s, render::Rule rule,
                                                double tolerance) const {
   const std::array<int, 3>& c = s.box.lo;
   const render::CellValues values = h_.volume().cell_unchecked(c[0], c[1], c[2]);
