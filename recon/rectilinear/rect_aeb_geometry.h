@@ -1,10 +1,10 @@
-// INTERNAL to the rectilinear AEB and FTB casters (rect_aeb.cpp, rect_aeb_geometry.cpp,
+// INTERNAL to the rectilinear AEB and FTB casters (rect_aeb.cpp, rect_aeb_geometry_inline.h,
 // rect_aeb_walk.cpp): not part of recon's public interface; include recon/rectilinear/rect_aeb.h.
 // The per-ray geometry of refinement over a RectHierarchy, split from the refinement loop:
 // - descent: a segment goes down the hierarchy while it lies in one child, and is cut where it
 //   crosses its node's plane (inline here: it runs per level of every split);
 // - segment bounds: PCB bounds of a segment from its node, tightened by the first-order σ model
-//   and the ε/σ ratio bounds, and the one-cell quadrature (rect_aeb_geometry.cpp);
+//   and the ε/σ ratio bounds, and the one-cell quadrature (rect_aeb_geometry_inline.h);
 // - the transparency walk (rect_aeb_walk.cpp).
 // What each bound certifies is described in rect_aeb.h.
 #pragma once
@@ -117,7 +117,7 @@ class Geometry {
     return {f, b};
   }
 
-  // ---- Segment bounds (rect_aeb_geometry.cpp) ----
+  // ---- Segment bounds (rect_aeb_geometry_inline.h) ----
 
   // PCB bounds of a segment from its node's intervals (exactly I = 0, T = 1 for an empty node).
   Composite bounds(const Segment& s, bool& empty) const;
