@@ -13,3 +13,6 @@ target_include_directories(echo4d_cli PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 add_executable(echo4d cli/main.cpp)
 target_link_libraries(echo4d PRIVATE echo4d_cli)
+
+# The Qt6 workstation window (app/workstation/), on the same libraries.
+add_subdirectory(workstation)

@@ -50,6 +50,7 @@ class Camera {
 
   Projection projection() const { return projection_; }
   const Eigen::Vector3d& eye() const { return eye_; }
+  const Eigen::Vector3d& at() const { return at_; }  // the look-at point
   const Eigen::Vector3d& forward() const { return forward_; }
   const Eigen::Vector3d& right() const { return right_; }
   const Eigen::Vector3d& up() const { return up_; }

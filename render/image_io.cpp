@@ -75,21 +75,24 @@ double brightest(const Image& image, const std::string& layer) {
   return best;
 }
 
+std::vector<unsigned char> grey_levels(const Image& image, const std::string& layer,
+                                       double scale) {
+  const std::vector<float>& data = image.layer(layer);
+  std::vector<unsigned char> grey(data.size(), 0);
+  if (!(scale > 0 && std::isfinite(scale))) return grey;
+  for (std::size_t n = 0; n < data.size(); ++n) {
+    const double v = data[n];
+    const double level = std::isfinite(v) ? std::round(255.0 * v / scale) : 0.0;
+    grey[n] = static_cast<unsigned char>(std::clamp(level, 0.0, 255.0));
+  }
+  return grey;
+}
+
 void write_png(const fs::path& path, const Image& image, const std::string& layer,
                std::optional<double> scale) {
-  const double s = scale.value_or(brightest(image, layer));
-  const std::vector<float>& data = image.layer(layer);
-  cv::Mat grey(image.height(), image.width(), CV_8UC1, cv::Scalar(0));
-  if (s > 0 && std::isfinite(s)) {
-    for (int y = 0; y < image.height(); ++y) {
-      auto* row = grey.ptr<unsigned char>(y);
-      for (int x = 0; x < image.width(); ++x) {
-        const double v = data[image.index(x, y)];
-        const double level = std::isfinite(v) ? std::round(255.0 * v / s) : 0.0;
-        row[x] = static_cast<unsigned char>(std::clamp(level, 0.0, 255.0));
-      }
-    }
-  }
+  std::vector<unsigned char> levels =
+      grey_levels(image, layer, scale.value_or(brightest(image, layer)));
+  const cv::Mat grey(image.height(), image.width(), CV_8UC1, levels.data());
   write_file_atomically(path, [&](const fs::path& tmp) {
     bool ok = false;
     try {

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "render/image.h"
 
@@ -21,6 +22,12 @@ Image read_exr(const std::filesystem::path& path);
 // The scale write_png uses by default: the largest finite value of the layer (the brightest
 // pixel), or 0 for an image without a positive pixel.
 double brightest(const Image& image, const std::string& layer = "estimate");
+
+// The 8-bit grey levels of one layer, row by row: round(255 · value / scale) clamped to
+// [0, 255], non-finite values 0; all 0 when scale <= 0 or is not finite. write_png writes these,
+// and the workstation paints them, so a window shows the file's pixels.
+std::vector<unsigned char> grey_levels(const Image& image, const std::string& layer,
+                                       double scale);
 
 // 8-bit grey PNG of one layer: grey = round(255 · value / scale), clamped to [0, 255]; scale
 // defaults to brightest(image, layer). A scale <= 0 gives a black image.

@@ -18,6 +18,9 @@ declare -A allowed=(
   [recon/splat]="recon/splat recon/grid render render/util"
   [recon/methods]="recon/methods recon/rectilinear recon/cylindrical recon/resample recon/splat recon/hierarchy recon/mapping recon/grid render render/util"
   [acquisition]="acquisition recon/grid render/util"
+  [app/pipeline]="app/pipeline acquisition recon/methods recon/cylindrical recon/resample recon/mapping recon/grid render render/util"
+  [app/workstation/core]="app/workstation/core app/pipeline app/cli acquisition recon/methods recon/cylindrical recon/mapping recon/grid render render/util"
+  [app/workstation/ui]="app/workstation/ui app/workstation/core app/pipeline recon/mapping render render/util"
 )
 
 status=0

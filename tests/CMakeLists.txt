@@ -56,5 +56,24 @@ echo4d_test_suite(recon echo4d_recon VTK::IOXML VTK::CommonDataModel VTK::IOImag
 echo4d_test_suite(acquisition echo4d_acquisition ${OpenCV_LIBS})
 echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel OpenEXR::OpenEXR)
 
+# workstation: Qt Test suites (QTest, QSignalSpy), one executable per file. The models and
+# controllers run on the offscreen platform; gui_test drives the real window on the X server
+# scripts/test.sh starts (xvfb-run), so it is not given QT_QPA_PLATFORM.
+find_package(Qt6 REQUIRED COMPONENTS Test)
+file(GLOB ECHO4D_WORKSTATION_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/workstation/*_test.cpp)
+foreach(source ${ECHO4D_WORKSTATION_TESTS})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(workstation_${name} ${source})
+  set_target_properties(workstation_${name} PROPERTIES AUTOMOC ON)
+  target_link_libraries(workstation_${name} PRIVATE echo4d_workstation Qt6::Test echo4d_options)
+  target_compile_definitions(workstation_${name} PRIVATE ECHO4D_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_test(NAME workstation.${name} COMMAND workstation_${name})
+  set(environment "ECHO4D_NO_PROGRESS=1")
+  if(NOT name STREQUAL "gui_test")
+    list(APPEND environment "QT_QPA_PLATFORM=offscreen")
+  endif()
+  set_tests_properties(workstation.${name} PROPERTIES ENVIRONMENT "${environment}" TIMEOUT 600)
+endforeach()
+
 # The one-way module order of docs/architecture.md, on every #include of the libraries.
 add_test(NAME module_order COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_module_order.sh)

@@ -7,9 +7,10 @@
 
 namespace echo4d::cli {
 
-CommandLine::CommandLine(std::string name, std::string summary)
-    : name_(std::move(name)), summary_(std::move(summary)) {
-  parser_.setApplicationDescription(QString::fromStdString("echo4d " + name_ + ": " + summary_));
+CommandLine::CommandLine(std::string name, std::string summary, std::string program)
+    : name_(std::move(name)), summary_(std::move(summary)), program_(std::move(program)) {
+  const std::string command = name_.empty() ? program_ : program_ + " " + name_;
+  parser_.setApplicationDescription(QString::fromStdString(command + ": " + summary_));
   parser_.setSingleDashWordOptionMode(QCommandLineParser::ParseAsLongOptions);
   parser_.addHelpOption();
 }
@@ -27,9 +28,23 @@ bool CommandLine::parse(const QStringList& args) {
     std::fputs(parser_.helpText().toStdString().c_str(), stdout);
     return false;
   }
-  if (!parser_.positionalArguments().isEmpty())
-    fail("unexpected argument '" + parser_.positionalArguments().first().toStdString() + "'");
+  const QStringList positional = parser_.positionalArguments();
+  if (positional.size() > max_positional_)
+    fail("unexpected argument '" + positional.at(max_positional_).toStdString() + "'");
   return true;
+}
+
+void CommandLine::positional(const std::string& name, const std::string& description,
+                             int max_count) {
+  parser_.addPositionalArgument(QString::fromStdString(name), QString::fromStdString(description),
+                                QString::fromStdString("[" + name + "]"));
+  max_positional_ = max_count;
+}
+
+std::vector<std::string> CommandLine::positional_arguments() const {
+  std::vector<std::string> out;
+  for (const QString& a : parser_.positionalArguments()) out.push_back(a.toStdString());
+  return out;
 }
 
 bool CommandLine::has(const std::string& name) const {
@@ -47,7 +62,8 @@ std::string CommandLine::required_text(const std::string& name) const {
 }
 
 void CommandLine::fail(const std::string& message) const {
-  throw UsageError(message + "\n(see 'echo4d " + name_ + " --help')");
+  const std::string command = name_.empty() ? program_ : program_ + " " + name_;
+  throw UsageError(message + "\n(see '" + command + " --help')");
 }
 
 double parse_double(const std::string& text, const std::string& what) {

@@ -23,7 +23,13 @@ class UsageError : public InputError {
 class CommandLine {
  public:
   // `name` is the subcommand ("integrate"); `summary` the one-line description shown in help.
-  CommandLine(std::string name, std::string summary);
+  // `program` names the executable in messages ("echo4d integrate --help"); a program of its
+  // own (echo4d-workstation) passes its name and an empty subcommand.
+  CommandLine(std::string name, std::string summary, std::string program = "echo4d");
+
+  // Accepts up to `max_count` positional arguments (none by default), described in --help.
+  void positional(const std::string& name, const std::string& description, int max_count = 1);
+  std::vector<std::string> positional_arguments() const;
 
   // Adds `--name VALUE` (value_name non-empty) or a flag `--name` (value_name empty).
   void option(const std::string& name, const std::string& description,
@@ -51,6 +57,8 @@ class CommandLine {
   [[noreturn]] void fail(const std::string& message) const;
   std::string name_;
   std::string summary_;
+  std::string program_;
+  int max_positional_ = 0;
   QCommandLineParser parser_;
 };
 

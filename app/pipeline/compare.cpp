@@ -47,16 +47,6 @@ std::vector<std::string> comparison_method_names() {
   return names;
 }
 
-namespace {
-
-using Clock = std::chrono::steady_clock;
-
-double seconds_since(Clock::time_point start) {
-  return std::chrono::duration<double>(Clock::now() - start).count();
-}
-
-// A side view perpendicular to the probe axis, apex (depth 0) at the top as on the scanner's
-// screen, a 30° perspective that holds the whole sampled cylinder.
 render::Camera default_heart_camera(const Eigen::AlignedBox3d& box, double aspect) {
   const Eigen::Vector3d centre = box.center();
   const double radius = 0.5 * box.diagonal().norm();
@@ -66,6 +56,37 @@ render::Camera default_heart_camera(const Eigen::AlignedBox3d& box, double aspec
   const double distance = radius / std::sin(std::atan(fit));
   return render::Camera::perspective(centre + Eigen::Vector3d(0, 0, distance), centre,
                                      Eigen::Vector3d(0, -1, 0), fov);
+}
+
+render::Camera comparison_camera(const std::string& spec, const Eigen::AlignedBox3d& box,
+                                 double aspect) {
+  return spec.empty() ? default_heart_camera(box, aspect)
+                      : render::Camera::parse(spec, box, aspect);
+}
+
+grid::CylindricalVolume map_for_view(const grid::CylindricalVolume& echo, bool mip,
+                                     const recon::EchoMapping& mapping,
+                                     const render::Camera& camera) {
+  return mip ? recon::mip_volume(echo, mapping) : recon::map_echo(echo, mapping.for_view(camera));
+}
+
+bool mapping_depends_on_view(bool mip, const recon::EchoMapping& mapping) {
+  // map_echo reads the view only for the specular term, and for_view turns only viewer lights.
+  return !mip && (mapping.light_frame == recon::LightFrame::viewer || mapping.specular > 0);
+}
+
+double anchored_view_tolerance(const methods::Method& method, const methods::Prepared& prepared,
+                               const methods::RenderRequest& request, double rel_tol) {
+  const double tolerance = method.anchor_tolerance(prepared, request, rel_tol);
+  return tolerance > 0 ? tolerance : 1e-9;  // an empty image: anything certifies it
+}
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
 }
 
 void measure_errors(MethodOutcome& m, const render::Image& reference, double grey) {
@@ -152,17 +173,13 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   // One camera for every method, framed on the sampled cylinder.
   const double aspect = static_cast<double>(options.width) / options.height;
   const Eigen::AlignedBox3d box = recon::cylindrical_bounds(echo.grid());
-  const render::Camera camera = options.camera.empty()
-                                    ? default_heart_camera(box, aspect)
-                                    : render::Camera::parse(options.camera, box, aspect);
+  const render::Camera camera = comparison_camera(options.camera, box, aspect);
   out.camera = camera.to_string();
 
   // Shading for this view (viewer-fixed lights turn with the camera; the specular half vector
   // follows the view either way).
   auto start = Clock::now();
-  const grid::CylindricalVolume mapped =
-      mip ? recon::mip_volume(echo, options.mapping)
-          : recon::map_echo(echo, options.mapping.for_view(camera));
+  const grid::CylindricalVolume mapped = map_for_view(echo, mip, options.mapping, camera);
   out.mapping_seconds = seconds_since(start);
   control.check();
 
@@ -189,8 +206,7 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   const double rel_tol = reference.spec.knob("rel-tol", options.rel_tol);
   std::unique_ptr<methods::Prepared> prepared =
       reference.method->prepare(scene, reference.spec, defaults);
-  out.tolerance = reference.method->anchor_tolerance(*prepared, request, rel_tol);
-  if (!(out.tolerance > 0)) out.tolerance = 1e-9;  // an empty image: anything certifies it
+  out.tolerance = anchored_view_tolerance(*reference.method, *prepared, request, rel_tol);
 
   for (const ComparisonMethod& m : methods) {
     // Each method's data is prepared just before its render and dropped after it (the

@@ -61,6 +61,29 @@ ComparisonMethod parse_comparison_method(const std::string& text);
 // The comparison's method names (composite, then mip), from the registry.
 std::vector<std::string> comparison_method_names();
 
+// The pieces of a comparison a single view needs too (the workstation's panels render with these,
+// so a panel's image is the comparison's image for the same camera and method).
+//
+// The comparison's default camera: a side view perpendicular to the probe axis, apex (depth 0)
+// at the top as on the scanner's screen, a 30° perspective that holds the whole sampled cylinder.
+render::Camera default_heart_camera(const Eigen::AlignedBox3d& box, double aspect);
+// `spec` as --camera text (Camera::parse), the default_heart_camera when empty.
+render::Camera comparison_camera(const std::string& spec, const Eigen::AlignedBox3d& box,
+                                 double aspect);
+// The volume the methods of `mode` render from: σ and ε of the echo mapping shaded for `camera`
+// (composite) or the speckle-reduced echo (mip, recon::mip_volume).
+grid::CylindricalVolume map_for_view(const grid::CylindricalVolume& echo, bool mip,
+                                     const recon::EchoMapping& mapping,
+                                     const render::Camera& camera);
+// Whether map_for_view's result changes with the camera: a viewer-fixed light turns with it, and
+// a specular term uses the view direction. When false one mapped volume serves every camera.
+bool mapping_depends_on_view(bool mip, const recon::EchoMapping& mapping);
+// A certified method's absolute tolerance for `rel_tol` of this view (Method::anchor_tolerance
+// on a certified lower bound of the brightest pixel); an empty view, which any tolerance
+// certifies, gets 1e-9.
+double anchored_view_tolerance(const methods::Method& method, const methods::Prepared& prepared,
+                               const methods::RenderRequest& request, double rel_tol);
+
 struct MethodOutcome {
   std::string method;  // the spec text
   std::string file_stem;

@@ -1,0 +1,112 @@
+#include "app/workstation/core/options.h"
+
+#include <sstream>
+
+#include "app/cli/command_line.h"
+#include "app/workstation/core/view_render.h"
+
+namespace echo4d::workstation {
+namespace fs = std::filesystem;
+
+fs::path sample_study_path() {
+  // build/bin/echo4d-workstation -> sample_data/study of the tree it was built from.
+  std::error_code error;
+  const fs::path exe = fs::read_symlink("/proc/self/exe", error);
+  const fs::path beside = exe.parent_path() / "../../sample_data/study";
+  if (!error && fs::exists(beside / "manifest.csv")) return fs::weakly_canonical(beside);
+  return fs::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
+}
+
+std::optional<WorkstationOptions> parse_workstation_options(const QStringList& args) {
+  cli::CommandLine cl("",
+                      "the echo4d workstation: open a study, play the heart cycle, compare "
+                      "rendering methods side by side",
+                      "echo4d-workstation");
+  cl.positional("PATH",
+                "a sorted study folder, a raw acquisition folder (manifest.csv), a cylindrical "
+                ".nrrd or a .vti volume; default: the bundled sample study");
+  cl.option("methods",
+            "the panels' methods, comma-separated registry specs (e.g. cylcp,splat or "
+            "cylpc:step=0.25,cylaeb); see 'echo4d compare --help' for the knobs",
+            "LIST");
+  cl.option("phase", "the phase shown first", "K");
+  cl.option("size", "render every panel at this size (default: the panel's size on screen)", "WxH");
+  cl.option("camera", "the camera, as 'echo4d compare --camera' takes it (View > Copy camera)",
+            "SPEC");
+  cl.option("layout", "panels: 1x1, 1x2 or 2x2", "LAYOUT");
+  cl.option("preset", "echo mapping preset: myocardium, translucent or bright", "NAME");
+  cl.option("mapping", "echo mapping overrides, as 'echo4d compare --mapping'", "SPEC");
+  cl.option("mip", "start in maximum-intensity projection mode");
+  cl.option("screenshot",
+            "wait until every panel is final, write a PNG of the whole window and exit",
+            "FILE.png");
+  cl.option("export-layout",
+            "wait until every panel is final, write the panels' images side by side (labelled) "
+            "and exit",
+            "FILE.png");
+  cl.option("no-settings", "neither read nor write the saved settings (scripted runs, tests)");
+  cl.option("timeout", "automation modes: exit 1 if not done after this many seconds", "S", "600");
+  if (!cl.parse(args)) return std::nullopt;
+
+  WorkstationOptions o;
+  const std::vector<std::string> positional = cl.positional_arguments();
+  o.path = positional.empty() ? sample_study_path() : fs::path(positional.front());
+  if (cl.has("methods")) {
+    std::stringstream list(cl.required_text("methods"));
+    for (std::string m; std::getline(list, m, ',');)
+      if (!m.empty()) o.methods.push_back(m);
+    if (o.methods.empty() || o.methods.size() > 4)
+      throw cli::UsageError(
+          "--methods: 1 to 4 specs, one per panel\n(see 'echo4d-workstation "
+          "--help')");
+  }
+  if (cl.has("phase")) {
+    const long k = cl.integer("phase");
+    if (k < 0) throw cli::UsageError("--phase must be >= 0\n(see 'echo4d-workstation --help')");
+    o.phase = static_cast<int>(k);
+  }
+  if (cl.has("size")) o.size = cl.size2("size");
+  o.camera = cl.text("camera");
+  if (cl.has("layout")) o.layout = cl.choice("layout", {"1x1", "1x2", "2x2"});
+  if (cl.has("preset") || cl.has("mapping")) {
+    try {
+      recon::EchoMapping m =
+          recon::EchoMapping::preset(cl.has("preset") ? cl.text("preset") : "myocardium");
+      m.apply(cl.text("mapping"));
+      o.mapping = m;
+    } catch (const InputError& e) {
+      throw cli::UsageError(std::string("--preset/--mapping: ") + e.what() +
+                            "\n(see 'echo4d-workstation --help')");
+    }
+  }
+  o.mip = cl.has("mip");
+  if (cl.has("screenshot")) o.screenshot = cl.required_text("screenshot");
+  if (cl.has("export-layout")) o.export_layout = cl.required_text("export-layout");
+  for (const auto& out : {o.screenshot, o.export_layout})
+    if (out && out->extension() != ".png")
+      throw cli::UsageError(out->string() +
+                            ": must end in .png\n(see 'echo4d-workstation --help')");
+  if (o.screenshot && o.export_layout)
+    throw cli::UsageError(
+        "--screenshot and --export-layout exclude each other\n(see 'echo4d-workstation --help')");
+  o.use_settings = !cl.has("no-settings") && !o.screenshot && !o.export_layout;
+  o.timeout_s = cl.number("timeout");
+  if (!(o.timeout_s > 0))
+    throw cli::UsageError("--timeout must be > 0\n(see 'echo4d-workstation --help')");
+  return o;
+}
+
+void check_methods(const WorkstationOptions& options, bool rectilinear) {
+  for (const std::string& m : options.methods) {
+    try {
+      (void)parse_view_method(
+          m, rectilinear ? methods::GridKind::rectilinear : methods::GridKind::cylindrical,
+          options.mip);
+    } catch (const InputError& e) {
+      throw cli::UsageError(std::string("--methods: ") + e.what() +
+                            "\n(see 'echo4d-workstation --help')");
+    }
+  }
+}
+
+}  // namespace echo4d::workstation

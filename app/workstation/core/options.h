@@ -1,0 +1,42 @@
+// echo4d-workstation's command line: what to open and how to set the window up, plus the
+// automation modes (a screenshot once every panel is final, the panels' images as one labelled
+// PNG). Parsed with the command line's CommandLine, so a bad flag gets the same
+// kind of message and exit status 2 as any `echo4d` subcommand, before any window opens.
+#pragma once
+
+#include <QStringList>
+#include <array>
+#include <filesystem>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "recon/mapping/echo_mapping.h"
+
+namespace echo4d::workstation {
+
+struct WorkstationOptions {
+  std::filesystem::path path;        // study folder, raw acquisition, .nrrd or .vti
+  std::vector<std::string> methods;  // one spec per panel
+  std::optional<int> phase;
+  std::optional<std::array<int, 2>> size;
+  std::string camera;
+  std::optional<std::string> layout;
+  std::optional<recon::EchoMapping> mapping;
+  bool mip = false;
+  std::optional<std::filesystem::path> screenshot;
+  std::optional<std::filesystem::path> export_layout;
+  bool use_settings = true;
+  double timeout_s = 600;  // automation modes: give up (exit 1) after this long
+};
+
+// The bundled sample study (sample_data/study of the source tree, or beside the executable).
+std::filesystem::path sample_study_path();
+
+// Returns nothing when --help was printed. Throws cli::UsageError (exit 2) for a bad flag.
+std::optional<WorkstationOptions> parse_workstation_options(const QStringList& args);
+
+// Checks the method specs against the opened study's grid and mode (UsageError naming the spec).
+void check_methods(const WorkstationOptions& options, bool rectilinear);
+
+}  // namespace echo4d::workstation

@@ -1,0 +1,683 @@
+#include "app/workstation/ui/main_window.h"
+
+#include <QAction>
+#include <QActionGroup>
+#include <QApplication>
+#include <QClipboard>
+#include <QCloseEvent>
+#include <QDragEnterEvent>
+#include <QDropEvent>
+#include <QFileDialog>
+#include <QGridLayout>
+#include <QMenuBar>
+#include <QMessageBox>
+#include <QMimeData>
+#include <QPointer>
+#include <QSettings>
+#include <QShortcut>
+#include <QStatusBar>
+#include <QThreadPool>
+#include <QVBoxLayout>
+#include <cmath>
+#include <cstdio>
+
+#include "app/pipeline/compare.h"
+#include "render/image_io.h"
+#include "render/util/error.h"
+
+namespace echo4d::workstation {
+
+namespace {
+
+constexpr int kRecentCount = 8;
+
+// A mapping as `--mapping` text (EchoMapping::apply reads it back).
+std::string mapping_spec(const recon::EchoMapping& m) {
+  char text[400];
+  std::snprintf(text, sizeof text,
+                "level=%.17g;shell=%.17g;transparency=%.17g;thickness=%.17g;smoothing=%d;"
+                "ambient=%.17g;diffuse=%.17g;specular=%.17g;shininess=%.17g;light=%.17g,%.17g,"
+                "%.17g;lights=%s",
+                m.level, m.shell_width_mm, m.transparency, m.thickness_mm, m.smoothing_passes,
+                m.ambient, m.diffuse, m.specular, m.shininess, m.light.x(), m.light.y(),
+                m.light.z(), m.light_frame == recon::LightFrame::object ? "object" : "viewer");
+  return text;
+}
+
+// The quick stand-in while the view moves: even steps twice the final's default length.
+std::string preview_spec(const StudySource& source, bool mip) {
+  if (source.kind() == StudySource::Kind::vti) {
+    char text[64];
+    std::snprintf(text, sizeof text, "pc:step=%.17g",
+                  2.0 * source.rectilinear().spacing().minCoeff());
+    return text;
+  }
+  return mip ? "cylmip-steps:step=1" : "cylpc:step=1";
+}
+
+}  // namespace
+
+MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
+    : QMainWindow(parent), use_settings_(setup.use_settings) {
+  setAcceptDrops(true);
+  setWindowTitle("echo4d");
+  auto* central = new QWidget(this);
+  auto* column = new QVBoxLayout(central);
+  column->setContentsMargins(0, 0, 0, 0);
+  grid_ = new QGridLayout();
+  grid_->setSpacing(2);
+  column->addLayout(grid_, 1);
+  timeline_bar_ = new TimelineBar(&timeline_, central);
+  column->addWidget(timeline_bar_);
+  setCentralWidget(central);
+  mapping_dock_ = new MappingDock(this);
+  addDockWidget(Qt::RightDockWidgetArea, mapping_dock_);
+
+  for (int i = 0; i < kMaxPanels; ++i) {
+    auto* p = new ViewPanel(i, central);
+    panels_[static_cast<std::size_t>(i)] = p;
+    ViewCanvas* c = p->canvas();
+    connect(c, &ViewCanvas::orbitDragged, this,
+            [this, i](double dx, double dy) { orbitCamera(i, dx, dy); });
+    connect(c, &ViewCanvas::panDragged, this, [this, i](double dx, double dy) {
+      const double h = std::max(1, panels_[static_cast<std::size_t>(i)]->canvas()->height());
+      changeCamera(i, [&](OrbitCamera& cam) { cam.pan(-dx / h, dy / h); });
+    });
+    connect(c, &ViewCanvas::wheelZoomed, this, [this, i](double notches) {
+      changeCamera(i, [&](OrbitCamera& cam) { cam.zoom(std::pow(0.9, notches)); });
+    });
+    connect(c, &ViewCanvas::gestureFinished, this, [this] {
+      settle_.stop();
+      refresh(Change::settled);
+    });
+    connect(c, &ViewCanvas::hovered, this, [this, i](int x, int y) { showHover(i, x, y); });
+    connect(c, &ViewCanvas::resized, this, [this] {
+      if (!fixed_size_) resize_.start();
+    });
+    p->setValidator([this](const std::string& spec) -> std::string {
+      if (!service_.source()) return {};
+      try {
+        (void)parse_view_method(spec, service_.source()->grid_kind(), mapping_dock_->mip());
+        return {};
+      } catch (const InputError& e) {
+        return e.what();
+      }
+    });
+    connect(p, &ViewPanel::specChanged, this, [this](int index, const std::string& spec) {
+      (mapping_dock_->mip() ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(index)] =
+          spec;
+      refresh(Change::settled);
+    });
+  }
+
+  status_ = new QLabel(this);
+  hover_ = new QLabel(this);
+  hover_->setObjectName("hoverValue");
+  playback_ = new QLabel(this);
+  statusBar()->addWidget(status_, 1);
+  statusBar()->addWidget(hover_);
+  statusBar()->addPermanentWidget(playback_);
+
+  settle_.setSingleShot(true);
+  settle_.setInterval(150);
+  connect(&settle_, &QTimer::timeout, this, [this] { refresh(Change::settled); });
+  resize_.setSingleShot(true);
+  resize_.setInterval(200);
+  connect(&resize_, &QTimer::timeout, this, [this] { refresh(Change::settled); });
+  status_timer_.setInterval(1000);
+  connect(&status_timer_, &QTimer::timeout, this, [this] { updateStatus(); });
+  status_timer_.start();
+
+  connect(&service_, &RenderService::imageReady, this, &MainWindow::onImage);
+  connect(&service_, &RenderService::renderFailed, this,
+          [this](int slot, quint64, const QString& message) {
+            if (slot >= 0 && slot < kMaxPanels)
+              panels_[static_cast<std::size_t>(slot)]->canvas()->setError(message);
+          });
+  connect(&service_, &RenderService::progress, this, [this](int slot, quint64, double f) {
+    if (slot >= 0 && slot < kMaxPanels && !shown_final_[static_cast<std::size_t>(slot)])
+      panels_[static_cast<std::size_t>(slot)]->canvas()->setProgress(f);
+  });
+  connect(&timeline_, &Timeline::phaseChanged, this, &MainWindow::onPhaseChanged);
+  connect(&timeline_, &Timeline::phaseWanted, this, &MainWindow::onPhaseWanted);
+  connect(&timeline_, &Timeline::rateMeasured, this, [this](double achieved, double asked) {
+    playback_->setText(achieved < 0.9 * asked ? QString("playback slower than asked: %1 of %2 fps")
+                                                    .arg(achieved, 0, 'f', 1)
+                                                    .arg(asked, 0, 'f', 1)
+                                              : QString("%1 fps").arg(achieved, 0, 'f', 1));
+  });
+  connect(&timeline_, &Timeline::playingChanged, this, [this](bool playing) {
+    if (!playing) {
+      playback_->clear();
+      refresh(Change::settled);
+    }
+  });
+  timeline_.setReadiness([this](int phase) {
+    for (int i = 0; i < panelCount(); ++i)
+      if (!service_.cache().contains(viewFor(i, phase).key())) return false;
+    return true;
+  });
+  connect(mapping_dock_, &MappingDock::mappingChanged, this, [this] { applyMode(); });
+
+  buildMenus();
+  buildShortcuts();
+  loadSettings(setup);
+  fixed_size_ = setup.render_size;
+  initial_camera_ = setup.camera;
+  initial_phase_ = setup.phase;
+  if (setup.mapping)
+    mapping_dock_->setMapping(*setup.mapping, setup.mip);
+  else if (setup.mip)
+    mapping_dock_->setMapping(mapping_dock_->mapping(), true);
+  for (std::size_t i = 0; i < setup.methods.size() && i < kMaxPanels; ++i)
+    (setup.mip ? mip_specs_ : composite_specs_)[i] = setup.methods[i];
+  if (setup.layout) {
+    const std::string& l = *setup.layout;
+    setLayoutGrid(l[0] - '0', l[2] - '0');
+  } else {
+    setLayoutGrid(rows_, columns_);
+  }
+  updateTitle();
+}
+
+MainWindow::~MainWindow() = default;
+
+void MainWindow::buildMenus() {
+  QMenu* file = menuBar()->addMenu("&File");
+  QAction* open = file->addAction("&Open...", this, [this] {
+    const QString path = QFileDialog::getExistingDirectory(this, "Open a study folder");
+    if (!path.isEmpty()) openPath(path);
+  });
+  open->setToolTip("a sorted study or a raw acquisition folder");
+  file->addAction("Open &volume (.vti, .nrrd)...", this, [this] {
+    const QString path = QFileDialog::getOpenFileName(this, "Open a volume", {},
+                                                      "Volumes (*.vti *.nrrd);;All files (*)");
+    if (!path.isEmpty()) openPath(path);
+  });
+  recent_menu_ = file->addMenu("&Recent");
+  file->addSeparator();
+  file->addAction("&Quit", this, [this] { close(); });
+
+  QMenu* view = menuBar()->addMenu("&View");
+  QMenu* layout = view->addMenu("&Layout");
+  auto* layouts = new QActionGroup(this);
+  for (auto [r, c] : {std::pair{1, 1}, std::pair{1, 2}, std::pair{2, 2}}) {
+    QAction* a = layout->addAction(QString("%1 x %2").arg(r).arg(c), this,
+                                   [this, r = r, c = c] { setLayoutGrid(r, c); });
+    a->setCheckable(true);
+    a->setObjectName(QString("layout%1x%2").arg(r).arg(c));
+    layouts->addAction(a);
+  }
+  ortho_action_ = view->addAction("&Orthographic", this, [this](bool on) {
+    for (int i = 0; i < kMaxPanels; ++i) cameras_[static_cast<std::size_t>(i)].set_orthographic(on);
+    refresh(Change::settled);
+  });
+  ortho_action_->setCheckable(true);
+  link_action_ = view->addAction("&Link cameras", this, [this](bool on) { setCameraLinked(on); });
+  link_action_->setCheckable(true);
+  link_action_->setChecked(linked_);
+  view->addAction("&Copy camera", this, [this] {
+    const QString text = QString::fromStdString(viewFor(0, timeline_.phase()).camera);
+    QGuiApplication::clipboard()->setText(text);
+    statusBar()->showMessage("camera copied: echo4d compare --camera \"" + text + "\"", 8000);
+  });
+  view->addSeparator();
+  view->addAction("&Reset camera\tR", this,
+                  [this] { resetCamera(OrbitCamera::StandardView::side); });
+  view->addAction("Along the probe axis\t1", this,
+                  [this] { resetCamera(OrbitCamera::StandardView::probe_axis); });
+  view->addAction("Side view\t2", this, [this] { resetCamera(OrbitCamera::StandardView::side); });
+  view->addAction("Side view at right angles\t3", this,
+                  [this] { resetCamera(OrbitCamera::StandardView::side_right); });
+
+  QMenu* play = menuBar()->addMenu("&Playback");
+  play->addAction("Play / pause\tSpace", &timeline_, &Timeline::togglePlay);
+  play->addAction("Previous phase\tLeft", this, [this] { timeline_.step(-1); });
+  play->addAction("Next phase\tRight", this, [this] { timeline_.step(1); });
+
+  QMenu* help = menuBar()->addMenu("&Help");
+  help->addAction("&Keys\tF1", this, [this] {
+    help_ = !help_;
+    for (ViewPanel* p : panels_) p->canvas()->setHelpVisible(help_ && p == panels_[0]);
+  });
+}
+
+void MainWindow::buildShortcuts() {
+  auto key = [this](const QKeySequence& seq, auto slot) {
+    auto* s = new QShortcut(seq, this);
+    s->setContext(Qt::WindowShortcut);
+    connect(s, &QShortcut::activated, this, slot);
+  };
+  key(Qt::Key_Space, [this] { timeline_.togglePlay(); });
+  key(Qt::Key_Left, [this] { timeline_.step(-1); });
+  key(Qt::Key_Right, [this] { timeline_.step(1); });
+  key(Qt::Key_R, [this] { resetCamera(OrbitCamera::StandardView::side); });
+  key(Qt::Key_1, [this] { resetCamera(OrbitCamera::StandardView::probe_axis); });
+  key(Qt::Key_2, [this] { resetCamera(OrbitCamera::StandardView::side); });
+  key(Qt::Key_3, [this] { resetCamera(OrbitCamera::StandardView::side_right); });
+  key(QKeySequence::Open, [this] {
+    const QString path = QFileDialog::getExistingDirectory(this, "Open a study folder");
+    if (!path.isEmpty()) openPath(path);
+  });
+  key(QKeySequence(Qt::CTRL | Qt::Key_Q), [this] { close(); });
+  key(Qt::Key_F1, [this] {
+    help_ = !help_;
+    for (ViewPanel* p : panels_) p->canvas()->setHelpVisible(help_ && p == panels_[0]);
+  });
+}
+
+void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
+  service_.setSource(source);
+  const bool rect = source->kind() == StudySource::Kind::vti;
+  if (rect && mapping_dock_->mip()) mapping_dock_->setMapping(mapping_dock_->mapping(), false);
+  mapping_dock_->setEnabled(!rect);
+  // The methods this study offers; specs that do not belong to it fall back to the defaults.
+  for (int i = 0; i < kMaxPanels; ++i) {
+    for (bool mip : {false, true}) {
+      std::string& spec = (mip ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(i)];
+      try {
+        if (spec.empty()) throw InputError("none");
+        (void)parse_view_method(spec, source->grid_kind(), mip);
+      } catch (const InputError&) {
+        const std::vector<std::string> names = view_method_names(source->grid_kind(), mip);
+        if (names.empty()) continue;
+        static const std::array<const char*, kMaxPanels> composite = {"cylcp", "splat", "cylpc",
+                                                                      "cylaeb"};
+        static const std::array<const char*, kMaxPanels> rectilinear = {"cp", "pc", "aeb", "ftb"};
+        spec = mip    ? names[static_cast<std::size_t>(i) % names.size()]
+               : rect ? rectilinear[static_cast<std::size_t>(i)]
+                      : composite[static_cast<std::size_t>(i)];
+      }
+    }
+  }
+  const QSize size = renderSize(0);
+  const double aspect = static_cast<double>(size.width()) / size.height();
+  OrbitCamera start =
+      OrbitCamera::standard(OrbitCamera::StandardView::side, source->bounds(), aspect);
+  if (!initial_camera_.empty()) {
+    start = OrbitCamera::from(app::comparison_camera(initial_camera_, source->bounds(), aspect));
+    initial_camera_.clear();
+  }
+  cameras_.fill(start);
+  if (ortho_action_->isChecked())
+    for (OrbitCamera& c : cameras_) c.set_orthographic(true);
+  for (ViewPanel* p : panels_) {
+    p->canvas()->clearImage();
+  }
+  shown_final_.fill(false);
+  timeline_.setPhaseCount(source->phase_count());
+  if (source->frame_rate()) timeline_.setFps(*source->frame_rate());
+  if (initial_phase_) {
+    timeline_.setPhase(*initial_phase_);
+    initial_phase_.reset();
+  }
+  timeline_bar_->setPhaseTimes([source](int k) { return source->phase_time_s(k); });
+  applyMode();
+  updateTitle();
+  updateStatus();
+  emit sourceChanged();
+}
+
+void MainWindow::openPath(const QString& path) {
+  const std::uint64_t request = ++opening_;
+  statusBar()->showMessage("opening " + path + " ...");
+  QPointer<MainWindow> self(this);
+  QThreadPool::globalInstance()->start([self, path, request] {
+    std::shared_ptr<const StudySource> source;
+    QString problem;
+    try {
+      source = StudySource::open(path.toStdString());
+    } catch (const std::exception& e) {
+      problem = QString::fromStdString(e.what());
+    }
+    QMetaObject::invokeMethod(
+        qApp,
+        [self, source, problem, path, request] {
+          if (!self || request != self->opening_) return;  // closed, or a newer open asked
+          self->statusBar()->clearMessage();
+          if (!source) {
+            auto* box =
+                new QMessageBox(QMessageBox::Warning, "echo4d: cannot open",
+                                "Cannot open " + path + "\n\n" + problem, QMessageBox::Ok, self);
+            box->setObjectName("openError");
+            box->setAttribute(Qt::WA_DeleteOnClose);
+            box->open();
+            emit self->openFailed(problem);
+            return;
+          }
+          self->setSource(source);
+          self->addRecent(path);
+        },
+        Qt::QueuedConnection);
+  });
+}
+
+void MainWindow::setLayoutGrid(int rows, int columns) {
+  rows_ = std::clamp(rows, 1, 2);
+  columns_ = std::clamp(columns, 1, 2);
+  if (rows_ == 2) columns_ = 2;  // 1x1, 1x2, 2x2
+  for (int i = 0; i < kMaxPanels; ++i) {
+    ViewPanel* p = panels_[static_cast<std::size_t>(i)];
+    grid_->removeWidget(p);
+    const bool visible = i < rows_ * columns_;
+    p->setVisible(visible);
+    if (visible) grid_->addWidget(p, i / columns_, i % columns_);
+  }
+  if (QAction* a = findChild<QAction*>(QString("layout%1x%2").arg(rows_).arg(columns_)))
+    a->setChecked(true);
+  for (int i = panelCount(); i < kMaxPanels; ++i) service_.cancel(i);
+  if (service_.source()) refresh(Change::settled);
+}
+
+void MainWindow::setCameraLinked(bool linked) {
+  linked_ = linked;
+  if (link_action_) link_action_->setChecked(linked);
+  if (linked) {
+    cameras_.fill(cameras_[0]);
+    refresh(Change::settled);
+  }
+}
+
+QSize MainWindow::renderSize(int i) const {
+  if (fixed_size_) return *fixed_size_;
+  const QSize s = panels_[static_cast<std::size_t>(i)]->canvas()->size();
+  return QSize(std::max(16, s.width()), std::max(16, s.height()));
+}
+
+ViewSpec MainWindow::viewFor(int i, int phase) const {
+  ViewSpec v;
+  v.phase = phase;
+  v.mip = mapping_dock_->mip();
+  v.method = (v.mip ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(i)];
+  v.mapping = mapping_dock_->mapping();
+  const QSize size = renderSize(i);
+  v.width = size.width();
+  v.height = size.height();
+  v.camera = cameras_[static_cast<std::size_t>(i)].text();
+  return v;
+}
+
+void MainWindow::applyMode() {
+  if (!service_.source()) return;
+  const bool mip = mapping_dock_->mip();
+  const std::vector<std::string> names = view_method_names(service_.source()->grid_kind(), mip);
+  for (int i = 0; i < kMaxPanels; ++i) {
+    ViewPanel* p = panels_[static_cast<std::size_t>(i)];
+    p->setMethods(names);
+    p->setSpec((mip ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(i)]);
+  }
+  refresh(Change::settled);
+}
+
+void MainWindow::refresh(Change change) {
+  if (!service_.source()) return;
+  const int phase = timeline_.phase();
+  for (int i = 0; i < panelCount(); ++i) {
+    const auto slot = static_cast<std::size_t>(i);
+    const ViewSpec view = viewFor(i, phase);
+    const std::shared_ptr<const ViewImage>& shown = panels_[slot]->canvas()->image();
+    if (shown_final_[slot] && shown && shown->view.key() == view.key()) continue;
+    shown_final_[slot] = false;
+    if (change == Change::interactive) {
+      // While the view moves: a quick preview at reduced size now, the final once it settles.
+      ViewSpec preview = view;
+      preview.method = preview_spec(*service_.source(), view.mip);
+      preview.width = std::max(8, view.width / kPreviewDivisor);
+      preview.height = std::max(8, view.height / kPreviewDivisor);
+      service_.cancel(i, RenderService::Priority::visible);
+      service_.submit(i, preview, Stage::preview, RenderService::Priority::preview);
+    } else {
+      requestFinal(i);
+    }
+  }
+  if (change == Change::interactive) settle_.start();
+  updateStatus();
+}
+
+void MainWindow::requestFinal(int i) {
+  service_.submit(i, viewFor(i, timeline_.phase()), Stage::final, RenderService::Priority::visible);
+}
+
+void MainWindow::onImage(int slot, quint64, const std::shared_ptr<const ViewImage>& image,
+                         Stage stage) {
+  if (slot < 0 || slot >= panelCount()) return;
+  const auto s = static_cast<std::size_t>(slot);
+  const ViewSpec current = viewFor(slot, timeline_.phase());
+  ViewCanvas* canvas = panels_[s]->canvas();
+  if (stage == Stage::preview) {
+    // A preview stands in only until the panel's final image for the current view lands.
+    if (shown_final_[s] || image->view.phase != current.phase ||
+        image->view.camera != current.camera)
+      return;
+    canvas->setImage(image, stage, 0);
+  } else {
+    if (image->view.key() != current.key()) {
+      timeline_.readinessChanged();  // a prefetched phase landed in the cache
+      return;
+    }
+    canvas->setImage(image, stage, 0);
+    shown_final_[s] = stage == Stage::final;
+  }
+  updateWhite();
+  timeline_.readinessChanged();
+  if (allFinal()) emit allPanelsFinal();
+}
+
+// One white for every panel: the brightest pixel of the first certified panel's image (the
+// comparison's reference), else of the first panel's, so equal greys are equal intensities and
+// the panels' pixels are the comparison's PNG pixels.
+void MainWindow::updateWhite() {
+  int reference = -1;
+  for (int i = 0; i < panelCount() && reference < 0; ++i) {
+    const auto& img = panels_[static_cast<std::size_t>(i)]->canvas()->image();
+    if (img && img->certified) reference = i;
+  }
+  if (reference < 0) reference = 0;
+  const auto& ref = panels_[static_cast<std::size_t>(reference)]->canvas()->image();
+  for (int i = 0; i < panelCount(); ++i) {
+    ViewCanvas* c = panels_[static_cast<std::size_t>(i)]->canvas();
+    if (!c->image()) continue;
+    // A preview, or a panel whose reference is not there yet, shows against its own brightest.
+    const bool same_view =
+        ref && ref->view.phase == c->image()->view.phase &&
+        ref->view.camera == c->image()->view.camera && c->stage() != Stage::preview &&
+        panels_[static_cast<std::size_t>(reference)]->canvas()->stage() != Stage::preview;
+    c->setWhite(render::brightest(same_view ? ref->image : c->image()->image, "estimate"));
+  }
+}
+
+bool MainWindow::allFinal() const {
+  if (!service_.source()) return false;
+  for (int i = 0; i < panelCount(); ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    const auto& img = panels_[s]->canvas()->image();
+    if (!shown_final_[s] || !img || img->view.key() != viewFor(i, timeline_.phase()).key())
+      return false;
+  }
+  return true;
+}
+
+void MainWindow::onPhaseChanged(int) {
+  if (timeline_.playing() && timeline_.mode() == Timeline::Mode::real_time) {
+    // Real time: show what the cache has and keep the last image otherwise (a visible render
+    // would be cancelled by the next tick before it finished; the prefetch fills the cache).
+    for (int i = 0; i < panelCount(); ++i) {
+      const ViewSpec view = viewFor(i, timeline_.phase());
+      if (std::shared_ptr<const ViewImage> hit = service_.cache().find(view.key())) {
+        panels_[static_cast<std::size_t>(i)]->canvas()->setImage(hit, Stage::final, 0);
+        shown_final_[static_cast<std::size_t>(i)] = true;
+      }
+    }
+    updateWhite();
+  } else {
+    refresh(Change::settled);
+  }
+  timeline_bar_->refresh();
+}
+
+void MainWindow::onPhaseWanted(int phase) {
+  for (int i = 0; i < panelCount(); ++i) {
+    const ViewSpec view = viewFor(i, phase);
+    if (service_.cache().contains(view.key())) continue;
+    // One prefetch per panel at a time, so the clock's next wish never cancels the last.
+    if (service_.pending(i, RenderService::Priority::prefetch) > 0) continue;
+    service_.submit(i, view, Stage::final, RenderService::Priority::prefetch);
+  }
+}
+
+void MainWindow::changeCamera(int i, const std::function<void(OrbitCamera&)>& change) {
+  if (!service_.source()) return;
+  if (linked_) {
+    change(cameras_[0]);
+    cameras_.fill(cameras_[0]);
+  } else {
+    change(cameras_[static_cast<std::size_t>(i)]);
+  }
+  refresh(Change::interactive);
+}
+
+void MainWindow::orbitCamera(int i, double dx, double dy) {
+  // Half a degree per pixel: a drag across a 512-pixel panel turns the heart about 250°.
+  changeCamera(i, [&](OrbitCamera& cam) { cam.orbit(0.5 * dx, 0.5 * dy); });
+}
+
+void MainWindow::resetCamera(OrbitCamera::StandardView view) {
+  if (!service_.source()) return;
+  const QSize size = renderSize(0);
+  OrbitCamera c = OrbitCamera::standard(view, service_.source()->bounds(),
+                                        static_cast<double>(size.width()) / size.height());
+  c.set_orthographic(ortho_action_->isChecked());
+  cameras_.fill(c);
+  refresh(Change::settled);
+}
+
+void MainWindow::showHover(int i, int x, int y) {
+  const auto& img = panels_[static_cast<std::size_t>(i)]->canvas()->image();
+  if (x < 0 || !img || x >= img->image.width() || y >= img->image.height()) {
+    hover_->clear();
+    return;
+  }
+  const render::Image& im = img->image;
+  QString text = QString("panel %1 (%2, %3): %4")
+                     .arg(i + 1)
+                     .arg(x)
+                     .arg(y)
+                     .arg(im.at("estimate", x, y), 0, 'g', 6);
+  if (img->certified && im.has_layer("lower") && im.has_layer("upper"))
+    text += QString(" in [%1, %2]")
+                .arg(im.at("lower", x, y), 0, 'g', 6)
+                .arg(im.at("upper", x, y), 0, 'g', 6);
+  hover_->setText(text);
+}
+
+QString MainWindow::statusText() const {
+  const auto& source = service_.source();
+  if (!source) return "no study open";
+  const double megabytes =
+      static_cast<double>(service_.cache().bytes() + service_.sceneBytes() + source->bytes()) /
+      (1024.0 * 1024.0);
+  return QString("%1   %2 phases   %3   memory %4 MiB (images %5 MiB of %6)")
+      .arg(QString::fromStdString(source->name()))
+      .arg(source->phase_count())
+      .arg(QString::fromStdString(source->grid_text()))
+      .arg(megabytes, 0, 'f', 1)
+      .arg(static_cast<double>(service_.cache().bytes()) / (1024.0 * 1024.0), 0, 'f', 1)
+      .arg(static_cast<double>(service_.cache().capacity()) / (1024.0 * 1024.0), 0, 'f', 0);
+}
+
+void MainWindow::updateStatus() {
+  status_->setText(statusText());
+}
+
+void MainWindow::updateTitle() {
+  const auto& source = service_.source();
+  setWindowTitle(source
+                     ? QString::fromUtf8("echo4d \u2014 ") + QString::fromStdString(source->name())
+                     : QString("echo4d"));
+}
+
+void MainWindow::addRecent(const QString& path) {
+  recent_.removeAll(path);
+  recent_.prepend(path);
+  while (recent_.size() > kRecentCount) recent_.removeLast();
+  rebuildRecentMenu();
+  saveSettings();
+}
+
+void MainWindow::rebuildRecentMenu() {
+  recent_menu_->clear();
+  for (const QString& path : recent_)
+    recent_menu_->addAction(path, this, [this, path] { openPath(path); });
+  recent_menu_->setEnabled(!recent_.isEmpty());
+}
+
+void MainWindow::loadSettings(const WindowSetup& setup) {
+  if (!use_settings_) {
+    rebuildRecentMenu();
+    return;
+  }
+  QSettings s;
+  restoreGeometry(s.value("window/geometry").toByteArray());
+  restoreState(s.value("window/state").toByteArray());
+  const QString layout = s.value("view/layout", "1x2").toString();
+  if (layout.size() == 3) {
+    rows_ = layout[0].digitValue();
+    columns_ = layout[2].digitValue();
+  }
+  const QStringList methods = s.value("view/methods").toStringList();
+  for (int i = 0; i < methods.size() && i < kMaxPanels; ++i)
+    composite_specs_[static_cast<std::size_t>(i)] = methods[i].toStdString();
+  const QStringList mip_methods = s.value("view/mip_methods").toStringList();
+  for (int i = 0; i < mip_methods.size() && i < kMaxPanels; ++i)
+    mip_specs_[static_cast<std::size_t>(i)] = mip_methods[i].toStdString();
+  if (s.contains("playback/fps")) timeline_.setFps(s.value("playback/fps").toDouble());
+  if (!setup.mapping && s.contains("classification/mapping")) {
+    try {
+      recon::EchoMapping m = recon::EchoMapping::preset("myocardium");
+      m.apply(s.value("classification/mapping").toString().toStdString());
+      mapping_dock_->setMapping(m, s.value("classification/mip", false).toBool());
+    } catch (const InputError&) {
+      // A settings file from another version: keep the defaults.
+    }
+  }
+  service_.setCacheCapacity(
+      static_cast<std::size_t>(s.value("cache/bytes", 1024.0 * 1024 * 1024).toDouble()));
+  recent_ = s.value("file/recent").toStringList();
+  rebuildRecentMenu();
+}
+
+void MainWindow::saveSettings() const {
+  if (!use_settings_) return;
+  QSettings s;
+  s.setValue("window/geometry", saveGeometry());
+  s.setValue("window/state", saveState());
+  s.setValue("view/layout", QString("%1x%2").arg(rows_).arg(columns_));
+  QStringList methods, mip_methods;
+  for (const std::string& m : composite_specs_) methods << QString::fromStdString(m);
+  for (const std::string& m : mip_specs_) mip_methods << QString::fromStdString(m);
+  s.setValue("view/methods", methods);
+  s.setValue("view/mip_methods", mip_methods);
+  s.setValue("playback/fps", timeline_.fps());
+  s.setValue("classification/mapping",
+             QString::fromStdString(mapping_spec(mapping_dock_->mapping())));
+  s.setValue("classification/mip", mapping_dock_->mip());
+  s.setValue("cache/bytes", static_cast<double>(service_.cache().capacity()));
+  s.setValue("file/recent", recent_);
+}
+
+void MainWindow::closeEvent(QCloseEvent* event) {
+  saveSettings();
+  service_.cancelAll();
+  event->accept();
+}
+
+void MainWindow::dragEnterEvent(QDragEnterEvent* event) {
+  if (event->mimeData()->hasUrls()) event->acceptProposedAction();
+}
+
+void MainWindow::dropEvent(QDropEvent* event) {
+  const QList<QUrl> urls = event->mimeData()->urls();
+  if (!urls.isEmpty() && urls.first().isLocalFile()) openPath(urls.first().toLocalFile());
+}
+
+}  // namespace echo4d::workstation

@@ -1,0 +1,115 @@
+// One view of the window: a header to choose the method (from the registry) and its knobs, and
+// a canvas that paints the panel's CPU-rendered image (QImage; no OpenGL) with its label in a
+// corner: the method spec, the last render time, "certified ±x grey" or "uncertified", and the
+// stage (preview, refining, final). The canvas turns mouse input into camera requests; it never
+// renders: the window sends the requests to the RenderService and hands images back.
+#pragma once
+
+#include <QComboBox>
+#include <QImage>
+#include <QLineEdit>
+#include <QPoint>
+#include <QWidget>
+#include <functional>
+#include <memory>
+#include <optional>
+
+#include "app/workstation/core/view_render.h"
+
+namespace echo4d::workstation {
+
+class ViewCanvas : public QWidget {
+  Q_OBJECT
+
+ public:
+  explicit ViewCanvas(QWidget* parent = nullptr);
+
+  // The image shown and how it came about; `white` is the intensity shown as white (the
+  // reference panel's brightest pixel, so equal greys mean equal intensities across panels).
+  void setImage(std::shared_ptr<const ViewImage> image, Stage stage, double white);
+  void setWhite(double white);
+  void setProgress(double fraction);  // of the render under way; < 0: none
+  void setError(const QString& message);
+  void clearImage();
+  void setHelpVisible(bool visible);
+
+  const std::shared_ptr<const ViewImage>& image() const { return image_; }
+  Stage stage() const { return stage_; }
+  double white() const { return white_; }
+  const QImage& displayed() const { return displayed_; }
+  const QString& error() const { return error_; }
+  // The label text of the corner (three lines), for tests and screenshots.
+  QString label() const;
+  // The image pixel under a widget position, if any.
+  std::optional<QPoint> imagePixel(const QPoint& widget_position) const;
+
+ signals:
+  // Mouse gestures, in pixels of the widget: left drag orbits, right or middle drag pans, the
+  // wheel zooms (steps of 1/8 notch).
+  void orbitDragged(double dx, double dy);
+  void panDragged(double dx, double dy);
+  void wheelZoomed(double notches);
+  void gestureFinished();
+  void hovered(int x, int y);  // image pixel under the cursor (-1, -1: none)
+  void resized(QSize size);
+
+ protected:
+  void paintEvent(QPaintEvent* event) override;
+  void mousePressEvent(QMouseEvent* event) override;
+  void mouseMoveEvent(QMouseEvent* event) override;
+  void mouseReleaseEvent(QMouseEvent* event) override;
+  void wheelEvent(QWheelEvent* event) override;
+  void resizeEvent(QResizeEvent* event) override;
+  void leaveEvent(QEvent* event) override;
+
+ private:
+  QRect imageRect() const;
+  void rebuild();
+  std::shared_ptr<const ViewImage> image_;
+  Stage stage_ = Stage::preview;
+  double white_ = 0;
+  double progress_ = -1;
+  QString error_;
+  QImage displayed_;
+  QPoint last_;
+  Qt::MouseButton dragging_ = Qt::NoButton;
+  bool help_ = false;
+};
+
+class ViewPanel : public QWidget {
+  Q_OBJECT
+
+ public:
+  ViewPanel(int index, QWidget* parent = nullptr);
+  int index() const { return index_; }
+  ViewCanvas* canvas() const { return canvas_; }
+
+  // The methods offered (registry names) and the chosen spec ("cylpc:step=0.25").
+  void setMethods(const std::vector<std::string>& names);
+  void setSpec(const std::string& spec);
+  const std::string& spec() const { return spec_; }
+  // Checks a spec the user typed: the empty string if it is good, else the message (shown in
+  // the knob field's tooltip, which turns red; the panel keeps its last good spec).
+  void setValidator(std::function<std::string(const std::string&)> validator) {
+    validator_ = std::move(validator);
+  }
+  QString specError() const { return knobs_->toolTip(); }
+  QComboBox* familyBox() const { return family_; }
+  QLineEdit* knobEdit() const { return knobs_; }
+
+ signals:
+  // A valid new spec was chosen (family in the list, knobs accepted by the registry's schema).
+  void specChanged(int index, const std::string& spec);
+
+ private:
+  void commit();
+  int index_;
+  QComboBox* family_;
+  QLineEdit* knobs_;
+  ViewCanvas* canvas_;
+  std::string spec_;
+  std::vector<std::string> names_;
+  std::function<std::string(const std::string&)> validator_;
+};
+
+}  // namespace echo4d::workstation

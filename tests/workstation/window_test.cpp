@@ -1,0 +1,121 @@
+// The window's controllers under the offscreen platform: panel configuration from the method
+// registry (the list is the registry's, a bad knob is refused with the schema's message), camera
+// linking across panels, and the layout.
+#include <QLineEdit>
+#include <QSignalSpy>
+#include <QTest>
+
+#include "app/pipeline/compare.h"
+#include "app/workstation/core/study_source.h"
+#include "app/workstation/ui/main_window.h"
+
+using namespace echo4d::workstation;
+
+namespace {
+
+std::shared_ptr<const StudySource> sample() {
+  static std::shared_ptr<const StudySource> s =
+      StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
+  return s;
+}
+
+WindowSetup quiet_setup() {
+  WindowSetup setup;
+  setup.use_settings = false;
+  setup.render_size = QSize(32, 32);  // small: these tests are about control, not pictures
+  setup.methods = {"cylpc", "cylpc:step=2", "splat", "cylpc"};
+  setup.layout = "2x2";
+  return setup;
+}
+
+}  // namespace
+
+class WindowTest : public QObject {
+  Q_OBJECT
+
+ private slots:
+  void panelsOfferTheRegistrysMethodsForTheStudyAndMode() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    QComboBox* box = w.panel(0)->familyBox();
+    std::vector<std::string> offered;
+    for (int i = 0; i < box->count(); ++i) offered.push_back(box->itemText(i).toStdString());
+    // The composite methods of the cylindrical grid, as `echo4d compare` knows them.
+    std::vector<std::string> compare_names;
+    for (const std::string& n : echo4d::app::comparison_method_names())
+      if (n != "cylmip" && n != "cylmip-steps") compare_names.push_back(n);
+    QCOMPARE(offered, compare_names);
+    QCOMPARE(w.panel(1)->spec(), std::string("cylpc:step=2"));
+  }
+
+  void aBadKnobIsRefusedWithTheSchemasMessage() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    ViewPanel* p = w.panel(0);
+    QSignalSpy changed(p, &ViewPanel::specChanged);
+    p->knobEdit()->setText("step=-2");
+    emit p->knobEdit()->editingFinished();
+    QCOMPARE(changed.count(), 0);
+    QCOMPARE(p->spec(), std::string("cylpc"));
+    QVERIFY2(p->specError().contains("step"), qPrintable(p->specError()));
+    p->knobEdit()->setText("step=0.25");
+    emit p->knobEdit()->editingFinished();
+    QCOMPARE(changed.count(), 1);
+    QCOMPARE(p->spec(), std::string("cylpc:step=0.25"));
+    QVERIFY(p->specError().isEmpty());
+    QCOMPARE(w.viewFor(0, 0).method, std::string("cylpc:step=0.25"));
+  }
+
+  void linkedCamerasFollowAndUnlinkedOnesDoNot() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    QVERIFY(w.cameraLinked());  // linked by default
+    const std::string start = w.camera(0).text();
+    w.orbitCamera(1, 40, 0);
+    QVERIFY(w.camera(0).text() != start);
+    for (int i = 1; i < 4; ++i) QCOMPARE(w.camera(i).text(), w.camera(0).text());
+    w.setCameraLinked(false);
+    const std::string linked = w.camera(0).text();
+    w.orbitCamera(2, 0, 30);
+    QCOMPARE(w.camera(0).text(), linked);
+    QVERIFY(w.camera(2).text() != linked);
+    // Linking again makes every panel take the first panel's camera.
+    w.setCameraLinked(true);
+    for (int i = 1; i < 4; ++i) QCOMPARE(w.camera(i).text(), w.camera(0).text());
+  }
+
+  void aPanelsViewCarriesItsCameraPhaseAndSize() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    const ViewSpec v = w.viewFor(2, 5);
+    QCOMPARE(v.phase, 5);
+    QCOMPARE(v.method, std::string("splat"));
+    QCOMPARE(v.width, 32);
+    QCOMPARE(v.camera, w.camera(2).text());
+    QVERIFY(!v.mip);
+  }
+
+  void layoutsShowOneTwoOrFourPanels() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    w.show();
+    for (auto [r, c, n] : {std::tuple{1, 1, 1}, std::tuple{1, 2, 2}, std::tuple{2, 2, 4}}) {
+      w.setLayoutGrid(r, c);
+      QCOMPARE(w.panelCount(), n);
+      for (int i = 0; i < MainWindow::kMaxPanels; ++i) QCOMPARE(w.panel(i)->isVisible(), i < n);
+    }
+  }
+
+  void everyPanelBecomesFinal() {
+    MainWindow w(quiet_setup());
+    QSignalSpy final_spy(&w, &MainWindow::allPanelsFinal);
+    w.setSource(sample());
+    QVERIFY(final_spy.wait(60000));
+    QVERIFY(w.allFinal());
+    for (int i = 0; i < 4; ++i)
+      QCOMPARE(w.panel(i)->canvas()->image()->view.key(), w.viewFor(i, 0).key());
+  }
+};
+
+QTEST_MAIN(WindowTest)
+#include "window_test.moc"
