@@ -10,6 +10,7 @@
 #include "app/workstation/core/options.h"
 #include "app/workstation/core/study_source.h"
 #include "app/workstation/ui/automation.h"
+#include "app/workstation/ui/benchmark.h"
 #include "app/workstation/ui/main_window.h"
 #include "render/util/error.h"
 
@@ -53,7 +54,7 @@ int main(int argc, char** argv) {
                    : options->methods.size() == 2 ? "1x2"
                                                   : "2x2";
   MainWindow window(setup);
-  if (options->size && (options->screenshot || options->export_layout)) {
+  if (options->size && (options->screenshot || options->export_layout || options->benchmark)) {
     // Room for the panels at their render size, so the screenshot shows them 1:1.
     const int panels_wide = window.panelCount() == 1 ? 1 : 2;
     const int panels_high = window.panelCount() == 4 ? 2 : 1;
@@ -66,6 +67,24 @@ int main(int argc, char** argv) {
   window.show();
 
   int status = 0;
+  if (options->benchmark) {
+    auto* benchmark = new WindowBenchmark(window, *options->benchmark);
+    QObject::connect(
+        benchmark, &WindowBenchmark::finished, &app, [&](int code) { app.exit(code); },
+        Qt::QueuedConnection);
+    QObject::connect(&window.service(), &RenderService::renderFailed, &app,
+                     [&](int slot, quint64, const QString& message) {
+                       std::fprintf(stderr, "echo4d-workstation: error: panel %d: %s\n", slot + 1,
+                                    message.toStdString().c_str());
+                       app.exit(2);
+                     });
+    QTimer::singleShot(0, benchmark, [benchmark] { benchmark->start(); });
+    QTimer::singleShot(static_cast<int>(options->timeout_s * 1000), &app, [&] {
+      std::fprintf(stderr, "echo4d-workstation: benchmark timed out after %g s\n",
+                   options->timeout_s);
+      app.exit(1);
+    });
+  }
   if (options->screenshot || options->export_layout) {
     QObject::connect(
         &window, &MainWindow::allPanelsFinal, &app,

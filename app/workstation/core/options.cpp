@@ -44,6 +44,12 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
             "wait until every panel is final, write the panels' images side by side (labelled) "
             "and exit",
             "FILE.png");
+  cl.option("benchmark",
+            "measure in the real window and print JSON, then exit: playback (2 panels at "
+            "512x512 from the cache at 30 fps for 10 cycles), orbit (previews during a scripted "
+            "360 degree orbit, 2 panels at 256x256) or cycle (every phase at final quality, "
+            "cylcp and cylpc at 256x256); --size and --methods override those defaults",
+            "playback|orbit|cycle");
   cl.option("no-settings", "neither read nor write the saved settings (scripted runs, tests)");
   cl.option("timeout", "automation modes: exit 1 if not done after this many seconds", "S", "600");
   if (!cl.parse(args)) return std::nullopt;
@@ -86,10 +92,18 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
     if (out && out->extension() != ".png")
       throw cli::UsageError(out->string() +
                             ": must end in .png\n(see 'echo4d-workstation --help')");
-  if (o.screenshot && o.export_layout)
+  if (cl.has("benchmark")) {
+    o.benchmark = cl.choice("benchmark", {"playback", "orbit", "cycle"});
+    if (!o.size) o.size = *o.benchmark == "playback" ? std::array{512, 512} : std::array{256, 256};
+    if (o.methods.empty())
+      o.methods = *o.benchmark == "cycle" ? std::vector<std::string>{"cylcp", "cylpc"}
+                                          : std::vector<std::string>{"cylcp", "splat"};
+  }
+  if ((o.screenshot ? 1 : 0) + (o.export_layout ? 1 : 0) + (o.benchmark ? 1 : 0) > 1)
     throw cli::UsageError(
-        "--screenshot and --export-layout exclude each other\n(see 'echo4d-workstation --help')");
-  o.use_settings = !cl.has("no-settings") && !o.screenshot && !o.export_layout;
+        "--screenshot, --export-layout and --benchmark exclude each other\n(see "
+        "'echo4d-workstation --help')");
+  o.use_settings = !cl.has("no-settings") && !o.screenshot && !o.export_layout && !o.benchmark;
   o.timeout_s = cl.number("timeout");
   if (!(o.timeout_s > 0))
     throw cli::UsageError("--timeout must be > 0\n(see 'echo4d-workstation --help')");

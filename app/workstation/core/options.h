@@ -1,6 +1,6 @@
 // echo4d-workstation's command line: what to open and how to set the window up, plus the
 // automation modes (a screenshot once every panel is final, the panels' images as one labelled
-// PNG). Parsed with the command line's CommandLine, so a bad flag gets the same
+// PNG, the benchmarks). Parsed with the command line's CommandLine, so a bad flag gets the same
 // kind of message and exit status 2 as any `echo4d` subcommand, before any window opens.
 #pragma once
 
@@ -26,6 +26,8 @@ struct WorkstationOptions {
   bool mip = false;
   std::optional<std::filesystem::path> screenshot;
   std::optional<std::filesystem::path> export_layout;
+  // playback, orbit, cycle (ui/benchmark.h); sets --size and --methods defaults of its own.
+  std::optional<std::string> benchmark;
   bool use_settings = true;
   double timeout_s = 600;  // automation modes: give up (exit 1) after this long
 };

@@ -1,7 +1,12 @@
 #include "app/workstation/core/render_service.h"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <QMetaObject>
 #include <algorithm>
+#include <cerrno>
 
 #include "render/util/error.h"
 
@@ -58,25 +63,29 @@ std::uint64_t RenderService::submit(int slot, const ViewSpec& view, Stage stage,
         if (j.slot == slot && j.priority == priority && j.stage == stage &&
             j.view.key() == view.key() && !j.cancel->cancelled())
           return j.ticket;
-    for (Job& j : queue_)
-      if (j.slot == slot && j.priority == priority) j.cancel->cancel();
-    for (Job& j : running_)
-      if (j.slot == slot && j.priority == priority) j.cancel->cancel();
+    // The slot's running job of this priority is cancelled, except a preview: it is done in
+    // milliseconds and a slightly stale preview beats none while the view keeps moving.
+    if (priority != Priority::preview)
+      for (Job& j : running_)
+        if (j.slot == slot && j.priority == priority) j.cancel->cancel();
     job.ticket = next_ticket_++;
-    // Cancelled jobs still queued are dropped now; the running one ends at its next row.
-    std::deque<Job> kept;
-    for (Job& j : queue_)
-      if (!j.cancel->cancelled())
-        kept.push_back(std::move(j));
-      else
-        QMetaObject::invokeMethod(
-            this, [this, slot = j.slot, ticket = j.ticket] { emit jobCancelled(slot, ticket); },
-            Qt::QueuedConnection);
-    queue_ = std::move(kept);
-    // Stable by priority: previews first, FIFO within a priority.
-    auto at = std::find_if(queue_.begin(), queue_.end(),
-                           [&](const Job& j) { return j.priority > priority; });
-    queue_.insert(at, job);
+    // A queued job of the slot and priority is replaced in its place, so panels take turns:
+    // with views changing faster than the worker renders, no panel starves behind another.
+    auto queued = std::find_if(queue_.begin(), queue_.end(), [&](const Job& j) {
+      return j.slot == slot && j.priority == priority;
+    });
+    if (queued != queue_.end()) {
+      queued->cancel->cancel();
+      QMetaObject::invokeMethod(
+          this, [this, s = queued->slot, t = queued->ticket] { emit jobCancelled(s, t); },
+          Qt::QueuedConnection);
+      *queued = job;
+    } else {
+      // Stable by priority: previews first, FIFO within a priority.
+      auto at = std::find_if(queue_.begin(), queue_.end(),
+                             [&](const Job& j) { return j.priority > priority; });
+      queue_.insert(at, job);
+    }
   }
   wake_.notify_one();
   return job.ticket;
@@ -130,6 +139,12 @@ int RenderService::pending(int slot, Priority priority) const {
 }
 
 void RenderService::run() {
+  // The renders yield to the GUI thread: this thread, and the OpenMP team it starts (threads
+  // inherit their creator's nice value on Linux), run at a lower priority, so on a loaded
+  // machine a repaint or an input event never waits behind a render for its time slice.
+  errno = 0;
+  if (setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), 10) != 0 && errno != 0)
+    errno = 0;  // not allowed to lower it: still correct, only less smooth
   for (;;) {
     Job job;
     std::shared_ptr<const StudySource> source;

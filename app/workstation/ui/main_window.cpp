@@ -52,7 +52,8 @@ std::string preview_spec(const StudySource& source, bool mip) {
                   2.0 * source.rectilinear().spacing().minCoeff());
     return text;
   }
-  return mip ? "cylmip-steps:step=1" : "cylpc:step=1";
+  // Early termination at 1% transparency: the far wall hidden behind the near one is skipped.
+  return mip ? "cylmip-steps:step=1" : "cylpc:step=1:cutoff=0.01";
 }
 
 }  // namespace
@@ -418,17 +419,21 @@ void MainWindow::refresh(Change change) {
     const std::shared_ptr<const ViewImage>& shown = panels_[slot]->canvas()->image();
     if (shown_final_[slot] && shown && shown->view.key() == view.key()) continue;
     shown_final_[slot] = false;
-    if (change == Change::interactive) {
-      // While the view moves: a quick preview at reduced size now, the final once it settles.
+    // A quick preview at reduced size first, unless the final is in the cache: while the view
+    // moves it is all the panel gets (the final follows once the view settles); otherwise the
+    // final is queued right behind it.
+    const bool cached = service_.cache().contains(view.key());
+    if (!cached) {
       ViewSpec preview = view;
       preview.method = preview_spec(*service_.source(), view.mip);
       preview.width = std::max(8, view.width / kPreviewDivisor);
       preview.height = std::max(8, view.height / kPreviewDivisor);
-      service_.cancel(i, RenderService::Priority::visible);
       service_.submit(i, preview, Stage::preview, RenderService::Priority::preview);
-    } else {
-      requestFinal(i);
     }
+    if (change == Change::interactive)
+      service_.cancel(i, RenderService::Priority::visible);
+    else
+      requestFinal(i);
   }
   if (change == Change::interactive) settle_.start();
   updateStatus();
@@ -438,17 +443,22 @@ void MainWindow::requestFinal(int i) {
   service_.submit(i, viewFor(i, timeline_.phase()), Stage::final, RenderService::Priority::visible);
 }
 
-void MainWindow::onImage(int slot, quint64, const std::shared_ptr<const ViewImage>& image,
+void MainWindow::onImage(int slot, quint64 ticket, const std::shared_ptr<const ViewImage>& image,
                          Stage stage) {
   if (slot < 0 || slot >= panelCount()) return;
   const auto s = static_cast<std::size_t>(slot);
   const ViewSpec current = viewFor(slot, timeline_.phase());
   ViewCanvas* canvas = panels_[s]->canvas();
   if (stage == Stage::preview) {
-    // A preview stands in only until the panel's final image for the current view lands.
-    if (shown_final_[s] || image->view.phase != current.phase ||
-        image->view.camera != current.camera)
+    // A preview stands in only until the panel's final image for the current view lands. One
+    // of a camera the view has just left is still shown (it is newer than the last shown, and a
+    // moving view is better served by a slightly stale frame than by none).
+    if (shown_final_[s] || ticket <= last_preview_[s] || image->view.phase != current.phase ||
+        image->view.mip != current.mip ||
+        image->view.width != std::max(8, current.width / kPreviewDivisor) ||
+        image->view.height != std::max(8, current.height / kPreviewDivisor))
       return;
+    last_preview_[s] = ticket;
     canvas->setImage(image, stage, 0);
   } else {
     if (image->view.key() != current.key()) {

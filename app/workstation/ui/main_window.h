@@ -114,6 +114,7 @@ class MainWindow : public QMainWindow {
   std::array<OrbitCamera, kMaxPanels> cameras_{};
   std::array<std::string, kMaxPanels> composite_specs_, mip_specs_;
   std::array<bool, kMaxPanels> shown_final_{};
+  std::array<quint64, kMaxPanels> last_preview_{};  // ticket of the last preview shown
   QGridLayout* grid_ = nullptr;
   TimelineBar* timeline_bar_ = nullptr;
   MappingDock* mapping_dock_ = nullptr;

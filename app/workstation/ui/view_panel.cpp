@@ -64,6 +64,13 @@ void ViewCanvas::rebuild() {
     update();
     return;
   }
+  // Playback shows the same few images over and over: each is converted once per white.
+  for (const Converted& c : converted_)
+    if (c.white == white_ && c.image.lock() == image_) {
+      displayed_ = c.grey;
+      update();
+      return;
+    }
   const render::Image& img = image_->image;
   // The same grey levels the comparison's PNG files hold (render::grey_levels).
   const std::vector<unsigned char> grey = render::grey_levels(img, "estimate", white_);
@@ -72,6 +79,11 @@ void ViewCanvas::rebuild() {
     std::copy_n(grey.data() + static_cast<std::size_t>(y) * static_cast<std::size_t>(img.width()),
                 img.width(), q.scanLine(y));
   displayed_ = std::move(q);
+  if (stage_ == Stage::final) {
+    std::erase_if(converted_, [](const Converted& c) { return c.image.expired(); });
+    if (converted_.size() >= kConvertedKept) converted_.pop_front();
+    converted_.push_back({image_, white_, displayed_});
+  }
   update();
 }
 
@@ -154,6 +166,8 @@ void ViewCanvas::paintEvent(QPaintEvent*) {
     p.setPen(Qt::white);
     p.drawText(help.adjusted(12, 12, -12, -12), Qt::TextWordWrap, keys);
   }
+  p.end();
+  emit painted(image_.get(), stage_);
 }
 
 void ViewCanvas::mousePressEvent(QMouseEvent* event) {

@@ -10,6 +10,7 @@
 #include <QLineEdit>
 #include <QPoint>
 #include <QWidget>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -52,6 +53,8 @@ class ViewCanvas : public QWidget {
   void gestureFinished();
   void hovered(int x, int y);  // image pixel under the cursor (-1, -1: none)
   void resized(QSize size);
+  // After every paint, with the image painted (nullptr: none): the benchmarks time frames here.
+  void painted(const echo4d::workstation::ViewImage* image, echo4d::workstation::Stage stage);
 
  protected:
   void paintEvent(QPaintEvent* event) override;
@@ -74,6 +77,15 @@ class ViewCanvas : public QWidget {
   QPoint last_;
   Qt::MouseButton dragging_ = Qt::NoButton;
   bool help_ = false;
+  // The last final images converted to grey, with the white they were converted at (weak: the
+  // list never keeps an image the cache has let go).
+  struct Converted {
+    std::weak_ptr<const ViewImage> image;
+    double white;
+    QImage grey;
+  };
+  static constexpr std::size_t kConvertedKept = 64;
+  std::deque<Converted> converted_;
 };
 
 class ViewPanel : public QWidget {
