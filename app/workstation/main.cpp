@@ -12,6 +12,7 @@
 #include "app/workstation/ui/automation.h"
 #include "app/workstation/ui/benchmark.h"
 #include "app/workstation/ui/main_window.h"
+#include "render/camera.h"
 #include "render/util/error.h"
 
 int main(int argc, char** argv) {
@@ -25,6 +26,9 @@ int main(int argc, char** argv) {
     if (!options) return 0;  // --help
     source = StudySource::open(options->path);
     check_methods(*options, source->kind() == StudySource::Kind::vti);
+    // A bad camera is refused now, with the command line's message, not later in a panel.
+    if (!options->camera.empty())
+      (void)echo4d::render::Camera::parse(options->camera, source->bounds(), 1.0);
     if (options->phase && *options->phase >= source->phase_count())
       throw echo4d::cli::UsageError("--phase " + std::to_string(*options->phase) +
                                     ": the study has " + std::to_string(source->phase_count()) +

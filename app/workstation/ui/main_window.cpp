@@ -469,6 +469,7 @@ void MainWindow::onImage(int slot, quint64 ticket, const std::shared_ptr<const V
     shown_final_[s] = stage == Stage::final;
   }
   updateWhite();
+  updateStatus();
   timeline_.readinessChanged();
   if (allFinal()) emit allPanelsFinal();
 }

@@ -1,0 +1,102 @@
+// echo4d-workstation's command line, run as a user runs it: a bad flag, a bad path or a method
+// the study does not offer exits 2 with the command line's message before any window opens (no
+// display is even needed); --screenshot and --export-layout write their PNG (and nothing else)
+// and exit 0.
+#include <QImage>
+#include <QProcess>
+#include <QTemporaryDir>
+#include <QTest>
+
+namespace {
+
+struct Run {
+  int status = -1;
+  QString err, out;
+};
+
+Run run(const QStringList& args, bool with_display) {
+  QProcess p;
+  QProcessEnvironment env = QProcessEnvironment::systemEnvironment();
+  if (with_display) {
+    env.insert("QT_QPA_PLATFORM", "offscreen");
+  } else {
+    // No display at all: a refusal must come before Qt would need one.
+    env.remove("DISPLAY");
+    env.remove("WAYLAND_DISPLAY");
+    env.remove("QT_QPA_PLATFORM");
+  }
+  p.setProcessEnvironment(env);
+  p.start(ECHO4D_WORKSTATION_BINARY, args);
+  if (!p.waitForFinished(300000)) {
+    p.kill();
+    return {};
+  }
+  return {p.exitStatus() == QProcess::NormalExit ? p.exitCode() : -1,
+          QString::fromLocal8Bit(p.readAllStandardError()),
+          QString::fromLocal8Bit(p.readAllStandardOutput())};
+}
+
+}  // namespace
+
+class CommandLineTest : public QObject {
+  Q_OBJECT
+
+ private slots:
+  void badFlagsAndPathsExitTwoBeforeAnyWindow() {
+    const QString sample = QString(ECHO4D_SOURCE_DIR) + "/sample_data/study";
+    struct Case {
+      QStringList args;
+      QString message;
+    };
+    const std::vector<Case> cases = {
+        {{"--no-such-flag"}, "no-such-flag"},
+        {{"/no/such/study"}, "/no/such/study: no such file or folder"},
+        {{QString(ECHO4D_SOURCE_DIR) + "/README.md"}, "not a study folder"},
+        {{QString(ECHO4D_SOURCE_DIR) + "/docs"}, "not a study"},
+        {{sample, "--methods", "cp"}, "method 'cp'"},
+        {{sample, "--methods", "cylpc:step=-1"}, "step"},
+        {{sample, "--layout", "3x3"}, "--layout"},
+        {{sample, "--size", "0x10"}, "--size"},
+        {{sample, "--phase", "8"}, "the study has 8 phases"},
+        {{sample, "--camera", "eye=1,2"}, "--camera"},
+        {{sample, "--mapping", "level=2"}, "--preset/--mapping"},
+        {{sample, "--screenshot", "x.jpg"}, "must end in .png"},
+        {{sample, "--screenshot", "a.png", "--export-layout", "b.png"}, "exclude each other"},
+        {{"a", "b"}, "unexpected argument 'b'"},
+    };
+    for (const Case& c : cases) {
+      const Run r = run(c.args, false);
+      QVERIFY2(r.status == 2,
+               qPrintable(c.args.join(' ') + " -> " + QString::number(r.status) + ": " + r.err));
+      QVERIFY2(r.err.contains(c.message), qPrintable(c.args.join(' ') + ": " + r.err));
+      QVERIFY2(r.err.startsWith("echo4d-workstation: error: "), qPrintable(r.err));
+    }
+  }
+
+  void helpPrintsTheFlagsAndExitsZero() {
+    const Run r = run({"--help"}, false);
+    QCOMPARE(r.status, 0);
+    for (const char* flag : {"--methods", "--screenshot", "--export-layout", "--benchmark",
+                             "--camera", "--layout", "PATH"})
+      QVERIFY2(r.out.contains(flag), flag);
+  }
+
+  void screenshotAndExportLayoutWriteTheirPngAndExitZero() {
+    QTemporaryDir dir;
+    const QString shot = dir.filePath("window.png"), layout = dir.filePath("layout.png");
+    Run r = run({"--methods", "cylpc,splat", "--size", "64x48", "--screenshot", shot}, true);
+    QVERIFY2(r.status == 0, qPrintable(r.err));
+    const QImage window(shot);
+    QVERIFY(!window.isNull());
+    QVERIFY(window.width() > 2 * 64 && window.height() > 48);
+    r = run({"--methods", "cylpc", "--size", "64x48", "--export-layout", layout}, true);
+    QVERIFY2(r.status == 0, qPrintable(r.err));
+    const QImage panels(layout);
+    QVERIFY(!panels.isNull());
+    // Nothing else was left in the folder (no temporary names).
+    QCOMPARE(QDir(dir.path()).entryList(QDir::Files | QDir::Hidden).size(), 2);
+  }
+};
+
+QTEST_GUILESS_MAIN(CommandLineTest)
+#include "command_line_test.moc"
