@@ -65,7 +65,8 @@ foreach(source ${ECHO4D_WORKSTATION_TESTS})
   get_filename_component(name ${source} NAME_WE)
   add_executable(workstation_${name} ${source})
   set_target_properties(workstation_${name} PROPERTIES AUTOMOC ON)
-  target_link_libraries(workstation_${name} PRIVATE echo4d_workstation Qt6::Test echo4d_options)
+  target_link_libraries(workstation_${name} PRIVATE echo4d_workstation echo4d_test_support Qt6::Test
+    echo4d_options)
   target_compile_definitions(workstation_${name} PRIVATE ECHO4D_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     ECHO4D_WORKSTATION_BINARY="$<TARGET_FILE:echo4d-workstation>")
   add_dependencies(workstation_${name} echo4d-workstation)

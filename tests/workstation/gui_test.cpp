@@ -89,6 +89,11 @@ class GuiTest : public QObject {
     QVERIFY(w.panel(0)->canvas()->label().contains("certified"));
     QVERIFY(w.panel(1)->canvas()->label().contains("uncertified"));
     QVERIFY(w.panel(0)->canvas()->label().contains("final"));
+    // The value under the cursor: the estimate, and the certified interval around it.
+    QWidget* canvas = w.panel(0)->canvas();
+    QTest::mouseMove(canvas, canvas->rect().center());
+    QVERIFY(QTest::qWaitFor([&] { return w.hoverLabel()->text().contains(" in ["); }, 5000));
+    QVERIFY(w.hoverLabel()->text().startsWith("panel 1 ("));
   }
 
   void spacePlaysTwoPhasesAndLeftStepsBack() {

@@ -5,9 +5,12 @@
 #include "app/workstation/core/render_service.h"
 
 #include <QSignalSpy>
+#include <QTemporaryDir>
 #include <QTest>
 
 #include "app/workstation/core/study_source.h"
+#include "recon/grid/rect_volume.h"
+#include "tests/support/synthetic_volumes.h"
 
 using namespace echo4d::workstation;
 
@@ -143,6 +146,33 @@ class RenderServiceTest : public QObject {
     const auto after = ready.takeFirst().at(2).value<std::shared_ptr<const ViewImage>>();
     QVERIFY(!same_layers(before->image, after->image));
     QCOMPARE(after->view.mapping.level, 0.5);
+  }
+
+  void aProgressiveMethodShowsEachPassThenTheFinal() {
+    QTemporaryDir dir;
+    const std::filesystem::path vti = dir.filePath("ct.vti").toStdString();
+    echo4d::grid::write_vti(vti, echo4d::recon::ct_phantom({40, 32, 24}));
+    RenderService service;
+    service.setSource(StudySource::open(vti));
+    QSignalSpy ready(&service, &RenderService::imageReady);
+    ViewSpec v = view("aeb", 48);
+    service.submit(0, v, Stage::final, RenderService::Priority::visible);
+    QVERIFY(QTest::qWaitFor(
+        [&] { return !ready.isEmpty() && ready.last().at(3).value<Stage>() == Stage::final; },
+        120000));
+    // Passes first (each a complete certified image at a tighter tolerance), the final last.
+    QVERIFY(ready.count() >= 2);
+    double last_tolerance = 1e300;
+    for (int n = 0; n + 1 < ready.count(); ++n) {
+      QCOMPARE(ready.at(n).at(3).value<Stage>(), Stage::refining);
+      const auto pass = ready.at(n).at(2).value<std::shared_ptr<const ViewImage>>();
+      QCOMPARE(pass->pass, n);
+      QVERIFY(pass->tolerance < last_tolerance);
+      last_tolerance = pass->tolerance;
+    }
+    const auto final_image = ready.last().at(2).value<std::shared_ptr<const ViewImage>>();
+    QCOMPARE(final_image->stats.unmet_pixels, 0L);
+    QVERIFY(final_image->stats.widest_error <= final_image->tolerance);
   }
 
   void replacingTheStudyCancelsAndEmptiesTheCache() {

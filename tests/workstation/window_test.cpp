@@ -2,7 +2,9 @@
 // registry (the list is the registry's, a bad knob is refused with the schema's message), camera
 // linking across panels, and the layout.
 #include <QLineEdit>
+#include <QSettings>
 #include <QSignalSpy>
+#include <QStandardPaths>
 #include <QTest>
 
 #include "app/pipeline/compare.h"
@@ -104,6 +106,34 @@ class WindowTest : public QObject {
       QCOMPARE(w.panelCount(), n);
       for (int i = 0; i < MainWindow::kMaxPanels; ++i) QCOMPARE(w.panel(i)->isVisible(), i < n);
     }
+  }
+
+  void settingsPersistBetweenRuns() {
+    QStandardPaths::setTestModeEnabled(true);  // a settings file of the test's own
+    QCoreApplication::setOrganizationName("echo4d-tests");
+    QCoreApplication::setApplicationName("window_test");
+    QSettings().clear();
+    WindowSetup setup = quiet_setup();
+    setup.use_settings = true;
+    setup.layout.reset();
+    setup.methods.clear();
+    {
+      MainWindow w(setup);
+      w.setSource(sample());
+      w.setLayoutGrid(2, 2);
+      QCOMPARE(w.panel(2)->spec(), std::string("cylpc"));  // the third panel's default
+      w.panel(2)->knobEdit()->setText("step=3");
+      emit w.panel(2)->knobEdit()->editingFinished();
+      w.timeline().setFps(7);
+      w.close();  // saves
+    }
+    MainWindow again(setup);
+    again.setSource(sample());
+    QCOMPARE(again.panelCount(), 4);
+    QCOMPARE(again.panel(2)->spec(), std::string("cylpc:step=3"));
+    QCOMPARE(again.viewFor(2, 0).method, std::string("cylpc:step=3"));
+    QCOMPARE(again.timeline().fps(), 7.0);  // the saved rate wins over the study's
+    QSettings().clear();
   }
 
   void everyPanelBecomesFinal() {

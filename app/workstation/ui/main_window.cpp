@@ -307,7 +307,8 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
   }
   shown_final_.fill(false);
   timeline_.setPhaseCount(source->phase_count());
-  if (source->frame_rate()) timeline_.setFps(*source->frame_rate());
+  // The acquisition's rate, unless the user's saved rate says otherwise.
+  if (source->frame_rate() && !saved_fps_) timeline_.setFps(*source->frame_rate());
   if (initial_phase_) {
     timeline_.setPhase(*initial_phase_);
     initial_phase_.reset();
@@ -641,7 +642,10 @@ void MainWindow::loadSettings(const WindowSetup& setup) {
   const QStringList mip_methods = s.value("view/mip_methods").toStringList();
   for (int i = 0; i < mip_methods.size() && i < kMaxPanels; ++i)
     mip_specs_[static_cast<std::size_t>(i)] = mip_methods[i].toStdString();
-  if (s.contains("playback/fps")) timeline_.setFps(s.value("playback/fps").toDouble());
+  if (s.contains("playback/fps")) {
+    saved_fps_ = true;
+    timeline_.setFps(s.value("playback/fps").toDouble());
+  }
   if (!setup.mapping && s.contains("classification/mapping")) {
     try {
       recon::EchoMapping m = recon::EchoMapping::preset("myocardium");

@@ -131,6 +131,7 @@ class MainWindow : public QMainWindow {
   bool linked_ = true;
   bool help_ = false;
   bool use_settings_ = true;
+  bool saved_fps_ = false;  // a playback rate came from the settings
   std::optional<QSize> fixed_size_;
   std::string initial_camera_;
   std::optional<int> initial_phase_;
