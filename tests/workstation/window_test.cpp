@@ -1,12 +1,19 @@
 // The window's controllers under the offscreen platform: panel configuration from the method
 // registry (the list is the registry's, a bad knob is refused with the schema's message), camera
 // linking across panels, and the layout.
+#include <QAction>
+#include <QApplication>
+#include <QClipboard>
+#include <QDropEvent>
 #include <QLineEdit>
+#include <QMimeData>
 #include <QSettings>
 #include <QSignalSpy>
 #include <QStandardPaths>
+#include <QTemporaryDir>
 #include <QTest>
 
+#include "acquisition/sorter.h"
 #include "app/pipeline/compare.h"
 #include "app/workstation/core/study_source.h"
 #include "app/workstation/ui/main_window.h"
@@ -84,6 +91,51 @@ class WindowTest : public QObject {
     // Linking again makes every panel take the first panel's camera.
     w.setCameraLinked(true);
     for (int i = 1; i < 4; ++i) QCOMPARE(w.camera(i).text(), w.camera(0).text());
+  }
+
+  void copyCameraPutsTheCompareCameraTextOnTheClipboard() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    w.orbitCamera(0, 25, -10);
+    QAction* copy = w.findChild<QAction*>("copyCamera");
+    QVERIFY(copy != nullptr);
+    copy->trigger();
+    const std::string text = QGuiApplication::clipboard()->text().toStdString();
+    QCOMPARE(text, w.camera(0).text());
+    // The text is a camera `echo4d compare --camera` accepts, and it is this view.
+    const echo4d::render::Camera parsed =
+        echo4d::render::Camera::parse(text, sample()->bounds(), 1.0);
+    QCOMPARE(parsed.eye(), w.camera(0).eye());
+  }
+
+  void droppingASortedStudyOpensIt() {
+    QTemporaryDir dir;
+    echo4d::acquisition::SortRequest request;
+    const std::filesystem::path raw =
+        std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
+    request.manifest = raw / "manifest.csv";
+    request.probe = raw / "probe.json";
+    const std::filesystem::path sorted = dir.filePath("sorted").toStdString();
+    echo4d::acquisition::sort_study(request, sorted);
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    QSignalSpy changed(&w, &MainWindow::sourceChanged);
+    QSignalSpy failed(&w, &MainWindow::openFailed);
+    auto* mime = new QMimeData();
+    mime->setUrls({QUrl::fromLocalFile(QString::fromStdString(sorted.string()))});
+    // As a desktop delivers it: the drag enters (and is accepted), then the drop.
+    w.show();
+    QDragEnterEvent enter(QPoint(10, 10), Qt::CopyAction, mime, Qt::LeftButton, Qt::NoModifier);
+    QApplication::sendEvent(&w, &enter);
+    QVERIFY(enter.isAccepted());
+    QDropEvent drop(QPointF(10, 10), Qt::CopyAction, mime, Qt::LeftButton, Qt::NoModifier);
+    QApplication::sendEvent(&w, &drop);
+    QVERIFY(QTest::qWaitFor([&] { return !changed.isEmpty() || !failed.isEmpty(); }, 60000));
+    QVERIFY2(failed.isEmpty(), qPrintable(failed.value(0).value(0).toString()));
+    QCOMPARE(w.service().source()->kind(), StudySource::Kind::study);
+    QCOMPARE(w.service().source()->phase_count(), 8);
+    QCOMPARE(w.windowTitle(), QString::fromUtf8("echo4d \u2014 sorted"));
+    delete mime;
   }
 
   void aPanelsViewCarriesItsCameraPhaseAndSize() {

@@ -217,11 +217,12 @@ void MainWindow::buildMenus() {
   link_action_ = view->addAction("&Link cameras", this, [this](bool on) { setCameraLinked(on); });
   link_action_->setCheckable(true);
   link_action_->setChecked(linked_);
-  view->addAction("&Copy camera", this, [this] {
+  QAction* copy = view->addAction("&Copy camera", this, [this] {
     const QString text = QString::fromStdString(viewFor(0, timeline_.phase()).camera);
     QGuiApplication::clipboard()->setText(text);
     statusBar()->showMessage("camera copied: echo4d compare --camera \"" + text + "\"", 8000);
   });
+  copy->setObjectName("copyCamera");
   view->addSeparator();
   view->addAction("&Reset camera\tR", this,
                   [this] { resetCamera(OrbitCamera::StandardView::side); });
