@@ -8,6 +8,7 @@
 #include <QTemporaryDir>
 #include <QTest>
 
+#include "app/pipeline/compare.h"
 #include "app/workstation/core/study_source.h"
 #include "recon/grid/rect_volume.h"
 #include "tests/support/synthetic_volumes.h"
@@ -173,6 +174,22 @@ class RenderServiceTest : public QObject {
     const auto final_image = ready.last().at(2).value<std::shared_ptr<const ViewImage>>();
     QCOMPARE(final_image->stats.unmet_pixels, 0L);
     QVERIFY(final_image->stats.widest_error <= final_image->tolerance);
+  }
+
+  void scenesOfTwoOpeningsAreNeverShared() {
+    // Two openings of the same folder are two studies: a mapped volume built for one (say by a
+    // render that finished after the study was replaced) is never served for the other.
+    const auto a =
+        StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
+    const auto b =
+        StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
+    QVERIFY(a->id() != b->id());
+    SceneStore scenes;
+    const ViewSpec v = view("cylpc", 16);
+    const auto camera = echo4d::app::comparison_camera("", a->bounds(), 1.0);
+    const auto from_a = scenes.scene(*a, v, camera, nullptr);
+    QCOMPARE(scenes.scene(*a, v, camera, nullptr), from_a);
+    QVERIFY(scenes.scene(*b, v, camera, nullptr) != from_a);
   }
 
   void replacingTheStudyCancelsAndEmptiesTheCache() {

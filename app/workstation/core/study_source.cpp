@@ -1,5 +1,6 @@
 #include "app/workstation/core/study_source.h"
 
+#include <atomic>
 #include <cstdio>
 
 #include "acquisition/sorter.h"
@@ -23,7 +24,9 @@ std::string lower_extension(const fs::path& path) {
 
 std::shared_ptr<const StudySource> StudySource::open(const fs::path& path) {
   if (!fs::exists(path)) throw InputError(path.string() + ": no such file or folder");
+  static std::atomic<std::uint64_t> next_id{1};
   std::shared_ptr<StudySource> source(new StudySource());
+  source->id_ = next_id++;
   source->path_ = path;
   if (fs::is_directory(path)) {
     if (fs::exists(path / "study.json")) {

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Geometry>
+#include <cstdint>
 #include <filesystem>
 #include <memory>
 #include <optional>
@@ -33,6 +34,9 @@ class StudySource {
   static std::shared_ptr<const StudySource> open(const std::filesystem::path& path);
 
   Kind kind() const { return kind_; }
+  // Unique to this opening (never reused in a run): caches key on it, so nothing derived from
+  // one study can be served for another, even one opened from the same path.
+  std::uint64_t id() const { return id_; }
   const std::filesystem::path& path() const { return path_; }
   std::string name() const;  // the folder's or file's name
   methods::GridKind grid_kind() const {
@@ -57,6 +61,7 @@ class StudySource {
   StudySource() = default;
   void set_timing(const acquisition::StudyRecord& record);
   Kind kind_ = Kind::study;
+  std::uint64_t id_ = 0;
   std::filesystem::path path_;
   std::vector<grid::CylindricalVolume> phases_;
   std::vector<std::optional<double>> phase_times_;

@@ -37,8 +37,10 @@ namespace {
 
 // The part of the key that decides the volume the methods see.
 std::string scene_key(const StudySource& source, const ViewSpec& view) {
-  if (source.kind() == StudySource::Kind::vti) return "vti";
-  std::string key = "phase=" + std::to_string(view.phase) + (view.mip ? "|mip|" : "|composite|");
+  const std::string study = "study=" + std::to_string(source.id()) + "|";
+  if (source.kind() == StudySource::Kind::vti) return study + "vti";
+  std::string key =
+      study + "phase=" + std::to_string(view.phase) + (view.mip ? "|mip|" : "|composite|");
   if (view.mip) {
     // The MIP volume is the speckle-reduced echo: only the smoothing reaches it.
     key += "smoothing=" + std::to_string(view.mapping.smoothing_passes);
