@@ -15,10 +15,10 @@
 
 namespace echo4d::recon {
 
-grid::CylindricalVolume mip_volume(const grid::CylindricalVolume& echo,
-                                   const EchoMapping& mapping) {
+grid::CylindricalVolume mip_volume(const grid::CylindricalVolume& echo, const EchoMapping& mapping,
+                                   const render::RenderControl& control) {
   mapping.validate();
-  const std::vector<float> v = speckle_reduced(echo, mapping.smoothing_passes);
+  const std::vector<float> v = speckle_reduced(echo, mapping.smoothing_passes, control);
   grid::CylindricalVolume out(echo.grid(), {"absorption", "emission"});
   std::copy(echo.coverage().begin(), echo.coverage().end(), out.coverage().begin());
   auto a = out.field(0), e = out.field(1);

@@ -30,8 +30,10 @@ namespace echo4d::recon {
 
 // The field a MIP projects, as a CylField whose absorption and emission are both the
 // speckle-reduced intensity (smoothing as mapping.smoothing_passes; not-data samples 0): so the
-// certified piece bounds serve the MIP unchanged. `echo` needs field "intensity".
-grid::CylindricalVolume mip_volume(const grid::CylindricalVolume& echo, const EchoMapping& mapping);
+// certified piece bounds serve the MIP unchanged. `echo` needs field "intensity". `control`:
+// cancellation and progress of the speckle filter (recon::speckle_reduced).
+grid::CylindricalVolume mip_volume(const grid::CylindricalVolume& echo, const EchoMapping& mapping,
+                                   const render::RenderControl& control = {});
 
 struct CylMipOptions {
   double tolerance = 1e-3;     // absolute: width of each pixel's interval

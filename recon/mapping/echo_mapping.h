@@ -13,6 +13,7 @@
 
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
+#include "render/image_driver.h"
 
 namespace echo4d::recon {
 
@@ -91,12 +92,20 @@ inline constexpr double kSpeckleReferenceMm = 0.9;
 std::array<int, 3> speckle_passes(const grid::CylindricalGrid& grid, int passes);
 
 // Field `intensity` of `echo` after the speckle-reduction filter of `passes` (see
-// EchoMapping::smoothing_passes); one value per sample, the volume's order.
-std::vector<float> speckle_reduced(const grid::CylindricalVolume& echo, int passes);
+// EchoMapping::smoothing_passes); one value per sample, the volume's order. `control` as for
+// map_echo.
+std::vector<float> speckle_reduced(const grid::CylindricalVolume& echo, int passes,
+                                   const render::RenderControl& control = {});
 
 // Applies the mapping to field `intensity` (values 0..1) of `echo`. Returns a volume on the same
 // grid with fields "absorption" and "emission" and the same coverage. Samples that are not data
 // get σ = ε = 0: for rendering, unmeasured space is empty (the coverage mask still says so).
-grid::CylindricalVolume map_echo(const grid::CylindricalVolume& echo, const EchoMapping& mapping);
+// OpenMP over half-planes (the speckle passes, the shading) and depths (the φ filter), on
+// render::for_each_row: the result never depends on the thread count. `control`: its
+// CancelToken is checked before every half-plane or depth row of each stage (a cancelled map
+// throws render::Cancelled); progress counts those rows over all stages (nphi + ny + nphi;
+// speckle_reduced alone nphi + ny) as one total, and progress_bar draws one bar for the whole map.
+grid::CylindricalVolume map_echo(const grid::CylindricalVolume& echo, const EchoMapping& mapping,
+                                 const render::RenderControl& control = {});
 
 }  // namespace echo4d::recon
