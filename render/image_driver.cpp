@@ -1,6 +1,7 @@
 #include "render/image_driver.h"
 
 #include <algorithm>
+#include <memory>
 #include <mutex>
 #include <numeric>
 
@@ -10,11 +11,15 @@ namespace echo4d::render {
 namespace detail {
 
 struct RowLoop::State {
-  State(std::size_t rows_, const RenderControl& control_)
-      : control(control_), rows(rows_), bar(control_.label, rows_) {}
+  State(std::size_t rows_, const RenderControl& control_) : control(control_), rows(rows_) {
+    // Only a bar that was asked for exists: a Progress draws itself on destruction, so one made
+    // for every loop would print an empty bar for each quiet helper loop on a terminal.
+    if (control.progress_bar && Progress::enabled())
+      bar = std::make_unique<Progress>(control.label, rows);
+  }
   const RenderControl& control;
   std::size_t rows;
-  Progress bar;
+  std::unique_ptr<Progress> bar;
   std::atomic<bool> failed{false};
   std::mutex mutex;  // guards failure, done and the progress callback
   std::exception_ptr failure;
@@ -38,7 +43,7 @@ void RowLoop::fail(std::exception_ptr failure) {
 
 void RowLoop::row_done() {
   State& s = *state_;
-  if (s.control.progress_bar && Progress::enabled()) s.bar.advance();
+  if (s.bar) s.bar->advance();
   if (s.control.progress) {
     std::lock_guard<std::mutex> lock(s.mutex);
     ++s.done;
@@ -50,7 +55,7 @@ void RowLoop::finish() {
   State& s = *state_;
   if (s.failure) std::rethrow_exception(s.failure);
   if (s.control.cancelled()) throw Cancelled();
-  if (s.control.progress_bar && Progress::enabled()) s.bar.finish();
+  if (s.bar) s.bar->finish();
 }
 
 }  // namespace detail

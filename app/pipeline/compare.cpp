@@ -66,8 +66,10 @@ render::Camera comparison_camera(const std::string& spec, const Eigen::AlignedBo
 
 grid::CylindricalVolume map_for_view(const grid::CylindricalVolume& echo, bool mip,
                                      const recon::EchoMapping& mapping,
-                                     const render::Camera& camera) {
-  return mip ? recon::mip_volume(echo, mapping) : recon::map_echo(echo, mapping.for_view(camera));
+                                     const render::Camera& camera,
+                                     const render::RenderControl& control) {
+  return mip ? recon::mip_volume(echo, mapping, control)
+             : recon::map_echo(echo, mapping.for_view(camera), control);
 }
 
 bool mapping_depends_on_view(bool mip, const recon::EchoMapping& mapping) {

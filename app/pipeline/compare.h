@@ -71,10 +71,12 @@ render::Camera default_heart_camera(const Eigen::AlignedBox3d& box, double aspec
 render::Camera comparison_camera(const std::string& spec, const Eigen::AlignedBox3d& box,
                                  double aspect);
 // The volume the methods of `mode` render from: σ and ε of the echo mapping shaded for `camera`
-// (composite) or the speckle-reduced echo (mip, recon::mip_volume).
+// (composite) or the speckle-reduced echo (mip, recon::mip_volume). `control` cancels
+// (render::Cancelled) and reports the mapping's progress.
 grid::CylindricalVolume map_for_view(const grid::CylindricalVolume& echo, bool mip,
                                      const recon::EchoMapping& mapping,
-                                     const render::Camera& camera);
+                                     const render::Camera& camera,
+                                     const render::RenderControl& control = {});
 // Whether map_for_view's result changes with the camera: a viewer-fixed light turns with it, and
 // a specular term uses the view direction. When false one mapped volume serves every camera.
 bool mapping_depends_on_view(bool mip, const recon::EchoMapping& mapping);

@@ -85,7 +85,8 @@ void SceneStore::set_capacity(std::size_t bytes) {
 std::shared_ptr<const SceneStore::Entry> SceneStore::scene(const StudySource& source,
                                                            const ViewSpec& view,
                                                            const render::Camera& camera,
-                                                           double* map_seconds) {
+                                                           double* map_seconds,
+                                                           const render::RenderControl& control) {
   const std::string key = scene_key(source, view);
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -98,7 +99,7 @@ std::shared_ptr<const SceneStore::Entry> SceneStore::scene(const StudySource& so
     entry->scene = std::make_unique<methods::Scene>(source.rectilinear());
   } else {
     entry->mapped = std::make_unique<grid::CylindricalVolume>(
-        app::map_for_view(source.echo(view.phase), view.mip, view.mapping, camera));
+        app::map_for_view(source.echo(view.phase), view.mip, view.mapping, camera, control));
     entry->scene = std::make_unique<methods::Scene>(*entry->mapped);
     bytes += entry->mapped->grid().sample_count() *
              (static_cast<std::size_t>(entry->mapped->field_count()) * sizeof(float) + 1);
@@ -152,7 +153,7 @@ ViewImage render_view(const StudySource& source, SceneStore& scenes, const ViewS
   out.certified_for = method->info().certified_for;
   const auto start = std::chrono::steady_clock::now();
   const std::shared_ptr<const SceneStore::Entry> scene =
-      scenes.scene(source, view, camera, &out.map_seconds);
+      scenes.scene(source, view, camera, &out.map_seconds, control);
   control.check();
   const std::shared_ptr<const methods::Prepared> prepared = scene->prepare(*method, spec);
   control.check();
@@ -172,6 +173,7 @@ ViewImage render_view(const StudySource& source, SceneStore& scenes, const ViewS
       partial.stats = stats;
       partial.tolerance = tolerance;
       partial.pass = pass;
+      partial.brightest = render::brightest(partial.image, "estimate");
       partial.seconds =
           std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       on_pass(partial);
@@ -194,6 +196,7 @@ ViewImage render_view(const StudySource& source, SceneStore& scenes, const ViewS
   }
   out.image = std::move(result.image);
   out.stats = result.stats;
+  out.brightest = render::brightest(out.image, "estimate");
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() -
                 out.map_seconds;
   return out;

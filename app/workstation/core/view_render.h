@@ -52,6 +52,7 @@ struct ViewImage {
   double seconds = 0;      // the render (with the method's preparation when it ran now)
   double map_seconds = 0;  // the echo mapping, when this render had to map the phase
   int pass = -1;           // progressive methods: the pass
+  double brightest = 0;    // render::brightest of the estimate (computed off the GUI thread)
   std::size_t bytes() const;
 };
 
@@ -65,10 +66,11 @@ class SceneStore {
  public:
   explicit SceneStore(std::size_t capacity_bytes = std::size_t{1} << 30);
   struct Entry;
-  // The scene for this view, mapped now if it is not held (cancellable between the mapping and
-  // the method's preparation).
+  // The scene for this view, mapped now if it is not held (the mapping is cancellable through
+  // `control`: render::Cancelled, nothing kept).
   std::shared_ptr<const Entry> scene(const StudySource& source, const ViewSpec& view,
-                                     const render::Camera& camera, double* map_seconds);
+                                     const render::Camera& camera, double* map_seconds,
+                                     const render::RenderControl& control = {});
   std::size_t bytes() const;
   void clear();
   void set_capacity(std::size_t bytes);

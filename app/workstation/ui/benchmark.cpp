@@ -73,9 +73,10 @@ void WindowBenchmark::report(const std::string& body) {
   const ViewSpec view = window_.viewFor(0, 0);
   std::printf(
       "{\"benchmark\": \"%s\", \"panels\": %d, \"methods\": [%s], \"size\": [%d, %d],\n"
-      " %s,\n \"gui_blocked_ms\": %s,\n \"peak_rss_mib\": %.1f, \"seconds\": %.3f}\n",
+      " %s,\n \"gui_blocked_ms\": %s, \"worst_block_at_s\": %.3f,\n \"peak_rss_mib\": %.1f, "
+      "\"seconds\": %.3f}\n",
       kind_.c_str(), window_.panelCount(), methods.c_str(), view.width, view.height, body.c_str(),
-      stats_json(lateness_ms_).c_str(), peak_rss_mib(),
+      stats_json(lateness_ms_).c_str(), worst_at_s_, peak_rss_mib(),
       static_cast<double>(clock_.elapsed()) / 1000.0);
   std::fflush(stdout);
   emit finished(0);
@@ -166,6 +167,7 @@ void WindowBenchmark::startOrbit() {
     *orbiting = true;
     orbit_clock->start();
     lateness_ms_.clear();
+    worst_ms_ = 0;
     timer->start();
   };
   connect(timer, &QTimer::timeout, this, [=, this] {

@@ -41,6 +41,7 @@ class WindowBenchmark : public QObject {
   QTimer watchdog_;
   QElapsedTimer watchdog_clock_;
   std::vector<double> lateness_ms_;
+  double worst_ms_ = 0, worst_at_s_ = 0;  // the longest block, and when (s since start)
   QElapsedTimer clock_;
 };
 

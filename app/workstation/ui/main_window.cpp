@@ -115,6 +115,9 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   hover_ = new QLabel(this);
   hover_->setObjectName("hoverValue");
   playback_ = new QLabel(this);
+  // A fixed width: the rate changing every second must not re-lay out the window mid-playback.
+  playback_->setFixedWidth(playback_->fontMetrics().horizontalAdvance(
+      "playback slower than asked: 000.0 of 000.0 fps  "));
   statusBar()->addWidget(status_, 1);
   statusBar()->addWidget(hover_);
   statusBar()->addPermanentWidget(playback_);
@@ -495,7 +498,7 @@ void MainWindow::updateWhite() {
         ref && ref->view.phase == c->image()->view.phase &&
         ref->view.camera == c->image()->view.camera && c->stage() != Stage::preview &&
         panels_[static_cast<std::size_t>(reference)]->canvas()->stage() != Stage::preview;
-    c->setWhite(render::brightest(same_view ? ref->image : c->image()->image, "estimate"));
+    c->setWhite(same_view ? ref->brightest : c->image()->brightest);
   }
 }
 
