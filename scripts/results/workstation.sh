@@ -62,9 +62,23 @@ rss = [j["peak_rss_mib"] for b in (pb, orb, cyc) for j in b]
 print(f"| | peak resident memory (MiB) | | max {max(rss):.0f} | |")
 PY
   echo
-  echo "For scale, one thesis-scale phase (256 x 481 x 124) at 256x256: the certified reference and"
-  echo "the uncertified methods' times are in \`docs/results/thesis_scale.md\`. The re-mapping after a"
-  echo "classification change on such a phase is measured in \`docs/results/mapping.md\`."
+  echo "For scale, one thesis-scale phase (256 x 481 x 124) at 256x256, from"
+  echo "\`docs/results/thesis_scale/report.json\` (\`scripts/results/thesis_scale.sh\`, its own date and"
+  echo "machine state; its mapping time predates the fast mapping):"
+  echo
+  /usr/bin/python3 - <<'PY'
+import json
+j = json.load(open("docs/results/thesis_scale/report.json"))
+p = j["phases"][0]
+times = {m["method"]: m["seconds"] for m in p["methods"]}
+print(f"- one phase, cylcp at {j['image_size'][0]}x{j['image_size'][1]}: {times.get('cylcp', float('nan')):.2f} s; cylpc: {times.get('cylpc:step=0.5', float('nan')):.2f} s "
+      f"(so a cycle of such phases with the panels of the cycle benchmark takes about "
+      f"{times.get('cylcp', 0) + times.get('cylpc:step=0.5', 0):.1f} s per phase, plus its mapping)")
+PY
+  echo "- re-mapping such a phase after a classification change (target <= 1 s on 2 cores):"
+  row="$(grep -m1 'phantom.*myocardium' docs/results/mapping.md || true)"
+  echo "  \`docs/results/mapping.md\` (\`scripts/results/mapping.sh\`), its phantom-phase myocardium row:"
+  echo "  before $(cut -d'|' -f4 <<<"$row" | xargs) ms, after $(cut -d'|' -f5 <<<"$row" | xargs) ms, same bits: $(cut -d'|' -f8 <<<"$row" | xargs)."
   echo
   echo "How each is measured (ui/benchmark.cpp): frame intervals are between successive new"
   echo "phases painted by the last panel; a dropped frame is a phase the clock showed that was never"
