@@ -27,6 +27,7 @@ TimelineBar::TimelineBar(Timeline* timeline, QWidget* parent)
   fps_->setRange(0.1, 120);
   fps_->setDecimals(1);
   fps_->setSuffix(" fps");
+  fps_->setFocusPolicy(Qt::ClickFocus);  // digits typed elsewhere are the views' keys 1-3
   mode_ = new QComboBox(this);
   mode_->setFocusPolicy(Qt::NoFocus);
   mode_->addItem("every phase");
@@ -120,6 +121,8 @@ MappingDock::MappingDock(QWidget* parent) : QDockWidget("Classification", parent
   form->addRow("light fixed to", lights_);
   form->addRow(mip_);
   setWidget(body);
+  // Clicked into, not tabbed into: the keyboard belongs to the views' shortcuts.
+  for (QWidget* w : body->findChildren<QWidget*>()) w->setFocusPolicy(Qt::ClickFocus);
 
   connect(preset_, &QComboBox::activated, this, [this](int i) {
     if (preset_->itemText(i) == "custom") return;

@@ -9,6 +9,7 @@
 #include <QDropEvent>
 #include <QFileDialog>
 #include <QGridLayout>
+#include <QInputDialog>
 #include <QMenuBar>
 #include <QMessageBox>
 #include <QMimeData>
@@ -226,6 +227,18 @@ void MainWindow::buildMenus() {
     statusBar()->showMessage("camera copied: echo4d compare --camera \"" + text + "\"", 8000);
   });
   copy->setObjectName("copyCamera");
+  QAction* cache = view->addAction("Image cache &size...", this, [this] {
+    bool ok = false;
+    const int mib = QInputDialog::getInt(
+        this, "Image cache size",
+        "Final images kept for playback (MiB; least recently used out first):",
+        static_cast<int>(service_.cache().capacity() >> 20), 16, 1 << 20, 64, &ok);
+    if (!ok) return;
+    service_.setCacheCapacity(static_cast<std::size_t>(mib) << 20);
+    saveSettings();
+    updateStatus();
+  });
+  cache->setObjectName("cacheSize");
   view->addSeparator();
   view->addAction("&Reset camera\tR", this,
                   [this] { resetCamera(OrbitCamera::StandardView::side); });
@@ -321,6 +334,7 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
   applyMode();
   updateTitle();
   updateStatus();
+  panels_[0]->canvas()->setFocus();
   emit sourceChanged();
 }
 

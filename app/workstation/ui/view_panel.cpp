@@ -16,7 +16,9 @@ ViewCanvas::ViewCanvas(QWidget* parent) : QWidget(parent) {
   setMinimumSize(64, 64);
   setSizePolicy(QSizePolicy::Expanding, QSizePolicy::Expanding);
   setAttribute(Qt::WA_OpaquePaintEvent);
-  setFocusPolicy(Qt::ClickFocus);
+  // The canvas holds the keyboard focus (so Space, Left/Right, R, 1-3 reach the window's
+  // shortcuts); the text fields take it only when clicked.
+  setFocusPolicy(Qt::StrongFocus);
 }
 
 void ViewCanvas::setImage(std::shared_ptr<const ViewImage> image, Stage stage, double white) {
@@ -221,6 +223,8 @@ ViewPanel::ViewPanel(int index, QWidget* parent) : QWidget(parent), index_(index
   knobs_ = new QLineEdit(this);
   knobs_->setObjectName(QString("knobs%1").arg(index));
   knobs_->setPlaceholderText("knobs, e.g. step=0.25 or rel-tol=0.01");
+  knobs_->setFocusPolicy(Qt::ClickFocus);
+  family_->setFocusPolicy(Qt::ClickFocus);
   header->addWidget(family_);
   header->addWidget(knobs_, 1);
   layout->addLayout(header);
