@@ -71,23 +71,26 @@ int main(int argc, char** argv) {
   window.show();
 
   int status = 0;
-  if (options->benchmark) {
-    auto* benchmark = new WindowBenchmark(window, *options->benchmark);
-    QObject::connect(
-        benchmark, &WindowBenchmark::finished, &app, [&](int code) { app.exit(code); },
-        Qt::QueuedConnection);
+  const bool automated = options->benchmark || options->screenshot || options->export_layout;
+  if (automated) {
+    // Unattended: a panel that fails, or a run that does not finish, ends the process.
     QObject::connect(&window.service(), &RenderService::renderFailed, &app,
                      [&](int slot, quint64, const QString& message) {
                        std::fprintf(stderr, "echo4d-workstation: error: panel %d: %s\n", slot + 1,
                                     message.toStdString().c_str());
                        app.exit(2);
                      });
-    QTimer::singleShot(0, benchmark, [benchmark] { benchmark->start(); });
     QTimer::singleShot(static_cast<int>(options->timeout_s * 1000), &app, [&] {
-      std::fprintf(stderr, "echo4d-workstation: benchmark timed out after %g s\n",
-                   options->timeout_s);
+      std::fprintf(stderr, "echo4d-workstation: timed out after %g s\n", options->timeout_s);
       app.exit(1);
     });
+  }
+  if (options->benchmark) {
+    auto* benchmark = new WindowBenchmark(window, *options->benchmark);
+    QObject::connect(
+        benchmark, &WindowBenchmark::finished, &app, [&](int code) { app.exit(code); },
+        Qt::QueuedConnection);
+    QTimer::singleShot(0, benchmark, [benchmark] { benchmark->start(); });
   }
   if (options->screenshot || options->export_layout) {
     QObject::connect(
@@ -107,17 +110,6 @@ int main(int argc, char** argv) {
           app.exit(status);
         },
         Qt::QueuedConnection);
-    QObject::connect(&window.service(), &RenderService::renderFailed, &app,
-                     [&](int slot, quint64, const QString& message) {
-                       std::fprintf(stderr, "echo4d-workstation: error: panel %d: %s\n", slot + 1,
-                                    message.toStdString().c_str());
-                       app.exit(2);
-                     });
-    QTimer::singleShot(static_cast<int>(options->timeout_s * 1000), &app, [&] {
-      std::fprintf(stderr, "echo4d-workstation: timed out after %g s waiting for the panels\n",
-                   options->timeout_s);
-      app.exit(1);
-    });
   }
   const int code = app.exec();
   return status != 0 ? status : code;

@@ -15,6 +15,7 @@
 #include "app/workstation/core/study_source.h"
 #include "app/workstation/ui/main_window.h"
 #include "render/image_io.h"
+#include "tests/workstation/sample_study.h"
 
 using namespace echo4d::workstation;
 
@@ -40,7 +41,7 @@ class GuiTest : public QObject {
   void initTestCase() {
     QVERIFY2(QGuiApplication::platformName() == "xcb",
              "the end-to-end test runs in a real X server (xvfb-run)");
-    source_ = StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
+    source_ = testing::sample();
     WindowSetup setup;
     setup.use_settings = false;
     setup.methods = {"cylcp", "splat"};

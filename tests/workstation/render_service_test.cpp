@@ -12,16 +12,12 @@
 #include "app/workstation/core/study_source.h"
 #include "recon/grid/rect_volume.h"
 #include "tests/support/synthetic_volumes.h"
+#include "tests/workstation/sample_study.h"
 
 using namespace echo4d::workstation;
+using echo4d::workstation::testing::sample;
 
 namespace {
-
-std::shared_ptr<const StudySource> sample() {
-  static std::shared_ptr<const StudySource> s =
-      StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
-  return s;
-}
 
 ViewSpec view(const std::string& method, int size) {
   ViewSpec v;
@@ -179,10 +175,8 @@ class RenderServiceTest : public QObject {
   void scenesOfTwoOpeningsAreNeverShared() {
     // Two openings of the same folder are two studies: a mapped volume built for one (say by a
     // render that finished after the study was replaced) is never served for the other.
-    const auto a =
-        StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
-    const auto b =
-        StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
+    const auto a = StudySource::open(testing::sample_study_dir());
+    const auto b = StudySource::open(testing::sample_study_dir());
     QVERIFY(a->id() != b->id());
     SceneStore scenes;
     const ViewSpec v = view("cylpc", 16);

@@ -17,16 +17,12 @@
 #include "app/pipeline/compare.h"
 #include "app/workstation/core/study_source.h"
 #include "app/workstation/ui/main_window.h"
+#include "tests/workstation/sample_study.h"
 
 using namespace echo4d::workstation;
+using echo4d::workstation::testing::sample;
 
 namespace {
-
-std::shared_ptr<const StudySource> sample() {
-  static std::shared_ptr<const StudySource> s =
-      StudySource::open(std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study");
-  return s;
-}
 
 WindowSetup quiet_setup() {
   WindowSetup setup;
@@ -111,8 +107,7 @@ class WindowTest : public QObject {
   void droppingASortedStudyOpensIt() {
     QTemporaryDir dir;
     echo4d::acquisition::SortRequest request;
-    const std::filesystem::path raw =
-        std::filesystem::path(ECHO4D_SOURCE_DIR) / "sample_data" / "study";
+    const std::filesystem::path raw = testing::sample_study_dir();
     request.manifest = raw / "manifest.csv";
     request.probe = raw / "probe.json";
     const std::filesystem::path sorted = dir.filePath("sorted").toStdString();
