@@ -4,6 +4,7 @@
 #include <QAction>
 #include <QApplication>
 #include <QClipboard>
+#include <QDoubleSpinBox>
 #include <QDropEvent>
 #include <QLineEdit>
 #include <QMimeData>
@@ -131,6 +132,36 @@ class WindowTest : public QObject {
     QCOMPARE(w.service().source()->phase_count(), 8);
     QCOMPARE(w.windowTitle(), QString::fromUtf8("echo4d \u2014 sorted"));
     delete mime;
+  }
+
+  void theClassificationDockChangesWhatThePanelsAskFor() {
+    MainWindow w(quiet_setup());
+    w.setSource(sample());
+    auto* dock = w.findChild<MappingDock*>("classificationDock");
+    QVERIFY(dock != nullptr);
+    auto* level = dock->findChild<QDoubleSpinBox*>("level");
+    auto* light = dock->findChild<QLineEdit*>("light");
+    QVERIFY(level && light);
+    QSignalSpy changed(dock, &MappingDock::mappingChanged);
+    const std::string before = w.viewFor(0, 0).key();
+    level->setValue(0.5);
+    QCOMPARE(changed.count(), 1);
+    QCOMPARE(w.viewFor(0, 0).mapping.level, 0.5);
+    QVERIFY(w.viewFor(0, 0).key() != before);
+    QCOMPARE(dock->presetBox()->currentText(), QString("custom"));
+    // A light that is not three numbers is refused with --mapping's message; nothing changes.
+    light->setText("1,2");
+    emit light->editingFinished();
+    QCOMPARE(changed.count(), 1);
+    QVERIFY(light->toolTip().contains("light"));
+    light->setText("0,0,1");
+    emit light->editingFinished();
+    QCOMPARE(changed.count(), 2);
+    QCOMPARE(w.viewFor(0, 0).mapping.light, Eigen::Vector3d(0, 0, 1));
+    // Back to a preset: its values, and the preset named again.
+    dock->presetBox()->setCurrentText("myocardium");
+    emit dock->presetBox()->activated(dock->presetBox()->currentIndex());
+    QCOMPARE(w.viewFor(0, 0).key(), before);
   }
 
   void aPanelsViewCarriesItsCameraPhaseAndSize() {

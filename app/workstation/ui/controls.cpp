@@ -7,6 +7,12 @@
 
 namespace echo4d::workstation {
 
+namespace {
+const char* const kLightHelp =
+    "towards the light, x,y,z (object: world coordinates; viewer: x right, y up, z towards you, "
+    "so 0,0,1 is a headlight)";
+}  // namespace
+
 TimelineBar::TimelineBar(Timeline* timeline, QWidget* parent)
     : QWidget(parent), timeline_(timeline) {
   auto* row = new QHBoxLayout(this);
@@ -91,6 +97,7 @@ MappingDock::MappingDock(QWidget* parent) : QDockWidget("Classification", parent
     return s;
   };
   level_ = spin(0, 1, 0.01, 3, "echo level of the surface (intensity 0..1)");
+  level_->setObjectName("level");
   shell_ = spin(0.05, 50, 0.25, 2, "Levoy's shell half-width around the level, mm");
   transparency_ = spin(0.001, 0.999, 0.05, 3, "transparency wanted through the thickness");
   thickness_ = spin(0.05, 50, 0.25, 2, "mm");
@@ -101,6 +108,10 @@ MappingDock::MappingDock(QWidget* parent) : QDockWidget("Classification", parent
   ambient_ = spin(0, 1, 0.05, 2, "Phong ambient");
   diffuse_ = spin(0, 1, 0.05, 2, "Phong diffuse");
   specular_ = spin(0, 1, 0.05, 2, "Phong specular (a specular term re-maps for every view)");
+  shininess_ = spin(1, 256, 1, 0, "Phong shininess exponent of the specular term");
+  light_ = new QLineEdit(body);
+  light_->setObjectName("light");
+  light_->setToolTip(kLightHelp);
   lights_ = new QComboBox(body);
   lights_->addItem("object");
   lights_->addItem("viewer");
@@ -118,6 +129,8 @@ MappingDock::MappingDock(QWidget* parent) : QDockWidget("Classification", parent
   form->addRow("ambient", ambient_);
   form->addRow("diffuse", diffuse_);
   form->addRow("specular", specular_);
+  form->addRow("shininess", shininess_);
+  form->addRow("light x,y,z", light_);
   form->addRow("light fixed to", lights_);
   form->addRow(mip_);
   setWidget(body);
@@ -134,6 +147,7 @@ MappingDock::MappingDock(QWidget* parent) : QDockWidget("Classification", parent
     connect(s, &QDoubleSpinBox::valueChanged, this, [this] { readControls(); });
   connect(smoothing_, &QSpinBox::valueChanged, this, [this] { readControls(); });
   connect(lights_, &QComboBox::currentIndexChanged, this, [this] { readControls(); });
+  connect(light_, &QLineEdit::editingFinished, this, [this] { readControls(); });
   connect(mip_, &QCheckBox::toggled, this, [this] {
     if (!updating_) emit mappingChanged();
   });
@@ -151,6 +165,13 @@ void MappingDock::setMapping(const recon::EchoMapping& mapping, bool mip) {
   ambient_->setValue(mapping.ambient);
   diffuse_->setValue(mapping.diffuse);
   specular_->setValue(mapping.specular);
+  shininess_->setValue(mapping.shininess);
+  light_->setText(QString("%1,%2,%3")
+                      .arg(mapping.light.x(), 0, 'g', 6)
+                      .arg(mapping.light.y(), 0, 'g', 6)
+                      .arg(mapping.light.z(), 0, 'g', 6));
+  light_->setStyleSheet({});
+  light_->setToolTip(kLightHelp);
   lights_->setCurrentIndex(mapping.light_frame == recon::LightFrame::object ? 0 : 1);
   mip_->setChecked(mip);
   // The preset whose values these are, else "custom".
@@ -174,13 +195,17 @@ void MappingDock::readControls() {
   m.ambient = ambient_->value();
   m.diffuse = diffuse_->value();
   m.specular = specular_->value();
+  m.shininess = shininess_->value();
   m.light_frame =
       lights_->currentIndex() == 0 ? recon::LightFrame::object : recon::LightFrame::viewer;
   try {
+    // The light as --mapping reads it (three finite numbers, not all zero).
+    m.apply("light=" + light_->text().trimmed().toStdString());
     m.validate();
-  } catch (const InputError&) {
-    setMapping(mapping_, mip());  // the spin boxes' ranges keep values valid; belt and braces
-    return;
+  } catch (const InputError& e) {
+    light_->setStyleSheet("QLineEdit { background: #5a1e1e; }");
+    light_->setToolTip(QString::fromStdString(e.what()));
+    return;  // the last good mapping stays
   }
   setMapping(m, mip());
   emit mappingChanged();

@@ -8,6 +8,7 @@
 #include <QDockWidget>
 #include <QDoubleSpinBox>
 #include <QLabel>
+#include <QLineEdit>
 #include <QPushButton>
 #include <QSlider>
 #include <QSpinBox>
@@ -69,6 +70,8 @@ class MappingDock : public QDockWidget {
   QDoubleSpinBox* ambient_;
   QDoubleSpinBox* diffuse_;
   QDoubleSpinBox* specular_;
+  QDoubleSpinBox* shininess_;
+  QLineEdit* light_;
   QComboBox* lights_;
   QCheckBox* mip_;
   bool updating_ = false;
