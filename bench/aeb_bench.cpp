@@ -31,6 +31,7 @@
 #include <string>
 #include <vector>
 
+#include "recon/methods/registry.h"
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_hierarchy.h"
 #include "recon/rectilinear/rect_raycast.h"
@@ -56,6 +57,11 @@ struct Scene {
   std::unique_ptr<recon::RectHierarchy> balanced;  // for aeb_thesis and the *_balanced methods
   render::Camera camera = render::Camera::framing(
       Eigen::AlignedBox3d(Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), 1);
+  // The registry's cp, aeb and ftb prepared on this volume (aeb and ftb on the balanced
+  // hierarchy they build, the library's default): cp, aeb_best_balanced and ftb_balanced
+  // render through them.
+  std::unique_ptr<methods::Scene> registry;
+  std::unique_ptr<methods::Prepared> cp, aeb, ftb;
   render::Image reference;  // cp at 100× the tightest tolerance
   double brightest = 0;     // brightest pixel of the reference (its estimate)
   double reference_tolerance = 0;
@@ -91,6 +97,15 @@ Scene& scene(const std::string& name) {
   balanced.adaptive_planes = false;
   s.balanced = std::make_unique<recon::RectHierarchy>(s.volume, balanced);
   s.camera = camera_for(name, s.volume);
+  s.registry = std::make_unique<methods::Scene>(s.volume);
+  const methods::MethodRegistry& registry = methods::MethodRegistry::builtin();
+  const auto prepare = [&](const char* method) {
+    const methods::Method& m = *registry.find(method);
+    return m.prepare(*s.registry, m.parse(method), methods::MethodDefaults{});
+  };
+  s.cp = prepare("cp");
+  s.aeb = prepare("aeb");
+  s.ftb = prepare("ftb");
   // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
   // the tightest tolerance benchmarked (with a 10% margin on the estimate).
   const render::Image pc =
@@ -230,15 +245,24 @@ struct Rendered {
 
 Rendered render_with(const Scene& s, Method m, double tolerance) {
   Rendered r;
-  if (m == Method::cp) {
-    render::RenderStats stats;
-    r.image =
-        recon::render_cp(s.volume, s.camera, g_size, g_size, recon::CpOptions{tolerance}, &stats);
-    r.quadratures = stats.quadratures;
-    r.refinements = stats.quadratures;
-    r.unmet = stats.unmet_pixels;
+  if (m == Method::cp || m == Method::aeb_best_balanced || m == Method::ftb_balanced) {
+    const char* name = m == Method::cp ? "cp" : m == Method::ftb_balanced ? "ftb" : "aeb";
+    const methods::Prepared& prepared = *(m == Method::cp             ? s.cp
+                                          : m == Method::ftb_balanced ? s.ftb
+                                                                      : s.aeb);
+    methods::RenderRequest request(s.camera, g_size, g_size);
+    request.tolerance = tolerance;
+    methods::MethodImage out =
+        methods::MethodRegistry::builtin().find(name)->render(prepared, request);
+    r.image = std::move(out.image);
+    r.quadratures = out.stats.quadratures;
+    r.refinements = m == Method::cp ? out.stats.quadratures : out.stats.refinements;
+    r.splits = m == Method::cp ? 0 : out.stats.splits;
+    r.unmet = out.stats.unmet_pixels;
     return r;
   }
+  // Bypasses the registry: the adaptive-hierarchy and per-idea AEB/FTB variants are internal
+  // options (RectHierarchy::Options, AebOptions, FtbOptions) the registry does not expose.
   render::RenderStats stats;
   const recon::RectHierarchy& h = on_balanced(m) ? *s.balanced : *s.hierarchy;
   if (m == Method::ftb || m == Method::ftb_first || m == Method::ftb_balanced) {
@@ -345,6 +369,8 @@ void BM_Interleaved(benchmark::State& state) {
   state.counters["images"] = static_cast<double>(images);
 }
 
+// Bypasses the registry: times the hierarchy build itself (the registry's prepare step, with
+// the layout as an internal option).
 void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool balanced) {
   const grid::RectVolume volume = make_volume(scene_name);
   recon::RectHierarchy::Options options;
@@ -364,6 +390,8 @@ void BM_Hierarchy(benchmark::State& state, std::string scene_name, bool balanced
 // Progressive refinement of the whole image from 170% down to `relative`, every pass (issue 5
 // item: keep each unfinished pixel's span tree between passes). resume = false restarts every
 // pass's pixels from the root (the earlier behaviour).
+// Bypasses the registry: its progressive request has no resume_memory and runs on the balanced
+// hierarchy, not the adaptive one.
 void BM_Progressive(benchmark::State& state, std::string scene_name, bool resume, double relative) {
   Scene& s = scene(scene_name);
   recon::ProgressiveOptions o;
@@ -447,6 +475,7 @@ void register_all() {
 
 // --diagnose: per-pixel averages of one method's rays (AEB work breakdown), cast one by one in
 // row order with the neighbour pattern as render_aeb passes it.
+// Bypasses the registry: single rays with their per-ray work counters.
 void diagnose(const std::string& scene_name, Method method, double relative) {
   Scene& s = scene(scene_name);
   recon::AebOptions o = aeb_options(method);

@@ -23,6 +23,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <map>
 #include <memory>
 #include <numeric>
 #include <string>
@@ -32,6 +33,7 @@
 #include "recon/cylindrical/cyl_raycast.h"
 #include "recon/cylindrical/cyl_traversal.h"
 #include "recon/mapping/echo_mapping.h"
+#include "recon/methods/registry.h"
 #include "render/camera.h"
 #include "render/image_driver.h"
 #include "render/image_io.h"
@@ -55,6 +57,36 @@ Scene& scene() {
 Scene& thesis_scene() {
   static Scene* s = bench::make_shell_scene(256, 512, 124).release();
   return *s;
+}
+
+// A scene's volume as the method registry sees it (its own CylField, built from the same mapped
+// volume), and the registry's method `name` prepared on it.
+struct Registered {
+  const methods::Method* method = nullptr;
+  std::unique_ptr<methods::Prepared> prepared;
+  render::Image render(const render::Camera& camera, int size, double tolerance,
+                       render::RenderStats* stats = nullptr) const {
+    methods::RenderRequest request(camera, size, size);
+    request.tolerance = tolerance;
+    methods::MethodImage out = method->render(*prepared, request);
+    if (stats) *stats = out.stats;
+    return std::move(out.image);
+  }
+};
+
+const methods::Scene& registry_scene(const Scene& s) {
+  static std::map<const Scene*, std::unique_ptr<methods::Scene>> scenes;
+  auto& slot = scenes[&s];
+  if (!slot) slot = std::make_unique<methods::Scene>(s.mapped);
+  return *slot;
+}
+
+Registered registered(const Scene& s, const std::string& name,
+                      const methods::MethodDefaults& defaults = {}) {
+  Registered r;
+  r.method = methods::MethodRegistry::builtin().find(name);
+  r.prepared = r.method->prepare(registry_scene(s), r.method->parse(name), defaults);
+  return r;
 }
 
 // The certified reference image (kept from BM_CylCp's last run, or rendered on demand) and its
@@ -129,8 +161,13 @@ void BM_CylCp(benchmark::State& state) {
   options.method =
       state.range(0) == 0 ? recon::CylCpOptions::Method::taylor : recon::CylCpOptions::Method::pcb;
   render::RenderStats stats;
+  const Registered cylcp = registered(s, "cylcp");
   for (auto _ : state) {
-    render::Image image = recon::render_cylcp(*s.field, s.camera, g_size, g_size, options, &stats);
+    // pcb:1 bypasses the registry: CylCpOptions::Method::pcb is an internal variant of cylcp.
+    render::Image image =
+        state.range(0) == 0
+            ? cylcp.render(s.camera, g_size, ref.tolerance, &stats)
+            : recon::render_cylcp(*s.field, s.camera, g_size, g_size, options, &stats);
     benchmark::DoNotOptimize(image);
     if (state.range(0) == 0) ref.image = std::move(image);
   }
@@ -143,9 +180,9 @@ void BM_CylCpThesis(benchmark::State& state) {
   static Reference* ref = make_reference(s, g_thesis_size);
   recon::CylCpOptions options{ref->tolerance};
   render::RenderStats stats;
+  const Registered cylcp = registered(s, "cylcp");
   for (auto _ : state) {
-    render::Image image =
-        recon::render_cylcp(*s.field, s.camera, g_thesis_size, g_thesis_size, options, &stats);
+    render::Image image = cylcp.render(s.camera, g_thesis_size, ref->tolerance, &stats);
     benchmark::DoNotOptimize(image);
   }
   report(state, stats, *ref, g_thesis_size, sampled_work(s, g_thesis_size, options));
@@ -153,6 +190,7 @@ void BM_CylCpThesis(benchmark::State& state) {
 
 // The traversal alone on the thesis-scale phase (every pixel's cell sequence and the clear-cell
 // test, nothing integrated): the floor under cylcp's time there.
+// Bypasses the registry: traversal-only timing, no method renders it.
 void BM_CylTraversalThesis(benchmark::State& state) {
   if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();
@@ -180,9 +218,13 @@ void BM_CylPc(benchmark::State& state) {
   const Reference& ref = reference();
   // Step in units of dr / 100.
   const double step = s.mapped.grid().dr * static_cast<double>(state.range(0)) / 100.0;
+  // The registry's cylpc stepping exactly this world length (MethodDefaults::step_world).
+  methods::MethodDefaults defaults;
+  defaults.step_world = step;
+  const Registered cylpc = registered(s, "cylpc", defaults);
   render::Image image;
   for (auto _ : state) {
-    image = recon::render_cylpc(*s.field, s.camera, g_size, g_size, recon::PcOptions{step});
+    image = cylpc.render(s.camera, g_size, 0);
     benchmark::DoNotOptimize(image);
   }
   const auto& e = image.layer("estimate");
@@ -204,6 +246,8 @@ void BM_CylPc(benchmark::State& state) {
 // one level), cutoff in units of 1e−4 (0: off).
 // Counters: steps sampled per pixel, the share of coarse cells clear, and (cutoff only) the
 // largest change against the plain march in grey levels of the brightest plain pixel.
+// Bypasses the registry: single-ray loops with explicit occupancy levels and skip_empty, which
+// the registry's cylpc does not expose.
 void BM_CylPcSkipThesis(benchmark::State& state) {
   if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();

@@ -63,9 +63,11 @@
 #include <ctime>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
+#include "recon/methods/registry.h"
 #include "recon/rectilinear/rect_raycast.h"
 #include "recon/rectilinear/rect_traversal.h"
 #include "render/image_driver.h"
@@ -128,8 +130,30 @@ std::string error_json(const GreyError& e) {
          ", \"pixels_above_1_grey\": " + std::to_string(e.above_one);
 }
 
+// A registered method prepared on a volume (its occupancy grid built once, outside the timing).
+struct Registered {
+  const echo4d::methods::Method* method = nullptr;
+  std::unique_ptr<echo4d::methods::Prepared> prepared;
+};
+
+// The registry's method `name` prepared on a scene; `step` (> 0): pc's world step knob.
+Registered registered(const echo4d::methods::Scene& scene, const std::string& name,
+                      double step = 0) {
+  Registered r;
+  r.method = echo4d::methods::MethodRegistry::builtin().find(name);
+  echo4d::methods::MethodSpec spec = r.method->parse(name);
+  if (step > 0) spec.knobs.emplace_back("step", step);  // exactly this double, no text round trip
+  r.prepared = r.method->prepare(scene, spec, echo4d::methods::MethodDefaults{});
+  return r;
+}
+
+// The registry's pc at `step` (world units) on a volume.
+Image render_pc(const Registered& pc, const Camera& camera, int w, int h) {
+  return pc.method->render(*pc.prepared, echo4d::methods::RenderRequest(camera, w, h)).image;
+}
+
 // cp with a relative tolerance, as `echo4d render --rel-tol` does it: the certified brightest-
-// pixel pass first (its time counts), then the image.
+// pixel pass first (its time counts), then the image; through the registry's cp.
 struct CpRun {
   Image image;
   double tolerance = 0;
@@ -137,15 +161,16 @@ struct CpRun {
   echo4d::render::RenderStats stats;
 };
 
-CpRun render_cp_relative(const RectVolume& volume, const Camera& camera, int w, int h,
+CpRun render_cp_relative(const Registered& cp, const Camera& camera, int w, int h,
                          double relative) {
   CpRun run;
   run.seconds = best_of_two([&] {
-    run.tolerance = echo4d::recon::relative_tolerance(volume, camera, w, h, relative,
-                                                      echo4d::render::Rule::automatic);
-    run.image = echo4d::recon::render_cp(volume, camera, w, h,
-                                         CpOptions{run.tolerance, echo4d::render::Rule::automatic},
-                                         &run.stats);
+    echo4d::methods::RenderRequest request(camera, w, h);
+    run.tolerance = cp.method->anchor_tolerance(*cp.prepared, request, relative);
+    request.tolerance = run.tolerance;
+    echo4d::methods::MethodImage out = cp.method->render(*cp.prepared, request);
+    run.image = std::move(out.image);
+    run.stats = out.stats;
   });
   return run;
 }
@@ -154,7 +179,8 @@ CpRun render_cp_relative(const RectVolume& volume, const Camera& camera, int w, 
 int fig4_13(const fs::path& out, int w, int h) {
   const RectVolume volume = echo4d::recon::ct_phantom();
   const Camera camera = Camera::framing(volume.bounds(), double(w) / h);
-  const CpRun cp = render_cp_relative(volume, camera, w, h, 0.002);
+  const echo4d::methods::Scene scene(volume);
+  const CpRun cp = render_cp_relative(registered(scene, "cp"), camera, w, h, 0.002);
   const double brightest = echo4d::render::brightest(cp.image);
   std::string json = "{\n  \"volume\": \"ct_phantom 192x112x73\", \"width\": " + std::to_string(w) +
                      ", \"height\": " + std::to_string(h) + ",\n  \"camera\": \"" +
@@ -169,7 +195,8 @@ int fig4_13(const fs::path& out, int w, int h) {
   for (double step : steps) {
     double t = 0;
     Image pc;
-    t = best_of_two([&] { pc = echo4d::recon::render_pc(volume, camera, w, h, PcOptions{step}); });
+    const Registered method = registered(scene, "pc", step);
+    t = best_of_two([&] { pc = render_pc(method, camera, w, h); });
     const GreyError e = grey_error(pc.layer("estimate"), cp.image.layer("estimate"), brightest);
     json += ",\n  \"pc_" + num(step) + "\": {\"step\": " + num(step) + ", \"seconds\": " + num(t) +
             ", " + error_json(e) + "}";
@@ -249,6 +276,7 @@ double composite_ray(const RectVolume& volume, const Ray& ray, int m, bool simps
   return intensity;
 }
 
+// Bypasses the registry: single rays (cast_cp, cast_pc) and an unbounded rule of its own.
 int convergence(const fs::path& out) {
   const RectVolume volume = echo4d::recon::ct_phantom();
   const int w = 192, h = 112;
@@ -582,8 +610,10 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   const Camera camera = Camera::framing(volume.bounds(), 1.0);
   std::printf("speed %s: %d^3 at %dx%d, %d threads\n", variant.c_str(), n, w, w,
               omp_get_max_threads());
+  const echo4d::methods::Scene scene(volume);
+  const Registered cp_method = registered(scene, "cp");
   // Reference certified to 0.05 grey level (relative 0.0002).
-  const CpRun reference = render_cp_relative(volume, camera, w, w, 0.0002);
+  const CpRun reference = render_cp_relative(cp_method, camera, w, w, 0.0002);
   const auto& ref = reference.image.layer("estimate");
   const double brightest = echo4d::render::brightest(reference.image);
   std::printf("speed: reference %.1f s, widest %.3g grey\n", reference.seconds,
@@ -623,10 +653,10 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
   // Steps between the powers of two too (1.5, 0.75; 1.25 with early termination): a user picks
   // the coarsest step that is accurate enough, and VTK's errors fall between the doublings.
   for (double step : {2.0, 1.5, 1.0, 0.75, 0.5, 0.25, 0.1}) {
+    // The registry's pc: its own occupancy grid (the same kPcSkipBlock), prepared untimed.
+    const Registered method = registered(scene, "pc", step);
     Image pc;
-    const double t = best_of_two([&] {
-      pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{step}, {}, &occupancy);
-    });
+    const double t = best_of_two([&] { pc = render_pc(method, camera, w, w); });
     add("pc", "step", step, t, pc.layer("estimate"),
         ", \"occupancy_seconds\": " + num(occupancy_seconds));
     if (step == 0.5)
@@ -634,6 +664,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
                                 brightest);
   }
   {
+    // Bypasses the registry: skip_empty = false is not a knob of its pc.
     PcOptions full{0.5};
     full.skip_empty = false;
     Image pc;
@@ -642,6 +673,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
     add("pc_full", "step", 0.5, t, pc.layer("estimate"), "");
   }
   for (double step : {2.0, 1.5, 1.25, 1.0, 0.75, 0.5}) {
+    // Bypasses the registry: early termination (PcOptions::cutoff) is not a knob of its pc.
     PcOptions cut{step};
     cut.cutoff = 1e-3;
     Image pc;
@@ -651,7 +683,7 @@ int speed(const fs::path& out, int n, int w, const std::string& variant) {
         ", \"occupancy_seconds\": " + num(occupancy_seconds));
   }
   for (double relative : {0.02, 0.004, 0.002}) {
-    const CpRun cp = render_cp_relative(volume, camera, w, w, relative);
+    const CpRun cp = render_cp_relative(cp_method, camera, w, w, relative);
     add("cp", "rel_tol", relative, cp.seconds, cp.image.layer("estimate"),
         ", \"certified_half_width_grey\": " + num(127.5 * cp.stats.widest_error / brightest));
     if (relative == 0.002)
@@ -754,17 +786,20 @@ int cp_ratio(const fs::path& out, int n, int w, const std::string& variant) {
   RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
   if (variant == "albedo") volume.emission_values() = volume.sigma_values();
   const Camera camera = Camera::framing(volume.bounds(), 1.0);
+  const echo4d::methods::Scene scene(volume);
+  const Registered pc_method = registered(scene, "pc", 0.5), cp_method = registered(scene, "cp");
   Image pc;
-  const auto pc_run = [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, PcOptions{0.5}); };
+  const auto pc_run = [&] { pc = render_pc(pc_method, camera, w, w); };
   const double pc_seconds = best_of_two(pc_run);
   const double pc_cpu = std::min(cpu_seconds(pc_run), cpu_seconds(pc_run));
-  // The full march too (no empty-space skipping): the textbook baseline.
+  // The full march too (no empty-space skipping): the textbook baseline. Bypasses the registry:
+  // skip_empty = false is not a knob of its pc.
   PcOptions full{0.5};
   full.skip_empty = false;
   const auto pc_full_run = [&] { pc = echo4d::recon::render_pc(volume, camera, w, w, full); };
   const double pc_full_cpu = std::min(cpu_seconds(pc_full_run), cpu_seconds(pc_full_run));
-  const CpRun cp = render_cp_relative(volume, camera, w, w, 0.002);
-  const auto cp_run = [&] { render_cp_relative(volume, camera, w, w, 0.002); };
+  const CpRun cp = render_cp_relative(cp_method, camera, w, w, 0.002);
+  const auto cp_run = [&] { render_cp_relative(cp_method, camera, w, w, 0.002); };
   const double cp_cpu = cpu_seconds(cp_run) / 2;  // render_cp_relative runs twice (best of two)
   std::printf(
       "cp_ratio %s %d^3 %dx%d, %d threads: pc 0.5 %.3f s (cpu %.3f), cp rel 0.002 %.3f s "
@@ -817,6 +852,8 @@ echo4d::recon::PcResult bench_legacy_cast_pc(const RectVolume& volume, const Ray
   return march.result();
 }
 
+// Bypasses the registry: times render_pc beside the per-ray legacy copy with the same PcOptions,
+// cutoff included (not a knob of the registry's pc).
 int pc_quick(int n, int w, const std::string& variant, int repeats) {
   RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
   if (variant == "albedo") volume.emission_values() = volume.sigma_values();
@@ -863,6 +900,8 @@ int pc_quick(int n, int w, const std::string& variant, int repeats) {
   return 0;
 }
 
+// Bypasses the registry: pc with early termination (PcOptions::cutoff, not a registry knob)
+// beside the per-ray legacy copy.
 int pc_vs_vtk(const fs::path& out, int n, int w, const std::string& variant, int repeats) {
   RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
   if (variant == "albedo") volume.emission_values() = volume.sigma_values();
@@ -910,6 +949,7 @@ int pc_vs_vtk(const fs::path& out, int n, int w, const std::string& variant, int
   return 0;
 }
 
+// Bypasses the registry: pc with a cutoff (not a registry knob), a bare target for perf.
 int pc_profile(int n, int w, const std::string& variant, double step, double cutoff, int repeats) {
   RectVolume volume = echo4d::recon::ct_phantom({n, n, n});
   if (variant == "albedo") volume.emission_values() = volume.sigma_values();

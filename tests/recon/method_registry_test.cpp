@@ -16,10 +16,13 @@
 
 #include "recon/cylindrical/cyl_field.h"
 #include "recon/cylindrical/cyl_mip.h"
+#include "recon/cylindrical/cyl_raycast.h"
 #include "recon/mapping/echo_mapping.h"
 #include "recon/methods/registry.h"
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_hierarchy.h"
+#include "recon/rectilinear/rect_pc.h"
+#include "recon/rectilinear/rect_raycast.h"
 #include "tests/recon/cyl_reference.h"
 #include "tests/support/synthetic_volumes.h"
 
@@ -201,6 +204,70 @@ TEST(MethodRegistry, RendersWhatTheCastersCast) {
               << m->info().name << " " << x << "," << y;
         }
       }
+  }
+}
+
+void expect_same_image(const render::Image& registry, const render::Image& direct,
+                       const std::string& what) {
+  ASSERT_EQ(registry.layer_names(), direct.layer_names()) << what;
+  for (const std::string& layer : direct.layer_names())
+    EXPECT_EQ(registry.layer(layer), direct.layer(layer)) << what << " " << layer;
+}
+
+// The benchmarks (bench/aeb_bench.cpp, cyl_bench.cpp, raycast_bench.cpp) render through the
+// registry where a method renders the image they measured with the recon-level call before:
+// every layer the same, bit for bit, with the knobs they set (a pc world step, a cylpc
+// MethodDefaults::step_world) and the library's default options otherwise.
+TEST(MethodRegistry, BenchmarkCasesRenderWhatTheDirectCallsRendered) {
+  const MethodRegistry& registry = MethodRegistry::builtin();
+  const int w = 20, h = 14;
+  const double tolerance = 1e-3;
+  const auto through = [&](const Scene& scene, const std::string& name, const MethodSpec& spec,
+                           const MethodDefaults& defaults, const render::Camera& camera) {
+    const Method& m = *registry.find(name);
+    const auto prepared = m.prepare(scene, spec, defaults);
+    RenderRequest q(camera, w, h);
+    q.tolerance = tolerance;
+    return m.render(*prepared, q).image;
+  };
+  {
+    const grid::RectVolume& volume = volumes().rectilinear;
+    const Scene scene(volume);
+    const render::Camera camera = render::Camera::parse("", scene.bounds(), double(w) / h);
+    expect_same_image(through(scene, "cp", registry.find("cp")->parse("cp"), {}, camera),
+                      recon::render_cp(volume, camera, w, h, recon::CpOptions{tolerance}), "cp");
+    for (const double step : {0.5, 0.1, 0.75}) {
+      MethodSpec spec = registry.find("pc")->parse("pc");
+      spec.knobs.emplace_back("step", step);
+      expect_same_image(through(scene, "pc", spec, {}, camera),
+                        recon::render_pc(volume, camera, w, h, recon::PcOptions{step}), "pc");
+    }
+    recon::RectHierarchy::Options balanced;
+    balanced.adaptive_planes = false;
+    const recon::RectHierarchy hierarchy(volume, balanced);
+    recon::AebOptions aeb;
+    aeb.tolerance = tolerance;
+    expect_same_image(through(scene, "aeb", registry.find("aeb")->parse("aeb"), {}, camera),
+                      recon::render_aeb(hierarchy, camera, w, h, aeb), "aeb");
+    expect_same_image(through(scene, "ftb", registry.find("ftb")->parse("ftb"), {}, camera),
+                      recon::render_ftb(hierarchy, camera, w, h, recon::FtbOptions{tolerance}),
+                      "ftb");
+  }
+  {
+    const grid::CylindricalVolume& volume = volumes().cylindrical;
+    const Scene scene(volume);
+    const recon::CylField field(volume);
+    const render::Camera camera = render::Camera::parse("", scene.bounds(), double(w) / h);
+    expect_same_image(through(scene, "cylcp", registry.find("cylcp")->parse("cylcp"), {}, camera),
+                      recon::render_cylcp(field, camera, w, h, recon::CylCpOptions{tolerance}),
+                      "cylcp");
+    for (const double fraction : {1.0, 0.5, 0.1}) {
+      MethodDefaults defaults;
+      defaults.step_world = volume.grid().dr * fraction;
+      expect_same_image(
+          through(scene, "cylpc", registry.find("cylpc")->parse("cylpc"), defaults, camera),
+          recon::render_cylpc(field, camera, w, h, recon::PcOptions{defaults.step_world}), "cylpc");
+    }
   }
 }
 
