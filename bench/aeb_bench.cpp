@@ -109,7 +109,7 @@ Scene& scene(const std::string& name) {
   // The reference: a pc pass estimates the brightest pixel, cp certifies to 100× tighter than
   // the tightest tolerance benchmarked (with a 10% margin on the estimate).
   const render::Image pc =
-      recon::render_pc(s.volume, s.camera, g_size, g_size, recon::PcOptions{0.5});
+      recon::render_pc(s.volume, s.camera, g_size, g_size, render::PcOptions{0.5});
   const double pc_brightest = render::brightest(pc);
   s.reference_tolerance = 0.9 * pc_brightest * kRelative.back() / 100;
   s.reference =

@@ -101,7 +101,7 @@ struct Reference {
 Reference* make_reference(Scene& s, int size) {
   auto* ref = new Reference;
   const render::Image fine =
-      recon::render_cylpc(*s.field, s.camera, size, size, recon::PcOptions{0.05});
+      recon::render_cylpc(*s.field, s.camera, size, size, render::PcOptions{0.05});
   const auto& e = fine.layer("estimate");
   ref->grey = *std::max_element(e.begin(), e.end()) / 255;
   ref->tolerance = 0.5 * ref->grey;
@@ -252,7 +252,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
   if (skipped_without_thesis_size(state)) return;
   Scene& s = thesis_scene();
   const int n = g_thesis_size;
-  recon::PcOptions options;
+  render::PcOptions options;
   options.step = s.mapped.grid().dr * static_cast<double>(state.range(0)) / 100.0;
   const int block = static_cast<int>(state.range(1)), coarse = static_cast<int>(state.range(2));
   options.skip_empty = block > 0;
@@ -267,7 +267,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
   for (auto _ : state) {
     render::for_each_pixel(n, n, {}, [&](int x, int y) {
       const std::size_t p = static_cast<std::size_t>(y) * n + x;
-      const recon::PcResult r =
+      const render::PcResult r =
           recon::cast_cylpc(*s.field, s.camera.pixel_ray(x, y, n, n), options, &occupancy);
       intensity[p] = r.intensity;
       samples[p] = r.samples;
@@ -278,7 +278,7 @@ void BM_CylPcSkipThesis(benchmark::State& state) {
       static_cast<double>(samples.size());
   if (!occupancy.empty()) state.counters["clear_share"] = occupancy.front().clear_fraction();
   if (options.cutoff > 0) {
-    recon::PcOptions plain = options;
+    render::PcOptions plain = options;
     plain.cutoff = 0;
     const render::Image full = recon::render_cylpc(*s.field, s.camera, n, n, plain);
     const auto& e = full.layer("estimate");
@@ -358,7 +358,7 @@ int main(int argc, char** argv) {
     render::write_png(dir + "cyl_cp_error.png", ref.image, "error");
     Scene& s = scene();
     const render::Image pc = recon::render_cylpc(*s.field, s.camera, g_size, g_size,
-                                                 recon::PcOptions{s.mapped.grid().dr});
+                                                 render::PcOptions{s.mapped.grid().dr});
     render::write_png(dir + "cyl_pc_dr.png", pc, "estimate", render::brightest(ref.image));
   }
   benchmark::Shutdown();

@@ -80,9 +80,9 @@ namespace {
 
 using echo4d::grid::RectVolume;
 using echo4d::recon::CpOptions;
-using echo4d::recon::PcOptions;
 using echo4d::render::Camera;
 using echo4d::render::Image;
+using echo4d::render::PcOptions;
 using echo4d::render::Ray;
 namespace fs = std::filesystem;
 
@@ -825,12 +825,12 @@ int cp_ratio(const fs::path& out, int n, int w, const std::string& variant) {
 // ---------------------------------------------------------------------------------------------
 // cast_pc as it was before the lean walk and sampler (the general RectTraversal on the coarse
 // grid, RectVolume::sample_grid per step), to time the two side by side in one run.
-echo4d::recon::PcResult bench_legacy_cast_pc(const RectVolume& volume, const Ray& ray,
-                                             const PcOptions& options,
-                                             const echo4d::recon::RectOccupancy& occupancy) {
+echo4d::render::PcResult bench_legacy_cast_pc(const RectVolume& volume, const Ray& ray,
+                                              const PcOptions& options,
+                                              const echo4d::recon::RectOccupancy& occupancy) {
   using namespace echo4d::recon;
   const BoxClip clip = clip_to_volume_uncertified(volume, ray);
-  if (!clip.hit) return PcResult{};
+  if (!clip.hit) return echo4d::render::PcResult{};
   const Eigen::Vector3d grid_origin = volume.to_grid(ray.origin);
   const Eigen::Vector3d grid_direction =
       (ray.direction.array() / volume.spacing().array()).matrix();
@@ -839,7 +839,8 @@ echo4d::recon::PcResult bench_legacy_cast_pc(const RectVolume& volume, const Ray
     sigma = sample.sigma;
     emission = sample.emission;
   };
-  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+  echo4d::render::StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff,
+                                  sample_at);
   double covered = clip.t_enter;
   traverse(occupancy.grid(), ray, [&](const CellSegment& segment) {
     if (segment.t_enter > clip.t_exit) return false;

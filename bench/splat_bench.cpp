@@ -129,12 +129,12 @@ void write_figures() {
   const render::Image merged = recon::render_splat(volume, camera, g_size, g_size, options);
   const grid::RectVolume rect = recon::resample_to_rectilinear(volume);
   const render::Image pc = recon::render_pc(rect, camera, g_size, g_size,
-                                            recon::PcOptions{0.5 * rect.spacing().minCoeff()});
+                                            render::PcOptions{0.5 * rect.spacing().minCoeff()});
   // The native cylindrical renderers of the same model (recon/cylindrical/cyl_raycast.h): cylpc at
   // a quarter of the radial spacing and the certified cylcp to half a grey level of the pc image.
   const recon::CylField field(volume);
-  const render::Image cylpc =
-      recon::render_cylpc(field, camera, g_size, g_size, recon::PcOptions{0.25 * volume.grid().dr});
+  const render::Image cylpc = recon::render_cylpc(field, camera, g_size, g_size,
+                                                  render::PcOptions{0.25 * volume.grid().dr});
   const double white = render::brightest(pc);
   recon::CylCpOptions cp;
   cp.tolerance = 0.5 * white / 255.0;

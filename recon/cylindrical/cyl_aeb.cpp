@@ -394,7 +394,7 @@ double cyl_relative_tolerance(const CylField& field, const CylHierarchy& hierarc
   ECHO4D_CHECK(relative > 0 && std::isfinite(relative) && candidates > 0);
   // Candidates from a cheap cylpc pass; each certified by cylaeb at 1% of its cylpc value.
   const render::Image coarse =
-      render_cylpc(field, camera, width, height, PcOptions{field.grid().dr});
+      render_cylpc(field, camera, width, height, render::PcOptions{field.grid().dr});
   return render::anchored_tolerance(
       coarse, camera, relative,
       [&](const render::Ray& ray, double quick) {

@@ -373,18 +373,19 @@ void walk_occupancy(const std::vector<CylOccupancy>& levels, std::size_t level,
 
 }  // namespace
 
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options,
-                    const std::vector<CylOccupancy>* levels) {
+render::PcResult cast_cylpc(const CylField& field, const render::Ray& ray,
+                            const render::PcOptions& options,
+                            const std::vector<CylOccupancy>* levels) {
   ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
   ECHO4D_CHECK_MSG(options.cutoff >= 0 && options.cutoff < 1, "cutoff " << options.cutoff);
   const CylClip clip = clip_to_cylinder(field.grid(), ray);
-  if (!clip.hit) return PcResult{};
+  if (!clip.hit) return render::PcResult{};
   const auto sample_at = [&](double t, double& sigma, double& emission) {
     sample_on_ray(field, ray, t, sigma, emission);
   };
   if (!options.skip_empty && options.cutoff == 0)
-    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
-  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+    return render::march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
+  render::StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
   const std::vector<CylOccupancy>& occ = levels ? *levels : field.occupancy();
   if (!options.skip_empty || occ.empty()) {
     march.march_until(march.steps());
@@ -409,13 +410,13 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
 }
 
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const PcOptions& options,
+                           int height, const render::PcOptions& options,
                            const render::RenderControl& control) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   auto& transparency = image.add_layer("transparency");
   render::for_each_pixel(width, height, control.labelled("cylpc render"), [&](int x, int y) {
-    const PcResult r = cast_cylpc(field, camera.pixel_ray(x, y, width, height), options);
+    const render::PcResult r = cast_cylpc(field, camera.pixel_ray(x, y, width, height), options);
     estimate[image.index(x, y)] = static_cast<float>(r.intensity);
     transparency[image.index(x, y)] = static_cast<float>(r.transparency);
   });
@@ -426,7 +427,7 @@ double cylcp_relative_tolerance(const CylField& field, const render::Camera& cam
                                 int height, double relative, const render::RenderControl& control) {
   const render::Image quick =
       render_cylpc(field, camera, width, height,
-                   PcOptions{std::min(field.grid().dr, field.grid().dy)}, control.quiet());
+                   render::PcOptions{std::min(field.grid().dr, field.grid().dy)}, control.quiet());
   return render::anchored_tolerance(
       quick, camera, relative, [&](const render::Ray& ray, double quick_value) {
         // A coarse tolerance: 1% of the candidate's own

@@ -4,7 +4,8 @@
 //   (ε/σ)(1 − e^{−σS}) composited front to back. Uncertified: an even step misses core cells.
 //   Empty space is skipped exactly (the steps whose midpoints lie in coarse cells that are clear
 //   in the sense of CylField::clear are never sampled; same result bit for bit), and an optional
-//   early ray termination (PcOptions::cutoff, render/pc_march.h) trades a bounded error for time.
+//   early ray termination (render::PcOptions::cutoff, render/pc_march.h) trades a bounded error for
+//   time.
 // - `cylcp`, certified: the ray is cut at its cell crossings (recon/cylindrical/cyl_traversal.h).
 // Default
 //   method (taylor): cells whose neighbourhood is all zero are skipped exactly (CylField::clear);
@@ -40,13 +41,6 @@
 #include "render/segment.h"
 
 namespace echo4d::recon {
-
-// The march is render/'s (one home for pc and cylpc); its types are used here by their names.
-using render::constant_piece_intensity;
-using render::march_piecewise_constant;
-using render::PcOptions;
-using render::PcResult;
-using render::StepMarch;
 
 struct CylCpOptions {
   double tolerance = 1e-3;     // absolute: width of the ray's intensity interval
@@ -86,16 +80,17 @@ render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
                                 const CylCpOptions& options, CylCpScratch* scratch = nullptr);
 
 // Uncertified piecewise-constant integral: steps of options.step from the entry point, the last
-// one shortened to end exactly at the exit (march_piecewise_constant's lattice and arithmetic).
-// Empty-space skipping: the ray walks the coarsest occupancy level (`levels`, finest first;
-// default the field's) with the cylindrical DDA, its non-clear spans are walked again on the
+// one shortened to end exactly at the exit (render::march_piecewise_constant's lattice and
+// arithmetic). Empty-space skipping: the ray walks the coarsest occupancy level (`levels`, finest
+// first; default the field's) with the cylindrical DDA, its non-clear spans are walked again on the
 // next finer level, and only the steps overlapping the finest level's non-clear spans are
 // sampled. A skipped step's midpoint lies in clear coarse cells, where σ = ε = 0 exactly, so
 // it would have added exactly 0 to the intensity and multiplied the transparency by exactly 1:
 // the result is bit-for-bit the plain march's (with cutoff = 0). `samples` counts the steps
 // sampled. Thread-safe.
-PcResult cast_cylpc(const CylField& field, const render::Ray& ray, const PcOptions& options,
-                    const std::vector<CylOccupancy>* levels = nullptr);
+render::PcResult cast_cylpc(const CylField& field, const render::Ray& ray,
+                            const render::PcOptions& options,
+                            const std::vector<CylOccupancy>* levels = nullptr);
 
 // Whole images, OpenMP over rows (dynamic schedule); every pixel from its own ray, so the image
 // does not depend on the thread count. Layers as render_cp / render_pc: cylcp `estimate`,
@@ -105,7 +100,7 @@ render::Image render_cylcp(const CylField& field, const render::Camera& camera, 
                            render::RenderStats* stats = nullptr,
                            const render::RenderControl& control = {});
 render::Image render_cylpc(const CylField& field, const render::Camera& camera, int width,
-                           int height, const PcOptions& options,
+                           int height, const render::PcOptions& options,
                            const render::RenderControl& control = {});
 
 // The tolerance for a relative request on cylcp (and on the comparison's cylindrical

@@ -47,6 +47,7 @@ struct PreparedRect : Prepared {
   std::shared_ptr<const grid::RectVolume> owned;  // resample-*: the shared resampled grid
   const grid::RectVolume* volume = nullptr;
   std::unique_ptr<recon::RectOccupancy> occupancy;  // cp, pc
+  std::optional<recon::FieldLimits> limits;         // cp: for single rays (one pass, not per ray)
   std::unique_ptr<recon::RectHierarchy> hierarchy;  // aeb, ftb
   double step = 0;                                  // pc: world step
 };
@@ -56,7 +57,7 @@ struct PreparedCyl : Prepared {
   const grid::CylindricalVolume* volume = nullptr;
   const recon::CylField* field = nullptr;
   std::unique_ptr<recon::CylHierarchy> hierarchy;  // cylaeb
-  recon::PcOptions pc;                             // cylpc; cylmip-steps: pc.step
+  render::PcOptions pc;                            // cylpc; cylmip-steps: pc.step
   recon::SplatOptions splat;                       // splat
 };
 
@@ -107,9 +108,12 @@ MethodImage timed(Render&& render) {
 
 // ---- rectilinear methods: on a .vti volume, or on a resampled cylindrical one ----
 
-// The rectilinear volume a method renders: the scene's own, or its resampling (resample-*).
-std::unique_ptr<PreparedRect> rect_volume_of(const Scene& scene, const MethodSpec& spec,
-                                             const MethodDefaults& defaults, bool resampled) {
+// A rectilinear method's prepared data: the volume it renders (the scene's own, or its
+// resampling for resample-*), then `build` (what the method builds on it), timed alone.
+template <class Build>
+std::unique_ptr<Prepared> prepare_rect(const Scene& scene, const MethodSpec& spec,
+                                       const MethodDefaults& defaults, bool resampled,
+                                       Build&& build) {
   auto p = std::make_unique<PreparedRect>();
   if (resampled) {
     const Scene::Resampled r = scene.resampled(spec.knob("spacing", defaults.resample_spacing_mm));
@@ -120,6 +124,9 @@ std::unique_ptr<PreparedRect> rect_volume_of(const Scene& scene, const MethodSpe
     p->volume = &scene.rectilinear();
   }
   p->memory_bytes = p->volume->sample_count() * 2 * sizeof(double);
+  const auto start = Clock::now();
+  build(*p);
+  p->seconds = seconds_since(start);
   return p;
 }
 
@@ -128,11 +135,10 @@ class CpMethod : public Method {
   CpMethod(MethodInfo info, bool resampled) : Method(std::move(info)), resampled_(resampled) {}
   std::unique_ptr<Prepared> prepare(const Scene& scene, const MethodSpec& spec,
                                     const MethodDefaults& defaults) const override {
-    auto p = rect_volume_of(scene, spec, defaults, resampled_);
-    const auto start = Clock::now();
-    p->occupancy = std::make_unique<recon::RectOccupancy>(*p->volume, recon::kCpSkipBlock);
-    p->seconds = seconds_since(start);
-    return p;
+    return prepare_rect(scene, spec, defaults, resampled_, [](PreparedRect& p) {
+      p.occupancy = std::make_unique<recon::RectOccupancy>(*p.volume, recon::kCpSkipBlock);
+      p.limits = recon::field_limits(*p.volume);
+    });
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
@@ -147,8 +153,11 @@ class CpMethod : public Method {
                             render::Rule rule) const override {
     const auto& p = as<PreparedRect>(prepared);
     check_tolerance(*this, tolerance);
-    // The plain contract of `echo4d ray --method cp`: no occupancy, field bounds per ray.
-    return recon::cast_cp(*p.volume, ray, recon::CpOptions{tolerance, rule});
+    // The plain contract of `echo4d ray --method cp`: no occupancy, no emission bound (so no
+    // early termination); the field limits are the volume's, computed once in prepare.
+    recon::CpOptions o{tolerance, rule};
+    o.limits = p.limits;
+    return recon::cast_cp(*p.volume, ray, o);
   }
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
                           double relative) const override {
@@ -165,28 +174,26 @@ class PcMethod : public Method {
   PcMethod(MethodInfo info, bool resampled) : Method(std::move(info)), resampled_(resampled) {}
   std::unique_ptr<Prepared> prepare(const Scene& scene, const MethodSpec& spec,
                                     const MethodDefaults& defaults) const override {
-    auto p = rect_volume_of(scene, spec, defaults, resampled_);
-    const double smallest = p->volume->spacing().minCoeff();
-    // resample-pc's step is a fraction of the spacing; pc's a world length (the .vti's units,
-    // as `echo4d render --step`).
-    p->step = resampled_ ? spec.knob("step", defaults.step_fraction) * smallest
-                         : spec.knob("step", defaults.step_fraction * smallest);
-    const auto start = Clock::now();
-    p->occupancy = std::make_unique<recon::RectOccupancy>(*p->volume, recon::kPcSkipBlock);
-    p->seconds = seconds_since(start);
-    return p;
+    return prepare_rect(scene, spec, defaults, resampled_, [&](PreparedRect& p) {
+      const double smallest = p.volume->spacing().minCoeff();
+      // resample-pc's step is a fraction of the spacing; pc's a world length (the .vti's units,
+      // as `echo4d render --step`).
+      p.step = resampled_ ? spec.knob("step", defaults.step_fraction) * smallest
+                          : spec.knob("step", defaults.step_fraction * smallest);
+      p.occupancy = std::make_unique<recon::RectOccupancy>(*p.volume, recon::kPcSkipBlock);
+    });
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
     return timed([&](render::RenderStats&) {
-      return recon::render_pc(*p.volume, q.camera, q.width, q.height, recon::PcOptions{p.step},
+      return recon::render_pc(*p.volume, q.camera, q.width, q.height, render::PcOptions{p.step},
                               q.control, p.occupancy.get());
     });
   }
   render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double,
                             render::Rule) const override {
     const auto& p = as<PreparedRect>(prepared);
-    const recon::PcResult r = recon::cast_pc(*p.volume, ray, recon::PcOptions{p.step});
+    const render::PcResult r = recon::cast_pc(*p.volume, ray, render::PcOptions{p.step});
     return uncertified(r.intensity, r.transparency);
   }
 
@@ -201,12 +208,10 @@ class BracketMethod : public Method {
       : Method(std::move(info)), kind_(kind), resampled_(resampled) {}
   std::unique_ptr<Prepared> prepare(const Scene& scene, const MethodSpec& spec,
                                     const MethodDefaults& defaults) const override {
-    auto p = rect_volume_of(scene, spec, defaults, resampled_);
-    const auto start = Clock::now();
-    p->hierarchy = std::make_unique<recon::RectHierarchy>(*p->volume);
-    p->seconds = seconds_since(start);
-    p->memory_bytes += p->hierarchy->memory_bytes();
-    return p;
+    return prepare_rect(scene, spec, defaults, resampled_, [](PreparedRect& p) {
+      p.hierarchy = std::make_unique<recon::RectHierarchy>(*p.volume);
+      p.memory_bytes += p.hierarchy->memory_bytes();
+    });
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
@@ -343,7 +348,7 @@ class CylMethod : public Method {
     const recon::CylField& f = *p.field;
     switch (kind_) {
       case Kind::cylpc: {
-        const recon::PcResult r = recon::cast_cylpc(f, ray, p.pc);
+        const render::PcResult r = recon::cast_cylpc(f, ray, p.pc);
         return uncertified(r.intensity, r.transparency);
       }
       case Kind::cylcp: {

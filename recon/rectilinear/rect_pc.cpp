@@ -71,10 +71,10 @@ struct PcVolume {
   TrilinearSampler sampler;
 };
 
-PcResult cast(const PcVolume& pv, const render::Ray& ray, const PcOptions& options,
-              const RectOccupancy* occupancy) {
+render::PcResult cast(const PcVolume& pv, const render::Ray& ray, const render::PcOptions& options,
+                      const RectOccupancy* occupancy) {
   const BoxClip clip = clip_to_volume_uncertified(pv.volume, ray);
-  if (!clip.hit) return PcResult{};
+  if (!clip.hit) return render::PcResult{};
   // Exactly to_grid's and the clip's expressions: the walk, the clip and the samples see one ray.
   const Eigen::Vector3d g0 = pv.volume.to_grid(ray.origin);
   const Eigen::Vector3d dg = (ray.direction.array() / pv.volume.spacing().array()).matrix();
@@ -83,8 +83,8 @@ PcResult cast(const PcVolume& pv, const render::Ray& ray, const PcOptions& optio
   };
   const bool skip = occupancy && options.skip_empty;
   if (!skip && options.cutoff == 0)
-    return march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
-  StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
+    return render::march_piecewise_constant(clip.t_enter, clip.t_exit, options.step, sample_at);
+  render::StepMarch march(clip.t_enter, clip.t_exit, options.step, options.cutoff, sample_at);
   if (!skip) {
     march.march_until(march.steps());
     return march.result();
@@ -96,22 +96,22 @@ PcResult cast(const PcVolume& pv, const render::Ray& ray, const PcOptions& optio
   return march.result();
 }
 
-void check(const PcOptions& options) {
+void check(const render::PcOptions& options) {
   ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
   ECHO4D_CHECK_MSG(options.cutoff >= 0 && options.cutoff < 1, "cutoff " << options.cutoff);
 }
 
 }  // namespace
 
-PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
-                 const RectOccupancy* occupancy) {
+render::PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray,
+                         const render::PcOptions& options, const RectOccupancy* occupancy) {
   check(options);
   return cast(PcVolume{volume, TrilinearSampler(volume)}, ray, options, occupancy);
 }
 
 render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options, const render::RenderControl& control,
-                        const RectOccupancy* occupancy) {
+                        int height, const render::PcOptions& options,
+                        const render::RenderControl& control, const RectOccupancy* occupancy) {
   check(options);
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
@@ -122,7 +122,7 @@ render::Image render_pc(const grid::RectVolume& volume, const render::Camera& ca
   const RectOccupancy* skip = !options.skip_empty ? nullptr : occupancy ? occupancy : &built;
   const PcVolume pv{volume, TrilinearSampler(volume)};
   render::for_each_pixel(width, height, control.labelled("pc render"), [&](int x, int y) {
-    const PcResult r = cast(pv, camera.pixel_ray(x, y, width, height), options, skip);
+    const render::PcResult r = cast(pv, camera.pixel_ray(x, y, width, height), options, skip);
     estimate[image.index(x, y)] = static_cast<float>(r.intensity);
     transparency[image.index(x, y)] = static_cast<float>(r.transparency);
   });

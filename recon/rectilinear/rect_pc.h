@@ -13,13 +13,6 @@
 
 namespace echo4d::recon {
 
-// The march is render/'s (one home for pc and cylpc); its types are used here by their names.
-using render::constant_piece_intensity;
-using render::march_piecewise_constant;
-using render::PcOptions;
-using render::PcResult;
-using render::StepMarch;
-
 // Uncertified piecewise-constant integral along one ray (render/pc_march.h). The steps start at
 // the box entry; the last one is shortened to end exactly at the box exit. With an occupancy
 // grid and options.skip_empty, the ray walks the grid's coarse cells (RectOccupancy::busy_spans,
@@ -27,8 +20,9 @@ using render::StepMarch;
 // for bit the full march's (recon/rectilinear/rect_occupancy.h says why); without one every step is
 // sampled. σ and ε are RectVolume::sample_grid's trilinear values, computed by pc's own sampler
 // with the same arithmetic. `samples` counts the steps sampled.
-PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray, const PcOptions& options,
-                 const RectOccupancy* occupancy = nullptr);
+render::PcResult cast_pc(const grid::RectVolume& volume, const render::Ray& ray,
+                         const render::PcOptions& options,
+                         const RectOccupancy* occupancy = nullptr);
 
 // The occupancy block render_pc uses (fine cells per coarse cell and axis).
 inline constexpr int kPcSkipBlock = 8;
@@ -38,7 +32,7 @@ inline constexpr int kPcSkipBlock = 8;
 // `occupancy` (built here, one pass over the samples, when not given: callers rendering one
 // volume many times build it once, as VTK builds its space-leaping table once).
 render::Image render_pc(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                        int height, const PcOptions& options,
+                        int height, const render::PcOptions& options,
                         const render::RenderControl& control = {},
                         const RectOccupancy* occupancy = nullptr);
 

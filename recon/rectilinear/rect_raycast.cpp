@@ -126,7 +126,7 @@ void piece_estimate(const SegmentRecord& r, double& intensity, double& transpare
   const double length = r.segment.length();
   const Eigen::Vector3d mid = 0.5 * (r.segment.from + r.segment.to);
   const double sigma = trilinear(r.cell.sigma, mid);
-  intensity = constant_piece_intensity(sigma, trilinear(r.cell.emission, mid), length);
+  intensity = render::constant_piece_intensity(sigma, trilinear(r.cell.emission, mid), length);
   transparency = std::exp(-sigma * length);
 }
 
@@ -488,7 +488,7 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
   // little tighter (on the CT-like phantom δ came out the same as with the full pass at one
   // spacing), and cp's time hardly depends on δ (docs/results/raycast.md).
   constexpr int stride = 2;
-  PcOptions quick{4 * volume.spacing().minCoeff()};
+  render::PcOptions quick{4 * volume.spacing().minCoeff()};
   quick.skip_empty = false;
   render::Image coarse(width, height);
   std::vector<float>& estimate = coarse.add_layer("estimate");

@@ -157,7 +157,9 @@ TEST(CylCp, MissesAreExactlyZero) {
   EXPECT_TRUE(r.met);
   EXPECT_EQ(r.intensity.upper, 0.0);
   EXPECT_EQ(r.transparency.lower, 1.0);
-  EXPECT_EQ(cast_cylpc(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, PcOptions{0.1}).intensity, 0.0);
+  EXPECT_EQ(
+      cast_cylpc(field, render::Ray{{20, 0, -20}, {0, 0, 1}}, render::PcOptions{0.1}).intensity,
+      0.0);
 }
 
 TEST(CylCp, RejectsNegativeOrMissingFields) {
@@ -177,7 +179,7 @@ TEST(CylPc, ConvergesToTheCertifiedValue) {
   ASSERT_GT(cp.intensity.lower, 0.1);  // a ray with something to get wrong
   double previous = 1e300;
   for (double step : {0.4, 0.1, 0.025, 0.00625}) {
-    const PcResult pc = cast_cylpc(field, ray, PcOptions{step});
+    const render::PcResult pc = cast_cylpc(field, ray, render::PcOptions{step});
     const double error =
         std::max(pc.intensity - cp.intensity.upper, cp.intensity.lower - pc.intensity);
     const double distance = std::max(error, 0.0);
@@ -187,7 +189,7 @@ TEST(CylPc, ConvergesToTheCertifiedValue) {
         << "step " << step << " error " << distance;
     previous = std::max(distance, 1e-300);
   }
-  const PcResult finest = cast_cylpc(field, ray, PcOptions{0.00625});
+  const render::PcResult finest = cast_cylpc(field, ray, render::PcOptions{0.00625});
   EXPECT_NEAR(finest.intensity, cp.intensity.estimate, 2e-4);
 }
 
@@ -198,10 +200,10 @@ TEST(CylCp, ImagesDoNotDependOnTheThreadCount) {
   const int threads = omp_get_max_threads();
   omp_set_num_threads(1);
   const render::Image one = render_cylcp(field, camera, 24, 16, CylCpOptions{1e-2});
-  const render::Image pc_one = render_cylpc(field, camera, 24, 16, PcOptions{0.2});
+  const render::Image pc_one = render_cylpc(field, camera, 24, 16, render::PcOptions{0.2});
   omp_set_num_threads(2);
   const render::Image two = render_cylcp(field, camera, 24, 16, CylCpOptions{1e-2});
-  const render::Image pc_two = render_cylpc(field, camera, 24, 16, PcOptions{0.2});
+  const render::Image pc_two = render_cylpc(field, camera, 24, 16, render::PcOptions{0.2});
   omp_set_num_threads(threads);
   for (const char* layer : {"estimate", "lower", "upper", "error"})
     EXPECT_EQ(one.layer(layer), two.layer(layer)) << layer;

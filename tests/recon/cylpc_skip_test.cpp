@@ -1,6 +1,6 @@
 // cylpc's empty-space skipping (recon/cylindrical/cyl_occupancy.h, cast_cylpc) and early ray
 // termination:
-// - skipping is exact: the skipped march equals the plain march (march_piecewise_constant)
+// - skipping is exact: the skipped march equals the plain march (render::march_piecewise_constant)
 //   bit for bit, on random sparse volumes, blob volumes and hard rays, for several block sizes;
 // - the occupancy grid is conservative, checked by brute force on the raw samples;
 // - the cutoff only lowers the intensity, by at most T_stop·ε_max·(clip length).
@@ -100,13 +100,13 @@ std::string blocks_of(const Levels& levels) {
 
 void expect_skip_exact(const CylField& field, const Levels& occupancy, const render::Ray& ray,
                        double step, const std::string& what) {
-  PcOptions plain;
+  render::PcOptions plain;
   plain.step = step;
   plain.skip_empty = false;
-  PcOptions skip = plain;
+  render::PcOptions skip = plain;
   skip.skip_empty = true;
-  const PcResult a = cast_cylpc(field, ray, plain);
-  const PcResult b = cast_cylpc(field, ray, skip, &occupancy);
+  const render::PcResult a = cast_cylpc(field, ray, plain);
+  const render::PcResult b = cast_cylpc(field, ray, skip, &occupancy);
   EXPECT_TRUE(same_bits(a.intensity, b.intensity) && same_bits(a.transparency, b.transparency))
       << what << ": step " << step << " blocks " << blocks_of(occupancy) << " " << describe(ray)
       << "\n  plain I " << a.intensity << " T " << a.transparency << "\n  skip  I " << b.intensity
@@ -160,10 +160,10 @@ TEST(CylPcSkip, EqualsThePlainMarchOnRandomVolumes) {
         what << "seed " << seed << (blobs ? " blobs" : " sparse") << " ray " << r
              << replay("EqualsThePlainMarchOnRandomVolumes");
         expect_skip_exact(field, occupancy, ray, step, what.str());
-        PcOptions o;
+        render::PcOptions o;
         o.step = step;
         o.skip_empty = false;
-        skipped_somewhere += cast_cylpc(field, ray, PcOptions{step}, &occupancy).samples <
+        skipped_somewhere += cast_cylpc(field, ray, render::PcOptions{step}, &occupancy).samples <
                              cast_cylpc(field, ray, o).samples;
       }
     }
@@ -296,15 +296,15 @@ TEST(CylPcSkip, CutoffErrorWithinItsBound) {
       const render::Ray ray = random_ray(g, rng, r % 6 == 0);
       const double step = (r % 3 == 0 ? 0.05 : 0.4) * g.dr;
       const double cutoff = std::array<double, 3>{0.3, 0.02, 1e-4}[r % 3];
-      PcOptions full;
+      render::PcOptions full;
       full.step = step;
-      PcOptions cut = full;
+      render::PcOptions cut = full;
       cut.cutoff = cutoff;
-      PcOptions cut_plain = cut;
+      render::PcOptions cut_plain = cut;
       cut_plain.skip_empty = false;
-      const PcResult a = cast_cylpc(field, ray, full);
-      const PcResult b = cast_cylpc(field, ray, cut);
-      const PcResult c = cast_cylpc(field, ray, cut_plain);
+      const render::PcResult a = cast_cylpc(field, ray, full);
+      const render::PcResult b = cast_cylpc(field, ray, cut);
+      const render::PcResult c = cast_cylpc(field, ray, cut_plain);
       std::ostringstream what;
       what << "seed " << seed << " ray " << r << " cutoff " << cutoff << " " << describe(ray)
            << replay("CutoffErrorWithinItsBound");
@@ -360,7 +360,7 @@ TEST(CylPcSkip, RejectsBadOptions) {
   const grid::CylindricalVolume v = random_volume(cyl_reference::small_grid(), kSeed, 1, 1);
   const CylField field(v);
   const render::Ray ray{{-20, 0, 0.3}, {1, 0, 0}};
-  PcOptions o;
+  render::PcOptions o;
   o.cutoff = 1;
   EXPECT_ANY_THROW(cast_cylpc(field, ray, o));
   o.cutoff = -0.1;

@@ -240,7 +240,7 @@ TEST(MethodRegistry, BenchmarkCasesRenderWhatTheDirectCallsRendered) {
       MethodSpec spec = registry.find("pc")->parse("pc");
       spec.knobs.emplace_back("step", step);
       expect_same_image(through(scene, "pc", spec, {}, camera),
-                        recon::render_pc(volume, camera, w, h, recon::PcOptions{step}), "pc");
+                        recon::render_pc(volume, camera, w, h, render::PcOptions{step}), "pc");
     }
     recon::RectHierarchy::Options balanced;
     balanced.adaptive_planes = false;
@@ -266,7 +266,8 @@ TEST(MethodRegistry, BenchmarkCasesRenderWhatTheDirectCallsRendered) {
       defaults.step_world = volume.grid().dr * fraction;
       expect_same_image(
           through(scene, "cylpc", registry.find("cylpc")->parse("cylpc"), defaults, camera),
-          recon::render_cylpc(field, camera, w, h, recon::PcOptions{defaults.step_world}), "cylpc");
+          recon::render_cylpc(field, camera, w, h, render::PcOptions{defaults.step_world}),
+          "cylpc");
     }
   }
 }

@@ -306,14 +306,14 @@ TEST(RectPcSkip, EqualsTheFullMarchBitForBit) {
       const std::vector<render::Ray> rays = skip_test_rays(rng, v, block);
       for (const double step : {0.37, 1.0, 2.5}) {
         for (const double cutoff : {0.0, 0.3}) {
-          PcOptions full{step};
+          render::PcOptions full{step};
           full.skip_empty = false;
           full.cutoff = cutoff;
-          PcOptions skip{step};
+          render::PcOptions skip{step};
           skip.cutoff = cutoff;
           for (std::size_t r = 0; r < rays.size(); ++r) {
-            const PcResult a = cast_pc(v, rays[r], full);
-            const PcResult b = cast_pc(v, rays[r], skip, &occ);
+            const render::PcResult a = cast_pc(v, rays[r], full);
+            const render::PcResult b = cast_pc(v, rays[r], skip, &occ);
             const std::string where = "seed " + std::to_string(seed) + " trial " +
                                       std::to_string(trial) + " block " + std::to_string(block) +
                                       " step " + std::to_string(step) + " cutoff " +

@@ -30,10 +30,10 @@ grid::RectVolume dense_volume(std::mt19937& rng, const std::array<int, 3>& dims)
 }
 
 // The march as pc defines it, sampled by the volume's own trilinear interpolation.
-PcResult reference_pc(const grid::RectVolume& v, const render::Ray& ray, double step,
-                      double cutoff) {
+render::PcResult reference_pc(const grid::RectVolume& v, const render::Ray& ray, double step,
+                              double cutoff) {
   const BoxClip clip = clip_to_volume_uncertified(v, ray);
-  if (!clip.hit) return PcResult{};
+  if (!clip.hit) return render::PcResult{};
   const Eigen::Vector3d g0 = v.to_grid(ray.origin);
   const Eigen::Vector3d dg = (ray.direction.array() / v.spacing().array()).matrix();
   const auto sample_at = [&](double t, double& sigma, double& emission) {
@@ -41,7 +41,7 @@ PcResult reference_pc(const grid::RectVolume& v, const render::Ray& ray, double 
     sigma = s.sigma;
     emission = s.emission;
   };
-  StepMarch march(clip.t_enter, clip.t_exit, step, cutoff, sample_at);
+  render::StepMarch march(clip.t_enter, clip.t_exit, step, cutoff, sample_at);
   march.march_until(march.steps());
   return march.result();
 }
@@ -83,12 +83,12 @@ TEST(RectPcSample, EqualsTheMarchOverTheVolumesOwnSamplesBitForBit) {
     }
     for (const double step : {0.05, 0.37, 1.0, 3.0}) {
       for (const double cutoff : {0.0, 0.5}) {
-        PcOptions options{step};
+        render::PcOptions options{step};
         options.cutoff = cutoff;
         options.skip_empty = false;
         for (std::size_t r = 0; r < rays.size(); ++r) {
-          const PcResult want = reference_pc(v, rays[r], step, cutoff);
-          const PcResult got = cast_pc(v, rays[r], options);
+          const render::PcResult want = reference_pc(v, rays[r], step, cutoff);
+          const render::PcResult got = cast_pc(v, rays[r], options);
           const std::string where = "seed " + std::to_string(seed) + " trial " +
                                     std::to_string(trial) + " step " + std::to_string(step) +
                                     " cutoff " + std::to_string(cutoff) + " ray " +
@@ -117,12 +117,12 @@ TEST(RectPcSample, RenderIsCastPerPixelWithAndWithoutSkipping) {
   const int w = 40, h = 32;
   const RectOccupancy occupancy(v, 4);
   for (const bool skip : {false, true}) {
-    PcOptions options{0.45};
+    render::PcOptions options{0.45};
     options.skip_empty = skip;
     const render::Image image = render_pc(v, camera, w, h, options, {}, &occupancy);
     for (int y = 0; y < h; ++y)
       for (int x = 0; x < w; ++x) {
-        const PcResult want = reference_pc(v, camera.pixel_ray(x, y, w, h), 0.45, 0);
+        const render::PcResult want = reference_pc(v, camera.pixel_ray(x, y, w, h), 0.45, 0);
         ASSERT_EQ(image.layer("estimate")[image.index(x, y)], static_cast<float>(want.intensity))
             << "seed " << seed << " skip " << skip << " pixel " << x << "," << y
             << " (replay: --gtest_filter=RectPcSample.Render*)";

@@ -70,7 +70,7 @@ TEST(PcRaycast, ConstantVolumeIsExactForAnyStep) {
     const Real exact_i = 1.7L / 0.8L * -std::expm1(-0.8L * L);
     const Real exact_t = std::exp(-0.8L * L);
     for (double step : {0.05, 0.37, 1.0, 100.0}) {
-      const PcResult r = cast_pc(v, ray, PcOptions{step});
+      const render::PcResult r = cast_pc(v, ray, render::PcOptions{step});
       EXPECT_NEAR(r.intensity, static_cast<double>(exact_i), 1e-13) << "step " << step;
       EXPECT_NEAR(r.transparency, static_cast<double>(exact_t), 1e-13) << "step " << step;
     }
@@ -80,14 +80,14 @@ TEST(PcRaycast, ConstantVolumeIsExactForAnyStep) {
 TEST(PcRaycast, ZeroAbsorptionUsesTheLimit) {
   const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 0.0, 2.0);
   const Ray ray = make_ray({-1, 0.5, 0.5}, {1, 0, 0});
-  const PcResult r = cast_pc(v, ray, PcOptions{0.3});
+  const render::PcResult r = cast_pc(v, ray, render::PcOptions{0.3});
   EXPECT_NEAR(r.intensity, 4.0, 1e-14);
   EXPECT_EQ(r.transparency, 1.0);
 }
 
 TEST(PcRaycast, MissingRayIsEmpty) {
   const RectVolume v = constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 1.0, 1.0);
-  const PcResult r = cast_pc(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), PcOptions{0.1});
+  const render::PcResult r = cast_pc(v, make_ray({-1, 5, 0.5}, {1, 0, 0}), render::PcOptions{0.1});
   EXPECT_EQ(r.intensity, 0.0);
   EXPECT_EQ(r.transparency, 1.0);
 }
@@ -121,7 +121,7 @@ TEST(PcRaycast, ConvergesAtSecondOrderAsTheStepHalves) {
     ++rays;
     for (int m = 0; m < kHalvings; ++m) {
       const double step = 0.25 * std::ldexp(1.0, -m);
-      const PcResult r = cast_pc(v, ray, PcOptions{step});
+      const render::PcResult r = cast_pc(v, ray, render::PcOptions{step});
       mean_error[m] += std::fabs(static_cast<double>(r.intensity - ref.intensity));
     }
   }
@@ -456,7 +456,7 @@ TEST(CpRaycast, PcConvergesToTheCertifiedValue) {
   for (int m = 0; m < 6; ++m) {
     const double step = 0.5 * std::ldexp(1.0, -m);
     const double err =
-        std::fabs(cast_pc(v, ray, PcOptions{step}).intensity - cp.intensity.estimate);
+        std::fabs(cast_pc(v, ray, render::PcOptions{step}).intensity - cp.intensity.estimate);
     EXPECT_LT(err, previous) << "step " << step;
     previous = err;
   }
@@ -469,10 +469,10 @@ TEST(CpRender, ImagesDoNotDependOnTheThreadCount) {
   const int saved = omp_get_max_threads();
   omp_set_num_threads(1);
   const render::Image one = render_cp(v, camera, 40, 30, CpOptions{1e-6});
-  const render::Image pc_one = render_pc(v, camera, 40, 30, PcOptions{0.1});
+  const render::Image pc_one = render_pc(v, camera, 40, 30, render::PcOptions{0.1});
   omp_set_num_threads(2);
   const render::Image two = render_cp(v, camera, 40, 30, CpOptions{1e-6});
-  const render::Image pc_two = render_pc(v, camera, 40, 30, PcOptions{0.1});
+  const render::Image pc_two = render_pc(v, camera, 40, 30, render::PcOptions{0.1});
   omp_set_num_threads(saved);
   for (const char* layer : {"estimate", "lower", "upper", "error"})
     EXPECT_EQ(0, std::memcmp(one.layer(layer).data(), two.layer(layer).data(),
