@@ -790,23 +790,16 @@ StudyRecord sort_frames(const SortRequest& req, const PhaseSink& sink) {
 
 namespace {
 
-// Whether `inner` is `outer` or lies inside it (after resolving symlinks and "..").
-bool is_inside(const fs::path& inner, const fs::path& outer) {
-  std::error_code ec;
-  fs::path a = fs::weakly_canonical(fs::absolute(inner), ec);
-  fs::path b = fs::weakly_canonical(fs::absolute(outer), ec);
-  if (b.has_filename() == false) b = b.parent_path();  // a trailing separator
-  auto [ai, bi] = std::mismatch(a.begin(), a.end(), b.begin(), b.end());
-  return bi == b.end();
-}
-
 void check_output_folder(const SortRequest& req, const fs::path& dir) {
-  for (const fs::path& in : {req.manifest, req.probe})
-    if (is_inside(in, dir))
-      throw InputError(dir.string() + ": the output folder contains the input " + in.string() +
-                       "; choose another --out (inputs are never modified)");
-  if (req.ekg && is_inside(*req.ekg, dir))
-    throw InputError(dir.string() + ": the output folder contains the input " + req.ekg->string());
+  // Every input: the manifest, the probe, the EKG and each frame the manifest names (frames
+  // may live anywhere, not only beside the manifest). The manifest is read here once more, before
+  // anything is written; sort_frames reads it again (a CSV pass, small beside the sort).
+  std::vector<fs::path> inputs = {req.manifest, req.probe};
+  if (req.ekg) inputs.push_back(*req.ekg);
+  for (const ManifestRow& row :
+       read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase).rows)
+    inputs.push_back(row.path);
+  check_output_apart(dir, inputs);
   std::error_code ec;
   if (!fs::exists(dir, ec)) return;
   if (!fs::is_directory(dir, ec) || !fs::exists(dir / "study.json", ec))

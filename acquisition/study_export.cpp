@@ -86,6 +86,8 @@ std::string pvd_text(const Study& study) {
 void export_pvd(const Study& study, const fs::path& out_given) {
   fs::path out_dir = out_given.lexically_normal();  // without a trailing separator (see sorter)
   if (out_dir.filename().empty() && out_dir.has_parent_path()) out_dir = out_dir.parent_path();
+  const fs::path inputs[] = {study.dir};
+  check_output_apart(out_dir, inputs);
   std::error_code ec;
   if (fs::exists(out_dir, ec) && !fs::exists(out_dir / "study.pvd", ec))
     throw InputError(out_dir.string() +

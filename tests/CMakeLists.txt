@@ -45,7 +45,8 @@ endfunction()
 # Release build on the 2-core machine under `ctest -j2`, in every measurement (issue 14: 35 s and
 # 7 s on a loaded machine, 17 s and 5 s on a quieter one).
 set(ECHO4D_SLOW_TESTS_render Rules.AbsoluteErrorOfAnApproximatedFieldIsEnclosed)
-set(ECHO4D_SLOW_TESTS_app CompareCli.BadPhaseOrConflictingOptionsExitTwoAndWriteNothing)
+set(ECHO4D_SLOW_TESTS_app CompareCli.BadPhaseOrConflictingOptionsExitTwoAndWriteNothing
+    InterruptCli.*)
 
 # render: OpenEXR and OpenCV to read written images back independently of render/image_io;
 # Qt6::Core to parse the JSON reference integrals, quadmath for __float128 references.

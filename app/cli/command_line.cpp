@@ -25,13 +25,26 @@ void CommandLine::option(const std::string& name, const std::string& description
 bool CommandLine::parse(const QStringList& args) {
   if (!parser_.parse(args)) fail(parser_.errorText().toStdString());
   if (parser_.isSet("help")) {
-    std::fputs(parser_.helpText().toStdString().c_str(), stdout);
+    std::fputs(help_text().c_str(), stdout);
     return false;
   }
   const QStringList positional = parser_.positionalArguments();
   if (positional.size() > max_positional_)
     fail("unexpected argument '" + positional.at(max_positional_).toStdString() + "'");
   return true;
+}
+
+std::string CommandLine::help_text() const {
+  // Qt names the program from QCoreApplication's arguments, or "<executable_name>" when there is
+  // none (the command-line tools create none): the usage line names the command instead.
+  std::string help = parser_.helpText().toStdString();
+  const std::string usage = "Usage: ";
+  if (help.rfind(usage, 0) == 0) {
+    const std::size_t end = help.find_first_of(" \n", usage.size());
+    const std::string command = name_.empty() ? program_ : program_ + " " + name_;
+    help.replace(usage.size(), end - usage.size(), command);
+  }
+  return help;
 }
 
 void CommandLine::positional(const std::string& name, const std::string& description,

@@ -52,6 +52,8 @@ class CommandLine {
   std::string choice(const std::string& name, const std::vector<std::string>& choices) const;
 
   const std::string& name() const { return name_; }
+  // What --help prints: "Usage: echo4d NAME [options] ..." and the options.
+  std::string help_text() const;
 
  private:
   [[noreturn]] void fail(const std::string& message) const;

@@ -8,6 +8,7 @@
 
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
+#include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
 namespace {
@@ -43,6 +44,8 @@ int main(int argc, char** argv) {
     std::printf("echo4d %s\n", ECHO4D_VERSION);
     return 0;
   }
+  // An interrupted sort, compare or demo leaves no temporary folder behind.
+  echo4d::remove_temporaries_on_signal();
   for (const auto& c : echo4d::cli::commands()) {
     if (first != c.name) continue;
     try {

@@ -41,6 +41,8 @@ int run_compare(const QStringList& args) {
     which = cl.text("phases");
   }
   const std::vector<int> phases = parse_phase_list(which, count);
+  const fs::path inputs[] = {study_dir};
+  check_output_apart(out, inputs);
   if (fs::exists(out) &&
       (!fs::is_directory(out) || (!fs::is_empty(out) && !fs::exists(out / "report.json"))))
     throw InputError(out.string() + ": exists and is not an earlier comparison output");

@@ -29,6 +29,8 @@ int run_demo(const QStringList& args) {
   const app::CompareOptions options = comparison_options(cl);
   if (!fs::exists(raw / "manifest.csv"))
     throw InputError(raw.string() + ": not a raw study (no manifest.csv); pass --study DIR");
+  const fs::path inputs[] = {raw};
+  check_output_apart(out, inputs);
   if (fs::exists(out) && !fs::is_directory(out))
     throw InputError(out.string() + ": exists and is not a folder");
   if (fs::exists(out) && !fs::is_empty(out) && !fs::exists(out / "report.json"))

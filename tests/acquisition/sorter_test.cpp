@@ -549,5 +549,38 @@ TEST(Sorter, StudyFolderIsWrittenAtomicallyAndReadsBack) {
   }
 }
 
+// Frames that live under the output folder are inputs too, wherever the manifest is: here they
+// sit inside an earlier study folder, which a sort with --out there would have replaced.
+TEST(Sorter, RefusesAnOutputFolderThatHoldsFramesOfTheManifest) {
+  ScratchDir dir;
+  write_study(dir.path() / "old", StudySpec{});
+  ASSERT_NO_THROW(sort_study(request_for(dir.path() / "old"), dir.path() / "old" / "study"));
+  fs::rename(dir.path() / "old" / "frames", dir.path() / "old" / "study" / "frames");
+  fs::create_directories(dir.path() / "m");
+  fs::copy_file(dir.path() / "old" / "probe.json", dir.path() / "m" / "probe.json");
+  // The manifest, in its own folder, names the frames as ../old/study/frames/...
+  std::ifstream in(dir.path() / "old" / "manifest.csv");
+  std::ofstream out(dir.path() / "m" / "manifest.csv");
+  std::string line;
+  std::getline(in, line);
+  out << line << "\n";
+  while (std::getline(in, line)) out << "../old/study/" << line << "\n";
+  out.close();
+  SortRequest req = request_for(dir.path() / "m");
+  ASSERT_NO_THROW(sort_study(req, dir.path() / "new"));  // the manifest is good
+  const std::string before = slurp(dir.path() / "old" / "study" / "study.json");
+  try {
+    sort_study(req, dir.path() / "old" / "study");
+    FAIL() << "replaced the folder holding the frames";
+  } catch (const InputError& e) {
+    expect_contains(e.what(), "contains the input");
+    expect_contains(e.what(), "frames");
+  }
+  EXPECT_EQ(slurp(dir.path() / "old" / "study" / "study.json"), before);
+  EXPECT_EQ(std::distance(fs::directory_iterator(dir.path() / "old" / "study" / "frames"),
+                          fs::directory_iterator{}),
+            24);
+}
+
 }  // namespace
 }  // namespace echo4d::acquisition

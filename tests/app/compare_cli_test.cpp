@@ -162,5 +162,31 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
   EXPECT_NE(r.err.find("missing"), std::string::npos) << r.err;
 }
 
+// An output folder that holds the study (an earlier demo output's folder, here the scratch
+// folder itself) or lies inside it is refused before anything is written: the study survives,
+// and export --pvd onto the study is refused the same way.
+TEST_F(CompareCli, AnOutputHoldingOrInsideTheStudyIsRefusedAndTheStudySurvives) {
+  const std::string study = quoted(dir_ / "study");
+  const std::string before = read_file(dir_ / "study" / "study.json");
+  dir_.file("report.json", "{}");  // so it looks like an earlier comparison output
+  for (const auto& [command, message] : std::vector<std::pair<std::string, std::string>>{
+           {"compare --study " + study + " --size 8x8 --out " + quoted(dir_.path()),
+            "contains the input"},
+           {"compare --study " + study + " --size 8x8 --out " + quoted(dir_ / "study"),
+            "contains the input"},
+           {"compare --study " + study + " --size 8x8 --out " + quoted(dir_ / "study" / "cmp"),
+            "lies inside the input folder"},
+           {"export --study " + study + " --pvd " + quoted(dir_ / "study"), "contains the input"},
+           {"export --study " + study + " --pvd " + quoted(dir_ / "study" / "pvd"),
+            "lies inside the input folder"}}) {
+    const CliRun r = run_echo4d(command, dir_.path());
+    EXPECT_EQ(r.status, 2) << command << ": " << r.err;
+    EXPECT_NE(r.err.find(message), std::string::npos) << command << ": " << r.err;
+    EXPECT_EQ(read_file(dir_ / "study" / "study.json"), before) << command;
+    EXPECT_FALSE(fs::exists(dir_ / "study" / "cmp")) << command;
+    EXPECT_FALSE(fs::exists(dir_ / "study" / "pvd")) << command;
+  }
+}
+
 }  // namespace
 }  // namespace echo4d::testing

@@ -173,6 +173,26 @@ TEST(DemoCli, RefusesToReplaceAFolderThatIsNotADemoOutput) {
   EXPECT_EQ(read_file(keep), "keep me");
 }
 
+// The raw study as the output folder (or a folder holding it, or one inside it) is refused
+// before anything is written, even when it looks like an earlier demo output.
+TEST(DemoCli, AnOutputHoldingOrInsideTheRawStudyIsRefusedAndTheStudySurvives) {
+  ScratchDir dir("demo");
+  const fs::path raw = dir / "raw";
+  fs::copy(kSample, raw, fs::copy_options::recursive);
+  dir.file("raw/report.json", "{}");
+  dir.file("report.json", "{}");
+  const std::vector<fs::path> before = files_under(raw);
+  for (const fs::path& out : {raw, dir.path(), raw / "demo"}) {
+    const CliRun r = run_echo4d(
+        "demo --study " + quoted(raw) + " --out " + quoted(out) + " --size 8x8", dir.path());
+    EXPECT_EQ(r.status, 2) << out << ": " << r.err;
+    EXPECT_TRUE(r.err.find("contains the input") != std::string::npos ||
+                r.err.find("lies inside the input folder") != std::string::npos)
+        << r.err;
+    EXPECT_EQ(files_under(raw), before) << out;
+  }
+}
+
 TEST(DemoCli, BadPhaseListAndSizeAreUsageErrors) {
   ScratchDir dir("demo");
   CliRun r = run_echo4d("demo --study " + quoted(kSample) + " --out " + quoted(dir / "o") +

@@ -25,6 +25,10 @@ TEST(MainCli, EverySubcommandAnswersHelp) {
     EXPECT_EQ(r.status, 0) << c.name << ": " << r.err;
     EXPECT_NE(r.out.find(std::string("echo4d ") + c.name), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("--help"), std::string::npos) << r.out;
+    // The usage line names the command as it is typed (Qt alone writes "<executable_name>").
+    EXPECT_EQ(r.out.substr(0, r.out.find('\n')),
+              std::string("Usage: echo4d ") + c.name + " [options]")
+        << r.out;
   }
 }
 

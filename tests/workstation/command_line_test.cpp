@@ -76,6 +76,7 @@ class CommandLineTest : public QObject {
   void helpPrintsTheFlagsAndExitsZero() {
     const Run r = run({"--help"}, false);
     QCOMPARE(r.status, 0);
+    QVERIFY2(r.out.startsWith("Usage: echo4d-workstation [options] [PATH]"), qPrintable(r.out));
     for (const char* flag : {"--methods", "--screenshot", "--export-layout", "--benchmark",
                              "--camera", "--layout", "PATH"})
       QVERIFY2(r.out.contains(flag), flag);
