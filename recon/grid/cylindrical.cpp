@@ -4,6 +4,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "recon/grid/limits.h"
 #include "render/util/error.h"
 
 namespace echo4d::grid {
@@ -60,6 +61,15 @@ void CylindricalGrid::validate(const std::string& what) const {
   if (!(std::isfinite(dr) && dr > 0) || !(std::isfinite(dy) && dy > 0))
     fail("grid spacings dr and dy must be finite and positive, got " + to_string());
   if (!std::isfinite(y0) || !std::isfinite(phi0)) fail("y0 and phi0 must be finite");
+  // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
+  if (dr < kMinSpacing || dy < kMinSpacing)
+    fail("grid spacings dr and dy must be at least " + std::to_string(kMinSpacing) + " mm, got " +
+         to_string());
+  const double r_max = (nr - 1) * dr, y_first = y0, y_last = y0 + (ny - 1) * dy;
+  if (!(r_max <= kMaxCoordinate) || !(std::fabs(y_first) <= kMaxCoordinate) ||
+      !(std::fabs(y_last) <= kMaxCoordinate))
+    fail("the grid reaches beyond " + std::to_string(kMaxCoordinate) +
+         " mm from the axis or the origin: " + to_string());
 }
 
 std::string CylindricalGrid::to_string() const {
@@ -80,6 +90,9 @@ CylindricalVolume::CylindricalVolume(const CylindricalGrid& grid,
     : grid_(grid), names_(std::move(field_names)) {
   grid_.validate("cylindrical volume");
   ECHO4D_CHECK_MSG(!names_.empty(), "a volume needs at least one field");
+  check_volume_size("cylindrical volume " + grid_.to_string(), static_cast<std::size_t>(grid_.nr),
+                    static_cast<std::size_t>(grid_.ny), static_cast<std::size_t>(grid_.nphi),
+                    names_.size() * sizeof(float) + 1, 1);
   // Each field zero-filled in place (assign(n, vector) would fill a temporary, then copy it).
   fields_.resize(names_.size());
   for (auto& f : fields_) f.assign(grid_.sample_count(), 0.0f);

@@ -11,6 +11,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "recon/grid/limits.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
@@ -310,21 +311,29 @@ Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& w
   return L;
 }
 
+// Raw data: the bytes after the header must be exactly the `n` the header implies. Checked before
+// anything is allocated, so a small file cannot claim a large volume (gzip data is bounded by
+// the volume budget instead, and its stream checked while it is read).
+void check_raw_length(const fs::path& path, const NrrdHeader& h, std::size_t n) {
+  std::error_code ec;
+  const std::uintmax_t file_size = fs::file_size(path, ec);
+  if (ec) fail(path, "cannot read its size (" + ec.message() + ")");
+  const std::uintmax_t stored = file_size > h.data_offset ? file_size - h.data_offset : 0;
+  if (stored < n)
+    fail(path, "data is truncated: expected " + std::to_string(n) + " bytes, found " +
+                   std::to_string(stored));
+  if (stored > n)
+    fail(path, "data is " + std::to_string(stored - n) + " bytes longer than the header's " +
+                   std::to_string(n));
+}
+
 // Reads exactly `n` bytes of data after the header into `out`, raw or gunzipped.
 void read_data(const fs::path& path, const NrrdHeader& h, bool gzip, char* out, std::size_t n) {
   std::ifstream in(path, std::ios::binary);
   if (!in) fail(path, "cannot open");
-  in.seekg(0, std::ios::end);
-  const std::size_t file_size = static_cast<std::size_t>(in.tellg());
   in.seekg(static_cast<std::streamoff>(h.data_offset));
-  const std::size_t stored = file_size - h.data_offset;
   if (!gzip) {
-    if (stored < n)
-      fail(path, "data is truncated: expected " + std::to_string(n) + " bytes, found " +
-                     std::to_string(stored));
-    if (stored > n)
-      fail(path, "data is " + std::to_string(stored - n) + " bytes longer than the header's " +
-                     std::to_string(n));
+    check_raw_length(path, h, n);  // again: the file may have changed since
     in.read(out, static_cast<std::streamsize>(n));
     if (!in) fail(path, "read failed");
     return;
@@ -421,6 +430,15 @@ CylindricalNrrd read_cylindrical_nrrd(const fs::path& fields_path, const fs::pat
     fail(coverage_path, "echo4d_phase " + std::to_string(cl.phase) + " differs from the volume's " +
                             std::to_string(fl.phase));
 
+  // Before any allocation: the size against the budget (as a product that cannot overflow),
+  // then raw data's length against the header.
+  const CylindricalGrid& g = fl.grid;
+  check_volume_size(fields_path.string(), static_cast<std::size_t>(g.nr),
+                    static_cast<std::size_t>(g.ny), static_cast<std::size_t>(g.nphi),
+                    fl.fields.size() * sizeof(float) + 1, 1);
+  if (!fl.gzip)
+    check_raw_length(fields_path, fh, g.sample_count() * fl.fields.size() * sizeof(float));
+  if (!cl.gzip) check_raw_length(coverage_path, ch, g.sample_count());
   CylindricalNrrd result{CylindricalVolume(fl.grid, fl.fields), fl.phase};
   CylindricalVolume& v = result.volume;
   const std::size_t count = fl.grid.sample_count();

@@ -16,6 +16,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "recon/grid/limits.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
@@ -33,7 +34,19 @@ RectVolume::RectVolume(const std::array<int, 3>& dims, const Eigen::Vector3d& or
     if (!std::isfinite(spacing[a]) || !(spacing[a] > 0))
       throw InputError("volume spacing must be finite and > 0 along every axis");
     if (!std::isfinite(origin[a])) throw InputError("volume origin must be finite");
+    // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
+    if (spacing[a] < kMinSpacing)
+      throw InputError("volume spacing must be at least " + std::to_string(kMinSpacing) +
+                       " along every axis");
+    const double last = origin[a] + (dims[a] - 1) * spacing[a];
+    if (!(std::fabs(origin[a]) <= kMaxCoordinate) || !(std::fabs(last) <= kMaxCoordinate))
+      throw InputError("volume reaches beyond " + std::to_string(kMaxCoordinate) +
+                       " from the origin along axis " + std::to_string(a));
   }
+  check_volume_size("volume " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
+                        std::to_string(dims[2]),
+                    static_cast<std::size_t>(dims[0]), static_cast<std::size_t>(dims[1]),
+                    static_cast<std::size_t>(dims[2]), 2, sizeof(double));
   const std::size_t n = static_cast<std::size_t>(dims[0]) * static_cast<std::size_t>(dims[1]) *
                         static_cast<std::size_t>(dims[2]);
   sigma_.assign(n, 0.0);

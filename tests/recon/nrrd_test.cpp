@@ -2,6 +2,7 @@
 // reader (VTK's vtkNrrdReader) seeing the same arrays and spacings, and clear errors for every
 // kind of damaged or mismatched file.
 #include <gtest/gtest.h>
+#include <sys/resource.h>
 #include <vtkDataArray.h>
 #include <vtkImageData.h>
 #include <vtkNew.h>
@@ -15,6 +16,7 @@
 #include <sstream>
 
 #include "recon/grid/nrrd_io.h"
+#include "recon/grid/rect_volume.h"
 #include "render/util/error.h"
 
 namespace echo4d::grid {
@@ -243,6 +245,73 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   EXPECT_NE(expect_read_error(vf, dir_ / "cg.nrrd").find("differs from the volume's"),
             std::string::npos);
   EXPECT_NE(expect_read_error(dir_ / "absent.nrrd", cf).find("cannot open"), std::string::npos);
+}
+
+// Peak resident memory of this process so far (bytes).
+std::size_t peak_rss() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<std::size_t>(usage.ru_maxrss) * 1024;
+}
+
+// A small file whose header claims a large volume is refused before anything is allocated; sizes
+// whose product overflows, and a geometry whose squares would overflow, are refused too.
+TEST_F(NrrdTest, HeadersClaimingHugeOrOverflowingVolumesAreRefusedBeforeAllocating) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd", bad = dir_ / "bad.nrrd";
+  write_nrrd_fields(vf, v, 2, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 2, NrrdEncoding::raw);
+  const std::string header = slurp(vf).substr(0, read_nrrd_header(vf).data_offset);
+  const std::string sizes = "sizes: " + std::to_string(v.grid().nr) + " " +
+                            std::to_string(v.grid().ny) + " " + std::to_string(v.grid().nphi);
+  ASSERT_NE(header.find(sizes), std::string::npos) << header;
+  const std::string coverage_header = slurp(cf).substr(0, read_nrrd_header(cf).data_offset);
+  ASSERT_NE(coverage_header.find(sizes), std::string::npos) << coverage_header;
+  const fs::path bad_coverage = dir_ / "bad_coverage.nrrd";
+  // Both files claim nr x ny x nphi samples and hold four bytes of data.
+  const auto claim = [&](const std::string& nr, const std::string& ny,
+                         const std::string& nphi = "8") {
+    for (const auto& [path, h] :
+         {std::pair{bad, header}, std::pair{bad_coverage, coverage_header}}) {
+      std::string text = h;
+      text.replace(text.find(sizes), sizes.size(), "sizes: " + nr + " " + ny + " " + nphi);
+      text.replace(text.find("echo4d_nphi:=8"), 14, "echo4d_nphi:=" + nphi);
+      spit(path, text + "tiny");
+    }
+  };
+  const std::size_t before = peak_rss();
+  // 3000 x 3000 x 8 floats claimed (288 MB with the coverage), four bytes present: the raw
+  // length is checked before the volume exists.
+  claim("3000", "3000");
+  std::string msg = expect_read_error(bad, bad_coverage);
+  EXPECT_NE(msg.find("data is truncated"), std::string::npos) << msg;
+  EXPECT_NE(msg.find(bad.string()), std::string::npos) << msg;
+  // 2^21 x 2^20 x 2^24: each axis in range, the geometry within 1 km, and the product (2^65
+  // samples) beyond 64 bits: refused by the budget, not wrapped around to a small size.
+  claim("2097152", "1048576", "16777216");
+  msg = expect_read_error(bad, bad_coverage);
+  EXPECT_NE(msg.find("more than the"), std::string::npos) << msg;
+  EXPECT_NE(msg.find("ECHO4D_VOLUME_BUDGET"), std::string::npos) << msg;
+  // Neither allocated anything like the claimed volume.
+  EXPECT_LT(peak_rss() - before, std::size_t(64) << 20);
+
+  // Geometry: a spacing whose squares overflow (r² at 1e155 mm), or one below a nanometre.
+  for (const auto& [value, needle] : std::vector<std::pair<std::string, std::string>>{
+           {"1e155", "beyond"}, {"1e-300", "at least"}}) {
+    std::string g = slurp(vf);
+    g.replace(g.find("echo4d_dr_mm:=0.45"), 18, "echo4d_dr_mm:=" + value);
+    spit(bad, g);
+    msg = expect_read_error(bad, cf);
+    EXPECT_NE(msg.find(needle), std::string::npos) << value << ": " << msg;
+  }
+  // The same limits hold for a volume made in memory (the sorter's, a .vti's).
+  CylindricalGrid far = v.grid();
+  far.dr = 1e155;
+  EXPECT_THROW(CylindricalVolume(far, {"intensity"}), InputError);
+  EXPECT_THROW(grid::RectVolume({2, 2, 2}, Eigen::Vector3d(1e300, 0, 0), Eigen::Vector3d(1, 1, 1)),
+               InputError);
+  EXPECT_THROW(grid::RectVolume({2, 2, 2}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1e-9, 1, 1)),
+               InputError);
 }
 
 TEST_F(NrrdTest, FailedWriteLeavesNothingAndKeepsTheOldFile) {
