@@ -63,12 +63,12 @@ void CylindricalGrid::validate(const std::string& what) const {
   if (!std::isfinite(y0) || !std::isfinite(phi0)) fail("y0 and phi0 must be finite");
   // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
   if (dr < kMinSpacing || dy < kMinSpacing)
-    fail("grid spacings dr and dy must be at least " + std::to_string(kMinSpacing) + " mm, got " +
+    fail("grid spacings dr and dy must be at least " + std::string(kMinSpacingText) + " mm, got " +
          to_string());
   const double r_max = (nr - 1) * dr, y_first = y0, y_last = y0 + (ny - 1) * dy;
   if (!(r_max <= kMaxCoordinate) || !(std::fabs(y_first) <= kMaxCoordinate) ||
       !(std::fabs(y_last) <= kMaxCoordinate))
-    fail("the grid reaches beyond " + std::to_string(kMaxCoordinate) +
+    fail("the grid reaches beyond " + std::string(kMaxCoordinateText) +
          " mm from the axis or the origin: " + to_string());
 }
 

@@ -14,6 +14,8 @@ namespace echo4d::grid {
 // coordinates (r², |x|²) and products of a ray parameter and a spacing stay finite and normal.
 inline constexpr double kMaxCoordinate = 1e6;
 inline constexpr double kMinSpacing = 1e-6;
+inline constexpr const char* kMaxCoordinateText = "1e6";  // as messages print them
+inline constexpr const char* kMinSpacingText = "1e-6";
 
 // The most memory one volume may take (bytes): ECHO4D_VOLUME_BUDGET (a number of bytes, with an
 // optional K, M or G suffix) if set, else half the machine's physical memory.

@@ -36,11 +36,11 @@ RectVolume::RectVolume(const std::array<int, 3>& dims, const Eigen::Vector3d& or
     if (!std::isfinite(origin[a])) throw InputError("volume origin must be finite");
     // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
     if (spacing[a] < kMinSpacing)
-      throw InputError("volume spacing must be at least " + std::to_string(kMinSpacing) +
+      throw InputError("volume spacing must be at least " + std::string(kMinSpacingText) +
                        " along every axis");
     const double last = origin[a] + (dims[a] - 1) * spacing[a];
     if (!(std::fabs(origin[a]) <= kMaxCoordinate) || !(std::fabs(last) <= kMaxCoordinate))
-      throw InputError("volume reaches beyond " + std::to_string(kMaxCoordinate) +
+      throw InputError("volume reaches beyond " + std::string(kMaxCoordinateText) +
                        " from the origin along axis " + std::to_string(a));
   }
   check_volume_size("volume " + std::to_string(dims[0]) + "x" + std::to_string(dims[1]) + "x" +
