@@ -53,6 +53,9 @@ int main(int argc, char** argv) {
     } catch (const echo4d::InputError& e) {
       std::fprintf(stderr, "echo4d %s: error: %s\n", c.name, e.what());
       return 2;
+    } catch (const echo4d::OutputError& e) {
+      std::fprintf(stderr, "echo4d %s: error: %s\n", c.name, e.what());
+      return 1;
     } catch (const std::exception& e) {
       std::fprintf(stderr, "echo4d %s: internal error: %s\n", c.name, e.what());
       return 1;

@@ -142,8 +142,7 @@ int run_batch(const std::string& path, Rule rule, double tolerance) {
     out += format_answer(answers[i], tolerance);
     out += '\n';
   }
-  std::fwrite(out.data(), 1, out.size(), stdout);
-  std::fflush(stdout);
+  write_stdout(out);
   return any_bad ? 2 : 0;
 }
 
@@ -194,8 +193,7 @@ int run_integrate(const QStringList& args) {
   Answer a;
   a.result = solve(c, rule, tolerance);  // bad values throw InputError: exit 2 with the message
   a.ok = true;
-  const std::string line = format_answer(a, tolerance) + "\n";
-  std::fwrite(line.data(), 1, line.size(), stdout);
+  write_stdout(format_answer(a, tolerance) + "\n");
   return 0;
 }
 

@@ -4,16 +4,28 @@
 #include <QJsonArray>
 #include <QJsonDocument>
 #include <QString>
+#include <cerrno>
+#include <cmath>
 #include <cstdio>
+#include <cstring>
 
 #include "render/util/error.h"
 
 namespace echo4d::cli {
 
 std::string json_number(double v) {
+  if (!std::isfinite(v)) return "null";
   char buf[40];
   std::snprintf(buf, sizeof buf, "%.17g", v);
   return buf;
+}
+
+void write_stdout(const std::string& text) {
+  errno = 0;
+  const std::size_t written = std::fwrite(text.data(), 1, text.size(), stdout);
+  if (written != text.size() || std::fflush(stdout) != 0 || std::ferror(stdout))
+    throw OutputError(std::string("cannot write the results to standard output (") +
+                      (errno ? std::strerror(errno) : "write failed") + ")");
 }
 
 std::string json_text(const QJsonValue& value) {

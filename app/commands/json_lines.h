@@ -5,15 +5,23 @@
 
 #include <QByteArray>
 #include <QJsonValue>
+#include <stdexcept>
 #include <string>
 #include <vector>
 
 #include "render/amended.h"
+#include "render/util/error.h"
 
 namespace echo4d::cli {
 
-// 17 significant digits: every double round-trips.
+// 17 significant digits: every double round-trips. JSON has no NaN nor infinity: a value that is
+// not finite is written `null` (docs/formats.md §4 says what each field's null means).
 std::string json_number(double v);
+
+// Writes `text` to standard output and flushes it; a failed write (a full disk, a closed pipe)
+// throws OutputError, so the command exits 1 with a message instead of losing results silently.
+void write_stdout(const std::string& text);
+
 // A JSON value (e.g. an echoed id) as compact text.
 std::string json_text(const QJsonValue& value);
 std::string json_string(const std::string& s);

@@ -84,32 +84,49 @@ RayRequest parse_line(const QByteArray& line, long line_number) {
 // What a method answers for one ray: the JSON fields after the id (json_lines.h).
 using RayAnswerer = std::function<std::string(const render::Ray&)>;
 
-// Answers every request in parallel, prints the lines in input order, returns the exit status
-// (2 if any line was bad).
+// Answers every request in parallel and prints the lines in input order, each flushed as soon
+// as it and every line before it are answered (a slow ray holds back only the lines after it,
+// never the ones before); returns the exit status (2 if any line was bad).
 int answer_batch(const std::vector<RayRequest>& requests, const RayAnswerer& answer) {
   std::vector<std::string> answers(requests.size());
+  std::vector<char> done(requests.size(), 0);
+  std::size_t printed = 0;            // lines [0, printed) are out; guarded by the critical section
+  std::exception_ptr output_failure;  // likewise
   // An exception must not leave an OpenMP region: keep the first, rethrow after.
   std::exception_ptr failure;
 #pragma omp parallel for schedule(dynamic, 1)
   for (std::size_t n = 0; n < requests.size(); ++n) {
     try {
       const RayRequest& request = requests[n];
-      answers[n] = "{\"id\": " + json_text(request.id);
-      answers[n] += request.error.empty() ? answer(*request.ray)
-                                          : ", \"error\": " + json_string(request.error);
-      answers[n] += "}\n";
+      std::string line = "{\"id\": " + json_text(request.id);
+      line += request.error.empty() ? answer(*request.ray)
+                                    : ", \"error\": " + json_string(request.error);
+      line += "}\n";
+#pragma omp critical(echo4d_ray_output)
+      {
+        answers[n] = std::move(line);
+        done[n] = 1;
+        std::string ready;
+        for (; printed < requests.size() && done[printed]; ++printed) {
+          ready += answers[printed];
+          std::string().swap(answers[printed]);
+        }
+        // (Nothing may leave a critical section by an exception: kept, rethrown below.)
+        try {
+          if (!ready.empty() && !output_failure) write_stdout(ready);
+        } catch (...) {
+          output_failure = std::current_exception();
+        }
+      }
     } catch (...) {
 #pragma omp critical(echo4d_ray_failure)
       if (!failure) failure = std::current_exception();
     }
   }
   if (failure) std::rethrow_exception(failure);
+  if (output_failure) std::rethrow_exception(output_failure);
   bool any_bad = false;
-  for (std::size_t n = 0; n < requests.size(); ++n) {
-    std::fputs(answers[n].c_str(), stdout);
-    any_bad = any_bad || !requests[n].error.empty();
-  }
-  std::fflush(stdout);
+  for (const RayRequest& request : requests) any_bad = any_bad || !request.error.empty();
   return any_bad ? 2 : 0;
 }
 

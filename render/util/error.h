@@ -18,6 +18,13 @@ class InputError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+// An output could not be written (a full disk, a closed pipe on standard output): exit status
+// 1 with the message; the input was fine.
+class OutputError : public std::runtime_error {
+ public:
+  using std::runtime_error::runtime_error;
+};
+
 // A broken invariant inside echo4d: a bug, never the user's fault.
 class InternalError : public std::logic_error {
  public:

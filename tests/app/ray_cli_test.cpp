@@ -155,6 +155,50 @@ TEST(RayCli, BadLinesGetErrorsTheOthersAreAnsweredExitTwo) {
   EXPECT_EQ(r.objects[2]["id"].toInt(), 3);
 }
 
+// Emission near the largest double overflows the bounds: every line is still strict JSON (no
+// nan/inf tokens, which JSON has not), the overflowing bound null and the ray unmet.
+TEST(RayCli, OverflowingBoundsAreNullAndEveryLineIsStrictJson) {
+  ScratchDir dir{"ray"};
+  const fs::path p = dir / "bright.vti";
+  echo4d::grid::write_vti(
+      p, echo4d::recon::constant_volume({3, 3, 3}, {0, 0, 0}, {1, 1, 1}, 0.0, 1.7e308));
+  write_text(dir / "rays.jsonl",
+             "{\"id\": 1, \"origin\": [-1, 1, 1], \"direction\": [1, 0, 0]}\n"
+             "{\"id\": 2, \"origin\": [-1, 0.5, 0.5], \"direction\": [1, 0.01, 0]}\n");
+  for (const char* method : {"cp", "aeb", "ftb"}) {
+    const JsonCliRun r = run_echo4d_json("ray --volume " + quoted(p) + " --method " + method +
+                                             " --tol 1e-3 --batch " + quoted(dir / "rays.jsonl"),
+                                         dir.path());
+    ASSERT_EQ(r.objects.size(), 2u) << method << ": " << r.out << r.err;
+    for (const std::string& line : r.lines()) {
+      EXPECT_EQ(line.find("nan"), std::string::npos) << method << ": " << line;
+      EXPECT_EQ(line.find("inf"), std::string::npos) << method << ": " << line;
+    }
+    for (const QJsonObject& o : r.objects) {
+      // The exact value is 1.7e308 · 2 (length 2 at σ = 0): beyond every double.
+      EXPECT_TRUE(o["upper"].isNull()) << method << ": " << r.out;
+      EXPECT_FALSE(o["met"].toBool()) << method << ": " << r.out;
+    }
+  }
+}
+
+// Results that cannot be written are not lost silently: exit 1 with a message.
+TEST(RayCli, AFullStandardOutputExitsOneWithAMessage) {
+  ScratchDir dir{"ray"};
+  const fs::path volume = constant_volume(dir);
+  const std::string command = std::string("'") + ECHO4D_BINARY + "' ray --volume " +
+                              quoted(volume) +
+                              " --method cp --tol 1e-6 --origin 0,4,6 --direction 1,0,0 "
+                              ">/dev/full 2>" +
+                              quoted(dir / "err.txt");
+  const int raw = std::system(command.c_str());
+  ASSERT_TRUE(WIFEXITED(raw));
+  EXPECT_EQ(WEXITSTATUS(raw), 1);
+  EXPECT_NE(read_file(dir / "err.txt").find("cannot write the results to standard output"),
+            std::string::npos)
+      << read_file(dir / "err.txt");
+}
+
 TEST(RayCli, MissingOrInvalidVolumeAndBadArgumentsExitTwo) {
   ScratchDir dir{"ray"};
   write_text(dir / "rays.jsonl", "{\"id\": 1, \"origin\": [0, 4, 6], \"direction\": [1, 0, 0]}\n");
