@@ -345,10 +345,24 @@ void assign_phases(Plan& plan, const SortRequest& req, std::vector<int>& phase_o
   QcReport& qc = plan.record.qc;
   if (!plan.gate) {
     int max_phase = 0;
+    std::size_t max_row = 0;
     for (std::size_t r = 0; r < rows.size(); ++r) {
       phase_of_row[r] = *rows[r].phase;
-      max_phase = std::max(max_phase, *rows[r].phase);
+      if (*rows[r].phase > max_phase) max_phase = *rows[r].phase, max_row = r;
     }
+    // Each phase is one volume to sort and write: a phase index beyond what the frames could
+    // fill (more phases than frames) or beyond any gated cycle is a typo, refused before minutes
+    // of work and gigabytes of empty phases.
+    const long allowed = std::min<long>(
+        kMaxPhases, std::max<long>(static_cast<long>(rows.size()),
+                                   plan.probe.acquisition ? plan.probe.acquisition->phases : 0));
+    if (max_phase >= allowed)
+      throw InputError(plan.manifest.path.string() + " line " + std::to_string(rows[max_row].line) +
+                       ": phase " + std::to_string(max_phase) + " would make " +
+                       std::to_string(max_phase + 1L) + " phases, more than " +
+                       (allowed == kMaxPhases ? "echo4d sorts (" + std::to_string(kMaxPhases) + ")"
+                                              : "the manifest's " + std::to_string(rows.size()) +
+                                                    " frames can fill"));
     plan.phases = max_phase + 1;
     if (plan.probe.acquisition && plan.probe.acquisition->phases > plan.phases) {
       qc.warnings.push_back("probe.json says " + std::to_string(plan.probe.acquisition->phases) +

@@ -32,6 +32,9 @@ enum class DuplicatePolicy { error, first, mean };
 DuplicatePolicy parse_duplicate_policy(const std::string& name);
 std::string duplicate_policy_name(DuplicatePolicy policy);
 
+// The most phases one study may have (a gated cycle has tens; docs/formats.md).
+inline constexpr int kMaxPhases = 1024;
+
 struct SortRequest {
   std::filesystem::path manifest;
   std::filesystem::path probe;

@@ -17,6 +17,9 @@
 #include "render/util/progress.h"
 
 namespace echo4d::cli {
+
+// The most passes --progressive writes (one image file each).
+constexpr int kMaxProgressivePasses = 64;
 namespace {
 
 constexpr const char* kCameraHelp =
@@ -128,6 +131,13 @@ int run_render(const QStringList& args) {
     factor = cl.number("factor");
     if (!(start_relative >= relative)) usage("--start-rel-tol must be >= --rel-tol");
     if (!(factor > 1)) usage("--factor must be > 1");
+    // Each pass writes an image: a factor barely above 1 would write until the disk is full.
+    const double passes = 1 + std::ceil(std::log(start_relative / relative) / std::log(factor));
+    if (!(passes <= kMaxProgressivePasses))
+      usage("--factor " + cl.text("factor") + " from --start-rel-tol " + cl.text("start-rel-tol") +
+            " to --rel-tol " + cl.text("rel-tol") + " takes " +
+            std::to_string(static_cast<long long>(std::min(passes, 1e18))) + " passes, more than " +
+            std::to_string(kMaxProgressivePasses) + " (choose a larger --factor)");
   }
 
   const grid::RectVolume volume = grid::read_vti(cl.required_text("volume"));

@@ -61,7 +61,11 @@ int run_sort(const QStringList& args) {
       acquisition::parse_duplicate_policy(cl.choice("duplicates", {"error", "first", "mean"}));
   if (cl.has("ekg")) {
     req.ekg = cl.required_text("ekg");
-    req.gating.phases = static_cast<int>(cl.integer("phases"));
+    const long phases = cl.integer("phases");
+    if (phases < 1 || phases > acquisition::kMaxPhases)
+      throw UsageError("--phases must be in 1.." + std::to_string(acquisition::kMaxPhases) +
+                       ", got " + std::to_string(phases));
+    req.gating.phases = static_cast<int>(phases);
     req.gating.interval_s = cl.number("interval-s");
     req.gating.arrhythmia_tolerance = fraction(cl, "arrhythmia-tolerance");
   } else if (cl.has("phases") || cl.has("interval-s") || cl.has("arrhythmia-tolerance")) {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "recon/cylindrical/cyl_aeb.h"
 #include "recon/cylindrical/cyl_field.h"
@@ -88,6 +89,25 @@ render::CertifiedRay uncertified(double intensity, double transparency) {
   r.intensity.estimate = intensity;
   r.transparency.estimate = transparency;
   return r;
+}
+
+// A march of more than this many steps along one ray is refused before it starts (a step of
+// 1e-17 mm would otherwise run for ever); docs/formats.md says so.
+constexpr double kMaxStepsPerRay = 1e7;
+
+// `step` (world units) against the longest path through the volume (`longest`).
+void check_steps_per_ray(const Method& m, double step, double longest) {
+  const double steps = longest / step;
+  if (!(steps <= kMaxStepsPerRay))
+    throw InputError(m.info().name + ": a step of " + std::to_string(step) + " takes up to " +
+                     std::to_string(steps) +
+                     " steps per ray through this volume, more than the 1e7 echo4d marches");
+}
+
+// The longest path through a cylindrical volume: the diagonal of its bounding cylinder.
+double longest_path(const grid::CylindricalVolume& v) {
+  const grid::CylindricalGrid& g = v.grid();
+  return std::hypot(2 * (g.nr - 1) * g.dr, (g.ny - 1) * g.dy);
 }
 
 void check_tolerance(const Method& m, double tolerance) {
@@ -180,6 +200,7 @@ class PcMethod : public Method {
       // as `echo4d render --step`).
       p.step = resampled_ ? spec.knob("step", defaults.step_fraction) * smallest
                           : spec.knob("step", defaults.step_fraction * smallest);
+      check_steps_per_ray(*this, p.step, p.volume->bounds().diagonal().norm());
       p.occupancy = std::make_unique<recon::RectOccupancy>(*p.volume, recon::kPcSkipBlock);
     });
   }
@@ -287,10 +308,12 @@ class CylMethod : public Method {
     switch (kind_) {
       case Kind::cylpc:
         p->pc.step = cyl_step(spec, defaults, *p->volume);
+        check_steps_per_ray(*this, p->pc.step, longest_path(*p->volume));
         p->pc.cutoff = spec.knob("cutoff", p->pc.cutoff);
         break;
       case Kind::cylmip_steps:
         p->pc.step = cyl_step(spec, defaults, *p->volume);
+        check_steps_per_ray(*this, p->pc.step, longest_path(*p->volume));
         break;
       case Kind::cylaeb:
         p->hierarchy = std::make_unique<recon::CylHierarchy>(*p->volume);

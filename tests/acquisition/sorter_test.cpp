@@ -222,6 +222,20 @@ TEST(Sorter, SlightlyIrregularAnglesAreResampledInPhiWithAWarning) {
   }
 }
 
+// A phase index far beyond what the frames could fill is refused at once, naming the line,
+// instead of sorting and writing 100,001 mostly empty phases.
+TEST(Sorter, APhaseBeyondWhatTheFramesCanFillIsRefusedNamingTheLine) {
+  ScratchDir dir;
+  StudySpec spec;
+  spec.shuffle = false;
+  write_study(dir.path(), spec);
+  std::ofstream(dir.path() / "manifest.csv", std::ios::app)
+      << "frames/f0_a0_p0.png,0,100000,typo\n";  // line 2 + 24 frames = line 26
+  const std::string msg = sort_error(request_for(dir.path()));
+  expect_contains(msg, (dir.path() / "manifest.csv").string() + " line 26: phase 100000");
+  expect_contains(msg, "more than the manifest's 25 frames can fill");
+}
+
 TEST(Sorter, AnglesTooIrregularFailNamingTheLine) {
   ScratchDir dir;
   StudySpec spec;

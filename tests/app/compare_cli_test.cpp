@@ -143,6 +143,7 @@ TEST_F(CompareCli, BadPhaseOrConflictingOptionsExitTwoAndWriteNothing) {
            {"--methods resample-pc:step=x", "bad value 'x' for step"},
            {"--methods cylpc:cutoff=1", "bad value '1' for cutoff (in [0, 1))"},
            {"--pc-step 0", "--pc-step must be > 0"},
+           {"--methods cylpc:step=1e-9", "steps per ray through this volume, more than the 1e7"},
            {"--preset bone", "unknown preset 'bone'"},
            {"--mapping level=2", "level must be in [0, 1]"},
            {"--mapping lights=camera", "lights must be object or viewer"},

@@ -315,6 +315,28 @@ TEST(RenderCli, AebAndFtbImagesAreCertifiedAgainstATighterCpImage) {
 // `render --method aeb --progressive`: one certified image per pass, each at most its pass's
 // tolerance (printed on stderr) wide and intersecting a cp image certified far tighter; the
 // tolerances fall by --factor down to the relative target and --out is the last pass.
+// Runaway work is refused before it starts: a march of more than 1e7 steps per ray, and a
+// progressive factor so close to 1 that its passes would fill the disk.
+TEST(RenderCli, RunawayStepsAndPassesAreRefusedAndWriteNothing) {
+  ScratchDir dir{"ray"};
+  const fs::path volume = constant_volume(dir);
+  CliRun r = run_echo4d("ray --volume " + quoted(volume) +
+                            " --method pc --step 1e-17 --origin 0,4,6 --direction 1,0,0",
+                        dir.path());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("more than the 1e7 echo4d marches"), std::string::npos) << r.err;
+  r = run_echo4d("render --volume " + quoted(volume) + " --size 8x8 --method aeb --rel-tol 0.01 " +
+                     "--progressive --start-rel-tol 0.5 --factor 1.0000001 --out " +
+                     quoted(dir / "p.exr"),
+                 dir.path());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find("passes, more than 64"), std::string::npos) << r.err;
+  for (const auto& e : fs::directory_iterator(dir.path())) {
+    EXPECT_NE(e.path().extension(), ".exr") << "wrote " << e.path();
+    EXPECT_NE(e.path().extension(), ".png") << "wrote " << e.path();
+  }
+}
+
 TEST(RenderCli, ProgressiveAebWritesEveryPassCertified) {
   ScratchDir dir{"ray"};
   const fs::path volume = dir / "ct.vti";
