@@ -20,6 +20,7 @@ std::string seconds(double s) {
 }  // namespace
 
 EkgTrace read_ekg_csv(const std::filesystem::path& path) {
+  require_regular_file(path, "the EKG file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path.string() + ": cannot open the EKG file");
   EkgTrace trace;

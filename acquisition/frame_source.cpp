@@ -5,6 +5,8 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "render/util/error.h"
+
 namespace echo4d::acquisition {
 namespace fs = std::filesystem;
 
@@ -42,6 +44,8 @@ cv::Mat unit_grey(const cv::Mat& decoded) {
 }
 
 std::vector<std::uint8_t> read_file_bytes(const fs::path& path) {
+  if (const std::string problem = not_regular_file_problem(path); !problem.empty())
+    throw FrameError("the frame " + problem);
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     std::error_code ec;
@@ -88,6 +92,8 @@ cv::Mat VideoFrameReader::read(const fs::path& path, int index) {
     o->path = path;
     std::error_code ec;
     if (!fs::exists(path, ec)) throw FrameError("video file does not exist");
+    if (const std::string problem = not_regular_file_problem(path); !problem.empty())
+      throw FrameError("the video " + problem);
     if (!o->capture.open(path.string(), cv::CAP_ANY) || !o->capture.isOpened())
       throw FrameError("cannot open the video (unreadable or no OpenCV backend for its format)");
     open_ = std::move(o);

@@ -90,6 +90,7 @@ long parse_csv_integer(const std::string& text, const std::string& where, const 
 }
 
 Manifest read_manifest(const fs::path& path, PhaseColumn need) {
+  require_regular_file(path, "the manifest");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path.string() + ": cannot open the manifest");
   Manifest m;

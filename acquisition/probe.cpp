@@ -229,6 +229,7 @@ void ProbeGeometry::validate(const std::string& source) const {
 
 ProbeGeometry read_probe_json(const std::filesystem::path& path) {
   const std::string source = path.string();
+  require_regular_file(path, "the probe geometry file");
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(source + ": cannot open probe geometry file");
   const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());

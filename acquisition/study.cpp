@@ -196,6 +196,7 @@ std::string sha256_hex(const void* data, std::size_t size) {
 }
 
 std::string sha256_file(const fs::path& path) {
+  require_regular_file(path, "the input");
   QFile file(q(path.string()));
   if (!file.open(QIODevice::ReadOnly))
     throw InputError(path.string() + ": cannot open to checksum");
@@ -256,6 +257,7 @@ void write_study_json(const fs::path& path, const StudyRecord& s) {
 Study read_study(const fs::path& dir) {
   const fs::path path = dir / "study.json";
   const std::string source = path.string();
+  require_regular_file(path, "study.json");
   std::ifstream in(path, std::ios::binary);
   if (!in) {
     std::error_code ec;

@@ -65,6 +65,8 @@ std::vector<QByteArray> read_batch_lines(const std::string& path, const std::str
   if (path == "-") {
     if (!file.open(stdin, QIODevice::ReadOnly)) throw InputError("cannot read standard input");
   } else {
+    if (const std::string problem = not_regular_file_problem(path); !problem.empty())
+      throw InputError(path + ": the " + what + " " + problem + " (use - for standard input)");
     file.setFileName(QString::fromStdString(path));
     if (!file.open(QIODevice::ReadOnly)) throw InputError(path + ": cannot open the " + what);
   }

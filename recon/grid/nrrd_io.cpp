@@ -376,6 +376,7 @@ void read_data(const fs::path& path, const NrrdHeader& h, bool gzip, char* out, 
 }  // namespace
 
 NrrdHeader read_nrrd_header(const fs::path& path) {
+  require_regular_file(path, "the NRRD file");
   std::ifstream in(path, std::ios::binary);
   if (!in) fail(path, "cannot open for reading");
   NrrdHeader h;

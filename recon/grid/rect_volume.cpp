@@ -154,6 +154,7 @@ std::vector<double> point_array(vtkImageData* image, const char* name, const fs:
 
 RectVolume read_vti(const fs::path& path) {
   std::error_code ec;
+  require_regular_file(path, "the volume");
   if (!fs::is_regular_file(path, ec))
     throw InputError(path.string() + ": no such file (expected a VTK XML ImageData .vti)");
   vtkNew<vtkXMLImageDataReader> reader;

@@ -6,6 +6,7 @@
 // operands, because a silently wrong certified bound is worse than a stopped program.
 #pragma once
 
+#include <filesystem>
 #include <sstream>
 #include <stdexcept>
 #include <string>
@@ -24,6 +25,13 @@ class OutputError : public std::runtime_error {
  public:
   using std::runtime_error::runtime_error;
 };
+
+// Throws InputError "<path>: <what> is not a regular file (...)" if `path` exists and is a
+// folder, FIFO, socket or device: opening a FIFO would block for ever, a device could be read
+// for ever. A missing path passes: the caller's own open reports it.
+void require_regular_file(const std::filesystem::path& path, const std::string& what);
+// The same check for callers with their own error type: the problem in words, or "" if none.
+std::string not_regular_file_problem(const std::filesystem::path& path);
 
 // A broken invariant inside echo4d: a bug, never the user's fault.
 class InternalError : public std::logic_error {
