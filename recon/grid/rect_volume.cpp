@@ -14,6 +14,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <optional>
 #include <sstream>
 
 #include "recon/grid/limits.h"
@@ -150,6 +153,78 @@ std::vector<double> point_array(vtkImageData* image, const char* name, const fs:
   return out;
 }
 
+// The value of attribute `name` in the tag text `tag`, if present.
+std::optional<std::string> attribute(const std::string& tag, const std::string& name) {
+  const std::string key = " " + name + "=\"";
+  const std::size_t at = tag.find(key);
+  if (at == std::string::npos) return std::nullopt;
+  const std::size_t begin = at + key.size(), end = tag.find('"', begin);
+  if (end == std::string::npos) return std::nullopt;
+  return tag.substr(begin, end - begin);
+}
+
+// Exactly `count` whitespace-separated numbers, or an InputError naming the attribute.
+std::vector<double> numbers_of(const fs::path& path, const std::string& name,
+                               const std::string& text, std::size_t count, bool integers) {
+  std::istringstream in(text);
+  std::vector<double> v;
+  for (std::string word; in >> word;) {
+    char* end = nullptr;
+    const double x = std::strtod(word.c_str(), &end);
+    if (*end != '\0' || !std::isfinite(x) || (integers && x != std::floor(x)))
+      throw InputError(path.string() + ": " + name + "=\"" + text + "\" is not " +
+                       std::to_string(count) + (integers ? " integers" : " finite numbers"));
+    v.push_back(x);
+  }
+  if (v.size() != count)
+    throw InputError(path.string() + ": " + name + "=\"" + text + "\" is not " +
+                     std::to_string(count) + (integers ? " integers" : " finite numbers"));
+  return v;
+}
+
+// What VTK's reader would take on trust, checked from the XML before it allocates anything: the
+// WholeExtent against the volume budget (a 500-byte file could claim gigabytes), Origin and
+// Spacing that parse (VTK silently uses 0 and 1 for garbage), and one Piece covering the whole
+// extent (VTK leaves the samples outside smaller pieces uninitialised).
+void prescan_vti(const fs::path& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::string head(1 << 20, '\0');
+  in.read(head.data(), static_cast<std::streamsize>(head.size()));
+  head.resize(static_cast<std::size_t>(in.gcount()));
+  // The header ends where binary appended data starts; nothing after it is looked at.
+  head = head.substr(0, head.find("<AppendedData"));
+  const std::size_t image = head.find("<ImageData");
+  if (image == std::string::npos) return;  // not ImageData: VTK's reader says so
+  const std::string tag = head.substr(image, head.find('>', image) - image);
+  const auto whole_text = attribute(tag, "WholeExtent");
+  if (!whole_text) throw InputError(path.string() + ": <ImageData> has no WholeExtent");
+  const std::vector<double> whole = numbers_of(path, "WholeExtent", *whole_text, 6, true);
+  for (int a = 0; a < 3; ++a)
+    if (!(whole[2 * a] <= whole[2 * a + 1]) || std::fabs(whole[2 * a]) > 1e9 ||
+        std::fabs(whole[2 * a + 1]) > 1e9)
+      throw InputError(path.string() + ": WholeExtent=\"" + *whole_text +
+                       "\" is empty or out of range");
+  for (const char* name : {"Origin", "Spacing"})
+    if (const auto text = attribute(tag, name)) numbers_of(path, name, *text, 3, false);
+  check_volume_size(path.string(), static_cast<std::size_t>(whole[1] - whole[0] + 1),
+                    static_cast<std::size_t>(whole[3] - whole[2] + 1),
+                    static_cast<std::size_t>(whole[5] - whole[4] + 1), 2, sizeof(double));
+  int pieces = 0;
+  for (std::size_t at = head.find("<Piece", image); at != std::string::npos;
+       at = head.find("<Piece", at + 1)) {
+    ++pieces;
+    const std::string piece = head.substr(at, head.find('>', at) - at);
+    const auto extent = attribute(piece, "Extent");
+    if (!extent || numbers_of(path, "Piece Extent", *extent, 6, true) != whole)
+      throw InputError(path.string() + ": a Piece's Extent (" + extent.value_or("none") +
+                       ") is not the WholeExtent (" + *whole_text +
+                       "): echo4d reads ImageData stored as one piece");
+  }
+  if (pieces > 1)
+    throw InputError(path.string() + ": " + std::to_string(pieces) +
+                     " pieces: echo4d reads ImageData stored as one piece");
+}
+
 }  // namespace
 
 RectVolume read_vti(const fs::path& path) {
@@ -165,6 +240,7 @@ RectVolume read_vti(const fs::path& path) {
   reader->AddObserver(vtkCommand::ErrorEvent, on_error);
   if (!reader->CanReadFile(path.c_str()))
     throw InputError(path.string() + ": not a readable VTK XML ImageData (.vti) file");
+  prescan_vti(path);
   reader->SetFileName(path.c_str());
   reader->Update();
   vtkImageData* image = reader->GetOutput();

@@ -163,6 +163,46 @@ TEST(RectVolume, ReaderRejectsBadFilesNamingTheFileAndProblem) {
       write_with_vtk(dir / "inf.vti", true, 1, std::numeric_limits<double>::infinity()), "finite");
 }
 
+// What VTK's reader takes on trust is checked from the XML first: a Piece smaller than the
+// WholeExtent (VTK left the rest uninitialised: estimates changed run to run), Origin or Spacing
+// that do not parse (VTK used 0 and 1), and a WholeExtent beyond the volume budget (a 500-byte
+// file took gigabytes before failing).
+TEST(RectVolume, ReaderChecksExtentsOriginAndSpacingBeforeVtkAllocates) {
+  TempDir dir;
+  const auto ascii_vti = [&](const std::string& name, const std::string& whole,
+                             const std::string& piece, const std::string& origin,
+                             const std::string& spacing) {
+    std::string values;
+    for (int i = 0; i < 8; ++i) values += "1 ";
+    const fs::path p = dir / name;
+    std::ofstream(p) << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\" "
+                        "byte_order=\"LittleEndian\">\n<ImageData WholeExtent=\""
+                     << whole << "\" Origin=\"" << origin << "\" Spacing=\"" << spacing
+                     << "\">\n<Piece Extent=\"" << piece << "\"><PointData>\n"
+                     << "<DataArray type=\"Float64\" Name=\"absorption\" format=\"ascii\">"
+                     << values << "</DataArray>\n"
+                     << "<DataArray type=\"Float64\" Name=\"emission\" format=\"ascii\">" << values
+                     << "</DataArray>\n</PointData></Piece></ImageData></VTKFile>\n";
+    return p;
+  };
+  // The well-formed file reads.
+  const RectVolume good =
+      read_vti(ascii_vti("good.vti", "0 1 0 1 0 1", "0 1 0 1 0 1", "1 2 3", "0.5 0.5 2"));
+  EXPECT_EQ(good.origin(), Eigen::Vector3d(1, 2, 3));
+  EXPECT_EQ(good.spacing(), Eigen::Vector3d(0.5, 0.5, 2));
+  expect_input_error(ascii_vti("piece.vti", "0 3 0 1 0 1", "0 1 0 1 0 1", "0 0 0", "1 1 1"),
+                     "is not the WholeExtent");
+  expect_input_error(ascii_vti("spacing.vti", "0 1 0 1 0 1", "0 1 0 1 0 1", "0 0 0", "1 x 1"),
+                     "Spacing=\"1 x 1\" is not 3 finite numbers");
+  expect_input_error(ascii_vti("origin.vti", "0 1 0 1 0 1", "0 1 0 1 0 1", "0 0", "1 1 1"),
+                     "Origin=\"0 0\" is not 3 finite numbers");
+  expect_input_error(ascii_vti("extent.vti", "0 1 0 x 0 1", "0 1 0 1 0 1", "0 0 0", "1 1 1"),
+                     "WholeExtent");
+  expect_input_error(
+      ascii_vti("huge.vti", "0 99999 0 99999 0 9999", "0 99999 0 99999 0 9999", "0 0 0", "1 1 1"),
+      "more than the");
+}
+
 TEST(RectVolume, RejectsDegenerateGeometry) {
   EXPECT_THROW(RectVolume({1, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d::Ones()), InputError);
   EXPECT_THROW(RectVolume({3, 3, 3}, Eigen::Vector3d::Zero(), Eigen::Vector3d(1, 0, 1)),
