@@ -186,7 +186,49 @@ std::vector<double> numbers_of(const fs::path& path, const std::string& name,
 // WholeExtent against the volume budget (a 500-byte file could claim gigabytes), Origin and
 // Spacing that parse (VTK silently uses 0 and 1 for garbage), and one Piece covering the whole
 // extent (VTK leaves the samples outside smaller pieces uninitialised).
+// XML elements nested deeper than VTK ImageData ever needs (VTKFile > ImageData > Piece >
+// PointData > DataArray, plus information keys) are refused: VTK's parser recursed and crashed
+// on 200,000 levels. The whole file is scanned up to any appended binary data (one pass, no
+// allocation), since padding could push the nesting past any fixed window.
+void check_nesting_depth(const fs::path& path) {
+  constexpr int kMaxDepth = 64;
+  std::ifstream in(path, std::ios::binary);
+  std::vector<char> chunk(1 << 16);
+  int depth = 0;
+  char previous = 0;  // the character before the current one, across chunks
+  bool in_tag = false, closing = false, special = false;
+  const std::string appended = "<AppendedData";
+  std::size_t matched = 0;  // how much of "<AppendedData" the last characters match
+  while (in) {
+    in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
+    const std::streamsize got = in.gcount();
+    for (std::streamsize i = 0; i < got; ++i) {
+      const char c = chunk[static_cast<std::size_t>(i)];
+      matched = c == appended[matched] ? matched + 1 : (c == '<' ? 1 : 0);
+      if (matched == appended.size()) return;  // binary data follows: not XML any more
+      if (!in_tag && c == '<') {
+        in_tag = true;
+        closing = special = false;
+      } else if (in_tag && previous == '<') {
+        closing = c == '/';
+        special = c == '?' || c == '!';  // declarations, comments: no depth
+        if (!closing && !special && ++depth > kMaxDepth)
+          throw InputError(path.string() + ": XML elements nested more than " +
+                           std::to_string(kMaxDepth) + " deep (not VTK ImageData)");
+      } else if (in_tag && c == '>') {
+        in_tag = false;
+        if (closing)
+          --depth;
+        else if (!special && previous == '/')
+          --depth;  // <Empty/>
+      }
+      previous = c;
+    }
+  }
+}
+
 void prescan_vti(const fs::path& path) {
+  check_nesting_depth(path);
   std::ifstream in(path, std::ios::binary);
   std::string head(1 << 20, '\0');
   in.read(head.data(), static_cast<std::streamsize>(head.size()));

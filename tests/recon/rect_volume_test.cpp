@@ -201,6 +201,16 @@ TEST(RectVolume, ReaderChecksExtentsOriginAndSpacingBeforeVtkAllocates) {
   expect_input_error(
       ascii_vti("huge.vti", "0 99999 0 99999 0 9999", "0 99999 0 99999 0 9999", "0 0 0", "1 1 1"),
       "more than the");
+  // 200,000 nested elements crashed VTK's parser; padding in front must not hide them.
+  {
+    std::ofstream deep(dir / "deep.vti");
+    deep << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\">"
+         << std::string(2 << 20, ' ');
+    for (int i = 0; i < 200000; ++i) deep << "<a>";
+    for (int i = 0; i < 200000; ++i) deep << "</a>";
+    deep << "</VTKFile>\n";
+  }
+  expect_input_error(dir / "deep.vti", "nested more than 64 deep");
 }
 
 TEST(RectVolume, RejectsDegenerateGeometry) {
