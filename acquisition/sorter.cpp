@@ -348,7 +348,10 @@ void assign_phases(Plan& plan, const SortRequest& req, std::vector<int>& phase_o
     std::size_t max_row = 0;
     for (std::size_t r = 0; r < rows.size(); ++r) {
       phase_of_row[r] = *rows[r].phase;
-      if (*rows[r].phase > max_phase) max_phase = *rows[r].phase, max_row = r;
+      if (*rows[r].phase > max_phase) {
+        max_phase = *rows[r].phase;
+        max_row = r;
+      }
     }
     // Each phase is one volume to sort and write: a phase index beyond what the frames could
     // fill (more phases than frames) or beyond any gated cycle is a typo, refused before minutes

@@ -2,8 +2,8 @@
 
 #include <unistd.h>
 
+#include <cstdio>
 #include <cstdlib>
-#include <limits>
 
 #include "render/util/error.h"
 
@@ -35,12 +35,14 @@ void check_volume_size(const std::string& what, std::size_t a, std::size_t b, st
   // In long double: exact enough to compare with the budget, and no factor can overflow it.
   const long double bytes = static_cast<long double>(a) * b * c * fields * bytes_each;
   const std::size_t budget = volume_budget_bytes();
-  if (bytes > static_cast<long double>(budget))
-    throw InputError(what + ": the volume would take " +
-                     std::to_string(static_cast<double>(bytes) / (1 << 20)) +
-                     " MiB, more than the " + std::to_string(budget >> 20) +
+  if (bytes > static_cast<long double>(budget)) {
+    char size[32];
+    std::snprintf(size, sizeof size, "%.3g", static_cast<double>(bytes) / (1 << 20));
+    throw InputError(what + ": the volume would take " + size + " MiB, more than the " +
+                     std::to_string(budget >> 20) +
                      " MiB one volume may take (ECHO4D_VOLUME_BUDGET; default half the "
                      "physical memory)");
+  }
 }
 
 }  // namespace echo4d::grid

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "recon/cylindrical/cyl_aeb.h"
 #include "recon/cylindrical/cyl_field.h"
@@ -98,10 +99,12 @@ constexpr double kMaxStepsPerRay = 1e7;
 // `step` (world units) against the longest path through the volume (`longest`).
 void check_steps_per_ray(const Method& m, double step, double longest) {
   const double steps = longest / step;
-  if (!(steps <= kMaxStepsPerRay))
-    throw InputError(m.info().name + ": a step of " + std::to_string(step) + " takes up to " +
-                     std::to_string(steps) +
-                     " steps per ray through this volume, more than the 1e7 echo4d marches");
+  if (!(steps <= kMaxStepsPerRay)) {
+    char text[160];
+    std::snprintf(text, sizeof text, ": a step of %g takes up to %.3g steps per ray", step, steps);
+    throw InputError(m.info().name + text +
+                     " through this volume, more than the 1e7 echo4d marches");
+  }
 }
 
 // The longest path through a cylindrical volume: the diagonal of its bounding cylinder.
@@ -164,8 +167,9 @@ class CpMethod : public Method {
     const auto& p = as<PreparedRect>(prepared);
     check_tolerance(*this, q.tolerance);
     return timed([&](render::RenderStats& stats) {
-      return recon::render_cp(*p.volume, q.camera, q.width, q.height,
-                              recon::CpOptions{q.tolerance, q.rule}, &stats, q.control,
+      recon::CpOptions o{q.tolerance, q.rule};
+      o.limits = p.limits;  // prepare's pass over the volume, not one per image
+      return recon::render_cp(*p.volume, q.camera, q.width, q.height, o, &stats, q.control,
                               p.occupancy.get());
     });
   }
