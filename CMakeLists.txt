@@ -14,6 +14,10 @@ endif()
 option(ECHO4D_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(ECHO4D_BUILD_TESTS "Build the GoogleTest suites" ON)
 option(ECHO4D_BUILD_BENCH "Build the Google Benchmark programs" ON)
+# The libFuzzer targets of tests/fuzz (clang only: the `fuzz` preset, scripts/fuzz.sh). A fuzz
+# build instruments every echo4d library and builds the fuzz targets only: no suites, benchmarks
+# or workstation.
+option(ECHO4D_FUZZ "Build the libFuzzer targets (tests/fuzz) with clang, and nothing else" OFF)
 # Warnings as errors: for developers and CI (the CMakePresets.json presets, hence scripts/build.sh,
 # scripts/test.sh and .ci/run, turn it ON). OFF for a plain `cmake -S . -B build`, so a newer
 # compiler's new warnings never stop a user's build.
@@ -39,7 +43,7 @@ find_package(OpenEXR REQUIRED)
 # alone, but they are requested here, and only when the benchmarks are built: the first
 # find_package(VTK) defines every VTK imported target in this directory, so the packages the
 # rendering modules link (X11, OpenGL, GLEW) must be found in this same directory too.
-set(ECHO4D_VTK_COMPONENTS CommonCore CommonDataModel IOXML IOImage)
+set(ECHO4D_VTK_COMPONENTS CommonCore CommonDataModel IOCore IOXML IOImage)
 if(ECHO4D_BUILD_BENCH)
   list(APPEND ECHO4D_VTK_COMPONENTS
     RenderingCore RenderingVolume RenderingVolumeOpenGL2 RenderingOpenGL2)
@@ -51,6 +55,13 @@ add_subdirectory(recon)
 add_subdirectory(acquisition)
 add_subdirectory(app)
 
+if(ECHO4D_FUZZ)
+  if(ECHO4D_BUILD_TESTS OR ECHO4D_BUILD_BENCH OR NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "ECHO4D_FUZZ needs clang and ECHO4D_BUILD_TESTS=OFF, ECHO4D_BUILD_BENCH=OFF "
+                        "(the `fuzz` preset sets them)")
+  endif()
+  add_subdirectory(tests/fuzz)
+endif()
 if(ECHO4D_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

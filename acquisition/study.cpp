@@ -1,5 +1,7 @@
 #include "acquisition/study.h"
 
+#include <sys/stat.h>
+
 #include <QByteArray>
 #include <QCryptographicHash>
 #include <QFile>
@@ -254,7 +256,27 @@ void write_study_json(const fs::path& path, const StudyRecord& s) {
   write_probe_json(path.parent_path() / "probe.json", s.probe);
 }
 
+namespace {
+
+// The folder's identity, or {0, 0} if it cannot be stat'ed (the caller's own open then reports
+// the problem).
+FolderIdentity folder_identity(const fs::path& dir) {
+  struct ::stat st {};
+  if (::stat(dir.c_str(), &st) != 0) return {};
+  return {static_cast<std::uint64_t>(st.st_dev), static_cast<std::uint64_t>(st.st_ino)};
+}
+
+void require_same_folder(const fs::path& dir, const FolderIdentity& read, const char* doing) {
+  if (folder_identity(dir) == read) return;
+  throw InputError(dir.string() + ": the study was replaced while " + doing +
+                   " (another echo4d sort --out into this folder?); its phases would come from "
+                   "two acquisitions. Run again once the sort has finished.");
+}
+
+}  // namespace
+
 Study read_study(const fs::path& dir) {
+  const FolderIdentity identity = folder_identity(dir);
   const fs::path path = dir / "study.json";
   const std::string source = path.string();
   require_regular_file(path, "study.json");
@@ -283,6 +305,7 @@ Study read_study(const fs::path& dir) {
 
   Study study;
   study.dir = dir;
+  study.identity = identity;
   StudyRecord& r = study.record;
   const QJsonObject g = j.object(root, "", "grid");
   if (j.text(g, "grid.", "type") != "cylindrical") j.fail("grid.type", "must be \"cylindrical\"");
@@ -357,6 +380,7 @@ Study read_study(const fs::path& dir) {
   r.qc.angles.phi0_deg = j.number(angles, "qc.angles.", "phi0_deg");
   r.qc.angles.max_irregularity = j.number(angles, "qc.angles.", "max_irregularity");
   r.qc.angles.resampled = angles.value("resampled").toBool();
+  require_same_folder(dir, identity, "study.json was being read");
   return study;
 }
 
@@ -366,8 +390,11 @@ grid::CylindricalNrrd load_phase(const Study& study, int index) {
     throw InputError(study.dir.string() + ": no phase " + std::to_string(index) +
                      " (the study has " + std::to_string(phases.size()) + ")");
   const StudyPhase& p = phases[index];
+  require_same_folder(study.dir, study.identity, "it was being read");
   grid::CylindricalNrrd v =
       grid::read_cylindrical_nrrd(study.dir / p.volume, study.dir / p.coverage);
+  // After the read too: the sorter's rename could fall between the two files of this phase.
+  require_same_folder(study.dir, study.identity, "it was being read");
   if (!(v.volume.grid() == study.record.grid))
     throw InputError((study.dir / p.volume).string() + ": grid " + v.volume.grid().to_string() +
                      " differs from study.json's " + study.record.grid.to_string());

@@ -119,18 +119,31 @@ std::string phase_coverage_name(int phase);
 // Writes study.json (atomically).
 void write_study_json(const std::filesystem::path& path, const StudyRecord& study);
 
+// Which folder a path named when a study was read (its device and inode). `echo4d sort --out`
+// replaces a study by renaming a new folder over it, so a reader holding a path sees the new
+// acquisition from then on; a changed identity is how it notices that the phases it has still to
+// load are not the ones study.json described.
+struct FolderIdentity {
+  std::uint64_t device = 0;
+  std::uint64_t inode = 0;
+  bool operator==(const FolderIdentity&) const = default;
+};
+
 // A study as later stages use it: the folder, its grid, fields and phases, and the QC counts.
 struct Study {
   std::filesystem::path dir;
-  StudyRecord record;  // frames and inputs are not read back (they are provenance only)
+  FolderIdentity identity;  // of `dir` while study.json was read
+  StudyRecord record;       // frames and inputs are not read back (they are provenance only)
 };
 
 // Reads STUDY_DIR/study.json and checks it (format, version, grid, phase files present). Throws
-// InputError naming the file and field.
+// InputError naming the file and field, or if the folder was replaced while being read.
 Study read_study(const std::filesystem::path& dir);
 
 // Loads phase `index` of a study (its volume and coverage), checking that the NRRD grid matches
-// study.json.
+// study.json and that the folder is still the one read_study read: a study replaced in between
+// (a concurrent `echo4d sort --out` into it) throws InputError instead of mixing two
+// acquisitions.
 grid::CylindricalNrrd load_phase(const Study& study, int index);
 
 // Lowercase hex SHA-256 of bytes or of a file (Qt's QCryptographicHash). The file version throws

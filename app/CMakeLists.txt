@@ -8,11 +8,14 @@ list(FILTER ECHO4D_CLI_SOURCES EXCLUDE REGEX ".*/cli/main\\.cpp$")
 # the thin argument-parsing layer over them.
 add_library(echo4d_cli STATIC ${ECHO4D_CLI_SOURCES})
 target_link_libraries(echo4d_cli PUBLIC echo4d_recon echo4d_acquisition Qt6::Core
-  PRIVATE ${OpenCV_LIBS})
+  PRIVATE ${OpenCV_LIBS} VTK::CommonCore)
 target_include_directories(echo4d_cli PRIVATE ${OpenCV_INCLUDE_DIRS})
 
 add_executable(echo4d cli/main.cpp)
 target_link_libraries(echo4d PRIVATE echo4d_cli)
 
-# The Qt6 workstation window (app/workstation/), on the same libraries.
-add_subdirectory(workstation)
+# The Qt6 workstation window (app/workstation/), on the same libraries; a fuzz build
+# (ECHO4D_FUZZ) needs the command line's library only.
+if(NOT ECHO4D_FUZZ)
+  add_subdirectory(workstation)
+endif()

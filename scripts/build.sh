@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs echo4d's Debian 12 packages if any is missing, then configures and builds.
-#   scripts/build.sh [PRESET]     PRESET: release (default, into build/), debug, asan
+#   scripts/build.sh [PRESET]     PRESET: release (default, into build/), debug, asan, fuzz
 # Every preset is a developer build: warnings are errors (ECHO4D_WERROR=ON, CMakePresets.json).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -13,6 +13,8 @@ packages=(
   libgtest-dev libgmock-dev libbenchmark-dev
   xvfb xauth
 )
+# The fuzz preset (scripts/fuzz.sh) builds with clang and links libFuzzer and clang's OpenMP.
+[ "$preset" = fuzz ] && packages+=(clang-14 libclang-rt-14-dev libomp-14-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -4,7 +4,10 @@
 # then, on an ASan+UBSan build, every test but those labelled `slow` (tests/CMakeLists.txt names
 # them; CI runs them in the Release pass).
 #   scripts/test.sh                      both builds
+# Then a short fuzzing run of every fuzz target (scripts/fuzz.sh, docs/fuzzing.md):
+# ECHO4D_FUZZ_SECONDS per target, default 30.
 #   ECHO4D_SKIP_ASAN=1 scripts/test.sh   release only (quick local loop)
+#   ECHO4D_SKIP_FUZZ=1 scripts/test.sh   without the fuzzing run
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -18,4 +21,9 @@ if [ "${ECHO4D_SKIP_ASAN:-0}" != "1" ]; then
   # Leak detection is off: Qt and VTK keep one-time singletons alive at exit, which LSan reports.
   ASAN_OPTIONS=detect_leaks=0:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     xvfb-run -a ctest --preset asan -j "$(nproc)" -LE slow
+fi
+
+if [ "${ECHO4D_SKIP_FUZZ:-0}" != "1" ]; then
+  echo "== fuzz (libFuzzer, ${ECHO4D_FUZZ_SECONDS:-30} s per target)"
+  scripts/fuzz.sh "${ECHO4D_FUZZ_SECONDS:-30}"
 fi

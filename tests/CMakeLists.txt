@@ -81,3 +81,6 @@ endforeach()
 
 # The one-way module order of docs/architecture.md, on every #include of the libraries.
 add_test(NAME module_order COMMAND bash ${PROJECT_SOURCE_DIR}/scripts/check_module_order.sh)
+
+# The fuzz targets' corpora, replayed by g++-built drivers (tests/fuzz/CMakeLists.txt).
+add_subdirectory(fuzz)

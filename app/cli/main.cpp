@@ -8,6 +8,7 @@
 
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
+#include "app/cli/third_party_log.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
@@ -24,6 +25,12 @@ void print_help(std::FILE* out) {
   std::fprintf(out,
                "\nexit status: 0 success, 2 bad input or arguments, 1 internal failure\n"
                "options: --help, --version\n");
+}
+
+// What the libraries said, after echo4d's own message, for the reader who wants the details.
+void print_third_party_log() {
+  const std::string log = echo4d::cli::take_third_party_log();
+  if (!log.empty()) std::fprintf(stderr, "details from VTK:\n%s", log.c_str());
 }
 
 }  // namespace
@@ -46,18 +53,21 @@ int main(int argc, char** argv) {
   }
   // An interrupted sort, compare or demo leaves no temporary folder behind.
   echo4d::remove_temporaries_on_signal();
+  echo4d::cli::route_third_party_logs();
   for (const auto& c : echo4d::cli::commands()) {
     if (first != c.name) continue;
     try {
       return c.run(args);
     } catch (const echo4d::InputError& e) {
       std::fprintf(stderr, "echo4d %s: error: %s\n", c.name, e.what());
+      print_third_party_log();
       return 2;
     } catch (const echo4d::OutputError& e) {
       std::fprintf(stderr, "echo4d %s: error: %s\n", c.name, e.what());
       return 1;
     } catch (const std::exception& e) {
       std::fprintf(stderr, "echo4d %s: internal error: %s\n", c.name, e.what());
+      print_third_party_log();
       return 1;
     }
   }

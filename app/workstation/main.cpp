@@ -7,6 +7,7 @@
 #include <exception>
 
 #include "app/cli/command_line.h"
+#include "app/cli/third_party_log.h"
 #include "app/workstation/core/options.h"
 #include "app/workstation/core/study_source.h"
 #include "app/workstation/ui/automation.h"
@@ -16,6 +17,8 @@
 #include "render/util/error.h"
 
 int main(int argc, char** argv) {
+  // The window shows echo4d's own messages; VTK's and OpenCV's must not fill the terminal.
+  echo4d::cli::route_third_party_logs();
   using namespace echo4d::workstation;
   QStringList args;
   for (int i = 0; i < argc; ++i) args << QString::fromLocal8Bit(argv[i]);

@@ -20,6 +20,8 @@
 #include <sstream>
 
 #include "recon/grid/limits.h"
+#include "recon/grid/vti_arrays.h"
+#include "recon/grid/vtk_messages.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
@@ -130,7 +132,8 @@ struct VtkErrors {
   std::string text;
   static void callback(vtkObject*, unsigned long, void* client, void* call_data) {
     auto* self = static_cast<VtkErrors*>(client);
-    if (call_data && self->text.empty()) self->text = static_cast<const char*>(call_data);
+    if (call_data && self->text.empty())
+      self->text = vtk_message_line(static_cast<const char*>(call_data));
   }
 };
 
@@ -151,16 +154,6 @@ std::vector<double> point_array(vtkImageData* image, const char* name, const fs:
   std::vector<double> out(expected);
   for (std::size_t n = 0; n < expected; ++n) out[n] = array->GetTuple1(static_cast<vtkIdType>(n));
   return out;
-}
-
-// The value of attribute `name` in the tag text `tag`, if present.
-std::optional<std::string> attribute(const std::string& tag, const std::string& name) {
-  const std::string key = " " + name + "=\"";
-  const std::size_t at = tag.find(key);
-  if (at == std::string::npos) return std::nullopt;
-  const std::size_t begin = at + key.size(), end = tag.find('"', begin);
-  if (end == std::string::npos) return std::nullopt;
-  return tag.substr(begin, end - begin);
 }
 
 // Exactly `count` whitespace-separated numbers, or an InputError naming the attribute.
@@ -238,7 +231,7 @@ void prescan_vti(const fs::path& path) {
   const std::size_t image = head.find("<ImageData");
   if (image == std::string::npos) return;  // not ImageData: VTK's reader says so
   const std::string tag = head.substr(image, head.find('>', image) - image);
-  const auto whole_text = attribute(tag, "WholeExtent");
+  const auto whole_text = xml_attribute(tag, "WholeExtent");
   if (!whole_text) throw InputError(path.string() + ": <ImageData> has no WholeExtent");
   const std::vector<double> whole = numbers_of(path, "WholeExtent", *whole_text, 6, true);
   for (int a = 0; a < 3; ++a)
@@ -247,16 +240,20 @@ void prescan_vti(const fs::path& path) {
       throw InputError(path.string() + ": WholeExtent=\"" + *whole_text +
                        "\" is empty or out of range");
   for (const char* name : {"Origin", "Spacing"})
-    if (const auto text = attribute(tag, name)) numbers_of(path, name, *text, 3, false);
+    if (const auto text = xml_attribute(tag, name)) numbers_of(path, name, *text, 3, false);
   check_volume_size(path.string(), static_cast<std::size_t>(whole[1] - whole[0] + 1),
                     static_cast<std::size_t>(whole[3] - whole[2] + 1),
                     static_cast<std::size_t>(whole[5] - whole[4] + 1), 2, sizeof(double));
+  check_vti_arrays(path, head,
+                   static_cast<std::size_t>(whole[1] - whole[0] + 1) *
+                       static_cast<std::size_t>(whole[3] - whole[2] + 1) *
+                       static_cast<std::size_t>(whole[5] - whole[4] + 1));
   int pieces = 0;
   for (std::size_t at = head.find("<Piece", image); at != std::string::npos;
        at = head.find("<Piece", at + 1)) {
     ++pieces;
     const std::string piece = head.substr(at, head.find('>', at) - at);
-    const auto extent = attribute(piece, "Extent");
+    const auto extent = xml_attribute(piece, "Extent");
     if (!extent || numbers_of(path, "Piece Extent", *extent, 6, true) != whole)
       throw InputError(path.string() + ": a Piece's Extent (" + extent.value_or("none") +
                        ") is not the WholeExtent (" + *whole_text +

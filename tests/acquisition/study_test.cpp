@@ -23,14 +23,20 @@ std::string read_error(const fs::path& dir) {
   return "";
 }
 
-TEST(Study, DamagedStudyJsonNamesTheField) {
-  ScratchDir dir("study");
+// A synthetic acquisition of 2 phases in `dir` and the request that sorts it.
+SortRequest two_phase_acquisition(const ScratchDir& dir) {
   StudySpec spec;
   spec.phases = 2;
   write_study(dir.path(), spec);
   SortRequest req;
   req.manifest = dir / "manifest.csv";
   req.probe = dir / "probe.json";
+  return req;
+}
+
+TEST(Study, DamagedStudyJsonNamesTheField) {
+  ScratchDir dir("study");
+  const SortRequest req = two_phase_acquisition(dir);
   const fs::path study = dir / "study";
   sort_study(req, study);
   const Study s = read_study(study);
@@ -68,12 +74,7 @@ TEST(Study, DamagedStudyJsonNamesTheField) {
 
 TEST(Study, LoadPhaseChecksTheGridAgainstStudyJson) {
   ScratchDir dir("study");
-  StudySpec spec;
-  spec.phases = 2;
-  write_study(dir.path(), spec);
-  SortRequest req;
-  req.manifest = dir / "manifest.csv";
-  req.probe = dir / "probe.json";
+  const SortRequest req = two_phase_acquisition(dir);
   sort_study(req, dir / "study");
   // Swap the phases' files: the NRRD header's echo4d_phase then disagrees with study.json.
   fs::rename(dir / "study" / "phase_00.nrrd", dir / "study" / "tmp.nrrd");
@@ -87,6 +88,32 @@ TEST(Study, LoadPhaseChecksTheGridAgainstStudyJson) {
     EXPECT_NE(std::string(e.what()).find("echo4d_phase 0 differs"), std::string::npos) << e.what();
   }
   EXPECT_THROW(load_phase(s, 2), InputError);
+}
+
+// A reader holds a study by its path; `sort --out` into the same folder replaces the folder by a
+// rename. A phase loaded after that comes from the other acquisition, so load_phase refuses it.
+TEST(Study, APhaseOfAStudyReplacedAfterItWasReadIsRefused) {
+  ScratchDir dir("study");
+  const SortRequest req = two_phase_acquisition(dir);
+  const fs::path study = dir / "study";
+  sort_study(req, study);
+  const Study before = read_study(study);
+  load_phase(before, 0);  // the same folder: fine
+  // The real replacement (sort's atomic rename), with the same inputs: even an identical
+  // acquisition is a different folder, and the reader cannot tell that it is identical.
+  sort_study(req, study);
+  try {
+    load_phase(before, 1);
+    FAIL() << "a phase of the replacing study was loaded as the old study's";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find(study.string() + ": the study was replaced while it was being read"),
+              std::string::npos)
+        << what;
+  }
+  // Read again, it loads.
+  const Study after = read_study(study);
+  EXPECT_NO_THROW(load_phase(after, 1));
 }
 
 }  // namespace

@@ -1,0 +1,164 @@
+// The .vti binary headers and array attributes are checked before VTK's reader allocates for
+// them (recon/grid/vti_arrays.h): every variant VTK writes still reads, and headers claiming
+// more than the file holds are refused quickly, without the allocation (a fuzzed 1 KB file
+// made VTK allocate 6.4 GB).
+#include "recon/grid/vti_arrays.h"
+
+#include <gtest/gtest.h>
+#include <vtkDoubleArray.h>
+#include <vtkImageData.h>
+#include <vtkNew.h>
+#include <vtkPointData.h>
+#include <vtkXMLImageDataWriter.h>
+
+#include <cstdint>
+#include <string>
+
+#include "recon/grid/rect_volume.h"
+#include "render/util/error.h"
+#include "tests/scratch_dir.h"
+
+namespace echo4d::grid {
+namespace {
+
+using echo4d::testing::ScratchDir;
+namespace fs = std::filesystem;
+
+struct Variant {
+  int mode;  // 0 ascii, 1 binary (inline base64), 2 appended base64, 3 appended raw
+  bool compressed;
+  bool uint64_headers;
+  std::string name() const {
+    return "mode" + std::to_string(mode) + (compressed ? "_zlib" : "_none") +
+           (uint64_headers ? "_u64" : "_u32");
+  }
+};
+
+// 5 x 4 x 3 samples; absorption i/10, emission 2 - i/100.
+fs::path write_variant(const fs::path& dir, const Variant& v) {
+  vtkNew<vtkImageData> image;
+  image->SetDimensions(5, 4, 3);
+  vtkNew<vtkDoubleArray> sigma, emission;
+  sigma->SetName("absorption");
+  emission->SetName("emission");
+  for (vtkIdType i = 0; i < image->GetNumberOfPoints(); ++i) {
+    sigma->InsertNextValue(static_cast<double>(i) / 10);
+    emission->InsertNextValue(2 - static_cast<double>(i) / 100);
+  }
+  image->GetPointData()->AddArray(sigma);
+  image->GetPointData()->AddArray(emission);
+  vtkNew<vtkXMLImageDataWriter> writer;
+  const fs::path file = dir / (v.name() + ".vti");
+  writer->SetFileName(file.c_str());
+  writer->SetInputData(image);
+  if (v.mode == 0) writer->SetDataModeToAscii();
+  if (v.mode == 1) writer->SetDataModeToBinary();
+  if (v.mode >= 2) writer->SetDataModeToAppended();
+  writer->SetEncodeAppendedData(v.mode == 2);
+  if (v.compressed)
+    writer->SetCompressorTypeToZLib();
+  else
+    writer->SetCompressorTypeToNone();
+  if (v.uint64_headers)
+    writer->SetHeaderTypeToUInt64();
+  else
+    writer->SetHeaderTypeToUInt32();
+  EXPECT_EQ(writer->Write(), 1);
+  return file;
+}
+
+std::string slurp(const fs::path& p) {
+  return echo4d::testing::read_file(p);
+}
+void spit(const fs::path& p, const std::string& s) {
+  std::ofstream(p, std::ios::binary | std::ios::trunc) << s;
+}
+
+std::string refusal(const fs::path& file) {
+  try {
+    read_vti(file);
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// Where the first appended array's header starts (after "<AppendedData ...>", white space and
+// the '_' marker).
+std::size_t appended_start(const std::string& text) {
+  return text.find('_', text.find('>', text.find("<AppendedData"))) + 1;
+}
+
+TEST(VtiArrays, EveryVariantVtkWritesStillReads) {
+  ScratchDir dir("vti_arrays");
+  for (int mode = 0; mode < 4; ++mode)
+    for (bool compressed : {false, true})
+      for (bool u64 : {false, true}) {
+        const Variant v{mode, compressed, u64};
+        const RectVolume volume = read_vti(write_variant(dir.path(), v));
+        ASSERT_EQ(volume.sample_count(), 60u) << v.name();
+        EXPECT_EQ(volume.sigma_values()[59], 5.9) << v.name();
+        EXPECT_EQ(volume.emission_values()[59], 2 - 0.59) << v.name();
+      }
+}
+
+TEST(VtiArrays, ACompressionHeaderClaimingMoreThanTheFileIsRefusedBeforeVtkAllocates) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, false});
+  const std::string good = slurp(file);
+  const std::size_t header = appended_start(good);
+  const auto patched = [&](std::size_t word, std::uint32_t value) {
+    std::string text = good;
+    for (int b = 0; b < 4; ++b)
+      text[header + 4 * word + b] = static_cast<char>((value >> (8 * b)) & 0xff);
+    spit(file, text);
+    return refusal(file);
+  };
+  // The block count (1.6e9 blocks: VTK allocated 6.4 GB for their sizes), the block size and
+  // the last block's size.
+  for (const auto& [word, value] : {std::pair<std::size_t, std::uint32_t>{0, 1600000000u},
+                                    {1, 4000000000u},
+                                    {2, 4000000000u}}) {
+    const std::string what = patched(word, value);
+    EXPECT_NE(what.find(file.string() + ": a DataArray's compression header"), std::string::npos)
+        << "word " << word << ": " << what;
+  }
+  // The marker: VTK takes the first character that is not white space for it, whatever it is,
+  // and reads every header one byte off.
+  std::string text = good;
+  text[header - 1] = ',';
+  spit(file, text);
+  EXPECT_NE(refusal(file).find("<AppendedData> does not start with '_'"), std::string::npos)
+      << refusal(file);
+}
+
+TEST(VtiArrays, AnUncompressedHeaderClaimingMoreThanTheArrayIsRefused) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, false, true});
+  std::string text = slurp(file);
+  const std::size_t header = appended_start(text);
+  for (int b = 0; b < 8; ++b) text[header + b] = b == 4 ? '\x01' : '\0';  // 2^32 bytes
+  spit(file, text);
+  EXPECT_NE(refusal(file).find("header claims 4294967296 bytes"), std::string::npos)
+      << refusal(file);
+}
+
+TEST(VtiArrays, ComponentAndTupleCountsAreCheckedAgainstTheBudget) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, false});
+  const std::string good = slurp(file);
+  const auto with = [&](const std::string& attribute) {
+    std::string text = good;
+    const std::size_t at = text.find("Name=\"absorption\"");
+    text.insert(at, attribute + " ");
+    spit(file, text);
+    return refusal(file);
+  };
+  EXPECT_NE(with("NumberOfComponents=\"100000000000\"").find("more than the"), std::string::npos);
+  EXPECT_NE(with("NumberOfTuples=\"100000000000000\"").find("more than the"), std::string::npos);
+  EXPECT_NE(with("NumberOfComponents=\"0\"").find("NumberOfComponents=\"0\""), std::string::npos);
+  EXPECT_NE(with("NumberOfComponents=\"-3\"").find("is not a count"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace echo4d::grid
