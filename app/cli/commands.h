@@ -26,5 +26,6 @@ int run_compare(const QStringList& args);
 int run_integrate(const QStringList& args);
 int run_ray(const QStringList& args);
 int run_render(const QStringList& args);
+int run_volumes(const QStringList& args);
 
 }  // namespace echo4d::cli

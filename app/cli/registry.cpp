@@ -21,6 +21,8 @@ std::span<const Command> commands() {
               run_ray},
       Command{"render", "render a .vti volume to EXR/PNG: certified per pixel (cp, aeb, ftb) or pc",
               run_render},
+      Command{"volumes", "cavity volume of every phase of a study, EDV, ESV and ejection fraction",
+              run_volumes},
   };
   return table;
 }
