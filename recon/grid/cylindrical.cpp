@@ -58,13 +58,18 @@ bool CylindricalGrid::contains_index(double ri, double yj) const {
 void CylindricalGrid::validate(const std::string& what) const {
   auto fail = [&](const std::string& problem) { throw InputError(what + ": " + problem); };
   if (nr < 1 || ny < 1 || nphi < 1) fail("grid sizes must be positive, got " + to_string());
-  if (!(std::isfinite(dr) && dr > 0) || !(std::isfinite(dy) && dy > 0))
-    fail("grid spacings dr and dy must be finite and positive, got " + to_string());
+  // Each spacing named on its own: a zero or subnormal dr would otherwise surface later as a
+  // zero step or an empty march, far from the field at fault.
+  for (const auto& [name, value] : {std::pair{"dr", dr}, std::pair{"dy", dy}}) {
+    if (!(std::isfinite(value) && value > 0))
+      fail(std::string("grid spacing ") + name + " must be finite and positive, got " +
+           to_string());
+    // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
+    if (value < kMinSpacing)
+      fail(std::string("grid spacing ") + name + " must be at least " + kMinSpacingText +
+           " mm, got " + to_string());
+  }
   if (!std::isfinite(y0) || !std::isfinite(phi0)) fail("y0 and phi0 must be finite");
-  // Geometry whose arithmetic cannot overflow nor lose the spacing (recon/grid/limits.h).
-  if (dr < kMinSpacing || dy < kMinSpacing)
-    fail("grid spacings dr and dy must be at least " + std::string(kMinSpacingText) + " mm, got " +
-         to_string());
   const double r_max = (nr - 1) * dr, y_first = y0, y_last = y0 + (ny - 1) * dy;
   if (!(r_max <= kMaxCoordinate) || !(std::fabs(y_first) <= kMaxCoordinate) ||
       !(std::fabs(y_last) <= kMaxCoordinate))

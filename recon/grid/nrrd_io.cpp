@@ -8,8 +8,11 @@
 #include <cmath>
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <numbers>
+#include <span>
 #include <sstream>
+#include <type_traits>
 
 #include "recon/grid/limits.h"
 #include "render/util/atomic_file.h"
@@ -234,21 +237,82 @@ const std::string& required_field(const NrrdHeader& h, const fs::path& path,
   return it->second;
 }
 
+// The NRRD sample types echo4d converts to its float fields, with every name the NRRD format
+// (teem) gives each: volumes come from any tool, and a uchar or short volume is as legitimate
+// as a float one.
+enum class SampleKind { signed_integer, unsigned_integer, floating };
+struct SampleType {
+  const char* name;  // as messages print it
+  std::size_t bytes;
+  SampleKind kind;
+  std::vector<std::string> aliases;
+};
+
+const std::vector<SampleType>& sample_types() {
+  using K = SampleKind;
+  static const std::vector<SampleType> types = {
+      {"int8", 1, K::signed_integer, {"char", "signed char", "int8", "int8_t"}},
+      {"uint8", 1, K::unsigned_integer, {"uchar", "unsigned char", "uint8", "uint8_t"}},
+      {"int16",
+       2,
+       K::signed_integer,
+       {"short", "short int", "signed short", "signed short int", "int16", "int16_t"}},
+      {"uint16",
+       2,
+       K::unsigned_integer,
+       {"ushort", "unsigned short", "unsigned short int", "uint16", "uint16_t"}},
+      {"int32", 4, K::signed_integer, {"int", "signed int", "int32", "int32_t"}},
+      {"uint32", 4, K::unsigned_integer, {"uint", "unsigned int", "uint32", "uint32_t"}},
+      {"int64",
+       8,
+       K::signed_integer,
+       {"longlong", "long long", "long long int", "signed long long", "signed long long int",
+        "int64", "int64_t"}},
+      {"uint64",
+       8,
+       K::unsigned_integer,
+       {"ulonglong", "unsigned long long", "unsigned long long int", "uint64", "uint64_t"}},
+      {"float", 4, K::floating, {"float"}},
+      {"double", 8, K::floating, {"double"}},
+  };
+  return types;
+}
+
+const SampleType& sample_type_of(const fs::path& path, const std::string& type) {
+  for (const SampleType& t : sample_types())
+    if (std::find(t.aliases.begin(), t.aliases.end(), type) != t.aliases.end()) return t;
+  fail(path, "NRRD type '" + type +
+                 "' is not supported (echo4d reads signed and unsigned 8-, 16-, 32- and 64-bit "
+                 "integers, float and double; 'block' has no numeric meaning)");
+}
+
+// A grid spacing key, refused with its own name when zero, negative or below the smallest
+// spacing (recon/grid/limits.h): the grid's own check would not say which key of the file it was.
+double spacing_of(const NrrdHeader& h, const fs::path& path, const std::string& key) {
+  const std::string& text = required_key(h, path, key);
+  const double v = number_of(path, key, text);
+  if (!(v >= kMinSpacing))
+    fail(path, key + " '" + text + "' is not a spacing echo4d accepts (at least " +
+                   kMinSpacingText + " mm)");
+  return v;
+}
+
 struct Layout {
   CylindricalGrid grid;
   std::vector<std::string> fields;
   int phase = 0;
   bool gzip = false;
   bool swap = false;
+  const SampleType* type = nullptr;
 };
 
-Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& want_type) {
+// A volume file takes any numeric type (`coverage` false); a coverage mask is uchar.
+Layout layout_of(const NrrdHeader& h, const fs::path& path, bool coverage) {
   Layout L;
   const std::string type = required_field(h, path, "type");
-  const bool is_uchar =
-      type == "uchar" || type == "unsigned char" || type == "uint8" || type == "uint8_t";
-  const bool ok_type = want_type == "uchar" ? is_uchar : type == want_type;
-  if (!ok_type) fail(path, "NRRD type is '" + type + "', expected '" + want_type + "'");
+  L.type = &sample_type_of(path, type);
+  if (coverage && std::string(L.type->name) != "uint8")
+    fail(path, "NRRD type is '" + type + "', expected 'uchar' for a coverage mask");
   if (required_key(h, path, "echo4d_grid") != "cylindrical")
     fail(path, "echo4d_grid is '" + h.keys.at("echo4d_grid") + "', expected 'cylindrical'");
   std::string list = required_key(h, path, "echo4d_fields");
@@ -260,9 +324,9 @@ Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& w
     start = comma + 1;
   }
   CylindricalGrid& g = L.grid;
-  g.dr = number_of(path, "echo4d_dr_mm", required_key(h, path, "echo4d_dr_mm"));
+  g.dr = spacing_of(h, path, "echo4d_dr_mm");
   g.y0 = number_of(path, "echo4d_y0_mm", required_key(h, path, "echo4d_y0_mm"));
-  g.dy = number_of(path, "echo4d_dy_mm", required_key(h, path, "echo4d_dy_mm"));
+  g.dy = spacing_of(h, path, "echo4d_dy_mm");
   g.phi0 =
       number_of(path, "echo4d_phi0_deg", required_key(h, path, "echo4d_phi0_deg")) / kDegPerRad;
   const long nphi = integer_of(path, "echo4d_nphi", required_key(h, path, "echo4d_nphi"));
@@ -303,7 +367,7 @@ Layout layout_of(const NrrdHeader& h, const fs::path& path, const std::string& w
   } else if (enc != "raw") {
     fail(path, "encoding '" + enc + "' is not supported (echo4d reads raw and gzip)");
   }
-  if (!is_uchar) {
+  if (L.type->bytes > 1) {
     const std::string endian = required_field(h, path, "endian");
     if (endian != "little" && endian != "big") fail(path, "endian '" + endian + "' is unknown");
     L.swap = endian != native_endian_name();
@@ -338,39 +402,110 @@ void read_data(const fs::path& path, const NrrdHeader& h, bool gzip, char* out, 
     if (!in) fail(path, "read failed");
     return;
   }
+  // A gzip file may hold several members one after another (gzip's own concatenation, pigz,
+  // bgzip): each is inflated in turn. Bytes after the last member that do not start another one
+  // are refused, not ignored: they mean a damaged or mis-assembled file.
   z_stream z{};
   if (inflateInit2(&z, 15 + 32) != Z_OK) throw InternalError("zlib inflateInit2 failed");
   std::vector<char> in_buf(1 << 16), out_buf(1 << 16);
   std::size_t produced = 0;
+  std::uintmax_t member_start = 0;  // offset of the current member in the data
+  bool member_ended = false;        // the last member ended and nothing has followed yet
   int rc = Z_OK;
   std::string problem;
-  while (rc != Z_STREAM_END && problem.empty()) {
-    in.read(in_buf.data(), static_cast<std::streamsize>(in_buf.size()));
-    z.avail_in = static_cast<uInt>(in.gcount());
-    z.next_in = reinterpret_cast<Bytef*>(in_buf.data());
-    if (z.avail_in == 0) break;  // the file ended before the gzip stream did
-    do {
-      z.next_out = reinterpret_cast<Bytef*>(out_buf.data());
-      z.avail_out = static_cast<uInt>(out_buf.size());
-      rc = inflate(&z, Z_NO_FLUSH);
-      if (rc != Z_OK && rc != Z_STREAM_END && rc != Z_BUF_ERROR) {
+  while (problem.empty()) {
+    if (z.avail_in == 0) {
+      in.read(in_buf.data(), static_cast<std::streamsize>(in_buf.size()));
+      z.avail_in = static_cast<uInt>(in.gcount());
+      z.next_in = reinterpret_cast<Bytef*>(in_buf.data());
+      if (z.avail_in == 0) break;  // the file ended
+    }
+    if (member_ended) {  // more bytes after a member: another member, or garbage
+      member_start += z.total_in;
+      if (inflateReset(&z) != Z_OK) throw InternalError("zlib inflateReset failed");
+      member_ended = false;
+    }
+    z.next_out = reinterpret_cast<Bytef*>(out_buf.data());
+    z.avail_out = static_cast<uInt>(out_buf.size());
+    rc = inflate(&z, Z_NO_FLUSH);
+    if (rc != Z_OK && rc != Z_STREAM_END && rc != Z_BUF_ERROR) {
+      if (member_start > 0 && z.total_in <= 2 && z.total_out == 0) {
+        std::error_code ec;
+        const std::uintmax_t size = fs::file_size(path, ec);
+        const std::uintmax_t after = size - h.data_offset - member_start;
+        problem = "gzip data is followed by " + std::to_string(after) +
+                  " bytes that are not gzip data (trailing garbage)";
+      } else {
         problem = "gzip data is corrupt (" + std::string(z.msg ? z.msg : "zlib error") + ")";
-        break;
       }
-      const std::size_t got = out_buf.size() - z.avail_out;
-      if (produced + got > n) {
-        problem = "gzip data holds more than the header's " + std::to_string(n) + " bytes";
-        break;
-      }
-      std::memcpy(out + produced, out_buf.data(), got);
-      produced += got;
-    } while (z.avail_out == 0 && rc != Z_STREAM_END);
+      break;
+    }
+    const std::size_t got = out_buf.size() - z.avail_out;
+    if (produced + got > n) {
+      problem = "gzip data holds more than the header's " + std::to_string(n) + " bytes";
+      break;
+    }
+    std::memcpy(out + produced, out_buf.data(), got);
+    produced += got;
+    if (rc == Z_STREAM_END) member_ended = true;
   }
   inflateEnd(&z);
   if (!problem.empty()) fail(path, problem);
-  if (produced != n || rc != Z_STREAM_END)
+  if (produced != n || !member_ended)
     fail(path, "gzip data is truncated: expected " + std::to_string(n) + " bytes, got " +
                    std::to_string(produced));
+}
+
+// Value `index` of the stored data, as a T, its bytes reversed if the file's order is not ours.
+template <typename T>
+T stored_value(const char* data, std::size_t index, bool swap) {
+  unsigned char b[sizeof(T)];
+  std::memcpy(b, data + index * sizeof(T), sizeof(T));
+  if (swap) std::reverse(b, b + sizeof(T));
+  T value;
+  std::memcpy(&value, b, sizeof(T));
+  return value;
+}
+
+template <typename T>
+void convert_as(const fs::path& path, bool swap, const char* data,
+                const std::vector<std::span<float>>& fields) {
+  const std::size_t nf = fields.size(), count = fields.front().size();
+  for (std::size_t s = 0; s < count; ++s)
+    for (std::size_t f = 0; f < nf; ++f) {
+      const T value = stored_value<T>(data, s * nf + f, swap);
+      if constexpr (std::is_same_v<T, double>) {
+        // A finite double beyond float's range would become an infinite sample unnoticed.
+        if (std::isfinite(value) && std::fabs(value) > std::numeric_limits<float>::max())
+          fail(path, "value " + number_text(value) + " at sample " + std::to_string(s) +
+                         " does not fit the float echo4d renders in");
+      }
+      fields[f][s] = static_cast<float>(value);
+    }
+}
+
+// The stored samples (interleaved per sample when there are several fields) converted to the
+// float fields echo4d renders: integers exactly up to 2^24, doubles rounded to nearest.
+void convert_samples(const fs::path& path, const SampleType& type, bool swap, const char* data,
+                     const std::vector<std::span<float>>& fields) {
+  const bool is_signed = type.kind == SampleKind::signed_integer;
+  if (type.kind == SampleKind::floating)
+    return type.bytes == 4 ? convert_as<float>(path, swap, data, fields)
+                           : convert_as<double>(path, swap, data, fields);
+  switch (type.bytes) {
+    case 1:
+      return is_signed ? convert_as<std::int8_t>(path, swap, data, fields)
+                       : convert_as<std::uint8_t>(path, swap, data, fields);
+    case 2:
+      return is_signed ? convert_as<std::int16_t>(path, swap, data, fields)
+                       : convert_as<std::uint16_t>(path, swap, data, fields);
+    case 4:
+      return is_signed ? convert_as<std::int32_t>(path, swap, data, fields)
+                       : convert_as<std::uint32_t>(path, swap, data, fields);
+    default:
+      return is_signed ? convert_as<std::int64_t>(path, swap, data, fields)
+                       : convert_as<std::uint64_t>(path, swap, data, fields);
+  }
 }
 
 }  // namespace
@@ -382,11 +517,12 @@ NrrdHeader read_nrrd_header(const fs::path& path) {
   NrrdHeader h;
   std::string line;
   if (!std::getline(in, line)) fail(path, "empty file");
+  // Counted as read, '\r' included: a CRLF header's data starts after the last "\r\n".
+  std::size_t consumed = line.size() + 1;
   line = trim(line);
   if (line.size() != 8 || line.rfind("NRRD000", 0) != 0 || line[7] < '1' || line[7] > '5')
     fail(path, "not a NRRD file (first line is not NRRD0001..NRRD0005)");
   h.magic = line;
-  std::size_t consumed = line.size() + 1;
   for (int number = 2;; ++number) {
     if (!std::getline(in, line)) fail(path, "header has no blank line before the data");
     consumed += line.size() + 1;
@@ -417,8 +553,8 @@ NrrdHeader read_nrrd_header(const fs::path& path) {
 CylindricalNrrd read_cylindrical_nrrd(const fs::path& fields_path, const fs::path& coverage_path) {
   const NrrdHeader fh = read_nrrd_header(fields_path);
   const NrrdHeader ch = read_nrrd_header(coverage_path);
-  const Layout fl = layout_of(fh, fields_path, "float");
-  const Layout cl = layout_of(ch, coverage_path, "uchar");
+  const Layout fl = layout_of(fh, fields_path, false);
+  const Layout cl = layout_of(ch, coverage_path, true);
   if (cl.fields != std::vector<std::string>{kCoverageFieldName})
     fail(coverage_path, "echo4d_fields is not 'coverage' (is this the volume file?)");
   for (const auto& name : fl.fields)
@@ -432,38 +568,30 @@ CylindricalNrrd read_cylindrical_nrrd(const fs::path& fields_path, const fs::pat
                             std::to_string(fl.phase));
 
   // Before any allocation: the size against the budget (as a product that cannot overflow),
-  // then raw data's length against the header.
+  // then raw data's length against the header. Native single-field float data is read straight
+  // into the field; anything else (another type, another byte order, interleaved fields) is
+  // read whole, then converted, so its bytes count against the budget too.
   const CylindricalGrid& g = fl.grid;
+  const std::size_t nf = fl.fields.size(), bytes_each = fl.type->bytes;
+  const bool direct =
+      nf == 1 && fl.type->kind == SampleKind::floating && bytes_each == 4 && !fl.swap;
   check_volume_size(fields_path.string(), static_cast<std::size_t>(g.nr),
                     static_cast<std::size_t>(g.ny), static_cast<std::size_t>(g.nphi),
-                    fl.fields.size() * sizeof(float) + 1, 1);
-  if (!fl.gzip)
-    check_raw_length(fields_path, fh, g.sample_count() * fl.fields.size() * sizeof(float));
+                    nf * sizeof(float) + 1 + (direct ? 0 : nf * bytes_each), 1);
+  if (!fl.gzip) check_raw_length(fields_path, fh, g.sample_count() * nf * bytes_each);
   if (!cl.gzip) check_raw_length(coverage_path, ch, g.sample_count());
   CylindricalNrrd result{CylindricalVolume(fl.grid, fl.fields), fl.phase};
   CylindricalVolume& v = result.volume;
   const std::size_t count = fl.grid.sample_count();
-  const int nf = v.field_count();
-  if (nf == 1) {
+  if (direct) {
     auto f = v.field(0);
     read_data(fields_path, fh, fl.gzip, reinterpret_cast<char*>(f.data()), f.size_bytes());
   } else {
-    std::vector<float> interleaved(count * nf);
-    read_data(fields_path, fh, fl.gzip, reinterpret_cast<char*>(interleaved.data()),
-              interleaved.size() * sizeof(float));
-    for (int f = 0; f < nf; ++f) {
-      auto dst = v.field(f);
-      for (std::size_t s = 0; s < count; ++s) dst[s] = interleaved[s * nf + f];
-    }
-  }
-  if (fl.swap) {
-    for (int f = 0; f < nf; ++f)
-      for (float& x : v.field(f)) {
-        std::uint32_t u;
-        std::memcpy(&u, &x, 4);
-        u = __builtin_bswap32(u);
-        std::memcpy(&x, &u, 4);
-      }
+    std::vector<char> stored(count * nf * bytes_each);
+    read_data(fields_path, fh, fl.gzip, stored.data(), stored.size());
+    std::vector<std::span<float>> fields;
+    for (std::size_t f = 0; f < nf; ++f) fields.push_back(v.field(static_cast<int>(f)));
+    convert_samples(fields_path, *fl.type, fl.swap, stored.data(), fields);
   }
   read_data(coverage_path, ch, cl.gzip, reinterpret_cast<char*>(v.coverage().data()),
             v.coverage().size());

@@ -8,7 +8,10 @@
 #include <vtkNew.h>
 #include <vtkNrrdReader.h>
 #include <vtkPointData.h>
+#include <zlib.h>
 
+#include <bit>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
@@ -212,8 +215,11 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   s.replace(s.find("echo4d_grid:=cylindrical"), 24, "echo4d_grud:=cylindrical");
   expect_message(s, "missing key 'echo4d_grid:='");
   s = good;
+  s.replace(s.find("type: float"), 11, "type: block");
+  expect_message(s, "NRRD type 'block' is not supported");
+  s = good;  // a legal type whose data the file does not hold (2 bytes a sample, 4 stored)
   s.replace(s.find("type: float"), 11, "type: short");
-  expect_message(s, "NRRD type is 'short'");
+  expect_message(s, "longer than the header's");
   s = good;
   s.replace(s.find("encoding: raw"), 13, "encoding: hex");
   expect_message(s, "encoding 'hex'");
@@ -234,7 +240,8 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   expect_message(slurp(dir_ / "g.nrrd").substr(0, data + 30), "gzip data is truncated");
 
   // The two files swapped, and a coverage file of another phase or grid.
-  EXPECT_NE(expect_read_error(cf, vf).find("expected 'float'"), std::string::npos);
+  EXPECT_NE(expect_read_error(cf, vf).find("expected 'uchar' for a coverage mask"),
+            std::string::npos);
   write_nrrd_coverage(dir_ / "c5.nrrd", v, 5, NrrdEncoding::raw);
   EXPECT_NE(expect_read_error(vf, dir_ / "c5.nrrd").find("echo4d_phase 5 differs"),
             std::string::npos);
@@ -245,6 +252,199 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   EXPECT_NE(expect_read_error(vf, dir_ / "cg.nrrd").find("differs from the volume's"),
             std::string::npos);
   EXPECT_NE(expect_read_error(dir_ / "absent.nrrd", cf).find("cannot open"), std::string::npos);
+}
+
+// `bytes` compressed as one gzip member (what NRRD's gzip encoding holds, as gzip(1) writes it).
+std::string gzip_member(const std::string& bytes) {
+  z_stream z{};
+  EXPECT_EQ(deflateInit2(&z, 6, Z_DEFLATED, 15 + 16, 8, Z_DEFAULT_STRATEGY), Z_OK);
+  std::string out(deflateBound(&z, static_cast<uLong>(bytes.size())) + 64, '\0');
+  z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(bytes.data()));
+  z.avail_in = static_cast<uInt>(bytes.size());
+  z.next_out = reinterpret_cast<Bytef*>(out.data());
+  z.avail_out = static_cast<uInt>(out.size());
+  EXPECT_EQ(deflate(&z, Z_FINISH), Z_STREAM_END);
+  out.resize(z.total_out);
+  deflateEnd(&z);
+  return out;
+}
+
+// `value` stored as T in the given byte order.
+template <typename T>
+std::string stored(double value, bool big_endian) {
+  const T v = static_cast<T>(value);
+  char b[sizeof(T)];
+  std::memcpy(b, &v, sizeof(T));
+  if (big_endian != (std::endian::native == std::endian::big)) std::reverse(b, b + sizeof(T));
+  return std::string(b, sizeof(T));
+}
+
+// Splits a file written by write_nrrd_fields into its header (blank line included) and data.
+std::pair<std::string, std::string> header_and_data(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  const std::string all(std::istreambuf_iterator<char>(in), {});
+  const std::size_t offset = read_nrrd_header(p).data_offset;
+  return {all.substr(0, offset), all.substr(offset)};
+}
+
+// What other tools write: every numeric NRRD type under each of its spec names, in either byte
+// order, raw or gzip, one field or two, reads back as the same values as the float file holding
+// them (integers small enough to be exact in every type; negative ones for signed types).
+TEST_F(NrrdTest, EveryNumericTypeReadsBackAsTheFloatFileDoes) {
+  struct Type {
+    std::vector<std::string> names;
+    bool is_signed;
+    std::string (*store)(double, bool);
+  };
+  const std::vector<Type> types = {
+      {{"uchar", "unsigned char", "uint8", "uint8_t"}, false, stored<std::uint8_t>},
+      {{"char", "signed char", "int8", "int8_t"}, true, stored<std::int8_t>},
+      {{"ushort", "unsigned short", "unsigned short int", "uint16", "uint16_t"},
+       false,
+       stored<std::uint16_t>},
+      {{"short", "short int", "signed short", "signed short int", "int16", "int16_t"},
+       true,
+       stored<std::int16_t>},
+      {{"uint", "unsigned int", "uint32", "uint32_t"}, false, stored<std::uint32_t>},
+      {{"int", "signed int", "int32", "int32_t"}, true, stored<std::int32_t>},
+      {{"longlong", "int64"}, true, stored<std::int64_t>},
+      {{"ulonglong", "uint64_t"}, false, stored<std::uint64_t>},
+      {{"double"}, true, stored<double>},
+      {{"float"}, true, stored<float>},
+  };
+  for (const auto& fields : {std::vector<std::string>{"intensity"},
+                             std::vector<std::string>{"absorption", "emission"}}) {
+    for (const Type& type : types) {
+      CylindricalVolume v = volume(fields, 5);
+      for (int f = 0; f < v.field_count(); ++f)
+        for (std::size_t s = 0; s < v.grid().sample_count(); ++s)
+          v.field(f)[s] = static_cast<float>((s * 7 + static_cast<std::size_t>(f) * 3) % 101) -
+                          (type.is_signed ? 50.0f : 0.0f);
+      const fs::path ff = dir_ / "float.nrrd", cf = dir_ / "c.nrrd", tf = dir_ / "typed.nrrd";
+      write_nrrd_fields(ff, v, 1, NrrdEncoding::raw);
+      write_nrrd_coverage(cf, v, 1, NrrdEncoding::raw);
+      const CylindricalNrrd reference = read_cylindrical_nrrd(ff, cf);
+      const std::string header = header_and_data(ff).first;
+      for (const std::string& name : type.names)
+        for (const bool big : {false, true})
+          for (const auto encoding : {NrrdEncoding::raw, NrrdEncoding::gzip}) {
+            std::string data;
+            for (std::size_t s = 0; s < v.grid().sample_count(); ++s)
+              for (int f = 0; f < v.field_count(); ++f) data += type.store(v.field(f)[s], big);
+            std::string h = header;
+            h.replace(h.find("type: float"), 11, "type: " + name);
+            h.replace(h.find(std::string("endian: ") +
+                             (std::endian::native == std::endian::big ? "big" : "little")),
+                      std::endian::native == std::endian::big ? 11 : 14,
+                      big ? "endian: big" : "endian: little");
+            if (encoding == NrrdEncoding::gzip) {
+              h.replace(h.find("encoding: raw"), 13, "encoding: gzip");
+              data = gzip_member(data);
+            }
+            spit(tf, h + data);
+            SCOPED_TRACE("type '" + name + "', " + (big ? "big" : "little") + " endian, " +
+                         (encoding == NrrdEncoding::gzip ? "gzip" : "raw") + ", " +
+                         std::to_string(fields.size()) + " field(s)");
+            const CylindricalNrrd back = read_cylindrical_nrrd(tf, cf);
+            expect_equal(reference.volume, back.volume);
+          }
+    }
+  }
+}
+
+// Values a float cannot hold are refused, not turned into infinities; an unknown type says what
+// is read.
+TEST_F(NrrdTest, DoublesBeyondFloatAndUnknownTypesAreRefusedNamingTheFile) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  const fs::path ff = dir_ / "v.nrrd", cf = dir_ / "c.nrrd", bad = dir_ / "bad.nrrd";
+  write_nrrd_fields(ff, v, 0, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 0, NrrdEncoding::raw);
+  std::string h = header_and_data(ff).first;
+  h.replace(h.find("type: float"), 11, "type: double");
+  std::string data;
+  for (std::size_t s = 0; s < v.grid().sample_count(); ++s)
+    data += stored<double>(s == 17 ? 1e300 : 1.0, std::endian::native == std::endian::big);
+  spit(bad, h + data);
+  std::string msg = expect_read_error(bad, cf);
+  EXPECT_NE(msg.find(bad.string() + ": value 1e+300 at sample 17 does not fit the float"),
+            std::string::npos)
+      << msg;
+  h.replace(h.find("type: double"), 12, "type: quad");
+  spit(bad, h + data);
+  msg = expect_read_error(bad, cf);
+  EXPECT_NE(msg.find(bad.string() + ": NRRD type 'quad' is not supported"), std::string::npos)
+      << msg;
+  // A volume file where the coverage mask belongs.
+  msg = expect_read_error(ff, ff);
+  EXPECT_NE(msg.find(ff.string() + ": NRRD type is 'float', expected 'uchar' for a coverage mask"),
+            std::string::npos)
+      << msg;
+}
+
+// Windows tools write CRLF line ends: the header's lines and its blank line end in "\r\n", and
+// the data starts after the last of them.
+TEST_F(NrrdTest, CrlfHeadersReadAsLfHeadersDo) {
+  for (const auto encoding : {NrrdEncoding::raw, NrrdEncoding::gzip}) {
+    const CylindricalVolume v = volume({"absorption", "emission"}, 11);
+    const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd";
+    write_nrrd_fields(vf, v, 2, encoding);
+    write_nrrd_coverage(cf, v, 2, encoding);
+    for (const fs::path& p : {vf, cf}) {
+      auto [header, data] = header_and_data(p);
+      std::string crlf;
+      for (const char c : header) crlf += c == '\n' ? std::string("\r\n") : std::string(1, c);
+      spit(p, crlf + data);
+    }
+    expect_equal(v, read_cylindrical_nrrd(vf, cf).volume);
+  }
+}
+
+// gzip data may be several members one after another (gzip's concatenation, pigz, bgzip): all
+// are read. Bytes after the last member that are not another member are refused, naming the
+// file, as is a further member that holds more than the header says.
+TEST_F(NrrdTest, MultiMemberGzipIsReadAndTrailingGarbageRefused) {
+  const CylindricalVolume v = volume({"intensity"}, 13);
+  const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd", raw = dir_ / "raw.nrrd";
+  write_nrrd_coverage(cf, v, 0, NrrdEncoding::raw);
+  write_nrrd_fields(vf, v, 0, NrrdEncoding::gzip);
+  write_nrrd_fields(raw, v, 0, NrrdEncoding::raw);
+  const std::string header = header_and_data(vf).first;
+  const std::string data = header_and_data(raw).second;
+  const std::string one_member = header_and_data(vf).second;
+  // Three members of uneven sizes, one of them empty.
+  spit(vf, header + gzip_member(data.substr(0, 1001)) + gzip_member("") +
+               gzip_member(data.substr(1001)));
+  expect_equal(v, read_cylindrical_nrrd(vf, cf).volume);
+
+  for (const auto& [tail, needle] : std::vector<std::pair<std::string, std::string>>{
+           {"GARBAGE", "gzip data is followed by 7 bytes that are not gzip data"},
+           {std::string(16, '\0'), "gzip data is followed by 16 bytes that are not gzip data"},
+           {gzip_member("more"), "gzip data holds more than the header's"}}) {
+    spit(vf, header + one_member + tail);
+    const std::string msg = expect_read_error(vf, cf);
+    EXPECT_NE(msg.find(vf.string() + ": " + needle), std::string::npos) << msg;
+  }
+}
+
+// A spacing key that is zero or subnormal is reported as that key, not as a later symptom.
+TEST_F(NrrdTest, ATinySpacingNamesItsKey) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd";
+  write_nrrd_fields(vf, v, 0, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 0, NrrdEncoding::raw);
+  const std::string good = slurp(vf);
+  for (const auto& [key, value] : std::vector<std::pair<std::string, std::string>>{
+           {"echo4d_dr_mm", "0.45"}, {"echo4d_dy_mm", "0.9"}})
+    for (const std::string tiny : {"4e-320", "0", "-1"}) {
+      std::string s = good;
+      s.replace(s.find(key + ":=" + value), key.size() + 2 + value.size(), key + ":=" + tiny);
+      spit(vf, s);
+      const std::string msg = expect_read_error(vf, cf);
+      EXPECT_NE(msg.find(vf.string() + ": " + key + " '" + tiny +
+                         "' is not a spacing echo4d accepts (at least 1e-6 mm)"),
+                std::string::npos)
+          << msg;
+    }
 }
 
 // Peak resident memory of this process so far (bytes).
