@@ -190,13 +190,12 @@ std::vector<double> numbers_of(const fs::path& path, const std::string& name,
 // PointData > DataArray, plus information keys) are refused: VTK's parser recursed and crashed
 // on 200,000 levels. The whole file is scanned up to any appended binary data (one pass, no
 // allocation), since padding could push the nesting past any fixed window.
-void check_nesting_depth(const fs::path& path) {
-  constexpr int kMaxDepth = 64;
+// Streams the file's characters to `visit` up to (not into) any appended binary data, one pass
+// without holding the file: what the XML checks below share.
+template <typename Visit>
+void scan_xml_text(const fs::path& path, Visit&& visit) {
   std::ifstream in(path, std::ios::binary);
   std::vector<char> chunk(1 << 16);
-  int depth = 0;
-  char previous = 0;  // the character before the current one, across chunks
-  bool in_tag = false, closing = false, special = false;
   const std::string appended = "<AppendedData";
   std::size_t matched = 0;  // how much of "<AppendedData" the last characters match
   while (in) {
@@ -206,25 +205,155 @@ void check_nesting_depth(const fs::path& path) {
       const char c = chunk[static_cast<std::size_t>(i)];
       matched = c == appended[matched] ? matched + 1 : (c == '<' ? 1 : 0);
       if (matched == appended.size()) return;  // binary data follows: not XML any more
-      if (!in_tag && c == '<') {
-        in_tag = true;
-        closing = special = false;
-      } else if (in_tag && previous == '<') {
-        closing = c == '/';
-        special = c == '?' || c == '!';  // declarations, comments: no depth
-        if (!closing && !special && ++depth > kMaxDepth)
-          throw InputError(path.string() + ": XML elements nested more than " +
-                           std::to_string(kMaxDepth) + " deep (not VTK ImageData)");
-      } else if (in_tag && c == '>') {
-        in_tag = false;
-        if (closing)
-          --depth;
-        else if (!special && previous == '/')
-          --depth;  // <Empty/>
-      }
-      previous = c;
+      visit(c);
     }
   }
+}
+
+void check_nesting_depth(const fs::path& path) {
+  constexpr int kMaxDepth = 64;
+  int depth = 0;
+  char previous = 0;  // the character before the current one, across chunks
+  bool in_tag = false, closing = false, special = false;
+  scan_xml_text(path, [&](char c) {
+    if (!in_tag && c == '<') {
+      in_tag = true;
+      closing = special = false;
+    } else if (in_tag && previous == '<') {
+      closing = c == '/';
+      special = c == '?' || c == '!';  // declarations, comments: no depth
+      if (!closing && !special && ++depth > kMaxDepth)
+        throw InputError(path.string() + ": XML elements nested more than " +
+                         std::to_string(kMaxDepth) + " deep (not VTK ImageData)");
+    } else if (in_tag && c == '>') {
+      in_tag = false;
+      if (closing)
+        --depth;
+      else if (!special && previous == '/')
+        --depth;  // <Empty/>
+    }
+    previous = c;
+  });
+}
+
+// Bytes of one value of a VTK XML DataArray type, 0 for a type not checked here.
+std::size_t vtk_type_bytes(const std::string& type) {
+  if (type == "Int8" || type == "UInt8") return 1;
+  if (type == "Int16" || type == "UInt16") return 2;
+  if (type == "Int32" || type == "UInt32" || type == "Float32") return 4;
+  if (type == "Int64" || type == "UInt64" || type == "Float64") return 8;
+  return 0;
+}
+
+// The little-endian unsigned number in the first `bytes` bytes that base64 `text` encodes, or
+// nothing if it does not start with that many base64 characters.
+std::optional<std::uint64_t> base64_header_word(const std::string& text, std::size_t word,
+                                                std::size_t bytes) {
+  static const std::string digits =
+      "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::vector<unsigned char> decoded;
+  std::uint32_t bits = 0;
+  int have = 0;
+  for (const char c : text) {
+    const std::size_t d = digits.find(c);
+    if (d == std::string::npos) break;  // '=' padding or the end of the header's block
+    bits = (bits << 6) | static_cast<std::uint32_t>(d);
+    have += 6;
+    if (have >= 8) {
+      have -= 8;
+      decoded.push_back(static_cast<unsigned char>((bits >> have) & 0xff));
+    }
+  }
+  if (decoded.size() < (word + 1) * bytes) return std::nullopt;
+  std::uint64_t v = 0;
+  for (std::size_t b = 0; b < bytes; ++b)
+    v |= static_cast<std::uint64_t>(decoded[word * bytes + b]) << (8 * b);
+  return v;
+}
+
+// VTK's reader takes as many values of an inline array as the extent needs and ignores the rest
+// (or fails with a message about the piece when there are fewer): a file with more values than
+// samples was read as if it were right. Every ASCII array's values are counted, and every inline
+// binary array's byte count read from its header, against the extent's points (PointData) or
+// cells (CellData) times the array's components.
+void check_inline_arrays(const fs::path& path, const std::string& extent, std::size_t points,
+                         std::size_t cells) {
+  enum class Mode { text, tag, ascii, binary } mode = Mode::text;
+  std::string tag, base64;
+  std::size_t header_bytes = 4, section = 0, expected = 0, values = 0, value_bytes = 0;
+  bool compressed = false, in_value = false;
+  std::string name, format;
+  const auto fail = [&](const std::string& holds) {
+    throw InputError(path.string() + ": DataArray '" + name + "' (" + format + ") holds " + holds +
+                     ", but the extent " + extent + " needs " + std::to_string(expected) +
+                     " values (" + std::to_string(section == 1 ? points : cells) + " " +
+                     (section == 1 ? "points" : "cells") + " times its components)");
+  };
+  const auto end_of_array = [&] {
+    if (mode == Mode::ascii && values != expected) fail(std::to_string(values) + " values");
+    if (mode != Mode::binary || value_bytes == 0) return;
+    std::optional<std::uint64_t> bytes;
+    if (!compressed) {
+      bytes = base64_header_word(base64, 0, header_bytes);
+    } else if (const auto blocks = base64_header_word(base64, 0, header_bytes)) {
+      const auto block = base64_header_word(base64, 1, header_bytes);
+      const auto last = base64_header_word(base64, 2, header_bytes);
+      if (block && last)
+        bytes = *blocks == 0 ? 0 : (*blocks - 1) * *block + (*last ? *last : *block);
+    }
+    if (bytes && *bytes != expected * value_bytes)
+      fail(std::to_string(*bytes) + " bytes, " + std::to_string(*bytes / value_bytes) + " values");
+  };
+  const auto end_of_tag = [&] {
+    const bool self_closing = !tag.empty() && tag.back() == '/';
+    const auto starts = [&](const char* word) { return tag.rfind(word, 0) == 0; };
+    if (starts("VTKFile")) {
+      compressed = !attribute(tag, "compressor").value_or("").empty();
+      header_bytes = attribute(tag, "header_type").value_or("UInt32") == "UInt64" ? 8 : 4;
+    } else if ((starts("PointData") || starts("CellData")) && !self_closing) {
+      section = starts("PointData") ? 1 : 2;
+    } else if (starts("/PointData") || starts("/CellData")) {
+      section = 0;
+    } else if (starts("DataArray") && !self_closing && section != 0) {
+      name = attribute(tag, "Name").value_or("");
+      format = attribute(tag, "format").value_or("");
+      const std::size_t components = static_cast<std::size_t>(std::max(
+          1L,
+          std::strtol(attribute(tag, "NumberOfComponents").value_or("1").c_str(), nullptr, 10)));
+      expected = (section == 1 ? points : cells) * components;
+      value_bytes = vtk_type_bytes(attribute(tag, "type").value_or(""));
+      values = 0;
+      in_value = false;
+      base64.clear();
+      if (format == "ascii") mode = Mode::ascii;
+      if (format == "binary") mode = Mode::binary;
+      return;
+    }
+    mode = Mode::text;
+  };
+  scan_xml_text(path, [&](char c) {
+    if (mode == Mode::tag) {
+      if (c == '>')
+        end_of_tag();
+      else if (tag.size() < (1 << 16)) {
+        tag += c;
+      }
+      return;
+    }
+    if (c == '<') {
+      end_of_array();
+      mode = Mode::tag;
+      tag.clear();
+      return;
+    }
+    const bool space = c == ' ' || c == '\n' || c == '\t' || c == '\r';
+    if (mode == Mode::ascii) {
+      if (!space && !in_value) ++values;
+      in_value = !space;
+    } else if (mode == Mode::binary && !space && base64.size() < 64) {
+      base64 += c;
+    }
+  });
 }
 
 void prescan_vti(const fs::path& path) {
@@ -265,6 +394,13 @@ void prescan_vti(const fs::path& path) {
   if (pieces > 1)
     throw InputError(path.string() + ": " + std::to_string(pieces) +
                      " pieces: echo4d reads ImageData stored as one piece");
+  std::size_t points = 1, cells = 1;
+  for (int a = 0; a < 3; ++a) {
+    const auto n = static_cast<std::size_t>(whole[2 * a + 1] - whole[2 * a] + 1);
+    points *= n;
+    cells *= std::max<std::size_t>(n - 1, 1);
+  }
+  check_inline_arrays(path, *whole_text, points, cells);
 }
 
 }  // namespace

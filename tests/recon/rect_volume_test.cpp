@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 #include <unistd.h>
+#include <vtkCellData.h>
 #include <vtkDoubleArray.h>
 #include <vtkFloatArray.h>
 #include <vtkImageData.h>
@@ -19,6 +20,7 @@
 #include <random>
 
 #include "render/util/error.h"
+#include "tests/scratch_dir.h"
 
 namespace echo4d::grid {
 namespace {
@@ -211,6 +213,100 @@ TEST(RectVolume, ReaderChecksExtentsOriginAndSpacingBeforeVtkAllocates) {
     deep << "</VTKFile>\n";
   }
   expect_input_error(dir / "deep.vti", "nested more than 64 deep");
+}
+
+// VTK's reader took the first values an inline array needs and ignored the rest, so a file with
+// more values than samples (or a binary header claiming more bytes) read as if it were right;
+// fewer failed with a message about the piece. Both are refused naming the array and the counts,
+// while every inline layout VTK writes (ascii, binary with and without compression, 64-bit
+// headers, extra point arrays with several components, cell arrays) still reads.
+TEST(RectVolume, InlineArraysMustHoldExactlyTheValuesTheExtentNeeds) {
+  TempDir dir;
+  for (int mode = 0; mode < 4; ++mode) {
+    vtkNew<vtkImageData> image;
+    image->SetExtent(0, 2, 0, 1, 0, 3);
+    vtkNew<vtkDoubleArray> sigma, emission, normals, cell_values;
+    sigma->SetName("absorption");
+    emission->SetName("emission");
+    normals->SetName("normals");
+    normals->SetNumberOfComponents(3);
+    cell_values->SetName("per_cell");
+    for (vtkIdType i = 0; i < image->GetNumberOfPoints(); ++i) {
+      sigma->InsertNextValue(static_cast<double>(i));
+      emission->InsertNextValue(0.5);
+      for (int c = 0; c < 3; ++c) normals->InsertNextValue(c);
+    }
+    for (vtkIdType i = 0; i < image->GetNumberOfCells(); ++i) cell_values->InsertNextValue(1.0);
+    image->GetPointData()->AddArray(sigma);
+    image->GetPointData()->AddArray(emission);
+    image->GetPointData()->AddArray(normals);
+    image->GetCellData()->AddArray(cell_values);
+    vtkNew<vtkXMLImageDataWriter> writer;
+    const fs::path file = dir / ("inline" + std::to_string(mode) + ".vti");
+    writer->SetFileName(file.c_str());
+    writer->SetInputData(image);
+    if (mode == 0) writer->SetDataModeToAscii();
+    if (mode >= 1) writer->SetDataModeToBinary();
+    if (mode == 2) writer->SetCompressorTypeToNone();
+    if (mode == 3) writer->SetHeaderTypeToUInt64();
+    ASSERT_EQ(writer->Write(), 1);
+    const RectVolume v = read_vti(file);
+    EXPECT_EQ(v.sigma_values()[23], 23.0) << "mode " << mode;
+  }
+
+  const auto ascii = [&](const std::string& name, int values) {
+    std::string absorption;
+    for (int i = 0; i < values; ++i) absorption += std::to_string(i) + " ";
+    const fs::path p = dir / name;
+    std::ofstream(p) << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\" "
+                        "byte_order=\"LittleEndian\">\n<ImageData WholeExtent=\"0 1 0 1 0 1\" "
+                        "Origin=\"0 0 0\" Spacing=\"1 1 1\">\n<Piece Extent=\"0 1 0 1 0 1\">"
+                        "<PointData>\n<DataArray type=\"Float64\" Name=\"absorption\" "
+                        "format=\"ascii\">\n"
+                     << absorption << "\n</DataArray>\n"
+                     << "<DataArray type=\"Float64\" Name=\"emission\" format=\"ascii\">1 1 1 1 1 "
+                        "1 1 1</DataArray>\n</PointData></Piece></ImageData></VTKFile>\n";
+    return p;
+  };
+  EXPECT_EQ(read_vti(ascii("eight.vti", 8)).sigma_values()[7], 7.0);
+  for (const int n : {9, 7, 16})
+    expect_input_error(ascii("ascii" + std::to_string(n) + ".vti", n),
+                       "DataArray 'absorption' (ascii) holds " + std::to_string(n) +
+                           " values, but the extent 0 1 0 1 0 1 needs 8 values");
+
+  // Inline binary: a UInt32 byte count, then the doubles, each base64-encoded (as VTK writes).
+  const auto base64 = [](const std::string& bytes) {
+    static const char* digits = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+    std::string out;
+    for (std::size_t i = 0; i < bytes.size(); i += 3) {
+      std::uint32_t group = 0;
+      for (std::size_t b = 0; b < 3; ++b)
+        group =
+            (group << 8) | (i + b < bytes.size() ? static_cast<unsigned char>(bytes[i + b]) : 0u);
+      for (std::size_t d = 0; d < 4; ++d)
+        out += d <= (bytes.size() - i) ? digits[(group >> (18 - 6 * d)) & 63] : '=';
+    }
+    return out;
+  };
+  for (const int n : {9, 7}) {
+    std::string data;
+    for (int i = 0; i < n; ++i) {
+      const double x = 1.0;
+      data.append(reinterpret_cast<const char*>(&x), sizeof x);
+    }
+    const std::uint32_t count = static_cast<std::uint32_t>(data.size());
+    const std::string encoded =
+        base64(std::string(reinterpret_cast<const char*>(&count), sizeof count)) + base64(data);
+    std::string text = echo4d::testing::read_file(ascii("template.vti", 8));
+    const std::string from = "format=\"ascii\">\n0 1 2 3 4 5 6 7 \n";
+    ASSERT_NE(text.find(from), std::string::npos);
+    text.replace(text.find(from), from.size(), "format=\"binary\">" + encoded);
+    const fs::path p = dir / ("binary" + std::to_string(n) + ".vti");
+    std::ofstream(p) << text;
+    expect_input_error(p, "DataArray 'absorption' (binary) holds " + std::to_string(8 * n) +
+                              " bytes, " + std::to_string(n) +
+                              " values, but the extent 0 1 0 1 0 1 needs 8 values");
+  }
 }
 
 TEST(RectVolume, RejectsDegenerateGeometry) {
