@@ -25,6 +25,18 @@ class FrameError : public std::runtime_error {
 // for any other depth or channel count.
 cv::Mat unit_grey(const cv::Mat& decoded);
 
+// An image's width and height in pixels.
+struct ImageSize {
+  int columns = 0, rows = 0;
+  bool operator==(const ImageSize&) const = default;
+};
+
+// The size a still image's header declares, read without decoding it, so a small file declaring
+// 30000 x 30000 pixels is refused before anything is allocated. Reads PNG (IHDR), JPEG (the SOF
+// segment), BMP, TIFF (the first IFD) and PNM (P1-P6) headers; any other format, or a header that
+// is cut short, throws FrameError saying so.
+ImageSize still_image_size(const std::vector<std::uint8_t>& bytes);
+
 // Decodes a still image held in memory (the bytes of an image file). Throws FrameError when the
 // bytes are not a complete image OpenCV can decode.
 cv::Mat decode_still_image(const std::vector<std::uint8_t>& bytes);
@@ -43,9 +55,12 @@ class VideoFrameReader {
   VideoFrameReader& operator=(const VideoFrameReader&) = delete;
 
   cv::Mat read(const std::filesystem::path& path, int index);
+  // The frame size the video's stream declares, before any frame is decoded.
+  ImageSize size(const std::filesystem::path& path);
 
  private:
   struct Open;
+  void open(const std::filesystem::path& path);
   std::unique_ptr<Open> open_;
 };
 

@@ -13,6 +13,7 @@
 #include <numbers>
 #include <sstream>
 
+#include "recon/grid/limits.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
 
@@ -176,6 +177,17 @@ void ProbeGeometry::validate(const std::string& source) const {
   if (rows < 1 || rows > kMaxImageSide)
     field_error(source, "image_size[1]",
                 "must be between 1 and 65535, got " + std::to_string(rows));
+  // Each frame is decoded at this size: a size whose frames could not be held is refused before
+  // any frame is read (65535 x 65535 would take 64 GiB a frame).
+  const long double frame_bytes = static_cast<long double>(columns) * rows * kFrameBytesPerPixel;
+  if (frame_bytes > static_cast<long double>(grid::volume_budget_bytes()))
+    field_error(source, "image_size",
+                "is " + std::to_string(columns) + "x" + std::to_string(rows) + ": decoding one " +
+                    "frame would take " +
+                    std::to_string(static_cast<long long>(frame_bytes) >> 20) + " MiB (" +
+                    std::to_string(kFrameBytesPerPixel) + " bytes a pixel), more than the " +
+                    std::to_string(grid::volume_budget_bytes() >> 20) +
+                    " MiB one volume may take (ECHO4D_VOLUME_BUDGET)");
   finite(column_spacing_mm, "pixel_spacing_mm[0]");
   finite(row_spacing_mm, "pixel_spacing_mm[1]");
   if (!(column_spacing_mm > 0.0))
@@ -227,7 +239,8 @@ void ProbeGeometry::validate(const std::string& source) const {
   }
 }
 
-ProbeGeometry read_probe_json(const std::filesystem::path& path) {
+ProbeGeometry read_probe_json(const std::filesystem::path& path,
+                              const std::function<std::array<int, 2>()>& frame_size) {
   const std::string source = path.string();
   require_regular_file(path, "the probe geometry file");
   std::ifstream in(path, std::ios::binary);
@@ -243,17 +256,22 @@ ProbeGeometry read_probe_json(const std::filesystem::path& path) {
   const QJsonObject root = doc.object();
   const FieldReader read(source);
 
-  const QJsonValue format = read.member(root, "", "format");
-  if (format.toString() != kFormatName)
+  // format and version: checked when given, else this format's (a hand-written file need not
+  // say what it is).
+  if (root.contains("format") && root.value("format").toString() != kFormatName)
     field_error(source, "format", std::string("must be \"") + kFormatName + "\"");
-  const int version = read.integer(read.member(root, "", "version"), "version");
-  if (version != kFormatVersion)
-    field_error(source, "version",
-                "is " + std::to_string(version) + "; this echo4d reads version " +
-                    std::to_string(kFormatVersion));
+  if (root.contains("version")) {
+    const int version = read.integer(root.value("version"), "version");
+    if (version != kFormatVersion)
+      field_error(source, "version",
+                  "is " + std::to_string(version) + "; this echo4d reads version " +
+                      std::to_string(kFormatVersion));
+  }
 
   ProbeGeometry probe;
-  const auto size = read.integer_pair(root, "", "image_size");
+  const auto size = root.contains("image_size") || !frame_size
+                        ? read.integer_pair(root, "", "image_size")
+                        : frame_size();
   probe.columns = size[0];
   probe.rows = size[1];
   const auto spacing = read.pair(root, "", "pixel_spacing_mm");

@@ -11,8 +11,11 @@
 // reads it), so both agree bit for bit on which pixels are data.
 #pragma once
 
+#include <array>
+#include <cstddef>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -71,9 +74,17 @@ struct ProbeGeometry {
   void validate(const std::string& source) const;
 };
 
+// The most bytes one frame pixel may take while a frame is decoded and converted (16-bit RGBA,
+// its grey conversion, the float image): image_size times this must fit the volume budget
+// (recon/grid/limits.h), checked before any frame is read.
+inline constexpr std::size_t kFrameBytesPerPixel = 16;
+
 // Reads and validates probe.json. Every problem is an InputError naming the file and the field
-// (missing, wrong type, NaN/null, out of range), or the line of a JSON syntax error.
-ProbeGeometry read_probe_json(const std::filesystem::path& path);
+// (missing, wrong type, NaN/null, out of range), or the line of a JSON syntax error. `format`
+// and `version` may be left out (a hand-written file); so may `image_size` when `frame_size` is
+// given: it is then called for the size (the sorter reads the first frame's header).
+ProbeGeometry read_probe_json(const std::filesystem::path& path,
+                              const std::function<std::array<int, 2>()>& frame_size = {});
 
 // Validates `probe` and writes it as probe.json atomically (temporary file, then rename).
 void write_probe_json(const std::filesystem::path& path, const ProbeGeometry& probe);

@@ -460,14 +460,35 @@ void check_duplicates(Plan& plan, const SortRequest& req) {
                    "\nuse --duplicates first (keep the first) or --duplicates mean (average them)");
 }
 
+// The size of the manifest's first frame, from its header (a still image) or its stream (a
+// video), for a probe.json without image_size.
+std::array<int, 2> first_frame_size(const Manifest& manifest, const fs::path& probe) {
+  if (manifest.rows.empty())
+    throw InputError(probe.string() +
+                     ": field 'image_size' is missing and the manifest lists no "
+                     "frame to take it from");
+  const ManifestRow& row = manifest.rows.front();
+  try {
+    VideoFrameReader video;
+    const ImageSize size =
+        row.frame ? video.size(row.path) : still_image_size(read_file_bytes(row.path));
+    return {size.columns, size.rows};
+  } catch (const FrameError& e) {
+    throw InputError(probe.string() + ": field 'image_size' is missing, and the first frame (" +
+                     manifest.path.string() + " line " + std::to_string(row.line) + ", " +
+                     row.file + ") cannot give it: " + e.what());
+  }
+}
+
 Plan make_plan(const SortRequest& req) {
   Plan plan;
-  plan.probe = read_probe_json(req.probe);
+  plan.manifest = read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase);
+  plan.probe =
+      read_probe_json(req.probe, [&] { return first_frame_size(plan.manifest, req.probe); });
   if (req.ekg) {
     req.gating.validate();
     plan.gate.emplace(read_ekg_csv(*req.ekg), req.gating);
   }
-  plan.manifest = read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase);
   if (!(req.max_angle_irregularity >= req.exact_angle_tolerance &&
         req.max_angle_irregularity <= 0.5))
     throw InputError("--max-angle-irregularity must be between " + fmt(req.exact_angle_tolerance) +
@@ -530,20 +551,29 @@ struct CellOutcome {
   double deviation = 0;      // mean deviation of the used frames, in spacings
 };
 
+// A frame of another size than probe.json's image_size is refused: from its header or stream
+// before it is decoded (a small file declaring 30000 x 30000 pixels would take gigabytes), and
+// again once decoded (a decoder may disagree with the header).
+void check_frame_size(const Plan& plan, const ImageSize& size, const char* seen) {
+  if (size.columns != plan.probe.columns || size.rows != plan.probe.rows)
+    throw FrameError("frame is " + std::to_string(size.columns) + "x" + std::to_string(size.rows) +
+                     " pixels" + seen + ", but probe.json's image_size is " +
+                     std::to_string(plan.probe.columns) + "x" + std::to_string(plan.probe.rows));
+}
+
 cv::Mat load_frame(const Plan& plan, const ManifestRow& row, VideoFrameReader& video,
                    std::string& sha256) {
   cv::Mat image;
   if (row.frame) {
+    check_frame_size(plan, video.size(row.path), " (as its video stream declares)");
     image = video.read(row.path, *row.frame);
   } else {
     const std::vector<std::uint8_t> bytes = read_file_bytes(row.path);
     sha256 = sha256_hex(bytes.data(), bytes.size());
+    check_frame_size(plan, still_image_size(bytes), " (as its header declares; not decoded)");
     image = decode_still_image(bytes);
   }
-  if (image.cols != plan.probe.columns || image.rows != plan.probe.rows)
-    throw FrameError("frame is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                     " pixels, but probe.json's image_size is " +
-                     std::to_string(plan.probe.columns) + "x" + std::to_string(plan.probe.rows));
+  check_frame_size(plan, {image.cols, image.rows}, "");
   return image;
 }
 

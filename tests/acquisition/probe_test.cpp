@@ -8,8 +8,10 @@
 #include <QJsonArray>
 #include <QJsonDocument>
 #include <QJsonObject>
+#include <array>
 #include <atomic>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -323,6 +325,80 @@ TEST(ProbeJson, EveryBadFieldIsNamedWithTheFile) {
     }
     EXPECT_EQ(read_text(path), text) << "the input was modified";
   }
+}
+
+// A hand-written probe.json need not say what it is: format and version default to this
+// format's. image_size may be left out when the caller can give it (the sorter: the first
+// frame's header); otherwise it is missing, naming the file.
+TEST(ProbeJson, FormatVersionAndImageSizeMayBeLeftOut) {
+  ScratchDir dir;
+  const fs::path path = dir.path() / "probe.json";
+  QJsonObject root = example_object();
+  root.remove("format");
+  root.remove("version");
+  write_text(path, QJsonDocument(root).toJson().toStdString());
+  write_text(dir.path() / "full.json", kExample);
+  expect_same_geometry(read_probe_json(dir.path() / "full.json"), read_probe_json(path));
+
+  root.remove("image_size");
+  write_text(path, QJsonDocument(root).toJson().toStdString());
+  try {
+    read_probe_json(path);
+    ADD_FAILURE() << "no image_size and no frame to take it from";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(path.string() + ": field 'image_size' is missing"),
+              std::string::npos)
+        << e.what();
+  }
+  int asked = 0;
+  const auto frame_size = [&] {
+    ++asked;
+    return std::array<int, 2>{128, 128};
+  };
+  expect_same_geometry(read_probe_json(dir.path() / "full.json"),
+                       read_probe_json(path, frame_size));
+  EXPECT_EQ(asked, 1);
+  // Given, image_size wins and the frames are not asked; a size from the frames is validated
+  // like a given one (the axis must lie inside it).
+  read_probe_json(dir.path() / "full.json", frame_size);
+  EXPECT_EQ(asked, 1);
+  EXPECT_THROW(read_probe_json(path, [] { return std::array<int, 2>{32, 32}; }), InputError);
+}
+
+// image_size is capped by what decoding one frame takes against the volume budget: 65535 x 65535
+// (within the per-side limit) passed, and each of its frames would have taken 64 GiB.
+TEST(ProbeJson, ImageSizeIsCappedByTheVolumeBudget) {
+  ScratchDir dir;
+  const fs::path path = dir.path() / "probe.json";
+  const char* saved = std::getenv("ECHO4D_VOLUME_BUDGET");
+  const std::string saved_text = saved ? saved : "";
+  ::setenv("ECHO4D_VOLUME_BUDGET", "1G", 1);
+  const auto with_size = [&](int columns, int rows) {
+    QJsonObject root = example_object();
+    root["image_size"] = QJsonArray{columns, rows};
+    write_text(path, QJsonDocument(root).toJson().toStdString());
+  };
+  with_size(8192, 8192);  // 8192² pixels x 16 bytes: exactly 1 GiB
+  EXPECT_EQ(read_probe_json(path).columns, 8192);
+  for (const auto& [columns, rows] :
+       std::vector<std::pair<int, int>>{{8193, 8192}, {65535, 65535}}) {
+    with_size(columns, rows);
+    try {
+      read_probe_json(path);
+      ADD_FAILURE() << columns << "x" << rows << " accepted";
+    } catch (const InputError& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find(path.string() + ": field 'image_size' is " + std::to_string(columns) +
+                             "x" + std::to_string(rows) + ": decoding one frame would take"),
+                std::string::npos)
+          << message;
+      EXPECT_NE(message.find("more than the 1024 MiB"), std::string::npos) << message;
+    }
+  }
+  if (saved)
+    ::setenv("ECHO4D_VOLUME_BUDGET", saved_text.c_str(), 1);
+  else
+    ::unsetenv("ECHO4D_VOLUME_BUDGET");
 }
 
 TEST(ProbeJson, SyntaxErrorsNameTheLine) {

@@ -5,9 +5,15 @@
 #include "acquisition/sorter.h"
 
 #include <gtest/gtest.h>
+#include <sys/resource.h>
+#include <zlib.h>
 
+#include <QByteArray>
+#include <QJsonDocument>
+#include <QJsonObject>
 #include <cmath>
 #include <map>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "acquisition/frame_source.h"
@@ -371,9 +377,10 @@ TEST(Sorter, BadFramesAreRejectedWithReasonsAndListedInTheGapError) {
   expect_contains(msg, "4 (angle, phase) cells have no usable frame");
   expect_contains(msg, "line 2 " + frames[0].file + ": cannot decode the image");
   expect_contains(msg, "line 3 " + frames[1].file +
-                           ": frame is 40x48 pixels, but probe.json's image_size is 64x48");
+                           ": frame is 40x48 pixels (as its header declares; not decoded), but "
+                           "probe.json's image_size is 64x48");
   expect_contains(msg, "line 4 " + frames[2].file + ": file does not exist");
-  expect_contains(msg, "line 5 " + frames[3].file + ": cannot decode the image");
+  expect_contains(msg, "line 5 " + frames[3].file + ": not a PNG, JPEG, BMP, TIFF or PNM image");
   EXPECT_THROW(sort_study(req, dir.path() / "out"), InputError);
   EXPECT_EQ(listing(dir.path()), before);
 
@@ -387,6 +394,108 @@ TEST(Sorter, BadFramesAreRejectedWithReasonsAndListedInTheGapError) {
   EXPECT_EQ(s.record.qc.gaps.size(), 4u);
   EXPECT_EQ(s.record.frames[0].status, "rejected");
   EXPECT_EQ(s.record.frames[4].status, "used");
+}
+
+// Peak resident memory of this process so far (bytes).
+std::size_t peak_rss() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<std::size_t>(usage.ru_maxrss) * 1024;
+}
+
+// A complete, decodable grey PNG of columns x rows zero pixels: about a thousandth of its
+// decoded size, since the rows compress to almost nothing.
+std::string zero_png(std::uint32_t columns, std::uint32_t rows) {
+  const auto be32 = [](std::string& out, std::uint32_t v) {
+    for (int shift = 24; shift >= 0; shift -= 8) out += static_cast<char>((v >> shift) & 0xff);
+  };
+  const auto chunk = [&](std::string& out, const std::string& type, const std::string& data) {
+    be32(out, static_cast<std::uint32_t>(data.size()));
+    const std::string body = type + data;
+    out += body;
+    be32(out, static_cast<std::uint32_t>(crc32(0, reinterpret_cast<const Bytef*>(body.data()),
+                                               static_cast<uInt>(body.size()))));
+  };
+  std::string ihdr;
+  be32(ihdr, columns);
+  be32(ihdr, rows);
+  ihdr += std::string("\x08\x00\x00\x00\x00", 5);  // 8-bit grey, deflate, no interlace
+  z_stream z{};
+  EXPECT_EQ(deflateInit(&z, 9), Z_OK);
+  const std::string row(columns + 1, '\0');  // filter byte 0, then the pixels
+  std::string idat, buffer(1 << 16, '\0');
+  for (std::uint32_t r = 0; r <= rows; ++r) {
+    z.next_in = reinterpret_cast<Bytef*>(const_cast<char*>(row.data()));
+    z.avail_in = r < rows ? static_cast<uInt>(row.size()) : 0;
+    const int flush = r < rows ? Z_NO_FLUSH : Z_FINISH;
+    do {
+      z.next_out = reinterpret_cast<Bytef*>(buffer.data());
+      z.avail_out = static_cast<uInt>(buffer.size());
+      deflate(&z, flush);
+      idat.append(buffer.data(), buffer.size() - z.avail_out);
+    } while (z.avail_out == 0);
+  }
+  deflateEnd(&z);
+  std::string png = "\x89PNG\r\n\x1a\n";
+  chunk(png, "IHDR", ihdr);
+  chunk(png, "IDAT", idat);
+  chunk(png, "IEND", "");
+  return png;
+}
+
+// A small frame file whose header declares 10000 x 10000 pixels is refused from its header:
+// decoding it would have taken 100 MB, and its float conversion 400 MB more, before the size
+// check that followed.
+TEST(Sorter, AFrameDeclaringAHugeSizeIsRefusedBeforeItIsDecoded) {
+  ScratchDir dir;
+  StudySpec spec;
+  spec.shuffle = false;
+  const std::vector<Frame> frames = write_study(dir.path(), spec);
+  const std::string png = zero_png(10000, 10000);
+  ASSERT_LT(png.size(), std::size_t(1) << 20);
+  ASSERT_EQ(
+      cv::imdecode(std::vector<std::uint8_t>(png.begin(), png.end()), cv::IMREAD_UNCHANGED).rows,
+      10000)
+      << "the test's PNG must be one OpenCV would decode";
+  spit(dir.path() / frames[0].file, png);
+  const std::size_t before = peak_rss();
+  const std::string msg = sort_error(request_for(dir.path()));
+  expect_contains(msg, "line 2 " + frames[0].file +
+                           ": frame is 10000x10000 pixels (as its header declares; not decoded), "
+                           "but probe.json's image_size is 64x48");
+  EXPECT_LT(peak_rss() - before, std::size_t(64) << 20);
+}
+
+// A hand-written probe.json without format, version or image_size sorts as the full one does:
+// the image size comes from the first frame's header, and the study records it.
+TEST(Sorter, AProbeWithoutFormatVersionOrImageSizeSortsAsTheFullOne) {
+  ScratchDir dir;
+  StudySpec spec;
+  write_study(dir.path(), spec);
+  const Sorted full = sort_in_memory(request_for(dir.path()));
+  const fs::path probe = dir.path() / "probe.json";
+  QJsonObject root = QJsonDocument::fromJson(QByteArray::fromStdString(slurp(probe))).object();
+  for (const char* key : {"format", "version", "image_size"}) {
+    ASSERT_TRUE(root.contains(key)) << key;
+    root.remove(key);
+  }
+  spit(probe, QJsonDocument(root).toJson().toStdString());
+  const Sorted bare = sort_in_memory(request_for(dir.path()));
+  EXPECT_EQ(bare.record.probe.columns, 64);
+  EXPECT_EQ(bare.record.probe.rows, 48);
+  ASSERT_EQ(bare.volumes.size(), full.volumes.size());
+  for (std::size_t p = 0; p < full.volumes.size(); ++p) {
+    const auto x = full.volumes[p].field(0), y = bare.volumes[p].field(0);
+    ASSERT_TRUE(std::equal(x.begin(), x.end(), y.begin())) << "phase " << p;
+  }
+  // Without a first frame to read, the missing field is named with the reason.
+  const std::string first = slurp(dir.path() / "manifest.csv");
+  const std::string first_file =
+      first.substr(first.find('\n') + 1, first.find(',', first.find('\n')) - first.find('\n') - 1);
+  fs::remove(dir.path() / first_file);
+  const std::string msg = sort_error(request_for(dir.path()));
+  expect_contains(msg, probe.string() + ": field 'image_size' is missing, and the first frame (");
+  expect_contains(msg, "line 2, " + first_file + ") cannot give it: file does not exist");
 }
 
 TEST(Sorter, InputProblemsNameTheFileAndLine) {
