@@ -107,9 +107,14 @@ GateResult EkgGate::gate(double t) const {
     g.status = GateResult::Status::before_first_r_wave;
     return g;
   }
+  const auto phase_after_r = [&](double after_r_s) {
+    const double k = std::floor(after_r_s / options_.interval_s + 0.5);
+    return k < options_.phases ? static_cast<int>(k) : -1;
+  };
   if (t >= beats_.back().end_s) {
     g.status = GateResult::Status::after_last_r_wave;
     g.after_r_s = t - beats_.back().end_s;
+    g.nearest_phase = phase_after_r(g.after_r_s);
     return g;
   }
   // The beat whose start is the last R wave at or before t.
@@ -118,16 +123,16 @@ GateResult EkgGate::gate(double t) const {
   const Beat& beat = *(it - 1);
   g.beat = beat.index;
   g.after_r_s = t - beat.start_s;
+  g.nearest_phase = phase_after_r(g.after_r_s);
   if (beat.rejected) {
     g.status = GateResult::Status::arrhythmic_beat;
     return g;
   }
-  const double k = std::floor(g.after_r_s / options_.interval_s + 0.5);
-  if (k >= options_.phases) {
+  if (g.nearest_phase < 0) {
     g.status = GateResult::Status::beyond_last_phase;
     return g;
   }
-  g.phase = static_cast<int>(k);
+  g.phase = g.nearest_phase;
   return g;
 }
 

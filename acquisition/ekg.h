@@ -48,6 +48,10 @@ struct GateResult {
   };
   Status status = Status::accepted;
   int phase = -1;              // when accepted
+  // The phase the time after its R wave gives, whether or not the frame was accepted (-1
+  // before the first R wave or beyond the last phase): which (angle, phase) cell a rejected
+  // frame would have filled, so a gap there can say why it has no frame.
+  int nearest_phase = -1;
   int beat = -1;               // the beat the time falls in (-1 outside every beat)
   double after_r_s = 0.0;      // time after the preceding R wave
   std::string reason() const;  // why not accepted, for the QC report ("" when accepted)

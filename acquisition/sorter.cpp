@@ -46,6 +46,25 @@ constexpr double kDegPerRad = 180.0 / std::numbers::pi;
 // to land on pixels must not pick up a 1e-15 weight of a neighbour outside the sector.
 constexpr double kPixelSnap = 1e-6;
 constexpr std::size_t kListedInErrors = 20;
+// Items one entry of such a list names before it counts the rest: a cell with a million
+// duplicate rows is one short line, not megabytes.
+constexpr std::size_t kListedPerEntry = 5;
+
+// The first `most` of `total` items (of which `items` holds at least those first) joined by
+// `separator`, then "... and N more[ what]" for the rest.
+std::string first_few(const std::vector<std::string>& items, std::size_t total,
+                      const std::string& separator, const std::string& what,
+                      std::size_t most = kListedPerEntry) {
+  std::string out;
+  for (std::size_t i = 0; i < items.size() && i < most; ++i) {
+    if (i > 0) out += separator;
+    out += items[i];
+  }
+  if (total > most)
+    out += separator + "... and " + std::to_string(total - most) + " more" +
+           (what.empty() ? "" : " " + what);
+  return out;
+}
 
 std::string fmt(double v, int precision = 6) {
   std::ostringstream os;
@@ -310,6 +329,10 @@ struct Plan {
   std::vector<std::vector<int>> cells;
   StudyRecord record;  // filled as the sort goes
   std::optional<EkgGate> gate;
+  // Rows the EKG gating rejected, with the phase their time would have given (-1: none).
+  std::vector<std::pair<int, int>> gated_out;
+  // gated_out_cells[phase·A + slot]: rows gated out that would have filled that cell.
+  std::vector<std::vector<int>> gated_out_cells;
 
   int slot_of(const PlacedFrame& f) const { return f.half_plane % lattice.angle_count; }
   double slot_angle_deg(int slot) const { return lattice.phi0_deg + slot * lattice.spacing_deg; }
@@ -384,6 +407,7 @@ void assign_phases(Plan& plan, const SortRequest& req, std::vector<int>& phase_o
     if (g.beat >= 0) ++frames_in_beat[g.beat];
     if (g.status != GateResult::Status::accepted) {
       reject(plan, static_cast<int>(r), g.reason());
+      plan.gated_out.emplace_back(static_cast<int>(r), g.nearest_phase);
       continue;
     }
     phase_of_row[r] = g.phase;
@@ -441,22 +465,21 @@ void check_duplicates(Plan& plan, const SortRequest& req) {
     }
   qc.duplicate_policy = duplicate_policy_name(req.duplicates);
   if (qc.duplicates.empty() || req.duplicates != DuplicatePolicy::error) return;
-  std::string list;
+  std::vector<std::string> cells;
   for (std::size_t i = 0; i < qc.duplicates.size() && i < kListedInErrors; ++i) {
     const DuplicateCell& d = qc.duplicates[i];
+    std::vector<std::string> lines;
+    for (std::size_t l = 0; l < d.lines.size() && l < kListedPerEntry; ++l)
+      lines.push_back(std::to_string(d.lines[l]));
     // Appends, not a chained operator+: GCC 12 reports a false -Wrestrict for the chain.
-    list += "\n  ";
-    list += cell_name(plan, d.angle_slot, d.phase);
-    list += ": lines";
-    for (int l : d.lines) {
-      list += ' ';
-      list += std::to_string(l);
-    }
+    std::string entry = cell_name(plan, d.angle_slot, d.phase);
+    entry += ": lines ";
+    entry += first_few(lines, d.lines.size(), " ", "lines");
+    cells.push_back(entry);
   }
-  if (qc.duplicates.size() > kListedInErrors)
-    list += "\n  ... and " + std::to_string(qc.duplicates.size() - kListedInErrors) + " more";
   throw InputError(plan.manifest.path.string() + ": " + std::to_string(qc.duplicates.size()) +
-                   " (angle, phase) cells have more than one frame:" + list +
+                   " (angle, phase) cells have more than one frame:\n  " +
+                   first_few(cells, qc.duplicates.size(), "\n  ", "", kListedInErrors) +
                    "\nuse --duplicates first (keep the first) or --duplicates mean (average them)");
 }
 
@@ -521,6 +544,12 @@ Plan make_plan(const SortRequest& req) {
     plan.cells[static_cast<std::size_t>(f.phase) * A + plan.slot_of(f)].push_back(
         static_cast<int>(plan.placed.size()));
     plan.placed.push_back(f);
+  }
+  plan.gated_out_cells.assign(plan.cells.size(), {});
+  for (const auto& [r, phase] : plan.gated_out) {
+    const auto [k, dev] = plan.lattice.half_plane(rows[r].angle_deg);
+    if (phase < 0 || std::fabs(dev) > req.max_angle_irregularity) continue;
+    plan.gated_out_cells[static_cast<std::size_t>(phase) * A + k % A].push_back(r);
   }
   check_angles(plan, req);
   check_duplicates(plan, req);
@@ -682,17 +711,20 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
   std::vector<char> measured(2 * A, 0);
   std::vector<double> deviation(2 * A, 0.0);
   QcReport& qc = plan.record.qc;
+  const auto frame_problem = [&](int row, const std::string& reason) {
+    return "line " + std::to_string(plan.record.frames[row].line) + " " +
+           plan.record.frames[row].file + ": " + reason;
+  };
   for (int a = 0; a < A; ++a) {
     const CellOutcome& o = outcomes[a];
-    std::string cause;
+    std::vector<std::string> problems;
     for (const auto& [f, reason] : o.failed) {
       const int row = plan.placed[f].row;
       reject(plan, row, reason);
       qc.rejected.push_back(plan.record.frames[row]);
-      cause += (cause.empty() ? "" : "; ") + std::string("line ") +
-               std::to_string(plan.record.frames[row].line) + " " + plan.record.frames[row].file +
-               ": " + reason;
+      problems.push_back(frame_problem(row, reason));
     }
+    std::string cause = first_few(problems, problems.size(), "; ", "frames");
     for (int f : o.skipped) {
       FrameProvenance& r = plan.record.frames[plan.placed[f].row];
       r.status = "duplicate-skipped";
@@ -702,6 +734,15 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
     qc.frames_read += static_cast<int>(o.used.size());
     qc.frames_used += static_cast<int>(o.used.size());
     if (o.used.empty()) {
+      // A cell the EKG gating emptied says so: its frames were listed, then rejected.
+      const auto& gated = plan.gated_out_cells[static_cast<std::size_t>(phase) * A + a];
+      if (cause.empty() && !gated.empty()) {
+        std::vector<std::string> rejected;
+        for (int row : gated)
+          rejected.push_back(
+              frame_problem(row, "rejected by the EKG gating: " + plan.record.frames[row].reason));
+        cause = first_few(rejected, rejected.size(), "; ", "frames");
+      }
       if (cause.empty()) cause = "no frame listed";
       result.gaps.push_back(
           {a, reduce_deg(plan.slot_angle_deg(a), 360.0), phase, cause, req.allow_gaps});
@@ -722,13 +763,12 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
 }
 
 std::string gap_message(const Plan& plan, const std::vector<GapCell>& gaps) {
-  std::string list;
+  std::vector<std::string> cells;
   for (std::size_t i = 0; i < gaps.size() && i < kListedInErrors; ++i)
-    list += "\n  " + cell_name(plan, gaps[i].angle_slot, gaps[i].phase) + ": " + gaps[i].cause;
-  if (gaps.size() > kListedInErrors)
-    list += "\n  ... and " + std::to_string(gaps.size() - kListedInErrors) + " more";
+    cells.push_back(cell_name(plan, gaps[i].angle_slot, gaps[i].phase) + ": " + gaps[i].cause);
   return plan.manifest.path.string() + ": " + std::to_string(gaps.size()) +
-         " (angle, phase) cells have no usable frame:" + list +
+         " (angle, phase) cells have no usable frame:\n  " +
+         first_few(cells, gaps.size(), "\n  ", "", kListedInErrors) +
          "\nrerun with --allow-gaps to fill them from the neighbouring angles of the same phase";
 }
 

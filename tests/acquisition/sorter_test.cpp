@@ -329,6 +329,23 @@ TEST(Sorter, DuplicatesFailByDefaultListingTheirLines) {
   expect_contains(msg, "--duplicates first");
 }
 
+// A cell with thousands of duplicate rows is one short line: the first lines, then a count.
+TEST(Sorter, ManyDuplicatesOfOneCellListTheFirstLinesAndCountTheRest) {
+  ScratchDir dir;
+  StudySpec spec;
+  spec.shuffle = false;
+  const std::vector<Frame> frames = write_study(dir.path(), spec);
+  {
+    std::ofstream m(dir.path() / "manifest.csv", std::ios::app);
+    for (int n = 0; n < 3000; ++n) m << frames[0].file << ",0,0,again\n";
+  }
+  const std::string msg = sort_error(request_for(dir.path()));
+  expect_contains(msg,
+                  "1 (angle, phase) cells have more than one frame:\n  (angle 0°, phase 0): "
+                  "lines 2 26 27 28 29 ... and 2996 more lines\n");
+  EXPECT_LT(msg.size(), 400u) << msg;
+}
+
 TEST(Sorter, DuplicatesFirstKeepsTheFirstAndMeanAveragesThem) {
   ScratchDir base_dir, dup_dir;
   StudySpec spec;
@@ -560,7 +577,15 @@ TEST(Sorter, EkgGatingRejectsArrhythmicBeatsWithTheirFrames) {
   req.gating = {3, D, 0.2};
   const std::string msg = sort_error(req);
   expect_contains(msg, "3 (angle, phase) cells have no usable frame");
-  expect_contains(msg, "(angle 67.5°, phase 0): no frame listed");
+  // The cells of angle 3 say why they are empty: their frames were listed, then gated out (the
+  // phase-2 frame falls 0.03 s into beat 7, so it would have been phase 0 there).
+  expect_contains(msg, "(angle 67.5°, phase 0): line 11 " + frames[9].file +
+                           ": rejected by the EKG gating: frame is in arrhythmic beat 6");
+  expect_contains(msg, "; line 13 " + frames[11].file +
+                           ": rejected by the EKG gating: frame is in arrhythmic beat 7");
+  expect_contains(msg, "(angle 67.5°, phase 1): line 12 " + frames[10].file +
+                           ": rejected by the EKG gating: frame is in arrhythmic beat 6");
+  expect_contains(msg, "(angle 67.5°, phase 2): no frame listed");
 
   req.allow_gaps = true;
   const Sorted gated = sort_in_memory(req);
