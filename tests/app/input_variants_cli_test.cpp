@@ -17,6 +17,7 @@
 #include "recon/grid/cylindrical.h"
 #include "recon/grid/nrrd_io.h"
 #include "tests/app/cli_harness.h"
+#include "tests/app/cyl_volume_files.h"
 
 namespace echo4d::testing {
 namespace {
@@ -40,12 +41,7 @@ fs::path write_float_volume(const ScratchDir& dir, const std::string& name) {
     v.field(1)[s] = static_cast<float>(s % 7);
   }
   v.unify_axis();
-  for (auto& c : v.coverage()) c = echo4d::grid::kMeasured;
-  const fs::path fields = dir / (name + ".nrrd");
-  echo4d::grid::write_nrrd_fields(fields, v, 0, echo4d::grid::NrrdEncoding::raw);
-  echo4d::grid::write_nrrd_coverage(dir / (name + "_coverage.nrrd"), v, 0,
-                                    echo4d::grid::NrrdEncoding::raw);
-  return fields;
+  return write_measured_volume(dir.path(), name, v);
 }
 
 // The same NRRD with its float samples stored as `type` (one byte each), coverage copied.

@@ -16,6 +16,7 @@
 #include "recon/grid/cylindrical.h"
 #include "recon/grid/nrrd_io.h"
 #include "tests/app/cli_harness.h"
+#include "tests/app/cyl_volume_files.h"
 
 namespace echo4d::testing {
 namespace {
@@ -48,12 +49,7 @@ fs::path write_volume(const ScratchDir& dir, const std::string& name, bool linea
         v.at(0, i, j, k) = linear ? 0.0f : static_cast<float>(kSigma);
         v.at(1, i, j, k) = static_cast<float>(linear ? kIntercept + kSlope * g.y(j) : kEmission);
       }
-  for (auto& c : v.coverage()) c = echo4d::grid::kMeasured;
-  const fs::path fields = dir / (name + ".nrrd");
-  echo4d::grid::write_nrrd_fields(fields, v, 0, echo4d::grid::NrrdEncoding::raw);
-  echo4d::grid::write_nrrd_coverage(dir / (name + "_coverage.nrrd"), v, 0,
-                                    echo4d::grid::NrrdEncoding::raw);
-  return fields;
+  return write_measured_volume(dir.path(), name, v);
 }
 
 // Chord [t0, t1] of the ray origin + t·unit(direction) through the cylinder r <= 6, assuming it
