@@ -110,7 +110,8 @@ int CylindricalVolume::field_index(const std::string& name) const {
     if (names_[f] == name) return static_cast<int>(f);
     have += (have.empty() ? "" : ",") + names_[f];
   }
-  throw InputError("volume has no field '" + name + "' (it has: " + have + ")");
+  throw InputError((source_.empty() ? "" : source_ + ": ") + "volume has no field '" + name +
+                   "' (it has: " + have + ")");
 }
 
 std::span<float> CylindricalVolume::field(int f) {

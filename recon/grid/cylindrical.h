@@ -68,8 +68,12 @@ class CylindricalVolume {
   const CylindricalGrid& grid() const { return grid_; }
   const std::vector<std::string>& field_names() const { return names_; }
   int field_count() const { return static_cast<int>(names_.size()); }
-  // Index of a field by name; throws InputError listing the names it has.
+  // Index of a field by name; throws InputError listing the names it has (after the source,
+  // when the volume has one).
   int field_index(const std::string& name) const;
+  // Where the volume was read from (a file), which its errors name; empty for a computed one.
+  const std::string& source() const { return source_; }
+  void set_source(std::string source) { source_ = std::move(source); }
 
   std::span<float> field(int f);
   std::span<const float> field(int f) const;
@@ -96,6 +100,7 @@ class CylindricalVolume {
   std::vector<std::string> names_;
   std::vector<std::vector<float>> fields_;
   std::vector<std::uint8_t> coverage_;
+  std::string source_;
 };
 
 }  // namespace echo4d::grid

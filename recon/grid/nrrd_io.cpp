@@ -582,6 +582,7 @@ CylindricalNrrd read_cylindrical_nrrd(const fs::path& fields_path, const fs::pat
   if (!cl.gzip) check_raw_length(coverage_path, ch, g.sample_count());
   CylindricalNrrd result{CylindricalVolume(fl.grid, fl.fields), fl.phase};
   CylindricalVolume& v = result.volume;
+  v.set_source(fields_path.string());  // later errors about its fields name the file
   const std::size_t count = fl.grid.sample_count();
   if (direct) {
     auto f = v.field(0);

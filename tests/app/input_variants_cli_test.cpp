@@ -96,6 +96,23 @@ TEST(InputVariantsCli, ASubnormalSpacingIsReportedAsItsKeyNotAsAStep) {
   EXPECT_EQ(r.out, "");
 }
 
+// An intensity volume given to a renderer that needs absorption and emission: the message names
+// the file.
+TEST(InputVariantsCli, AVolumeWithoutTheNeededFieldsIsReportedWithItsFile) {
+  ScratchDir dir{"variants"};
+  CylindricalGrid g;
+  g.nr = 4;
+  g.ny = 3;
+  g.nphi = 4;
+  CylindricalVolume v(g, {"intensity"});
+  const fs::path f = write_measured_volume(dir.path(), "echo", v);
+  const CliRun r = run_echo4d("ray --volume " + quoted(f) + " --method cylpc" + kRays, dir.path());
+  EXPECT_EQ(r.status, 2) << r.err;
+  EXPECT_NE(r.err.find(f.string() + ": volume has no field 'absorption' (it has: intensity)"),
+            std::string::npos)
+      << r.err;
+}
+
 // A raw study of the phantom, its probe.json rewritten by `edit`.
 fs::path phantom_with_probe(const ScratchDir& dir, const std::string& name,
                             void (*edit)(QJsonObject&)) {

@@ -426,6 +426,23 @@ TEST_F(NrrdTest, MultiMemberGzipIsReadAndTrailingGarbageRefused) {
   }
 }
 
+// A volume read from a file names it in later errors about its fields (a renderer asking for
+// absorption in an intensity volume).
+TEST_F(NrrdTest, AMissingFieldIsReportedWithTheFile) {
+  const CylindricalVolume v = volume({"intensity"}, 3);
+  const fs::path vf = dir_ / "v.nrrd", cf = dir_ / "c.nrrd";
+  write_nrrd_fields(vf, v, 0, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 0, NrrdEncoding::raw);
+  const CylindricalNrrd read = read_cylindrical_nrrd(vf, cf);
+  try {
+    read.volume.field_index("absorption");
+    ADD_FAILURE() << "no error";
+  } catch (const InputError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              vf.string() + ": volume has no field 'absorption' (it has: intensity)");
+  }
+}
+
 // A spacing key that is zero or subnormal is reported as that key, not as a later symptom.
 TEST_F(NrrdTest, ATinySpacingNamesItsKey) {
   const CylindricalVolume v = volume({"intensity"}, 3);
