@@ -546,7 +546,9 @@ NrrdHeader read_nrrd_header(const fs::path& path) {
     fail(path, "detached data ('data file:') is not supported: echo4d volumes have attached data");
   for (const char* skip : {"line skip", "lineskip", "byte skip", "byteskip"})
     if (h.fields.count(skip) && h.fields.at(skip) != "0")
-      fail(path, std::string("'") + skip + "' is not supported");
+      fail(path, std::string("'") + skip + "' " + h.fields.at(skip) +
+                     " is not supported (echo4d reads attached data starting right after the "
+                     "header's blank line)");
   return h;
 }
 

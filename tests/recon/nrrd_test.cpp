@@ -217,6 +217,9 @@ TEST_F(NrrdTest, DamagedAndMismatchedFilesGiveClearErrors) {
   s = good;
   s.replace(s.find("type: float"), 11, "type: block");
   expect_message(s, "NRRD type 'block' is not supported");
+  s = good;
+  s.replace(s.find("encoding: raw"), 13, "byte skip: 4\nencoding: raw");
+  expect_message(s, "'byte skip' 4 is not supported (echo4d reads attached data starting right");
   s = good;  // a legal type whose data the file does not hold (2 bytes a sample, 4 stored)
   s.replace(s.find("type: float"), 11, "type: short");
   expect_message(s, "longer than the header's");
