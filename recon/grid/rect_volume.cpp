@@ -305,6 +305,7 @@ void check_inline_arrays(const fs::path& path, const std::string& extent, std::s
       fail(std::to_string(*bytes) + " bytes, " + std::to_string(*bytes / value_bytes) + " values");
   };
   const auto end_of_tag = [&] {
+    mode = Mode::text;  // unless an inline array's values follow
     const bool self_closing = !tag.empty() && tag.back() == '/';
     const auto starts = [&](const char* word) { return tag.rfind(word, 0) == 0; };
     if (starts("VTKFile")) {
@@ -327,9 +328,7 @@ void check_inline_arrays(const fs::path& path, const std::string& extent, std::s
       base64.clear();
       if (format == "ascii") mode = Mode::ascii;
       if (format == "binary") mode = Mode::binary;
-      return;
     }
-    mode = Mode::text;
   };
   scan_xml_text(path, [&](char c) {
     if (mode == Mode::tag) {
