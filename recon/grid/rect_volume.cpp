@@ -191,23 +191,27 @@ std::vector<double> numbers_of(const fs::path& path, const std::string& name,
 // on 200,000 levels. The whole file is scanned up to any appended binary data (one pass, no
 // allocation), since padding could push the nesting past any fixed window.
 // Streams the file's characters to `visit` up to (not into) any appended binary data, one pass
-// without holding the file: what the XML checks below share.
+// without holding the file: what the XML checks below share. Returns the offset of
+// "<AppendedData", if the file has it.
 template <typename Visit>
-void scan_xml_text(const fs::path& path, Visit&& visit) {
+std::optional<std::uint64_t> scan_xml_text(const fs::path& path, Visit&& visit) {
   std::ifstream in(path, std::ios::binary);
   std::vector<char> chunk(1 << 16);
   const std::string appended = "<AppendedData";
   std::size_t matched = 0;  // how much of "<AppendedData" the last characters match
+  std::uint64_t offset = 0;
   while (in) {
     in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
     const std::streamsize got = in.gcount();
-    for (std::streamsize i = 0; i < got; ++i) {
+    for (std::streamsize i = 0; i < got; ++i, ++offset) {
       const char c = chunk[static_cast<std::size_t>(i)];
       matched = c == appended[matched] ? matched + 1 : (c == '<' ? 1 : 0);
-      if (matched == appended.size()) return;  // binary data follows: not XML any more
+      // Binary data follows: not XML any more.
+      if (matched == appended.size()) return offset + 1 - appended.size();
       visit(c);
     }
   }
+  return std::nullopt;
 }
 
 void check_nesting_depth(const fs::path& path) {
@@ -245,10 +249,9 @@ std::size_t vtk_type_bytes(const std::string& type) {
   return 0;
 }
 
-// The little-endian unsigned number in the first `bytes` bytes that base64 `text` encodes, or
-// nothing if it does not start with that many base64 characters.
-std::optional<std::uint64_t> base64_header_word(const std::string& text, std::size_t word,
-                                                std::size_t bytes) {
+// The bytes that the leading base64 characters of `text` encode (up to any '=' padding, which
+// ends the block a VTK header is encoded in).
+std::vector<unsigned char> base64_prefix(const std::string& text) {
   static const std::string digits =
       "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
   std::vector<unsigned char> decoded;
@@ -256,7 +259,7 @@ std::optional<std::uint64_t> base64_header_word(const std::string& text, std::si
   int have = 0;
   for (const char c : text) {
     const std::size_t d = digits.find(c);
-    if (d == std::string::npos) break;  // '=' padding or the end of the header's block
+    if (d == std::string::npos) break;
     bits = (bits << 6) | static_cast<std::uint32_t>(d);
     have += 6;
     if (have >= 8) {
@@ -264,45 +267,65 @@ std::optional<std::uint64_t> base64_header_word(const std::string& text, std::si
       decoded.push_back(static_cast<unsigned char>((bits >> have) & 0xff));
     }
   }
-  if (decoded.size() < (word + 1) * bytes) return std::nullopt;
-  std::uint64_t v = 0;
-  for (std::size_t b = 0; b < bytes; ++b)
-    v |= static_cast<std::uint64_t>(decoded[word * bytes + b]) << (8 * b);
-  return v;
+  return decoded;
 }
 
-// VTK's reader takes as many values of an inline array as the extent needs and ignores the rest
-// (or fails with a message about the piece when there are fewer): a file with more values than
-// samples was read as if it were right. Every ASCII array's values are counted, and every inline
-// binary array's byte count read from its header, against the extent's points (PointData) or
-// cells (CellData) times the array's components.
-void check_inline_arrays(const fs::path& path, const std::string& extent, std::size_t points,
+// The data bytes a VTK binary block header declares: one word (the byte count) when
+// uncompressed, else [blocks, block size, last block size, ...]; words of `word_bytes` bytes in
+// the file's byte order. Nothing if `header` is too short to tell.
+std::optional<std::uint64_t> declared_bytes(const std::vector<unsigned char>& header,
+                                            std::size_t word_bytes, bool compressed,
+                                            bool big_endian) {
+  const auto word = [&](std::size_t n) -> std::optional<std::uint64_t> {
+    if (header.size() < (n + 1) * word_bytes) return std::nullopt;
+    std::uint64_t v = 0;
+    for (std::size_t b = 0; b < word_bytes; ++b) {
+      const std::size_t at = n * word_bytes + (big_endian ? b : word_bytes - 1 - b);
+      v = (v << 8) | header[at];
+    }
+    return v;
+  };
+  if (!compressed) return word(0);
+  const auto blocks = word(0), block = word(1), last = word(2);
+  if (!blocks || !block || !last) return std::nullopt;
+  return *blocks == 0 ? 0 : (*blocks - 1) * *block + (*last ? *last : *block);
+}
+
+// VTK's reader takes as many values of an array as the extent needs and ignores the rest (or
+// fails with a message about the piece when there are fewer): a file with more values than
+// samples was read as if it were right. Every ASCII array's values are counted, and every
+// binary array's byte count (inline, or appended raw or base64) read from its header, against
+// the extent's points (PointData) or cells (CellData) times the array's components.
+void check_array_lengths(const fs::path& path, const std::string& extent, std::size_t points,
                          std::size_t cells) {
+  struct Array {
+    std::string name, format;
+    std::size_t expected = 0, value_bytes = 0, section = 0;  // section 1: points, 2: cells
+    std::uint64_t offset = 0;                                // appended: into the data
+  };
   enum class Mode { text, tag, ascii, binary } mode = Mode::text;
   std::string tag, base64;
-  std::size_t header_bytes = 4, section = 0, expected = 0, values = 0, value_bytes = 0;
-  bool compressed = false, in_value = false;
-  std::string name, format;
-  const auto fail = [&](const std::string& holds) {
-    throw InputError(path.string() + ": DataArray '" + name + "' (" + format + ") holds " + holds +
-                     ", but the extent " + extent + " needs " + std::to_string(expected) +
-                     " values (" + std::to_string(section == 1 ? points : cells) + " " +
-                     (section == 1 ? "points" : "cells") + " times its components)");
+  std::size_t header_bytes = 4, section = 0, values = 0;
+  bool compressed = false, big_endian = false, in_value = false;
+  Array array;
+  std::vector<Array> appended;
+  const auto fail = [&](const Array& a, const std::string& holds) {
+    throw InputError(path.string() + ": DataArray '" + a.name + "' (" + a.format + ") holds " +
+                     holds + ", but the extent " + extent + " needs " + std::to_string(a.expected) +
+                     " values (" + std::to_string(a.section == 1 ? points : cells) + " " +
+                     (a.section == 1 ? "points" : "cells") + " times its components)");
+  };
+  const auto check_declared = [&](const Array& a, const std::vector<unsigned char>& header) {
+    if (a.value_bytes == 0) return;  // a type not checked here
+    const auto bytes = declared_bytes(header, header_bytes, compressed, big_endian);
+    if (bytes && *bytes != a.expected * a.value_bytes)
+      fail(a, std::to_string(*bytes) + " bytes, " + std::to_string(*bytes / a.value_bytes) +
+                  " values");
   };
   const auto end_of_array = [&] {
-    if (mode == Mode::ascii && values != expected) fail(std::to_string(values) + " values");
-    if (mode != Mode::binary || value_bytes == 0) return;
-    std::optional<std::uint64_t> bytes;
-    if (!compressed) {
-      bytes = base64_header_word(base64, 0, header_bytes);
-    } else if (const auto blocks = base64_header_word(base64, 0, header_bytes)) {
-      const auto block = base64_header_word(base64, 1, header_bytes);
-      const auto last = base64_header_word(base64, 2, header_bytes);
-      if (block && last)
-        bytes = *blocks == 0 ? 0 : (*blocks - 1) * *block + (*last ? *last : *block);
-    }
-    if (bytes && *bytes != expected * value_bytes)
-      fail(std::to_string(*bytes) + " bytes, " + std::to_string(*bytes / value_bytes) + " values");
+    if (mode == Mode::ascii && values != array.expected)
+      fail(array, std::to_string(values) + " values");
+    if (mode == Mode::binary) check_declared(array, base64_prefix(base64));
   };
   const auto end_of_tag = [&] {
     mode = Mode::text;  // unless an inline array's values follow
@@ -311,26 +334,33 @@ void check_inline_arrays(const fs::path& path, const std::string& extent, std::s
     if (starts("VTKFile")) {
       compressed = !attribute(tag, "compressor").value_or("").empty();
       header_bytes = attribute(tag, "header_type").value_or("UInt32") == "UInt64" ? 8 : 4;
+      big_endian = attribute(tag, "byte_order").value_or("") == "BigEndian";
     } else if ((starts("PointData") || starts("CellData")) && !self_closing) {
       section = starts("PointData") ? 1 : 2;
     } else if (starts("/PointData") || starts("/CellData")) {
       section = 0;
-    } else if (starts("DataArray") && !self_closing && section != 0) {
-      name = attribute(tag, "Name").value_or("");
-      format = attribute(tag, "format").value_or("");
+    } else if (starts("DataArray") && section != 0) {
+      array.name = attribute(tag, "Name").value_or("");
+      array.format = attribute(tag, "format").value_or("");
       const std::size_t components = static_cast<std::size_t>(std::max(
           1L,
           std::strtol(attribute(tag, "NumberOfComponents").value_or("1").c_str(), nullptr, 10)));
-      expected = (section == 1 ? points : cells) * components;
-      value_bytes = vtk_type_bytes(attribute(tag, "type").value_or(""));
+      array.section = section;
+      array.expected = (section == 1 ? points : cells) * components;
+      array.value_bytes = vtk_type_bytes(attribute(tag, "type").value_or(""));
       values = 0;
       in_value = false;
       base64.clear();
-      if (format == "ascii") mode = Mode::ascii;
-      if (format == "binary") mode = Mode::binary;
+      if (array.format == "appended") {
+        array.offset = std::strtoull(attribute(tag, "offset").value_or("0").c_str(), nullptr, 10);
+        appended.push_back(array);
+      } else if (!self_closing) {
+        if (array.format == "ascii") mode = Mode::ascii;
+        if (array.format == "binary") mode = Mode::binary;
+      }
     }
   };
-  scan_xml_text(path, [&](char c) {
+  const std::optional<std::uint64_t> appended_at = scan_xml_text(path, [&](char c) {
     if (mode == Mode::tag) {
       if (c == '>')
         end_of_tag();
@@ -353,6 +383,27 @@ void check_inline_arrays(const fs::path& path, const std::string& extent, std::s
       base64 += c;
     }
   });
+  if (appended.empty() || !appended_at) return;
+  // <AppendedData encoding="raw|base64"> then white space, '_', and the arrays at their offsets.
+  std::ifstream in(path, std::ios::binary);
+  const auto read_at = [&](std::uint64_t at, std::size_t n) {
+    std::string bytes(n, '\0');
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(at));
+    in.read(bytes.data(), static_cast<std::streamsize>(n));
+    bytes.resize(static_cast<std::size_t>(in.gcount()));
+    return bytes;
+  };
+  const std::string head = read_at(*appended_at, 4096);
+  const std::size_t close = head.find('>'), marker = head.find('_', close);
+  if (close == std::string::npos || marker == std::string::npos) return;  // VTK reports it
+  const bool raw = attribute(head.substr(0, close), "encoding").value_or("") == "raw";
+  const std::uint64_t data = *appended_at + marker + 1;
+  for (const Array& a : appended) {
+    const std::string bytes = read_at(data + a.offset, 64);
+    check_declared(
+        a, raw ? std::vector<unsigned char>(bytes.begin(), bytes.end()) : base64_prefix(bytes));
+  }
 }
 
 void prescan_vti(const fs::path& path) {
@@ -399,7 +450,7 @@ void prescan_vti(const fs::path& path) {
     points *= n;
     cells *= std::max<std::size_t>(n - 1, 1);
   }
-  check_inline_arrays(path, *whole_text, points, cells);
+  check_array_lengths(path, *whole_text, points, cells);
 }
 
 }  // namespace

@@ -218,11 +218,12 @@ TEST(RectVolume, ReaderChecksExtentsOriginAndSpacingBeforeVtkAllocates) {
 // VTK's reader took the first values an inline array needs and ignored the rest, so a file with
 // more values than samples (or a binary header claiming more bytes) read as if it were right;
 // fewer failed with a message about the piece. Both are refused naming the array and the counts,
-// while every inline layout VTK writes (ascii, binary with and without compression, 64-bit
-// headers, extra point arrays with several components, cell arrays) still reads.
+// while every layout VTK writes (ascii, inline binary and appended raw or base64, with and
+// without compression, 64-bit headers, extra point arrays with several components, cell arrays)
+// still reads.
 TEST(RectVolume, InlineArraysMustHoldExactlyTheValuesTheExtentNeeds) {
   TempDir dir;
-  for (int mode = 0; mode < 4; ++mode) {
+  for (int mode = 0; mode < 7; ++mode) {
     vtkNew<vtkImageData> image;
     image->SetExtent(0, 2, 0, 1, 0, 3);
     vtkNew<vtkDoubleArray> sigma, emission, normals, cell_values;
@@ -247,8 +248,10 @@ TEST(RectVolume, InlineArraysMustHoldExactlyTheValuesTheExtentNeeds) {
     writer->SetInputData(image);
     if (mode == 0) writer->SetDataModeToAscii();
     if (mode >= 1) writer->SetDataModeToBinary();
-    if (mode == 2) writer->SetCompressorTypeToNone();
-    if (mode == 3) writer->SetHeaderTypeToUInt64();
+    if (mode >= 4) writer->SetDataModeToAppended();
+    if (mode == 5 || mode == 6) writer->EncodeAppendedDataOff();
+    if (mode == 2 || mode == 5) writer->SetCompressorTypeToNone();
+    if (mode == 3 || mode == 6) writer->SetHeaderTypeToUInt64();
     ASSERT_EQ(writer->Write(), 1);
     const RectVolume v = read_vti(file);
     EXPECT_EQ(v.sigma_values()[23], 23.0) << "mode " << mode;
@@ -317,6 +320,42 @@ TEST(RectVolume, InlineArraysMustHoldExactlyTheValuesTheExtentNeeds) {
                               " bytes, " + std::to_string(n) +
                               " values, but the extent 0 1 0 1 0 1 needs 8 values");
   }
+}
+
+// Appended arrays (raw or base64) are checked the same way, from each array's header at its
+// offset: VTK read an absorption block declaring 9 doubles as the 8 the extent needs.
+TEST(RectVolume, AppendedArraysMustHoldExactlyTheValuesTheExtentNeeds) {
+  TempDir dir;
+  const auto block = [](int values) {
+    std::string out;
+    const std::uint32_t bytes = static_cast<std::uint32_t>(values * sizeof(double));
+    out.append(reinterpret_cast<const char*>(&bytes), sizeof bytes);
+    for (int i = 0; i < values; ++i) {
+      const double x = 1.0;
+      out.append(reinterpret_cast<const char*>(&x), sizeof x);
+    }
+    return out;
+  };
+  const auto appended_vti = [&](const std::string& name, int absorption_values) {
+    const std::string a = block(absorption_values), e = block(8);
+    const fs::path p = dir / name;
+    std::ofstream(p, std::ios::binary)
+        << "<?xml version=\"1.0\"?>\n<VTKFile type=\"ImageData\" version=\"0.1\" "
+           "byte_order=\"LittleEndian\">\n<ImageData WholeExtent=\"0 1 0 1 0 1\" Origin=\"0 0 "
+           "0\" Spacing=\"1 1 1\">\n<Piece Extent=\"0 1 0 1 0 1\"><PointData>\n"
+           "<DataArray type=\"Float64\" Name=\"absorption\" format=\"appended\" offset=\"0\"/>\n"
+           "<DataArray type=\"Float64\" Name=\"emission\" format=\"appended\" offset=\""
+        << a.size()
+        << "\"/>\n</PointData></Piece></ImageData>\n<AppendedData encoding=\"raw\">\n   _" << a << e
+        << "\n</AppendedData>\n</VTKFile>\n";
+    return p;
+  };
+  EXPECT_EQ(read_vti(appended_vti("eight.vti", 8)).sigma_values()[7], 1.0);
+  for (const int n : {9, 7})
+    expect_input_error(appended_vti("appended" + std::to_string(n) + ".vti", n),
+                       "DataArray 'absorption' (appended) holds " + std::to_string(8 * n) +
+                           " bytes, " + std::to_string(n) +
+                           " values, but the extent 0 1 0 1 0 1 needs 8 values");
 }
 
 TEST(RectVolume, RejectsDegenerateGeometry) {
