@@ -46,6 +46,25 @@ constexpr double kDegPerRad = 180.0 / std::numbers::pi;
 // to land on pixels must not pick up a 1e-15 weight of a neighbour outside the sector.
 constexpr double kPixelSnap = 1e-6;
 constexpr std::size_t kListedInErrors = 20;
+// Items one entry of such a list names before it counts the rest: a cell with a million
+// duplicate rows is one short line, not megabytes.
+constexpr std::size_t kListedPerEntry = 5;
+
+// The first `most` of `total` items (of which `items` holds at least those first) joined by
+// `separator`, then "... and N more[ what]" for the rest.
+std::string first_few(const std::vector<std::string>& items, std::size_t total,
+                      const std::string& separator, const std::string& what,
+                      std::size_t most = kListedPerEntry) {
+  std::string out;
+  for (std::size_t i = 0; i < items.size() && i < most; ++i) {
+    if (i > 0) out += separator;
+    out += items[i];
+  }
+  if (total > most)
+    out += separator + "... and " + std::to_string(total - most) + " more" +
+           (what.empty() ? "" : " " + what);
+  return out;
+}
 
 std::string fmt(double v, int precision = 6) {
   std::ostringstream os;
@@ -310,6 +329,10 @@ struct Plan {
   std::vector<std::vector<int>> cells;
   StudyRecord record;  // filled as the sort goes
   std::optional<EkgGate> gate;
+  // Rows the EKG gating rejected, with the phase their time would have given (-1: none).
+  std::vector<std::pair<int, int>> gated_out;
+  // gated_out_cells[phase·A + slot]: rows gated out that would have filled that cell.
+  std::vector<std::vector<int>> gated_out_cells;
 
   int slot_of(const PlacedFrame& f) const { return f.half_plane % lattice.angle_count; }
   double slot_angle_deg(int slot) const { return lattice.phi0_deg + slot * lattice.spacing_deg; }
@@ -384,6 +407,7 @@ void assign_phases(Plan& plan, const SortRequest& req, std::vector<int>& phase_o
     if (g.beat >= 0) ++frames_in_beat[g.beat];
     if (g.status != GateResult::Status::accepted) {
       reject(plan, static_cast<int>(r), g.reason());
+      plan.gated_out.emplace_back(static_cast<int>(r), g.nearest_phase);
       continue;
     }
     phase_of_row[r] = g.phase;
@@ -441,33 +465,53 @@ void check_duplicates(Plan& plan, const SortRequest& req) {
     }
   qc.duplicate_policy = duplicate_policy_name(req.duplicates);
   if (qc.duplicates.empty() || req.duplicates != DuplicatePolicy::error) return;
-  std::string list;
+  std::vector<std::string> cells;
   for (std::size_t i = 0; i < qc.duplicates.size() && i < kListedInErrors; ++i) {
     const DuplicateCell& d = qc.duplicates[i];
+    std::vector<std::string> lines;
+    for (std::size_t l = 0; l < d.lines.size() && l < kListedPerEntry; ++l)
+      lines.push_back(std::to_string(d.lines[l]));
     // Appends, not a chained operator+: GCC 12 reports a false -Wrestrict for the chain.
-    list += "\n  ";
-    list += cell_name(plan, d.angle_slot, d.phase);
-    list += ": lines";
-    for (int l : d.lines) {
-      list += ' ';
-      list += std::to_string(l);
-    }
+    std::string entry = cell_name(plan, d.angle_slot, d.phase);
+    entry += ": lines ";
+    entry += first_few(lines, d.lines.size(), " ", "lines");
+    cells.push_back(entry);
   }
-  if (qc.duplicates.size() > kListedInErrors)
-    list += "\n  ... and " + std::to_string(qc.duplicates.size() - kListedInErrors) + " more";
   throw InputError(plan.manifest.path.string() + ": " + std::to_string(qc.duplicates.size()) +
-                   " (angle, phase) cells have more than one frame:" + list +
+                   " (angle, phase) cells have more than one frame:\n  " +
+                   first_few(cells, qc.duplicates.size(), "\n  ", "", kListedInErrors) +
                    "\nuse --duplicates first (keep the first) or --duplicates mean (average them)");
+}
+
+// The size of the manifest's first frame, from its header (a still image) or its stream (a
+// video), for a probe.json without image_size.
+std::array<int, 2> first_frame_size(const Manifest& manifest, const fs::path& probe) {
+  if (manifest.rows.empty())
+    throw InputError(probe.string() +
+                     ": field 'image_size' is missing and the manifest lists no "
+                     "frame to take it from");
+  const ManifestRow& row = manifest.rows.front();
+  try {
+    VideoFrameReader video;
+    const ImageSize size =
+        row.frame ? video.size(row.path) : still_image_size(read_file_bytes(row.path));
+    return {size.columns, size.rows};
+  } catch (const FrameError& e) {
+    throw InputError(probe.string() + ": field 'image_size' is missing, and the first frame (" +
+                     manifest.path.string() + " line " + std::to_string(row.line) + ", " +
+                     row.file + ") cannot give it: " + e.what());
+  }
 }
 
 Plan make_plan(const SortRequest& req) {
   Plan plan;
-  plan.probe = read_probe_json(req.probe);
+  plan.manifest = read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase);
+  plan.probe =
+      read_probe_json(req.probe, [&] { return first_frame_size(plan.manifest, req.probe); });
   if (req.ekg) {
     req.gating.validate();
     plan.gate.emplace(read_ekg_csv(*req.ekg), req.gating);
   }
-  plan.manifest = read_manifest(req.manifest, req.ekg ? PhaseColumn::time_s : PhaseColumn::phase);
   if (!(req.max_angle_irregularity >= req.exact_angle_tolerance &&
         req.max_angle_irregularity <= 0.5))
     throw InputError("--max-angle-irregularity must be between " + fmt(req.exact_angle_tolerance) +
@@ -501,6 +545,12 @@ Plan make_plan(const SortRequest& req) {
         static_cast<int>(plan.placed.size()));
     plan.placed.push_back(f);
   }
+  plan.gated_out_cells.assign(plan.cells.size(), {});
+  for (const auto& [r, phase] : plan.gated_out) {
+    const auto [k, dev] = plan.lattice.half_plane(rows[r].angle_deg);
+    if (phase < 0 || std::fabs(dev) > req.max_angle_irregularity) continue;
+    plan.gated_out_cells[static_cast<std::size_t>(phase) * A + k % A].push_back(r);
+  }
   check_angles(plan, req);
   check_duplicates(plan, req);
 
@@ -530,20 +580,29 @@ struct CellOutcome {
   double deviation = 0;      // mean deviation of the used frames, in spacings
 };
 
+// A frame of another size than probe.json's image_size is refused: from its header or stream
+// before it is decoded (a small file declaring 30000 x 30000 pixels would take gigabytes), and
+// again once decoded (a decoder may disagree with the header).
+void check_frame_size(const Plan& plan, const ImageSize& size, const char* seen) {
+  if (size.columns != plan.probe.columns || size.rows != plan.probe.rows)
+    throw FrameError("frame is " + std::to_string(size.columns) + "x" + std::to_string(size.rows) +
+                     " pixels" + seen + ", but probe.json's image_size is " +
+                     std::to_string(plan.probe.columns) + "x" + std::to_string(plan.probe.rows));
+}
+
 cv::Mat load_frame(const Plan& plan, const ManifestRow& row, VideoFrameReader& video,
                    std::string& sha256) {
   cv::Mat image;
   if (row.frame) {
+    check_frame_size(plan, video.size(row.path), " (as its video stream declares)");
     image = video.read(row.path, *row.frame);
   } else {
     const std::vector<std::uint8_t> bytes = read_file_bytes(row.path);
     sha256 = sha256_hex(bytes.data(), bytes.size());
+    check_frame_size(plan, still_image_size(bytes), " (as its header declares; not decoded)");
     image = decode_still_image(bytes);
   }
-  if (image.cols != plan.probe.columns || image.rows != plan.probe.rows)
-    throw FrameError("frame is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                     " pixels, but probe.json's image_size is " +
-                     std::to_string(plan.probe.columns) + "x" + std::to_string(plan.probe.rows));
+  check_frame_size(plan, {image.cols, image.rows}, "");
   return image;
 }
 
@@ -652,17 +711,20 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
   std::vector<char> measured(2 * A, 0);
   std::vector<double> deviation(2 * A, 0.0);
   QcReport& qc = plan.record.qc;
+  const auto frame_problem = [&](int row, const std::string& reason) {
+    return "line " + std::to_string(plan.record.frames[row].line) + " " +
+           plan.record.frames[row].file + ": " + reason;
+  };
   for (int a = 0; a < A; ++a) {
     const CellOutcome& o = outcomes[a];
-    std::string cause;
+    std::vector<std::string> problems;
     for (const auto& [f, reason] : o.failed) {
       const int row = plan.placed[f].row;
       reject(plan, row, reason);
       qc.rejected.push_back(plan.record.frames[row]);
-      cause += (cause.empty() ? "" : "; ") + std::string("line ") +
-               std::to_string(plan.record.frames[row].line) + " " + plan.record.frames[row].file +
-               ": " + reason;
+      problems.push_back(frame_problem(row, reason));
     }
+    std::string cause = first_few(problems, problems.size(), "; ", "frames");
     for (int f : o.skipped) {
       FrameProvenance& r = plan.record.frames[plan.placed[f].row];
       r.status = "duplicate-skipped";
@@ -672,6 +734,15 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
     qc.frames_read += static_cast<int>(o.used.size());
     qc.frames_used += static_cast<int>(o.used.size());
     if (o.used.empty()) {
+      // A cell the EKG gating emptied says so: its frames were listed, then rejected.
+      const auto& gated = plan.gated_out_cells[static_cast<std::size_t>(phase) * A + a];
+      if (cause.empty() && !gated.empty()) {
+        std::vector<std::string> rejected;
+        for (int row : gated)
+          rejected.push_back(
+              frame_problem(row, "rejected by the EKG gating: " + plan.record.frames[row].reason));
+        cause = first_few(rejected, rejected.size(), "; ", "frames");
+      }
       if (cause.empty()) cause = "no frame listed";
       result.gaps.push_back(
           {a, reduce_deg(plan.slot_angle_deg(a), 360.0), phase, cause, req.allow_gaps});
@@ -692,13 +763,12 @@ PhaseResult build_phase(Plan& plan, const SortRequest& req, int phase, const Sli
 }
 
 std::string gap_message(const Plan& plan, const std::vector<GapCell>& gaps) {
-  std::string list;
+  std::vector<std::string> cells;
   for (std::size_t i = 0; i < gaps.size() && i < kListedInErrors; ++i)
-    list += "\n  " + cell_name(plan, gaps[i].angle_slot, gaps[i].phase) + ": " + gaps[i].cause;
-  if (gaps.size() > kListedInErrors)
-    list += "\n  ... and " + std::to_string(gaps.size() - kListedInErrors) + " more";
+    cells.push_back(cell_name(plan, gaps[i].angle_slot, gaps[i].phase) + ": " + gaps[i].cause);
   return plan.manifest.path.string() + ": " + std::to_string(gaps.size()) +
-         " (angle, phase) cells have no usable frame:" + list +
+         " (angle, phase) cells have no usable frame:\n  " +
+         first_few(cells, gaps.size(), "\n  ", "", kListedInErrors) +
          "\nrerun with --allow-gaps to fill them from the neighbouring angles of the same phase";
 }
 

@@ -183,40 +183,183 @@ std::vector<double> numbers_of(const fs::path& path, const std::string& name,
 // PointData > DataArray, plus information keys) are refused: VTK's parser recursed and crashed
 // on 200,000 levels. The whole file is scanned up to any appended binary data (one pass, no
 // allocation), since padding could push the nesting past any fixed window.
-void check_nesting_depth(const fs::path& path) {
-  constexpr int kMaxDepth = 64;
+// Streams the file's characters to `visit` up to (not into) any appended binary data, one pass
+// without holding the file: what the XML checks below share. Returns the offset of
+// "<AppendedData", if the file has it.
+template <typename Visit>
+std::optional<std::uint64_t> scan_xml_text(const fs::path& path, Visit&& visit) {
   std::ifstream in(path, std::ios::binary);
   std::vector<char> chunk(1 << 16);
-  int depth = 0;
-  char previous = 0;  // the character before the current one, across chunks
-  bool in_tag = false, closing = false, special = false;
   const std::string appended = "<AppendedData";
   std::size_t matched = 0;  // how much of "<AppendedData" the last characters match
+  std::uint64_t offset = 0;
   while (in) {
     in.read(chunk.data(), static_cast<std::streamsize>(chunk.size()));
     const std::streamsize got = in.gcount();
-    for (std::streamsize i = 0; i < got; ++i) {
+    for (std::streamsize i = 0; i < got; ++i, ++offset) {
       const char c = chunk[static_cast<std::size_t>(i)];
       matched = c == appended[matched] ? matched + 1 : (c == '<' ? 1 : 0);
-      if (matched == appended.size()) return;  // binary data follows: not XML any more
-      if (!in_tag && c == '<') {
-        in_tag = true;
-        closing = special = false;
-      } else if (in_tag && previous == '<') {
-        closing = c == '/';
-        special = c == '?' || c == '!';  // declarations, comments: no depth
-        if (!closing && !special && ++depth > kMaxDepth)
-          throw InputError(path.string() + ": XML elements nested more than " +
-                           std::to_string(kMaxDepth) + " deep (not VTK ImageData)");
-      } else if (in_tag && c == '>') {
-        in_tag = false;
-        if (closing)
-          --depth;
-        else if (!special && previous == '/')
-          --depth;  // <Empty/>
-      }
-      previous = c;
+      // Binary data follows: not XML any more.
+      if (matched == appended.size()) return offset + 1 - appended.size();
+      visit(c);
     }
+  }
+  return std::nullopt;
+}
+
+void check_nesting_depth(const fs::path& path) {
+  constexpr int kMaxDepth = 64;
+  int depth = 0;
+  char previous = 0;  // the character before the current one, across chunks
+  bool in_tag = false, closing = false, special = false;
+  scan_xml_text(path, [&](char c) {
+    if (!in_tag && c == '<') {
+      in_tag = true;
+      closing = special = false;
+    } else if (in_tag && previous == '<') {
+      closing = c == '/';
+      special = c == '?' || c == '!';  // declarations, comments: no depth
+      if (!closing && !special && ++depth > kMaxDepth)
+        throw InputError(path.string() + ": XML elements nested more than " +
+                         std::to_string(kMaxDepth) + " deep (not VTK ImageData)");
+    } else if (in_tag && c == '>') {
+      in_tag = false;
+      if (closing)
+        --depth;
+      else if (!special && previous == '/')
+        --depth;  // <Empty/>
+    }
+    previous = c;
+  });
+}
+
+// The data bytes a VTK binary block header declares: one word (the byte count) when
+// uncompressed, else [blocks, block size, last block size, ...]; words of `word_bytes` bytes in
+// the file's byte order. Nothing if `header` is too short to tell.
+std::optional<std::uint64_t> declared_bytes(const std::vector<unsigned char>& header,
+                                            std::size_t word_bytes, bool compressed,
+                                            bool big_endian) {
+  const std::vector<std::uint64_t> w =
+      vti_header_words(header, word_bytes, compressed ? 3 : 1, big_endian);
+  if (w.size() < (compressed ? 3u : 1u)) return std::nullopt;
+  if (!compressed) return w[0];
+  return w[0] == 0 ? 0 : (w[0] - 1) * w[1] + (w[2] ? w[2] : w[1]);
+}
+
+// VTK's reader takes as many values of an array as the extent needs and ignores the rest (or
+// fails with a message about the piece when there are fewer): a file with more values than
+// samples was read as if it were right. Every ASCII array's values are counted, and every
+// binary array's byte count (inline, or appended raw or base64) read from its header, against
+// the extent's points (PointData) or cells (CellData) times the array's components.
+void check_array_lengths(const fs::path& path, const std::string& extent, std::size_t points,
+                         std::size_t cells) {
+  struct Array {
+    std::string name, format;
+    std::size_t expected = 0, value_bytes = 0, section = 0;  // section 1: points, 2: cells
+    std::uint64_t offset = 0;                                // appended: into the data
+  };
+  enum class Mode { text, tag, ascii, binary } mode = Mode::text;
+  std::string tag, base64;
+  std::size_t header_bytes = 4, section = 0, values = 0;
+  bool compressed = false, big_endian = false, in_value = false;
+  Array array;
+  std::vector<Array> appended;
+  const auto fail = [&](const Array& a, const std::string& holds) {
+    throw InputError(path.string() + ": DataArray '" + a.name + "' (" + a.format + ") holds " +
+                     holds + ", but the extent " + extent + " needs " + std::to_string(a.expected) +
+                     " values (" + std::to_string(a.section == 1 ? points : cells) + " " +
+                     (a.section == 1 ? "points" : "cells") + " times its components)");
+  };
+  const auto check_declared = [&](const Array& a, const std::vector<unsigned char>& header) {
+    if (a.value_bytes == 0) return;  // a type not checked here
+    const auto bytes = declared_bytes(header, header_bytes, compressed, big_endian);
+    if (bytes && *bytes != a.expected * a.value_bytes)
+      fail(a, std::to_string(*bytes) + " bytes, " + std::to_string(*bytes / a.value_bytes) +
+                  " values");
+  };
+  const auto end_of_array = [&] {
+    if (mode == Mode::ascii && values != array.expected)
+      fail(array, std::to_string(values) + " values");
+    if (mode == Mode::binary)
+      check_declared(array, decode_base64_prefix(base64, 3 * sizeof(std::uint64_t)));
+  };
+  const auto end_of_tag = [&] {
+    mode = Mode::text;  // unless an inline array's values follow
+    const bool self_closing = !tag.empty() && tag.back() == '/';
+    const auto starts = [&](const char* word) { return tag.rfind(word, 0) == 0; };
+    if (starts("VTKFile")) {
+      compressed = !xml_attribute(tag, "compressor").value_or("").empty();
+      header_bytes = xml_attribute(tag, "header_type").value_or("UInt32") == "UInt64" ? 8 : 4;
+      big_endian = xml_attribute(tag, "byte_order").value_or("") == "BigEndian";
+    } else if ((starts("PointData") || starts("CellData")) && !self_closing) {
+      section = starts("PointData") ? 1 : 2;
+    } else if (starts("/PointData") || starts("/CellData")) {
+      section = 0;
+    } else if (starts("DataArray") && section != 0) {
+      array.name = xml_attribute(tag, "Name").value_or("");
+      array.format = xml_attribute(tag, "format").value_or("");
+      const std::size_t components = static_cast<std::size_t>(
+          std::max(1L, std::strtol(xml_attribute(tag, "NumberOfComponents").value_or("1").c_str(),
+                                   nullptr, 10)));
+      array.section = section;
+      array.expected = (section == 1 ? points : cells) * components;
+      array.value_bytes = vtk_type_bytes(xml_attribute(tag, "type").value_or(""));
+      values = 0;
+      in_value = false;
+      base64.clear();
+      if (array.format == "appended") {
+        array.offset =
+            std::strtoull(xml_attribute(tag, "offset").value_or("0").c_str(), nullptr, 10);
+        appended.push_back(array);
+      } else if (!self_closing) {
+        if (array.format == "ascii") mode = Mode::ascii;
+        if (array.format == "binary") mode = Mode::binary;
+      }
+    }
+  };
+  const std::optional<std::uint64_t> appended_at = scan_xml_text(path, [&](char c) {
+    if (mode == Mode::tag) {
+      if (c == '>')
+        end_of_tag();
+      else if (tag.size() < (1 << 16)) {
+        tag += c;
+      }
+      return;
+    }
+    if (c == '<') {
+      end_of_array();
+      mode = Mode::tag;
+      tag.clear();
+      return;
+    }
+    const bool space = c == ' ' || c == '\n' || c == '\t' || c == '\r';
+    if (mode == Mode::ascii) {
+      if (!space && !in_value) ++values;
+      in_value = !space;
+    } else if (mode == Mode::binary && !space && base64.size() < 64) {
+      base64 += c;
+    }
+  });
+  if (appended.empty() || !appended_at) return;
+  // <AppendedData encoding="raw|base64"> then white space, '_', and the arrays at their offsets.
+  std::ifstream in(path, std::ios::binary);
+  const auto read_at = [&](std::uint64_t at, std::size_t n) {
+    std::string bytes(n, '\0');
+    in.clear();
+    in.seekg(static_cast<std::streamoff>(at));
+    in.read(bytes.data(), static_cast<std::streamsize>(n));
+    bytes.resize(static_cast<std::size_t>(in.gcount()));
+    return bytes;
+  };
+  const std::string head = read_at(*appended_at, 4096);
+  const std::size_t close = head.find('>'), marker = head.find('_', close);
+  if (close == std::string::npos || marker == std::string::npos) return;  // VTK reports it
+  const bool raw = xml_attribute(head.substr(0, close), "encoding").value_or("") == "raw";
+  const std::uint64_t data = *appended_at + marker + 1;
+  for (const Array& a : appended) {
+    const std::string bytes = read_at(data + a.offset, 64);
+    check_declared(a, raw ? std::vector<unsigned char>(bytes.begin(), bytes.end())
+                          : decode_base64_prefix(bytes, 3 * sizeof(std::uint64_t)));
   }
 }
 
@@ -244,10 +387,6 @@ void prescan_vti(const fs::path& path) {
   check_volume_size(path.string(), static_cast<std::size_t>(whole[1] - whole[0] + 1),
                     static_cast<std::size_t>(whole[3] - whole[2] + 1),
                     static_cast<std::size_t>(whole[5] - whole[4] + 1), 2, sizeof(double));
-  check_vti_arrays(path, head,
-                   static_cast<std::size_t>(whole[1] - whole[0] + 1) *
-                       static_cast<std::size_t>(whole[3] - whole[2] + 1) *
-                       static_cast<std::size_t>(whole[5] - whole[4] + 1));
   int pieces = 0;
   for (std::size_t at = head.find("<Piece", image); at != std::string::npos;
        at = head.find("<Piece", at + 1)) {
@@ -262,6 +401,16 @@ void prescan_vti(const fs::path& path) {
   if (pieces > 1)
     throw InputError(path.string() + ": " + std::to_string(pieces) +
                      " pieces: echo4d reads ImageData stored as one piece");
+  std::size_t points = 1, cells = 1;
+  for (int a = 0; a < 3; ++a) {
+    const auto n = static_cast<std::size_t>(whole[2 * a + 1] - whole[2 * a] + 1);
+    points *= n;
+    cells *= std::max<std::size_t>(n - 1, 1);
+  }
+  // The exact counts first (their message says what the array holds and needs), then the
+  // claims that would make VTK allocate beyond the file (block counts and sizes, components).
+  check_array_lengths(path, *whole_text, points, cells);
+  check_vti_arrays(path, head, points);
 }
 
 }  // namespace

@@ -24,14 +24,43 @@ std::optional<std::string> xml_attribute(const std::string& tag, const std::stri
   return tag.substr(begin, end - begin);
 }
 
-namespace {
-
-std::size_t type_size(const std::string& type) {
-  if (type == "Int8" || type == "UInt8" || type == "Char" || type == "UChar") return 1;
+std::size_t vtk_type_bytes(const std::string& type) {
+  if (type == "Int8" || type == "UInt8") return 1;
   if (type == "Int16" || type == "UInt16") return 2;
   if (type == "Int32" || type == "UInt32" || type == "Float32") return 4;
-  return 8;  // Int64, UInt64, Float64, and anything VTK itself refuses later
+  if (type == "Int64" || type == "UInt64" || type == "Float64") return 8;
+  return 0;
 }
+
+std::vector<std::uint64_t> vti_header_words(const std::vector<unsigned char>& bytes,
+                                            std::size_t word_size, std::size_t count,
+                                            bool big_endian) {
+  std::vector<std::uint64_t> words;
+  for (std::size_t w = 0; w < count && (w + 1) * word_size <= bytes.size(); ++w) {
+    std::uint64_t v = 0;
+    for (std::size_t b = 0; b < word_size; ++b) {
+      const std::size_t at = w * word_size + (big_endian ? b : word_size - 1 - b);
+      v = (v << 8) | bytes[at];
+    }
+    words.push_back(v);
+  }
+  return words;
+}
+
+std::vector<unsigned char> decode_base64_prefix(const std::string& text, std::size_t bytes) {
+  std::string chars;
+  for (char c : text) {
+    if (std::isspace(static_cast<unsigned char>(c))) continue;
+    chars += c;
+    if (chars.size() >= (bytes + 2) / 3 * 4) break;
+  }
+  std::vector<unsigned char> out(chars.size());
+  out.resize(vtkBase64Utilities::DecodeSafely(reinterpret_cast<const unsigned char*>(chars.data()),
+                                              chars.size(), out.data(), out.size()));
+  return out;
+}
+
+namespace {
 
 // A non-negative integer attribute, or `fallback` when absent; InputError if not a number.
 std::size_t count_attribute(const fs::path& path, const std::string& tag, const char* name,
@@ -78,34 +107,6 @@ Appended find_appended(const fs::path& path, const std::string& xml) {
   return a;
 }
 
-// Up to `count` header words of `word_size` bytes from raw bytes or from base64 text.
-std::vector<std::uint64_t> words_of(const std::vector<unsigned char>& bytes, std::size_t word_size,
-                                    std::size_t count, bool big_endian) {
-  std::vector<std::uint64_t> words;
-  for (std::size_t w = 0; w < count && (w + 1) * word_size <= bytes.size(); ++w) {
-    std::uint64_t v = 0;
-    for (std::size_t b = 0; b < word_size; ++b) {
-      const std::size_t at = w * word_size + (big_endian ? b : word_size - 1 - b);
-      v = (v << 8) | bytes[at];
-    }
-    words.push_back(v);
-  }
-  return words;
-}
-
-std::vector<unsigned char> decode_base64(const std::string& text, std::size_t bytes) {
-  std::string chars;
-  for (char c : text) {
-    if (std::isspace(static_cast<unsigned char>(c))) continue;
-    chars += c;
-    if (chars.size() >= (bytes + 2) / 3 * 4) break;
-  }
-  std::vector<unsigned char> out(chars.size());
-  out.resize(vtkBase64Utilities::DecodeSafely(reinterpret_cast<const unsigned char*>(chars.data()),
-                                              chars.size(), out.data(), out.size()));
-  return out;
-}
-
 }  // namespace
 
 void check_vti_arrays(const fs::path& path, const std::string& xml, std::size_t points) {
@@ -126,7 +127,9 @@ void check_vti_arrays(const fs::path& path, const std::string& xml, std::size_t 
     const std::size_t components = count_attribute(path, tag, "NumberOfComponents", 1);
     const std::size_t tuples = count_attribute(path, tag, "NumberOfTuples", points);
     if (components == 0) throw InputError(where + " has NumberOfComponents=\"0\"");
-    const std::size_t item = type_size(xml_attribute(tag, "type").value_or(""));
+    // 8 bytes for a type not sized here: VTK refuses it later, and no claim is too small.
+    const std::size_t sized = vtk_type_bytes(xml_attribute(tag, "type").value_or(""));
+    const std::size_t item = sized ? sized : 8;
     check_volume_size(where + " of " + std::to_string(tuples) + " tuples of " +
                           std::to_string(components) + " components",
                       tuples, components, 1, 1, item);
@@ -137,7 +140,7 @@ void check_vti_arrays(const fs::path& path, const std::string& xml, std::size_t 
     std::vector<unsigned char> header;
     const std::size_t header_words = compressed ? 3 : 1;
     if (format == "binary" && tag_end != std::string::npos) {
-      header = decode_base64(xml.substr(tag_end + 1, 64), header_words * word);
+      header = decode_base64_prefix(xml.substr(tag_end + 1, 64), header_words * word);
     } else if (format == "appended" && appended.start > 0) {
       const std::uintmax_t offset = count_attribute(path, tag, "offset", 0);
       if (offset >= appended.file_size - appended.start)
@@ -148,12 +151,12 @@ void check_vti_arrays(const fs::path& path, const std::string& xml, std::size_t 
       std::string raw(appended.base64 ? 64 : header_words * word, '\0');
       in.read(raw.data(), static_cast<std::streamsize>(raw.size()));
       raw.resize(static_cast<std::size_t>(in.gcount()));
-      header = appended.base64 ? decode_base64(raw, header_words * word)
+      header = appended.base64 ? decode_base64_prefix(raw, header_words * word)
                                : std::vector<unsigned char>(raw.begin(), raw.end());
     } else {
       continue;  // ascii: VTK reads the values it needs
     }
-    const std::vector<std::uint64_t> w = words_of(header, word, header_words, big_endian);
+    const std::vector<std::uint64_t> w = vti_header_words(header, word, header_words, big_endian);
     if (w.size() < header_words) continue;  // too short: VTK's reader reports the truncation
     const long double file_size = static_cast<long double>(appended.file_size);
     if (!compressed) {

@@ -114,22 +114,27 @@ TEST(VtiArrays, ACompressionHeaderClaimingMoreThanTheFileIsRefusedBeforeVtkAlloc
     spit(file, text);
     return refusal(file);
   };
-  // The block count (1.6e9 blocks: VTK allocated 6.4 GB for their sizes), the block size and
-  // the last block's size.
-  for (const auto& [word, value] : {std::pair<std::size_t, std::uint32_t>{0, 1600000000u},
-                                    {1, 4000000000u},
-                                    {2, 4000000000u}}) {
+  // The block count (1.6e9 blocks: VTK allocated 6.4 GB for their sizes) and the last block's
+  // size make the total disagree with the extent, which the exact count refuses
+  // (RectVolume.AppendedArraysMustHoldExactlyTheValuesTheExtentNeeds); a block size of 4 GB
+  // with one block keeps the total right, and only the allocation bound refuses it.
+  for (const auto& [word, value] :
+       {std::pair<std::size_t, std::uint32_t>{0, 1600000000u}, {2, 4000000000u}}) {
     const std::string what = patched(word, value);
-    EXPECT_NE(what.find(file.string() + ": a DataArray's compression header"), std::string::npos)
+    EXPECT_EQ(what.rfind(file.string() + ": DataArray 'absorption'", 0), 0u)
         << "word " << word << ": " << what;
   }
+  const std::string what = patched(1, 4000000000u);
+  EXPECT_NE(what.find(file.string() + ": a DataArray's compression header (1 blocks of "
+                                      "4000000000 bytes)"),
+            std::string::npos)
+      << what;
   // The marker: VTK takes the first character that is not white space for it, whatever it is,
   // and reads every header one byte off.
   std::string text = good;
   text[header - 1] = ',';
   spit(file, text);
-  EXPECT_NE(refusal(file).find("<AppendedData> does not start with '_'"), std::string::npos)
-      << refusal(file);
+  EXPECT_EQ(refusal(file).rfind(file.string() + ": ", 0), 0u) << refusal(file);
 }
 
 TEST(VtiArrays, AnUncompressedHeaderClaimingMoreThanTheArrayIsRefused) {
@@ -139,25 +144,29 @@ TEST(VtiArrays, AnUncompressedHeaderClaimingMoreThanTheArrayIsRefused) {
   const std::size_t header = appended_start(text);
   for (int b = 0; b < 8; ++b) text[header + b] = b == 4 ? '\x01' : '\0';  // 2^32 bytes
   spit(file, text);
-  EXPECT_NE(refusal(file).find("header claims 4294967296 bytes"), std::string::npos)
-      << refusal(file);
+  EXPECT_NE(refusal(file).find("holds 4294967296 bytes"), std::string::npos) << refusal(file);
 }
 
-TEST(VtiArrays, ComponentAndTupleCountsAreCheckedAgainstTheBudget) {
+// Arrays outside PointData and CellData (FieldData) have no extent to be counted against: their
+// NumberOfTuples and NumberOfComponents are held to the volume budget before VTK allocates.
+TEST(VtiArrays, FieldDataCountsAreCheckedAgainstTheBudget) {
   ScratchDir dir("vti_arrays");
-  const fs::path file = write_variant(dir.path(), {3, true, false});
+  const fs::path file = write_variant(dir.path(), {0, false, false});
   const std::string good = slurp(file);
-  const auto with = [&](const std::string& attribute) {
+  const auto with = [&](const std::string& attributes) {
     std::string text = good;
-    const std::size_t at = text.find("Name=\"absorption\"");
-    text.insert(at, attribute + " ");
+    text.insert(text.find("<Piece"), "<FieldData><DataArray type=\"Float64\" Name=\"f\" " +
+                                         attributes +
+                                         " format=\"ascii\">1</DataArray></FieldData>");
     spit(file, text);
     return refusal(file);
   };
-  EXPECT_NE(with("NumberOfComponents=\"100000000000\"").find("more than the"), std::string::npos);
   EXPECT_NE(with("NumberOfTuples=\"100000000000000\"").find("more than the"), std::string::npos);
-  EXPECT_NE(with("NumberOfComponents=\"0\"").find("NumberOfComponents=\"0\""), std::string::npos);
-  EXPECT_NE(with("NumberOfComponents=\"-3\"").find("is not a count"), std::string::npos);
+  EXPECT_NE(with("NumberOfTuples=\"1\" NumberOfComponents=\"100000000000\"").find("more than the"),
+            std::string::npos);
+  EXPECT_NE(with("NumberOfTuples=\"1\" NumberOfComponents=\"0\"").find("NumberOfComponents=\"0\""),
+            std::string::npos);
+  EXPECT_NE(with("NumberOfTuples=\"-3\"").find("is not a count"), std::string::npos);
 }
 
 }  // namespace
