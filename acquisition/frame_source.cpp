@@ -1,5 +1,7 @@
 #include "acquisition/frame_source.h"
 
+#include <zlib.h>
+
 #include <cctype>
 #include <cstdint>
 #include <cstdlib>
@@ -7,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
+#include <string>
 
 #include "render/util/error.h"
 
@@ -82,6 +85,7 @@ class HeaderBytes {
   std::uint32_t little16(std::size_t at) const { return byte(at) | byte(at + 1) << 8; }
   std::uint32_t little32(std::size_t at) const { return little16(at) | little16(at + 2) << 16; }
   std::size_t size() const { return b_.size(); }
+  const std::uint8_t* data() const { return b_.data(); }
 
  private:
   const std::vector<std::uint8_t>& b_;
@@ -93,6 +97,30 @@ ImageSize checked_size(std::int64_t columns, std::int64_t rows, const char* form
     throw FrameError(std::string("the ") + format + " header declares " + std::to_string(columns) +
                      "x" + std::to_string(rows) + " pixels");
   return {static_cast<int>(columns), static_cast<int>(rows)};
+}
+
+// Every chunk (length, type, data, CRC) up to IEND must be in the file with a CRC that matches.
+// A truncated or damaged PNG is refused here, with where and what, instead of by libpng, whose
+// default handler (OpenCV installs no other) prints "libpng error: ..." on stderr before
+// echo4d's own message.
+void check_png_chunks(const HeaderBytes& h) {
+  for (std::size_t at = 8;;) {
+    const std::uint64_t length = h.big32(at);
+    const std::string type = {static_cast<char>(h.byte(at + 4)), static_cast<char>(h.byte(at + 5)),
+                              static_cast<char>(h.byte(at + 6)), static_cast<char>(h.byte(at + 7))};
+    const std::uint64_t end = at + 12 + length;  // length, type, data, CRC
+    if (end > h.size())
+      throw FrameError("the PNG file is cut short in its '" + type + "' chunk at byte " +
+                       std::to_string(at) + " (" + std::to_string(h.size()) +
+                       " bytes; truncated?)");
+    const std::uint32_t crc =
+        static_cast<std::uint32_t>(::crc32(0L, h.data() + at + 4, static_cast<uInt>(length + 4)));
+    if (crc != h.big32(static_cast<std::size_t>(end - 4)))
+      throw FrameError("the PNG file's '" + type + "' chunk at byte " + std::to_string(at) +
+                       " fails its CRC (damaged)");
+    if (type == "IEND") return;
+    at = static_cast<std::size_t>(end);
+  }
 }
 
 ImageSize png_size(const HeaderBytes& h) {
@@ -198,6 +226,8 @@ ImageSize still_image_size(const std::vector<std::uint8_t>& bytes) {
 
 cv::Mat decode_still_image(const std::vector<std::uint8_t>& bytes) {
   if (bytes.empty()) throw FrameError("file is empty");
+  if (starts_with(bytes, {0x89, 'P', 'N', 'G', '\r', '\n', 0x1A, '\n'}))
+    check_png_chunks(HeaderBytes(bytes, "PNG"));
   cv::Mat decoded;
   try {
     decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);

@@ -92,5 +92,35 @@ TEST(FrameHeader, CutShortHeadersAndOtherFormatsAreRefusedSayingWhy) {
             std::string::npos);
 }
 
+// A truncated or damaged PNG is refused by echo4d's own chunk check, saying where, before libpng
+// sees it (libpng's default handler prints on stderr, ahead of echo4d's message).
+TEST(FrameHeader, TruncatedAndDamagedPngsAreRefusedBeforeDecoding) {
+  cv::Mat ramp(40, 50, CV_8U);
+  for (int y = 0; y < ramp.rows; ++y)
+    for (int x = 0; x < ramp.cols; ++x)
+      ramp.at<std::uint8_t>(y, x) = static_cast<std::uint8_t>(x * 5 + y);
+  const std::vector<std::uint8_t> good = encoded(".png", ramp);
+  cv::Mat expected;
+  ramp.convertTo(expected, CV_32F, 1.0 / 255.0);
+  EXPECT_LT(cv::norm(decode_still_image(good), expected, cv::NORM_INF), 1e-6);
+  const auto decode_error = [](const std::vector<std::uint8_t>& bytes) {
+    try {
+      decode_still_image(bytes);
+    } catch (const FrameError& e) {
+      return std::string(e.what());
+    }
+    return std::string("decoded");
+  };
+  for (std::size_t cut : {good.size() - 1, good.size() / 2, std::size_t{60}}) {
+    std::vector<std::uint8_t> truncated(good.begin(), good.begin() + static_cast<long>(cut));
+    EXPECT_NE(decode_error(truncated).find("the PNG file is cut short in its '"), std::string::npos)
+        << cut << ": " << decode_error(truncated);
+  }
+  std::vector<std::uint8_t> damaged = good;
+  damaged[damaged.size() / 2] ^= 0x40;  // inside the IDAT data
+  EXPECT_NE(decode_error(damaged).find("'IDAT' chunk at byte 33 fails its CRC"), std::string::npos)
+      << decode_error(damaged);
+}
+
 }  // namespace
 }  // namespace echo4d::acquisition

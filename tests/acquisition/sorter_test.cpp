@@ -392,7 +392,8 @@ TEST(Sorter, BadFramesAreRejectedWithReasonsAndListedInTheGapError) {
   SortRequest req = request_for(dir.path());
   const std::string msg = sort_error(req);
   expect_contains(msg, "4 (angle, phase) cells have no usable frame");
-  expect_contains(msg, "line 2 " + frames[0].file + ": cannot decode the image");
+  expect_contains(msg,
+                  "line 2 " + frames[0].file + ": the PNG file is cut short in its 'IDAT' chunk");
   expect_contains(msg, "line 3 " + frames[1].file +
                            ": frame is 40x48 pixels (as its header declares; not decoded), but "
                            "probe.json's image_size is 64x48");

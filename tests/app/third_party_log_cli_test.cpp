@@ -60,5 +60,20 @@ TEST(ThirdPartyLogCli, OpenCvVideoBackendsSayNothingBeforeEcho4d) {
   EXPECT_FALSE(fs::exists(dir / "out"));
 }
 
+TEST(ThirdPartyLogCli, ATruncatedPngIsEcho4dsMessageNotLibpngs) {
+  ScratchDir dir("third_party_log");
+  const fs::path study = dir / "acquisition";
+  fs::copy(kSample, study, fs::copy_options::recursive);
+  const fs::path frame = study / "frames" / "a000_p00.png";
+  const std::string bytes = read_file(frame);
+  std::ofstream(frame, std::ios::binary | std::ios::trunc) << bytes.substr(0, bytes.size() / 2);
+  const CliRun r = run_echo4d("sort --manifest " + quoted(study / "manifest.csv") + " --probe " +
+                                  quoted(study / "probe.json") + " --out " + quoted(dir / "out"),
+                              dir.path());
+  expect_echo4d_first(r, "sort", study / "manifest.csv");
+  EXPECT_NE(r.err.find("a000_p00.png: the PNG file is cut short"), std::string::npos) << r.err;
+  EXPECT_EQ(r.err.find("libpng"), std::string::npos) << r.err;
+}
+
 }  // namespace
 }  // namespace echo4d::testing
