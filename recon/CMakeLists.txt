@@ -14,7 +14,7 @@ target_link_libraries(echo4d_grid PUBLIC echo4d_render Eigen3::Eigen PRIVATE ZLI
 # The renderers, one sub-folder per concern (docs/architecture.md gives the include order the
 # test `module_order` enforces): mapping (echo -> σ, ε), hierarchy (k-d layouts), rectilinear
 # (traversal, cp, pc, hierarchy, aeb/ftb), cylindrical (native casting), resample, splat.
-set(ECHO4D_RECON_FOLDERS mapping hierarchy rectilinear cylindrical resample splat methods measure)
+set(ECHO4D_RECON_FOLDERS mapping hierarchy rectilinear cylindrical resample splat methods measure slice)
 set(ECHO4D_RECON_SOURCES)
 foreach(folder ${ECHO4D_RECON_FOLDERS})
   file(GLOB folder_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cpp)

@@ -17,6 +17,7 @@ declare -A allowed=(
   [recon/resample]="recon/resample recon/grid render render/util"
   [recon/splat]="recon/splat recon/grid render render/util"
   [recon/measure]="recon/measure recon/grid render render/util"
+  [recon/slice]="recon/slice recon/grid render render/util"
   [recon/methods]="recon/methods recon/rectilinear recon/cylindrical recon/resample recon/splat recon/hierarchy recon/mapping recon/grid render render/util"
   [acquisition]="acquisition recon/grid render/util"
   [app/pipeline]="app/pipeline acquisition recon/methods recon/cylindrical recon/resample recon/mapping recon/grid render render/util"

@@ -27,5 +27,6 @@ int run_integrate(const QStringList& args);
 int run_ray(const QStringList& args);
 int run_render(const QStringList& args);
 int run_volumes(const QStringList& args);
+int run_slice(const QStringList& args);
 
 }  // namespace echo4d::cli

@@ -21,6 +21,8 @@ std::span<const Command> commands() {
               run_ray},
       Command{"render", "render a .vti volume to EXR/PNG: certified per pixel (cp, aeb, ftb) or pc",
               run_render},
+      Command{"slice", "one slice plane (MPR) through a phase of a study, with no data marked",
+              run_slice},
       Command{"volumes", "cavity volume of every phase of a study, EDV, ESV and ejection fraction",
               run_volumes},
   };
