@@ -268,7 +268,7 @@ SegmentResult integrate_by_pieces(const SegmentPolynomials& segment, double tole
   PieceSum sum;
   for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
     const PieceFront f = piece_front(setup, sum.nominal_depth, a);
-    if (f.rest <= tail_budget) {
+    if (f.rest <= tail_budget || r.evaluations >= kMaxSegmentEvaluations) {
       sum.tail = f.rest;
       break;
     }
@@ -424,7 +424,7 @@ SegmentResult integrate_power_double(const SegmentPolynomials& segment, double t
   PieceSum sum;
   for (double a = 0; a < 1.0; a += h) {  // a = i·h exactly (h a power of two)
     const PieceFront f = piece_front(fields, sum.nominal_depth, a);
-    if (f.rest <= tail_budget) {
+    if (f.rest <= tail_budget || r.evaluations >= kMaxSegmentEvaluations) {
       sum.tail = f.rest;
       break;
     }
@@ -614,6 +614,30 @@ PcbPass pcb_pass(const Setup& setup, long n, double tail_budget) {
   return pass;
 }
 
+// Every coefficient in [0, kMaxRuleCoefficient] (false for inf and NaN too).
+bool within_rule_range(const std::array<double, 4>& coefficients) {
+  for (double c : coefficients)
+    if (!(c <= kMaxRuleCoefficient)) return false;
+  return true;
+}
+
+// Bounds that need no rule (kMaxRuleCoefficient): I ∈ [0, ∫ε] since T ≤ 1 (+inf where that
+// overflows), T the exact depth's where σ is in range, else [0, 1]; never met, never NaN.
+SegmentResult a_priori_result(const SegmentPolynomials& segment) {
+  SegmentResult r;
+  r.transparency =
+      within_rule_range(segment.absorption) ? transparency_of(segment) : Amended{0.0, 0.0, 1.0};
+  double upper = kInf;
+  if (segment.emission_zero)
+    upper = 0;
+  else if (within_rule_range(segment.emission))
+    upper = field_bounds(segment).emission_integral;
+  if (!(upper >= 0)) upper = kInf;
+  r.intensity = {0.0, 0.0, upper};
+  r.met = false;
+  return r;
+}
+
 }  // namespace
 
 SegmentResult integrate_pcb(const SegmentPolynomials& segment, double tolerance) {
@@ -672,6 +696,8 @@ Rule automatic_rule(double tolerance) {
 
 SegmentResult integrate_polynomials(const SegmentPolynomials& segment, Rule rule,
                                     double tolerance) {
+  if (!within_rule_range(segment.absorption) || !within_rule_range(segment.emission))
+    return a_priori_result(segment);
   switch (rule) {
     case Rule::pcb:
       return integrate_pcb(segment, tolerance);

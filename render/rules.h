@@ -30,6 +30,17 @@ namespace echo4d::render {
 inline constexpr long kMaxPcbPieces = 1L << 18;
 inline constexpr long kMaxTrapezoidPanels = 1L << 20;
 inline constexpr long kMaxSimpsonPanels = 1L << 16;
+// Work cap of one segment, every rule: once its pieces have taken this many evaluations, the rest
+// of the segment is bounded by [0, transparency in front × ε_max × length left] and the result is
+// unmet. Without it, a segment of many pieces (σ·L ~ 1e305 makes ~1e305 pieces of optical depth 2)
+// at a tolerance whose tail bound never falls below it (tolerance 0) would never end.
+inline constexpr long kMaxSegmentEvaluations = 1L << 22;
+// Largest Bernstein coefficient (σ or ε times the segment length) the rules integrate: beyond,
+// the monomial conversions and their error bounds could overflow to inf or NaN, so the rules
+// answer the a-priori bounds I ∈ [0, ∫ε] (or [0, +inf)), T ∈ [0, 1] (the exact one where σ is in
+// range), unmet. 2^960 ≈ 1e289: far beyond any physical value, far below where sums of a few
+// coefficients times small constants overflow.
+inline constexpr double kMaxRuleCoefficient = 0x1p960;
 
 SegmentResult integrate_pcb(const SegmentPolynomials& segment, double tolerance);
 SegmentResult integrate_trapezoid(const SegmentPolynomials& segment, double tolerance);

@@ -180,6 +180,27 @@ TEST(IntegrateCli, StdinAndSingleCase) {
   expect_seventeen_digits(single.lines()[0]);
 }
 
+// Issue 18: σ = 1e308 never returned for trapezoid, simpson, power and auto. Every rule now
+// answers at once, unmet, with bounds that hold (the exact value is about 1e-308).
+TEST(IntegrateCli, HugeAbsorptionIsAnsweredUnmet) {
+  ScratchDir s{"integrate"};
+  const fs::path cases = s.file(
+      "huge.jsonl",
+      "{\"id\": 1, \"sigma\": [1e308,1e308,1e308,1e308,1e308,1e308,1e308,1e308], \"emission\": "
+      "[1,1,1,1,1,1,1,1], \"from\": [0,0,0], \"to\": [1,1,1]}\n");
+  for (const char* rule : {"pcb", "trapezoid", "simpson", "power", "auto"}) {
+    const CliRun r =
+        integrate(s, std::string("--rule ") + rule + " --tol 1e-6 --batch " + cases.string());
+    ASSERT_EQ(r.status, 0) << rule << ": " << r.err;
+    ASSERT_EQ(r.lines().size(), 1u) << rule;
+    const QJsonObject o = parse(r.lines()[0]);
+    EXPECT_FALSE(o["met"].toBool()) << rule << ": " << r.out;
+    EXPECT_EQ(o["lower"].toDouble(), 0.0) << rule << ": " << r.out;
+    EXPECT_TRUE(o["upper"].isDouble() && o["upper"].toDouble() >= 0) << rule << ": " << r.out;
+    EXPECT_LE(o["estimate"].toDouble(), o["upper"].toDouble()) << rule << ": " << r.out;
+  }
+}
+
 TEST(IntegrateCli, BadArgumentsExitTwoWithAMessage) {
   ScratchDir s{"integrate"};
   const std::string cell =

@@ -318,6 +318,92 @@ TEST(Rules, ToleranceZeroOrTinyTerminatesWithValidBounds) {
   EXPECT_LE(run(c, Rule::simpson, 0.0).intensity.width(), 1e-13);
 }
 
+// Issue 18: σ = 1e308 made the Bernstein coefficients inf and the piece length 0, so every rule
+// but pcb looped for ever; σ·L near 1e305 made ~1e305 pieces, each short of the tail bound at
+// tolerance 0. Every answer now ends within the segment cap, holds the exact value (here a few
+// ulps of 1e-308 or of 1e-305: the lower bound must be below it) and has no NaN.
+TEST(Rules, HugeAbsorptionEndsUnmetWithHonestBounds) {
+  const Eigen::Vector3d from(0, 0, 0), to(1, 1, 1);
+  for (double sigma : {1e280, 1e305, 1e307, 1e308, 1.7976931348623157e308}) {
+    for (bool mixed : {false, true}) {
+      CellValues cell;
+      for (int i = 0; i < 8; ++i) {
+        cell.sigma[i] = mixed && i % 3 == 0 ? 0.0 : sigma;
+        cell.emission[i] = 1.0 + 0.1 * i;
+      }
+      for (Rule rule : kAllRules) {
+        // (Tolerance 0 on in-range coefficients: SegmentWorkIsCappedAtToleranceZero.)
+        for (double tol : {1e-6, 0.0}) {
+          if (tol == 0 && sigma < 1e300) continue;
+          const SegmentResult r = integrate_chord(cell, from, to, rule, tol);
+          const std::string what = std::string(rule_name(rule)) + " sigma " +
+                                   std::to_string(sigma) + (mixed ? " mixed" : "") + " tol " +
+                                   std::to_string(tol);
+          EXPECT_LE(r.evaluations, kMaxSegmentEvaluations + 2 * kMaxTrapezoidPanels + 2) << what;
+          for (const Amended& a : {r.intensity, r.transparency}) {
+            EXPECT_FALSE(std::isnan(a.lower) || std::isnan(a.estimate) || std::isnan(a.upper))
+                << what;
+            EXPECT_TRUE(a.lower <= a.estimate && a.estimate <= a.upper) << what;
+          }
+          // The exact intensity is at most ε_max/σ (uniform σ) or, where σ rises from 0 like
+          // 3σs at the start of the diagonal, about ε·√(π/(6√3σ))·√3 < 2/√σ: a lower bound must
+          // be below that; the upper bound is finite (∫ε ≤ 1.8·√3).
+          EXPECT_LE(r.intensity.lower, mixed ? 2.0 / std::sqrt(sigma) : 2.0 / sigma) << what;
+          EXPECT_TRUE(std::isfinite(r.intensity.upper)) << what;
+          EXPECT_GE(r.intensity.upper, r.intensity.lower) << what;
+          EXPECT_GE(r.transparency.lower, 0.0) << what;
+          EXPECT_LE(r.transparency.upper, 1.0) << what;
+          if (tol == 0) {
+            EXPECT_FALSE(r.met) << what;
+          }
+        }
+      }
+    }
+  }
+}
+
+// Tolerance 0 on a dense cell (σ·L ≈ 1.7e5: ~10^5 pieces of optical depth 1) never reaches the
+// tail bound (it stays ≥ 2^-1074 > 0): without the segment cap the power rule evaluated every
+// piece, ~10^7 evaluations; now it stops at the cap with the rest bounded.
+TEST(Rules, SegmentWorkIsCappedAtToleranceZero) {
+  CellValues cell;
+  for (int i = 0; i < 8; ++i) {
+    cell.sigma[i] = 1e5;
+    cell.emission[i] = 0.5 + 0.125 * i;
+  }
+  for (Rule rule : kAllRules) {
+    const SegmentResult r = integrate_chord(cell, {0, 0, 0}, {1, 1, 1}, rule, 0.0);
+    EXPECT_LE(r.evaluations, kMaxSegmentEvaluations + 2 * kMaxTrapezoidPanels + 2)
+        << rule_name(rule);
+    EXPECT_FALSE(r.met);
+    // I ≤ ε_max/σ = 1.375e-5 and I ≥ ε_min/σ·(1 − e^{−σL}) = 5e-6.
+    EXPECT_LE(r.intensity.lower, 1.375e-5) << rule_name(rule);
+    EXPECT_GE(r.intensity.upper, 5e-6) << rule_name(rule);
+    EXPECT_TRUE(r.intensity.lower <= r.intensity.estimate &&
+                r.intensity.estimate <= r.intensity.upper);
+  }
+}
+
+// Emission near the largest double: the bounds overflow (upper +inf, never met), the estimate
+// and the lower bound are numbers, not NaN, and the work is not the 10^6 evaluations of a rule
+// fed NaN derivative bounds.
+TEST(Rules, EmissionNearTheLargestDoubleHasNoNaN) {
+  CellValues cell;
+  for (int i = 0; i < 8; ++i) {
+    cell.sigma[i] = 1.0;
+    cell.emission[i] = 1.7e308;
+  }
+  for (Rule rule : kAllRules) {
+    const SegmentResult r = integrate_chord(cell, {0, 0, 0}, {1, 1, 1}, rule, 1e-6);
+    EXPECT_FALSE(r.met) << rule_name(rule);
+    EXPECT_FALSE(std::isnan(r.intensity.lower) || std::isnan(r.intensity.estimate))
+        << rule_name(rule);
+    EXPECT_TRUE(r.intensity.lower <= r.intensity.estimate) << rule_name(rule);
+    EXPECT_EQ(r.intensity.upper, std::numeric_limits<double>::infinity()) << rule_name(rule);
+    EXPECT_LE(r.evaluations, 1) << rule_name(rule);
+  }
+}
+
 TEST(Rules, RejectsBadInput) {
   const CellValues good = [] {
     CellValues v;
