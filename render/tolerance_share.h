@@ -15,6 +15,12 @@
 
 namespace echo4d::render {
 
+// Below this tolerance relative to a leaf's own intensity bound (max(1, bound)) asking for more
+// only burns work: the rules' rounding floor is about 2^-50 of the value, and a tolerance that
+// underflows (a ray's --tol 1e-300 shared among its leaves) could not be asked at all. aeb and
+// cylaeb close such leaves at machine precision; cylcp asks its pieces for no less.
+inline constexpr double kLeafToleranceFloor = 0x1p-44;
+
 // β / (T̄_front · (1 + R̄_behind + own_upper)), the weight rounded up (so the tolerance rounds
 // down). All arguments >= 0; an infinite or NaN result is the caller's to handle.
 inline double leaf_tolerance(double share, double front_transparency_upper, double behind_upper,

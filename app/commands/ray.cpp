@@ -67,14 +67,7 @@ RayRequest parse_line(const QByteArray& line, long line_number) {
   const QJsonObject object = doc.object();
   request.id = object.value("id").isUndefined() ? QJsonValue() : object.value("id");
   try {
-    render::Ray ray;
-    ray.origin = vec3_field(object, "origin");
-    const Eigen::Vector3d direction = vec3_field(object, "direction");
-    const double norm = direction.norm();
-    if (!(norm > 0) || !std::isfinite(norm))
-      throw InputError("\"direction\" must be a non-zero vector");
-    ray.direction = direction / norm;
-    request.ray = ray;
+    request.ray = methods::user_ray(vec3_field(object, "origin"), vec3_field(object, "direction"));
   } catch (const InputError& e) {
     request.error = where + e.what();
   }

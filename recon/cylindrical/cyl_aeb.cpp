@@ -31,7 +31,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // As rect_aeb's adaptive leaves: below this tolerance (relative to the leaf's intensity bound)
 // a leaf asks no more and is closed; a revisited leaf asks at least this much more than last.
-constexpr double kMachineFloor = 0x1p-44;
+constexpr double kMachineFloor = render::kLeafToleranceFloor;
 constexpr double kRevisitFactor = 16;
 
 // One segment [t0, t1] of the ray and the smallest node known to contain it.

@@ -146,6 +146,7 @@ struct CellPiece {
   CylCell cell{};
   double rest_upper = 0;   // heuristic upper bound of the intensity of this and all later pieces
   double rest_length = 0;  // upper bound of the total length of this and all later pieces
+  double own_upper = 0;    // heuristic upper bound of this piece's intensity
 };
 
 // Heuristic upper bounds of a piece's I and T from its cell's corners (σ >= min corner, ε <= max
@@ -188,6 +189,7 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
                         i_up, t_up);
     rest = i_up + t_up * rest;
     it->rest_upper = rest;
+    it->own_upper = i_up;
   }
   const CylRayGeometry geometry(ray);
   const double emission_max = field.emission_max();
@@ -229,6 +231,12 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
       const double behind = k + 1 < n ? pieces[k + 1].rest_upper : 0.0;
       double piece_tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
       if (!std::isfinite(piece_tolerance)) piece_tolerance = std::numeric_limits<double>::max();
+      // A ray tolerance near the bottom of the double range (--tol 1e-300), shared among pieces
+      // and scaled down by the second pass, underflowed to 0, which no piece can be asked for
+      // (and a piece asked for 1e-300 splits to its depth limit and ends loose): ask for machine
+      // precision instead, as cylaeb's leaves do; the ray is then unmet.
+      piece_tolerance =
+          std::max(piece_tolerance, render::kLeafToleranceFloor * std::max(1.0, p.own_upper));
       const render::SegmentResult r =
           integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, piece_tolerance, &piece_scratch);
       ++result.quadratures;

@@ -10,6 +10,7 @@
 #include "recon/cylindrical/cyl_hierarchy.h"
 #include "recon/cylindrical/cyl_mip.h"
 #include "recon/cylindrical/cyl_raycast.h"
+#include "recon/grid/limits.h"
 #include "recon/rectilinear/rect_aeb.h"
 #include "recon/rectilinear/rect_hierarchy.h"
 #include "recon/rectilinear/rect_occupancy.h"
@@ -626,6 +627,25 @@ std::string MethodRegistry::help(GridKind grid) const {
              k.default_text + "\n";
   }
   return out;
+}
+
+render::Ray user_ray(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction) {
+  for (int a = 0; a < 3; ++a)
+    if (!(std::fabs(origin[a]) <= grid::kMaxCoordinate))
+      throw InputError("\"origin\"[" + std::to_string(a) + "] must be a finite number within ±" +
+                       grid::kMaxCoordinateText + " (the coordinate limit of every volume)");
+  const double largest = direction.cwiseAbs().maxCoeff();
+  if (!(largest > 0) || !std::isfinite(largest))
+    throw InputError("\"direction\" must be a finite non-zero vector");
+  int exponent = 0;
+  std::frexp(largest, &exponent);
+  const Eigen::Vector3d scaled(std::ldexp(direction[0], -exponent),
+                               std::ldexp(direction[1], -exponent),
+                               std::ldexp(direction[2], -exponent));
+  render::Ray ray;
+  ray.origin = origin;
+  ray.direction = scaled / scaled.norm();
+  return ray;
 }
 
 std::string join_names(const std::vector<std::string>& names) {

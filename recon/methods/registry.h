@@ -187,4 +187,13 @@ class MethodRegistry {
 // "cp, pc, aeb": names joined for messages.
 std::string join_names(const std::vector<std::string>& names);
 
+// The ray origin + t·direction/|direction| that Method::cast accepts from a user (echo4d ray):
+// InputError unless every origin coordinate is finite and within ±grid::kMaxCoordinate (the
+// bound every grid obeys, so the ray parameters, squares and products of the casters' geometry
+// stay far from overflow and their rounding allowances stay meaningful; an origin at 1e155 made
+// cylcp and cylpc loop for ever and cylaeb certify a lower bound above the exact value) and the
+// direction finite and non-zero. The direction is first scaled by a power of two (exact) so its
+// length neither overflows nor underflows, then normalized.
+render::Ray user_ray(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction);
+
 }  // namespace echo4d::methods

@@ -36,7 +36,7 @@ using render::next_up;
 // Below this tolerance (relative to the segment's intensity bound, and absolute for its
 // transparency, which is at most 1) an adaptive leaf asks for machine precision instead and is
 // closed: the power series reaches ~2^-52 at little more cost than 2^-44.
-constexpr double kMachineFloor = 0x1p-44;
+constexpr double kMachineFloor = render::kLeafToleranceFloor;
 // A revisited adaptive leaf asks for at least this much more precision than last time, so a
 // leaf is integrated a handful of times at most.
 constexpr double kRevisitFactor = 16;

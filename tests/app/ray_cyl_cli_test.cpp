@@ -89,13 +89,18 @@ const std::vector<TestRay> kRays = {
     {{-10, 1, 0}, {1, 0, 0}},         // exactly through the axis
 };
 
-TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
-  ScratchDir dir{"ray_cyl"};
-  const fs::path volume = write_volume(dir, "phase_00", false);
+// kRays as DIR/rays.jsonl, ids 0, 1, ...
+void write_test_rays(const ScratchDir& dir) {
   std::string batch;
   for (std::size_t n = 0; n < kRays.size(); ++n)
     batch += ray_line(static_cast<int>(n), kRays[n].o, kRays[n].d);
   std::ofstream(dir / "rays.jsonl") << batch;
+}
+
+TEST(RayCylCli, CertifiedBoundsContainTheConstantMediumClosedForm) {
+  ScratchDir dir{"ray_cyl"};
+  const fs::path volume = write_volume(dir, "phase_00", false);
+  write_test_rays(dir);
   const double tol = 1e-6;
   for (const std::string method : {"cylcp", "cylaeb"}) {
     const JsonCliRun r =
@@ -206,6 +211,62 @@ TEST(RayCylCli, BadInvocationsAreExitStatusTwo) {
       dir.path());
   EXPECT_EQ(r.status, 2);
   EXPECT_NE(r.err.find("absorption"), std::string::npos) << r.err;
+}
+
+// Issue 18: an origin around 1e155 never returned in cylcp and cylpc and held back every later
+// line of the batch; cylaeb certified a lower bound above the exact value. Such an origin is now
+// refused on its own line (the others answered in order, exit 2), and a direction of any finite
+// length is the same ray.
+TEST(RayCylCli, FarOriginsAreRefusedPerLine) {
+  ScratchDir dir{"ray_cyl"};
+  const fs::path volume = write_volume(dir, "phase_00", false);
+  const double far[3] = {-1e155, 0.2, 0.5}, huge_d[3] = {1e300, 0, 0}, tiny_d[3] = {1e-310, 0, 0};
+  std::ofstream(dir / "rays.jsonl")
+      << ray_line(1, far, kRays[0].d) << ray_line(2, kRays[0].o, kRays[0].d)
+      << ray_line(3, kRays[0].o, huge_d) << ray_line(4, kRays[0].o, tiny_d);
+  for (const std::string method : {"cylpc", "cylcp", "cylaeb"}) {
+    const JsonCliRun r = run_echo4d_json("ray --volume '" + volume.string() + "' --method " +
+                                             method + (method == "cylpc" ? "" : " --tol 1e-6") +
+                                             " --batch '" + (dir / "rays.jsonl").string() + "'",
+                                         dir.path());
+    EXPECT_EQ(r.status, 2) << method << ": " << r.err;
+    ASSERT_EQ(r.objects.size(), 4u) << method << ": " << r.out;
+    EXPECT_EQ(r.objects[0].value("id").toInt(), 1);
+    EXPECT_NE(r.objects[0].value("error").toString().toStdString().find("origin"),
+              std::string::npos)
+        << r.out;
+    for (int n = 1; n < 4; ++n) {
+      EXPECT_EQ(r.objects[n].value("id").toInt(), n + 1);
+      EXPECT_FALSE(r.objects[n].contains("error")) << method << ": " << r.out;
+      EXPECT_EQ(r.objects[n].value("estimate").toDouble(),
+                r.objects[1].value("estimate").toDouble())
+          << method << ": " << r.out;
+    }
+  }
+}
+
+// Issue 18: --tol 1e-300 passed the command line and then failed an internal check in cylcp
+// (exit 1, the whole batch lost). Every ray is now answered, unmet, its bounds still holding.
+TEST(RayCylCli, AToleranceBelowReachIsAnsweredUnmet) {
+  ScratchDir dir{"ray_cyl"};
+  const fs::path volume = write_volume(dir, "phase_00", false);
+  write_test_rays(dir);
+  for (const std::string method : {"cylcp", "cylaeb"}) {
+    const JsonCliRun r =
+        run_echo4d_json("ray --volume '" + volume.string() + "' --method " + method +
+                            " --tol 1e-300 --batch '" + (dir / "rays.jsonl").string() + "'",
+                        dir.path());
+    ASSERT_EQ(r.status, 0) << method << ": " << r.err;
+    ASSERT_EQ(r.objects.size(), kRays.size());
+    for (std::size_t n = 0; n < kRays.size(); ++n) {
+      double t0, t1;
+      chord(kRays[n].o, kRays[n].d, t0, t1);
+      const double exact = kEmission / kSigma * -std::expm1(-kSigma * (t1 - t0));
+      EXPECT_FALSE(r.objects[n].value("met").toBool()) << method;
+      EXPECT_LE(r.objects[n].value("lower").toDouble(), exact) << method;
+      EXPECT_GE(r.objects[n].value("upper").toDouble(), exact) << method;
+    }
+  }
 }
 
 }  // namespace

@@ -138,6 +138,24 @@ TEST(CylCp, SparseVolumesAndTightTolerancesContainTheReference) {
   }
 }
 
+// Issue 18: --tol 1e-300 passed the command line, then the pieces' shares (scaled down again
+// by the second pass) underflowed to 0 and a check failed (exit 1, the whole batch lost). Now
+// the ray is answered, unmet, with bounds that hold.
+TEST(CylCp, ToleranceNearTheBottomOfTheDoubleRangeIsAnsweredUnmet) {
+  const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
+  const CylField field(v);
+  const render::Ray ray = towards({-10, 0.5, -7}, {3, -1, 2});
+  const RefResult coarse = reference_integral(v, ray, 4), fine = reference_integral(v, ray, 8);
+  const Real ref_error = std::fabs(fine.intensity - coarse.intensity) + 1e-15L;
+  for (double tolerance : {1e-300, 4.9e-324}) {
+    render::CertifiedRay r;
+    ASSERT_NO_THROW(r = cast_cylcp(field, ray, CylCpOptions{tolerance})) << tolerance;
+    EXPECT_FALSE(r.met);
+    EXPECT_LE(r.intensity.lower, fine.intensity + ref_error);
+    EXPECT_GE(r.intensity.upper, fine.intensity - ref_error);
+  }
+}
+
 TEST(CylCp, ZeroAndDenseAbsorption) {
   const grid::CylindricalVolume clear = random_volume(kSeed + 2, 0.0, 1.0);
   const CylField clear_field(clear);
