@@ -80,7 +80,7 @@ Image certified_image(int width, int height, const std::vector<CertifiedRay>& re
   std::vector<float>* quadratures = quadrature_layer ? &image.add_layer("quadratures") : nullptr;
   RenderStats s;
   for (std::size_t n = 0; n < results.size(); ++n) {
-    const CertifiedRay& r = results[n];
+    const CertifiedRay r = honest(results[n]);
     layers.store(n, r.intensity);
     if (quadratures) (*quadratures)[n] = static_cast<float>(r.quadratures);
     s.add(r);

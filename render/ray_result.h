@@ -4,6 +4,8 @@
 #pragma once
 
 #include <algorithm>
+#include <cmath>
+#include <limits>
 
 #include "render/amended.h"
 
@@ -25,6 +27,31 @@ struct CertifiedRay {
   int span_depth = 0;             // aeb: depth of the final span tree
   bool terminated_early = false;  // cp, cylcp: the back part bounded instead of integrated
 };
+
+// The answer as it may leave echo4d (every image's pixels, every `echo4d ray` line): a bound
+// that is NaN says nothing, so it becomes the widest honest one (intensity [0, +inf),
+// transparency [0, 1]); a bound that is not finite or an estimate that is NaN makes the ray
+// unmet; the estimate is kept inside the bounds. A finite, ordered answer is returned as it was.
+inline CertifiedRay honest(CertifiedRay r) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const bool finite = std::isfinite(r.intensity.lower) && std::isfinite(r.intensity.upper) &&
+                      !std::isnan(r.intensity.estimate) && !std::isnan(r.transparency.lower) &&
+                      !std::isnan(r.transparency.upper) && !std::isnan(r.transparency.estimate);
+  if (finite) return r;
+  r.met = false;
+  if (!(r.intensity.lower >= 0)) r.intensity.lower = 0;  // NaN (or −inf)
+  if (std::isnan(r.intensity.upper) || r.intensity.upper < r.intensity.lower)
+    r.intensity.upper = kInf;
+  if (std::isnan(r.intensity.estimate)) r.intensity.estimate = r.intensity.lower;
+  r.intensity.estimate = std::clamp(r.intensity.estimate, r.intensity.lower, r.intensity.upper);
+  if (!(r.transparency.lower >= 0)) r.transparency.lower = 0;
+  if (!(r.transparency.upper <= 1) || r.transparency.upper < r.transparency.lower)
+    r.transparency.upper = 1;
+  if (std::isnan(r.transparency.estimate)) r.transparency.estimate = r.transparency.lower;
+  r.transparency.estimate =
+      std::clamp(r.transparency.estimate, r.transparency.lower, r.transparency.upper);
+  return r;
+}
 
 struct RenderStats {
   long rays = 0;  // certified rays cast

@@ -225,7 +225,7 @@ int run_ray(const QStringList& args) {
   // One answer per ray, from the registry's caster.
   const auto answer = [&](const methods::Prepared& prepared) {
     return answer_batch(requests, [&](const render::Ray& ray) {
-      const render::CertifiedRay r = method.cast(prepared, ray, tolerance, rule);
+      const render::CertifiedRay r = render::honest(method.cast(prepared, ray, tolerance, rule));
       if (!certified) return uncertified_ray_fields(r.intensity.estimate, r.transparency.estimate);
       // Each method counts its work in one of segments (cp, cylcp) and refinements (aeb,
       // ftb, cylaeb) and leaves the other 0.
