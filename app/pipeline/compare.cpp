@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <functional>
+#include <limits>
 #include <map>
 #include <numbers>
 #include <sstream>
@@ -80,7 +81,12 @@ bool mapping_depends_on_view(bool mip, const recon::EchoMapping& mapping) {
 double anchored_view_tolerance(const methods::Method& method, const methods::Prepared& prepared,
                                const methods::RenderRequest& request, double rel_tol) {
   const double tolerance = method.anchor_tolerance(prepared, request, rel_tol);
-  return tolerance > 0 ? tolerance : 1e-9;  // an empty image: anything certifies it
+  if (tolerance > 0) return tolerance;
+  // rel_tol × the brightest pixel underflowed (--rel-tol 5e-324): the tightest tolerance there
+  // is, never the empty image's loose one; the pixels are then honestly unmet.
+  if (method.anchor_tolerance(prepared, request, 1.0) > 0)
+    return std::numeric_limits<double>::denorm_min();
+  return 1e-9;  // an empty image: anything certifies it
 }
 
 namespace {
@@ -215,7 +221,8 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
     // reference's was prepared for the anchoring).
     if (!prepared) prepared = m.method->prepare(scene, m.spec, defaults);
     // A certified method's own rel-tol scales the shared absolute tolerance (same anchor).
-    request.tolerance = out.tolerance * m.spec.knob("rel-tol", rel_tol) / rel_tol;
+    // (The ratio first: out.tolerance × rel_tol could underflow to 0 for a tiny --rel-tol.)
+    request.tolerance = out.tolerance * (m.spec.knob("rel-tol", rel_tol) / rel_tol);
     out.methods.push_back(render_method(m, *prepared, request));
     prepared.reset();
   }

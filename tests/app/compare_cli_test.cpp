@@ -71,6 +71,24 @@ TEST_F(CompareCli, ResampleAloneIsResampleCp) {
   EXPECT_TRUE(fs::exists(out / "phase_03" / "resample.exr"));
 }
 
+// Issue 18's class of "a tolerance that passes the command line fails inside": --rel-tol 1e-300
+// became 0 (the shared tolerance times the relative one, then divided) and every run stopped
+// with "cylcp: the tolerance must be finite and > 0". Now it renders, the certified methods
+// honestly unmet at what double precision reaches.
+TEST_F(CompareCli, ATinyRelativeToleranceRendersUnmet) {
+  const fs::path out = dir_ / "tiny";
+  const CliRun r = run_echo4d("compare --study " + quoted(dir_ / "study") + " --phase 2 " +
+                                  "--methods cylaeb,resample-cp --size 12x10 --rel-tol 1e-300 " +
+                                  "--out " + quoted(out),
+                              dir_.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(out / "report.json"))).object();
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 3);
+  for (const auto& m : methods) EXPECT_TRUE(m.toObject()["certified"].toBool());
+}
+
 // Knobs make variants of one method side by side, each with its own files and report row; against
 // the certified cylindrical reference a finer cylpc step must be closer (the even-step rule
 // converges to the continuous model).
