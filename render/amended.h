@@ -3,6 +3,8 @@
 // arithmetic and is the best single guess.
 #pragma once
 
+#include <algorithm>
+
 namespace echo4d::render {
 
 struct Amended {
@@ -11,5 +13,15 @@ struct Amended {
   double upper = 0;
   double width() const { return upper - lower; }
 };
+
+// Intersection of two enclosures of the same value (both certified); the estimate from `best`.
+inline Amended intersect(const Amended& best, const Amended& other) {
+  Amended a = best;
+  a.lower = std::max(a.lower, other.lower);
+  a.upper = std::min(a.upper, other.upper);
+  if (a.lower > a.upper) a = best;  // cannot happen for sound enclosures; keep `best`
+  a.estimate = std::clamp(a.estimate, a.lower, a.upper);
+  return a;
+}
 
 }  // namespace echo4d::render

@@ -182,15 +182,7 @@ class Surfaces {
   double a_ = 0, t_star_ = 0, rho_star_ = kInf, scale_ = 0, axis_radius_ = 0;
 };
 
-// Intersection of two enclosures of the same value (both certified); the estimate from `best`.
-render::Amended intersect(const render::Amended& best, const render::Amended& other) {
-  render::Amended a = best;
-  a.lower = std::max(a.lower, other.lower);
-  a.upper = std::min(a.upper, other.upper);
-  if (a.lower > a.upper) a = best;  // cannot happen for sound enclosures; keep the leaf's
-  a.estimate = std::clamp(a.estimate, a.lower, a.upper);
-  return a;
-}
+using render::intersect;
 
 }  // namespace
 

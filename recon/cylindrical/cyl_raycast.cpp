@@ -237,10 +237,23 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
       // precision instead, as cylaeb's leaves do; the ray is then unmet.
       piece_tolerance =
           std::max(piece_tolerance, render::kLeafToleranceFloor * std::max(1.0, p.own_upper));
-      const render::SegmentResult r =
+      render::SegmentResult r =
           integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, piece_tolerance, &piece_scratch);
       ++result.quadratures;
       result.evaluations += r.evaluations;
+      // A piece asked for more than its models can give ends far looser than a coarser request
+      // would (its halves exhaust their builds and fall back to PCB: measured 0.07 wide at 6e-13
+      // where 6e-10 gives 5e-10), so an unmet piece is asked again coarser, a few times, and the
+      // enclosures of its one value intersected.
+      for (double coarser = piece_tolerance * 1024, tries = 0;
+           !r.met && coarser < width(r.intensity) && tries < 4; coarser *= 1024, ++tries) {
+        const render::SegmentResult again =
+            integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, coarser, &piece_scratch);
+        result.evaluations += again.evaluations;
+        r.intensity = render::intersect(r.intensity, again.intensity);
+        r.transparency = render::intersect(r.transparency, again.transparency);
+        r.met = width(r.intensity) <= piece_tolerance && width(r.transparency) <= piece_tolerance;
+      }
       render::composite_behind(front, Composite{r.intensity, r.transparency});
     }
     const double w = width(front.intensity);

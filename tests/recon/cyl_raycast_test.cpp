@@ -154,6 +154,19 @@ TEST(CylCp, ToleranceNearTheBottomOfTheDoubleRangeIsAnsweredUnmet) {
     EXPECT_LE(r.intensity.lower, fine.intensity + ref_error);
     EXPECT_GE(r.intensity.upper, fine.intensity - ref_error);
   }
+  // A tight tolerance never ends looser than a loose one: pieces asked for less than their
+  // models can give were left 0.07 wide by the halves and the PCB fallback (the ray 0.31 wide at
+  // 1e-10 against 1.8e-7 at 1e-6); each piece now keeps its own model's enclosure too.
+  const double loose = [&] {
+    const render::CertifiedRay r = cast_cylcp(field, ray, CylCpOptions{1e-6});
+    return r.intensity.upper - r.intensity.lower;
+  }();
+  for (double tolerance : {1e-10, 1e-12, 1e-300}) {
+    const render::CertifiedRay r = cast_cylcp(field, ray, CylCpOptions{tolerance});
+    EXPECT_LE(r.intensity.upper - r.intensity.lower, loose) << tolerance;
+    EXPECT_LE(r.intensity.lower, fine.intensity + ref_error) << tolerance;
+    EXPECT_GE(r.intensity.upper, fine.intensity - ref_error) << tolerance;
+  }
 }
 
 TEST(CylCp, ZeroAndDenseAbsorption) {
