@@ -67,14 +67,7 @@ RayRequest parse_line(const QByteArray& line, long line_number) {
   const QJsonObject object = doc.object();
   request.id = object.value("id").isUndefined() ? QJsonValue() : object.value("id");
   try {
-    render::Ray ray;
-    ray.origin = vec3_field(object, "origin");
-    const Eigen::Vector3d direction = vec3_field(object, "direction");
-    const double norm = direction.norm();
-    if (!(norm > 0) || !std::isfinite(norm))
-      throw InputError("\"direction\" must be a non-zero vector");
-    ray.direction = direction / norm;
-    request.ray = ray;
+    request.ray = methods::user_ray(vec3_field(object, "origin"), vec3_field(object, "direction"));
   } catch (const InputError& e) {
     request.error = where + e.what();
   }
@@ -232,7 +225,7 @@ int run_ray(const QStringList& args) {
   // One answer per ray, from the registry's caster.
   const auto answer = [&](const methods::Prepared& prepared) {
     return answer_batch(requests, [&](const render::Ray& ray) {
-      const render::CertifiedRay r = method.cast(prepared, ray, tolerance, rule);
+      const render::CertifiedRay r = render::honest(method.cast(prepared, ray, tolerance, rule));
       if (!certified) return uncertified_ray_fields(r.intensity.estimate, r.transparency.estimate);
       // Each method counts its work in one of segments (cp, cylcp) and refinements (aeb,
       // ftb, cylaeb) and leaves the other 0.

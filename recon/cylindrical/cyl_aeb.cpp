@@ -31,7 +31,7 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 // As rect_aeb's adaptive leaves: below this tolerance (relative to the leaf's intensity bound)
 // a leaf asks no more and is closed; a revisited leaf asks at least this much more than last.
-constexpr double kMachineFloor = 0x1p-44;
+constexpr double kMachineFloor = render::kLeafToleranceFloor;
 constexpr double kRevisitFactor = 16;
 
 // One segment [t0, t1] of the ray and the smallest node known to contain it.
@@ -182,15 +182,7 @@ class Surfaces {
   double a_ = 0, t_star_ = 0, rho_star_ = kInf, scale_ = 0, axis_radius_ = 0;
 };
 
-// Intersection of two enclosures of the same value (both certified); the estimate from `best`.
-render::Amended intersect(const render::Amended& best, const render::Amended& other) {
-  render::Amended a = best;
-  a.lower = std::max(a.lower, other.lower);
-  a.upper = std::min(a.upper, other.upper);
-  if (a.lower > a.upper) a = best;  // cannot happen for sound enclosures; keep the leaf's
-  a.estimate = std::clamp(a.estimate, a.lower, a.upper);
-  return a;
-}
+using render::intersect;
 
 }  // namespace
 

@@ -146,6 +146,7 @@ struct CellPiece {
   CylCell cell{};
   double rest_upper = 0;   // heuristic upper bound of the intensity of this and all later pieces
   double rest_length = 0;  // upper bound of the total length of this and all later pieces
+  double own_upper = 0;    // heuristic upper bound of this piece's intensity
 };
 
 // Heuristic upper bounds of a piece's I and T from its cell's corners (σ >= min corner, ε <= max
@@ -188,6 +189,7 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
                         i_up, t_up);
     rest = i_up + t_up * rest;
     it->rest_upper = rest;
+    it->own_upper = i_up;
   }
   const CylRayGeometry geometry(ray);
   const double emission_max = field.emission_max();
@@ -229,10 +231,29 @@ Composite integrate_taylor(const CylField& field, const render::Ray& ray, double
       const double behind = k + 1 < n ? pieces[k + 1].rest_upper : 0.0;
       double piece_tolerance = render::leaf_tolerance(budget, t_front_upper, behind);
       if (!std::isfinite(piece_tolerance)) piece_tolerance = std::numeric_limits<double>::max();
-      const render::SegmentResult r =
+      // A ray tolerance near the bottom of the double range (--tol 1e-300), shared among pieces
+      // and scaled down by the second pass, underflowed to 0, which no piece can be asked for
+      // (and a piece asked for 1e-300 splits to its depth limit and ends loose): ask for machine
+      // precision instead, as cylaeb's leaves do; the ray is then unmet.
+      piece_tolerance =
+          std::max(piece_tolerance, render::kLeafToleranceFloor * std::max(1.0, p.own_upper));
+      render::SegmentResult r =
           integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, piece_tolerance, &piece_scratch);
       ++result.quadratures;
       result.evaluations += r.evaluations;
+      // A piece asked for more than its models can give ends far looser than a coarser request
+      // would (its halves exhaust their builds and fall back to PCB: measured 0.07 wide at 6e-13
+      // where 6e-10 gives 5e-10), so an unmet piece is asked again coarser, a few times, and the
+      // enclosures of its one value intersected.
+      for (double coarser = piece_tolerance * 1024, tries = 0;
+           !r.met && coarser < width(r.intensity) && tries < 4; coarser *= 1024, ++tries) {
+        const render::SegmentResult again =
+            integrate_cyl_piece(field, geometry, p.cell, p.ta, p.tb, coarser, &piece_scratch);
+        result.evaluations += again.evaluations;
+        r.intensity = render::intersect(r.intensity, again.intensity);
+        r.transparency = render::intersect(r.transparency, again.transparency);
+        r.met = width(r.intensity) <= piece_tolerance && width(r.transparency) <= piece_tolerance;
+      }
       render::composite_behind(front, Composite{r.intensity, r.transparency});
     }
     const double w = width(front.intensity);

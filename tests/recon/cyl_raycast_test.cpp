@@ -138,6 +138,37 @@ TEST(CylCp, SparseVolumesAndTightTolerancesContainTheReference) {
   }
 }
 
+// Issue 18: --tol 1e-300 passed the command line, then the pieces' shares (scaled down again
+// by the second pass) underflowed to 0 and a check failed (exit 1, the whole batch lost). Now
+// the ray is answered, unmet, with bounds that hold.
+TEST(CylCp, ToleranceNearTheBottomOfTheDoubleRangeIsAnsweredUnmet) {
+  const grid::CylindricalVolume v = random_volume(kSeed, 1.0, 1.0);
+  const CylField field(v);
+  const render::Ray ray = towards({-10, 0.5, -7}, {3, -1, 2});
+  const RefResult coarse = reference_integral(v, ray, 4), fine = reference_integral(v, ray, 8);
+  const Real ref_error = std::fabs(fine.intensity - coarse.intensity) + 1e-15L;
+  for (double tolerance : {1e-300, 4.9e-324}) {
+    render::CertifiedRay r;
+    ASSERT_NO_THROW(r = cast_cylcp(field, ray, CylCpOptions{tolerance})) << tolerance;
+    EXPECT_FALSE(r.met);
+    EXPECT_LE(r.intensity.lower, fine.intensity + ref_error);
+    EXPECT_GE(r.intensity.upper, fine.intensity - ref_error);
+  }
+  // A tight tolerance never ends looser than a loose one: pieces asked for less than their
+  // models can give were left 0.07 wide by the halves and the PCB fallback (the ray 0.31 wide at
+  // 1e-10 against 1.8e-7 at 1e-6); each piece now keeps its own model's enclosure too.
+  const double loose = [&] {
+    const render::CertifiedRay r = cast_cylcp(field, ray, CylCpOptions{1e-6});
+    return r.intensity.upper - r.intensity.lower;
+  }();
+  for (double tolerance : {1e-10, 1e-12, 1e-300}) {
+    const render::CertifiedRay r = cast_cylcp(field, ray, CylCpOptions{tolerance});
+    EXPECT_LE(r.intensity.upper - r.intensity.lower, loose) << tolerance;
+    EXPECT_LE(r.intensity.lower, fine.intensity + ref_error) << tolerance;
+    EXPECT_GE(r.intensity.upper, fine.intensity - ref_error) << tolerance;
+  }
+}
+
 TEST(CylCp, ZeroAndDenseAbsorption) {
   const grid::CylindricalVolume clear = random_volume(kSeed + 2, 0.0, 1.0);
   const CylField clear_field(clear);
