@@ -52,6 +52,10 @@ Camera Camera::look(const Eigen::Vector3d& eye, const Eigen::Vector3d& at,
                     const Eigen::Vector3d& up) {
   if (!finite(eye) || !finite(at) || !finite(up))
     throw InputError("camera eye, at and up must be finite");
+  if (eye.cwiseAbs().maxCoeff() > kMaxCameraCoordinate ||
+      at.cwiseAbs().maxCoeff() > kMaxCameraCoordinate)
+    throw InputError("camera eye and at must lie within 1e6 of the origin on every axis (got eye=" +
+                     vec3_text(eye) + ", at=" + vec3_text(at) + ")");
   const Eigen::Vector3d view = at - eye;
   if (!(view.norm() > 0)) throw InputError("camera eye and at must differ");
   Camera c;
@@ -81,8 +85,8 @@ Camera Camera::perspective(const Eigen::Vector3d& eye, const Eigen::Vector3d& at
 
 Camera Camera::orthographic(const Eigen::Vector3d& eye, const Eigen::Vector3d& at,
                             const Eigen::Vector3d& up, double height) {
-  if (!std::isfinite(height) || !(height > 0))
-    throw InputError("camera ortho height must be finite and > 0");
+  if (!std::isfinite(height) || !(height > 0) || height > 2 * kMaxCameraCoordinate)
+    throw InputError("camera ortho height must be > 0 and at most 2e6");
   Camera c = look(eye, at, up);
   c.projection_ = Projection::orthographic;
   c.ortho_height_ = height;

@@ -16,6 +16,12 @@ struct Ray {
   Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
 };
 
+// Every coordinate of a camera's eye and target, and an orthographic height, lie within
+// ±kMaxCameraCoordinate: the grids' own limit (recon/grid/limits.h asserts they are equal; render/
+// sits below recon/ and cannot include it). Beyond it a ray's origin, which every pixel's ray
+// starts from, would be refused by the casters or lose the volume in rounding.
+inline constexpr double kMaxCameraCoordinate = 1e6;
+
 class Camera {
  public:
   enum class Projection { perspective, orthographic };

@@ -6,6 +6,8 @@
 #include <cstddef>
 #include <string>
 
+#include "render/camera.h"
+
 namespace echo4d::grid {
 
 // Every coordinate a grid reaches (its extent, its origin) lies within ±kMaxCoordinate, and
@@ -13,6 +15,8 @@ namespace echo4d::grid {
 // 1 nm: far beyond any ultrasound volume, and far inside the range where squares of
 // coordinates (r², |x|²) and products of a ray parameter and a spacing stay finite and normal.
 inline constexpr double kMaxCoordinate = 1e6;
+static_assert(kMaxCoordinate == render::kMaxCameraCoordinate,
+              "cameras and grids share one coordinate range (render/camera.h)");
 inline constexpr double kMinSpacing = 1e-6;
 inline constexpr const char* kMaxCoordinateText = "1e6";  // as messages print them
 inline constexpr const char* kMinSpacingText = "1e-6";

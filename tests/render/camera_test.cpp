@@ -99,5 +99,24 @@ TEST(Camera, RejectsBadStrings) {
   }
 }
 
+// Beyond ±1e6 a pixel ray's origin is outside what the casters accept: refused with the reason,
+// not with "up vector must not be parallel" (which an eye at 1e155 used to report).
+TEST(Camera, EyesAndTargetsBeyondTheCoordinateRangeAreRefused) {
+  const Eigen::AlignedBox3d box(Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1));
+  for (const char* far :
+       {"eye=0,0,1e155", "eye=0,0,1000001", "eye=0,0,5;at=0,-2e6,0", "eye=0,0,5;ortho=3e6"}) {
+    try {
+      Camera::parse(far, box, 1);
+      ADD_FAILURE() << far << " accepted";
+    } catch (const InputError& e) {
+      const std::string what = e.what();
+      EXPECT_TRUE(what.find("within 1e6") != std::string::npos ||
+                  what.find("at most 2e6") != std::string::npos)
+          << far << ": " << what;
+    }
+  }
+  EXPECT_NO_THROW(Camera::parse("eye=0,0,999999", box, 1));
+}
+
 }  // namespace
 }  // namespace echo4d::render

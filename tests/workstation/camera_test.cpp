@@ -79,6 +79,22 @@ class CameraTest : public QObject {
     QVERIFY(distance(c.target(), start.target()) < 1e-9);
   }
 
+  // render::Camera refuses eyes beyond ±1e6 (render/camera.h): zooming and panning out stop at
+  // that edge and the camera stays valid, however far the user scrolls.
+  void zoomAndPanStopAtTheCameraRange() {
+    for (bool ortho : {false, true}) {
+      OrbitCamera c = OrbitCamera::standard(OrbitCamera::StandardView::side, kBox, 1);
+      c.set_orthographic(ortho);
+      for (int i = 0; i < 200; ++i) c.zoom(1.5);
+      for (int i = 0; i < 200; ++i) c.pan(0.5, 0.5);
+      const echo4d::render::Camera camera = c.camera();  // throws if out of range
+      QVERIFY(camera.eye().cwiseAbs().maxCoeff() <= echo4d::render::kMaxCameraCoordinate);
+      QVERIFY(camera.at().cwiseAbs().maxCoeff() <= echo4d::render::kMaxCameraCoordinate);
+      c.set_orthographic(!ortho);  // switching keeps it in range too
+      QVERIFY(c.camera().eye().cwiseAbs().maxCoeff() <= echo4d::render::kMaxCameraCoordinate);
+    }
+  }
+
   void orthographicKeepsTheVisibleHeightAndSwitchesBack() {
     OrbitCamera c = OrbitCamera::standard(OrbitCamera::StandardView::side, kBox, 1);
     const OrbitCamera start = c;

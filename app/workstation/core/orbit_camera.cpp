@@ -78,12 +78,23 @@ void OrbitCamera::orbit(double yaw_degrees, double pitch_degrees) {
   up_ = (up_ - up_.dot(f) * f).normalized();
 }
 
+namespace {
+
+// render::Camera refuses eyes and targets beyond its coordinate range (render/camera.h): a zoom
+// or pan that would leave it is not taken, so the view stops at the edge instead of failing.
+bool within_camera_range(const Eigen::Vector3d& p) {
+  return p.cwiseAbs().maxCoeff() <= render::kMaxCameraCoordinate;
+}
+
+}  // namespace
+
 void OrbitCamera::zoom(double factor) {
   ECHO4D_CHECK(factor > 0 && std::isfinite(factor));
   if (orthographic_) {
-    ortho_height_ *= factor;
+    if (ortho_height_ * factor <= 2 * render::kMaxCameraCoordinate) ortho_height_ *= factor;
   } else {
-    eye_ = target_ + factor * (eye_ - target_);
+    const Eigen::Vector3d eye = target_ + factor * (eye_ - target_);
+    if (within_camera_range(eye) && (eye - target_).norm() > 0) eye_ = eye;
   }
 }
 
@@ -92,6 +103,7 @@ void OrbitCamera::pan(double right_fraction, double up_fraction) {
   const Eigen::Vector3d forward = (target_ - eye_).normalized();
   const Eigen::Vector3d right = forward.cross(up_).normalized();
   const Eigen::Vector3d shift = height * (right_fraction * right + up_fraction * up_);
+  if (!within_camera_range(eye_ + shift) || !within_camera_range(target_ + shift)) return;
   eye_ += shift;
   target_ += shift;
 }
@@ -102,8 +114,13 @@ void OrbitCamera::set_orthographic(bool orthographic) {
     ortho_height_ = view_height_at_target();
   } else {
     // The distance that shows the same height at the target with the field of view kept.
-    const double distance = 0.5 * ortho_height_ / std::tan(radians(0.5 * fov_degrees_));
-    eye_ = target_ - distance * (target_ - eye_).normalized();
+    double distance = 0.5 * ortho_height_ / std::tan(radians(0.5 * fov_degrees_));
+    const Eigen::Vector3d back = (eye_ - target_).normalized();
+    // Closer where the distance would leave the camera's coordinate range.
+    for (int halvings = 0; halvings < 64 && !within_camera_range(target_ + distance * back);
+         ++halvings)
+      distance *= 0.5;
+    eye_ = target_ + distance * back;
   }
   orthographic_ = orthographic;
 }
