@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <optional>
 #include <string>
 
@@ -196,6 +197,11 @@ int run_render(const QStringList& args) {
       // A certified lower bound of the brightest pixel first, so the absolute tolerance is
       // never looser than the relative one asked for (see --help).
       tolerance = method.anchor_tolerance(*prepared, request, relative);
+      // A product --rel-tol × brightest below the double range is 0 though the view is bright:
+      // the smallest positive double is then the tolerance, never looser than asked (as compare
+      // does, docs/formats.md §6).
+      if (!(tolerance > 0) && method.anchor_tolerance(*prepared, request, 1.0) > 0)
+        tolerance = std::numeric_limits<double>::denorm_min();
       if (!(tolerance > 0))
         throw InputError(
             "--rel-tol: no pixel is certifiably brighter than 0 (an empty view?); "

@@ -273,6 +273,28 @@ TEST(RenderCli, WritesExrLayersAndPngCertifiedToTheTolerance) {
   EXPECT_FALSE(fs::exists(dir / "b.png"));
 }
 
+// --rel-tol times a dim view's brightest pixel can underflow the double range: the render then
+// asks for the smallest positive double (never looser than asked), as compare does, instead of
+// calling a bright view empty. A view that is truly empty is still refused.
+TEST(RenderCli, ARelativeToleranceThatUnderflowsRendersAtTheSmallestDouble) {
+  ScratchDir dir{"ray"};
+  const fs::path dim = dir / "dim.vti", dark = dir / "dark.vti";
+  echo4d::grid::write_vti(dim, echo4d::recon::constant_volume({6, 6, 6}, Eigen::Vector3d::Zero(),
+                                                              Eigen::Vector3d::Ones(), 0.5, 1e-3));
+  echo4d::grid::write_vti(dark, echo4d::recon::constant_volume({6, 6, 6}, Eigen::Vector3d::Zero(),
+                                                               Eigen::Vector3d::Ones(), 0.5, 0.0));
+  const std::string options = " --size 8x8 --method cp --rel-tol 5e-324 --out ";
+  CliRun r =
+      run_echo4d("render --volume " + quoted(dim) + options + quoted(dir / "dim.exr"), dir.path());
+  EXPECT_EQ(r.status, 0) << r.err;
+  EXPECT_NE(r.err.find("absolute tolerance 4.94066e-324"), std::string::npos) << r.err;
+  r = run_echo4d("render --volume " + quoted(dark) + options + quoted(dir / "dark.exr"),
+                 dir.path());
+  EXPECT_EQ(r.status, 2);
+  EXPECT_NE(r.err.find("no pixel is certifiably brighter than 0"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir / "dark.exr"));
+}
+
 // `render --method aeb|ftb` through the binary: every pixel's certified interval is at most the
 // tolerance wide and intersects the interval of a cp render certified 100× tighter (both contain
 // the exact value, so they must meet), read back from the EXR files the commands wrote.
