@@ -22,7 +22,7 @@ declare -A allowed=(
   [acquisition]="acquisition recon/grid render/util"
   [app/pipeline]="app/pipeline acquisition recon/methods recon/cylindrical recon/resample recon/mapping recon/grid render render/util"
   [app/workstation/core]="app/workstation/core app/pipeline app/cli acquisition recon/methods recon/cylindrical recon/mapping recon/grid render render/util"
-  [app/workstation/ui]="app/workstation/ui app/workstation/core app/pipeline recon/mapping render render/util"
+  [app/workstation/ui]="app/workstation/ui app/workstation/core app/pipeline recon/measure recon/mapping recon/grid render render/util"
 )
 
 status=0

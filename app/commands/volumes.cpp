@@ -15,7 +15,6 @@
 #include "app/cli/command_line.h"
 #include "app/cli/commands.h"
 #include "app/commands/json_lines.h"
-#include "recon/mapping/echo_mapping.h"
 #include "recon/measure/cavity.h"
 #include "render/util/atomic_file.h"
 #include "render/util/error.h"
@@ -72,17 +71,20 @@ int run_volumes(const QStringList& args) {
                  "the cavity volume (mL) of every phase of a study, EDV, ESV and the ejection "
                  "fraction");
   cl.option("study", "the study folder written by 'echo4d sort'", "STUDY_DIR");
+  char default_level[32];
+  std::snprintf(default_level, sizeof default_level, "%g", measure::kDefaultCavityLevel);
   cl.option("level",
             "echo level on the study's 0..1 intensity scale: the cavity is the connected region "
-            "below it (default: the classification's level, as --mapping level=)",
-            "L");
+            "below it; the default lies between blood and the tissue around the ventricle (the "
+            "classification's 0.35 would take that tissue in too)",
+            "L", default_level);
   cl.option("seed",
             "a point inside the cavity, in mm in the study's frame (x = r cos phi, y = depth, "
             "z = r sin phi); default on the probe axis at mid-depth",
             "x,y,z");
   cl.option("out", "the table to write: .csv or .json (by the name's extension)", "FILE");
   if (!cl.parse(args)) return 0;
-  const double level = cl.has("level") ? cl.number("level") : 0.08;
+  const double level = cl.number("level");
   if (!(level > 0 && level <= 1)) throw UsageError("--level must be in (0, 1]");
   const std::filesystem::path out = cl.required_text("out");
   const std::string extension = out.extension().string();

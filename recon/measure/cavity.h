@@ -18,6 +18,11 @@ namespace echo4d::measure {
 // so each copy gets its wedge of the disc r < Δr/2; the cells tile the grid's cylinder exactly.
 double cell_volume_mm3(const grid::CylindricalGrid& g, int i, int j);
 
+// The default echo level of the cavity: between blood and the tissue around the ventricle (0.05
+// and 0.18 in the phantom), not the classification's 0.35, which the surrounding tissue is also
+// below (docs/formats.md, "Cavity volumes").
+inline constexpr double kDefaultCavityLevel = 0.08;
+
 // The default seed: on the probe axis at mid-depth of the grid (the cavity of a ventricle imaged
 // along its long axis), in the study's Cartesian frame (x = r cos φ, y = depth, z = r sin φ).
 Eigen::Vector3d default_seed_mm(const grid::CylindricalGrid& g);

@@ -5,6 +5,7 @@
 #include <QApplication>
 #include <QClipboard>
 #include <QCloseEvent>
+#include <QDockWidget>
 #include <QDragEnterEvent>
 #include <QDropEvent>
 #include <QFileDialog>
@@ -74,6 +75,12 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   setCentralWidget(central);
   mapping_dock_ = new MappingDock(this);
   addDockWidget(Qt::RightDockWidgetArea, mapping_dock_);
+  volume_dock_ = new QDockWidget("Cavity volume", this);
+  volume_dock_->setObjectName("volumeDock");
+  volume_plot_ = new VolumePlot(volume_dock_);
+  volume_dock_->setWidget(volume_plot_);
+  addDockWidget(Qt::RightDockWidgetArea, volume_dock_);
+  volume_dock_->hide();  // until the user measures
 
   for (int i = 0; i < kMaxPanels; ++i) {
     auto* p = new ViewPanel(i, central);
@@ -253,6 +260,9 @@ void MainWindow::buildMenus() {
   play->addAction("Previous phase\tLeft", this, [this] { timeline_.step(-1); });
   play->addAction("Next phase\tRight", this, [this] { timeline_.step(1); });
 
+  QMenu* measure = menuBar()->addMenu("&Measure");
+  measure->addAction("&Cavity volumes and EF", this, [this] { measureVolumes(); });
+
   QMenu* help = menuBar()->addMenu("&Help");
   help->addAction("&Keys\tF1", this, [this] {
     help_ = !help_;
@@ -331,6 +341,8 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
     initial_phase_.reset();
   }
   timeline_bar_->setPhaseTimes([source](int k) { return source->phase_time_s(k); });
+  ++measuring_;  // a measurement of the previous study is not this one's
+  volume_plot_->setMessage("Measure ▸ Cavity volumes and EF");
   applyMode();
   updateTitle();
   updateStatus();
@@ -367,6 +379,46 @@ void MainWindow::openPath(const QString& path) {
           }
           self->setSource(source);
           self->addRecent(path);
+        },
+        Qt::QueuedConnection);
+  });
+}
+
+void MainWindow::measureVolumes() {
+  const std::shared_ptr<const StudySource> source = service_.source();
+  volume_dock_->show();
+  if (!source) return volume_plot_->setMessage("Open a study first");
+  if (source->grid_kind() != methods::GridKind::cylindrical)
+    return volume_plot_->setMessage("Cavity volumes need a cylindrical study (a .vti has none)");
+  volume_plot_->setMessage("measuring " + QString::number(source->phase_count()) + " phases ...");
+  const std::uint64_t request = ++measuring_;
+  QPointer<MainWindow> self(this);
+  // The volumes are independent of the view: one background task, never the GUI thread.
+  QThreadPool::globalInstance()->start([self, source, request] {
+    std::vector<double> volumes;
+    std::optional<measure::EjectionFraction> ef;
+    QString problem;
+    try {
+      for (int k = 0; k < source->phase_count(); ++k) {
+        const grid::CylindricalVolume& v = source->echo(k);
+        volumes.push_back(measure::measure_cavity(v, 0, measure::kDefaultCavityLevel,
+                                                  measure::default_seed_mm(v.grid()))
+                              .volume_ml);
+      }
+      ef = measure::ejection_fraction(volumes);
+    } catch (const std::exception& e) {
+      problem = QString::fromStdString(e.what());
+    }
+    QMetaObject::invokeMethod(
+        qApp,
+        [self, volumes, ef, problem, request] {
+          if (!self || request != self->measuring_) return;  // closed, or a newer request
+          if (ef)
+            self->volume_plot_->setVolumes(volumes, *ef);
+          else
+            self->volume_plot_->setMessage("No cavity volume: " + problem);
+          self->volume_plot_->setCurrentPhase(self->timeline_.phase());
+          emit self->volumesMeasured();
         },
         Qt::QueuedConnection);
   });
@@ -528,6 +580,7 @@ bool MainWindow::allFinal() const {
 }
 
 void MainWindow::onPhaseChanged(int) {
+  volume_plot_->setCurrentPhase(timeline_.phase());
   if (timeline_.playing() && timeline_.mode() == Timeline::Mode::real_time) {
     // Real time: show what the cache has and keep the last image otherwise (a visible render
     // would be cancelled by the next tick before it finished; the prefetch fills the cache).

@@ -20,6 +20,7 @@
 #include "app/workstation/core/timeline.h"
 #include "app/workstation/ui/controls.h"
 #include "app/workstation/ui/view_panel.h"
+#include "app/workstation/ui/volume_plot.h"
 
 class QGridLayout;
 class QMenu;
@@ -73,11 +74,17 @@ class MainWindow : public QMainWindow {
   QLabel* hoverLabel() const { return hover_; }
   // Orbits, zooms or pans panel i's camera (and the others when linked), as the mouse does.
   void orbitCamera(int i, double dx_pixels, double dy_pixels);
+  // Measure ▸ Cavity volumes: every phase's cavity volume on a worker thread (the same
+  // measurement as `echo4d volumes` with its defaults), shown in the volume dock;
+  // volumesMeasured() follows.
+  void measureVolumes();
+  VolumePlot* volumePlot() const { return volume_plot_; }
 
  signals:
   void allPanelsFinal();
   void sourceChanged();
   void openFailed(QString message);
+  void volumesMeasured();
 
  protected:
   void closeEvent(QCloseEvent* event) override;
@@ -118,6 +125,9 @@ class MainWindow : public QMainWindow {
   QGridLayout* grid_ = nullptr;
   TimelineBar* timeline_bar_ = nullptr;
   MappingDock* mapping_dock_ = nullptr;
+  QDockWidget* volume_dock_ = nullptr;
+  VolumePlot* volume_plot_ = nullptr;
+  std::uint64_t measuring_ = 0;  // the latest measureVolumes request
   QLabel* status_ = nullptr;
   QLabel* hover_ = nullptr;
   QLabel* playback_ = nullptr;
