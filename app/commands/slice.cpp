@@ -4,6 +4,7 @@
 //
 //   echo4d slice --study S --phase K --plane axial|sagittal|coronal|a,b,c,d [--centre x,y,z]
 //                --size WxH --out F.png|F.exr
+//   echo4d slice --study S --phase K --plane acquired --angle DEG ...   (the sorted slice)
 #include "recon/slice/slice.h"
 
 #include <QStringList>
@@ -67,8 +68,11 @@ int run_slice(const QStringList& args) {
   cl.option("phase", "the phase index", "K", "0");
   cl.option("plane",
             "axial (across the probe axis, y = centre's depth), sagittal (z = centre's z), "
-            "coronal (x = centre's x), or a plane a*x + b*y + c*z = d in mm",
-            "axial|sagittal|coronal|a,b,c,d");
+            "coronal (x = centre's x), a plane a*x + b*y + c*z = d in mm, or acquired (the "
+            "sorted slice nearest to --angle: the scan plane through the probe axis, both halves)",
+            "axial|sagittal|coronal|acquired|a,b,c,d");
+  cl.option("angle", "with --plane acquired: the rotation angle in degrees (snapped to the grid)",
+            "DEG");
   cl.option("centre", "where the named planes cross (mm; default on the probe axis at mid-depth)",
             "x,y,z");
   cl.option("size", "the image size in pixels (square pixels; the grid is framed in it)", "WxH",
@@ -85,8 +89,11 @@ int run_slice(const QStringList& args) {
   const std::array<int, 2> size = cl.size2("size");
   const std::string plane_text = cl.required_text("plane");
   const bool general = plane_text.find(',') != std::string::npos;
-  if (general && cl.has("centre"))
-    throw UsageError("--centre applies to the named planes; a,b,c,d places the plane itself");
+  const bool acquired = plane_text == "acquired";
+  if ((general || acquired) && cl.has("centre"))
+    throw UsageError("--centre applies to axial, sagittal and coronal planes");
+  if (acquired != cl.has("angle"))
+    throw UsageError("--angle goes with --plane acquired, and --plane acquired needs it");
   const std::filesystem::path study_dir = cl.required_text("study");
   check_output_apart(out, std::vector<std::filesystem::path>{study_dir});
   const acquisition::Study study = acquisition::read_study(study_dir);
@@ -96,7 +103,11 @@ int run_slice(const QStringList& args) {
                      std::to_string(study.record.phases.size() - 1));
   const grid::CylindricalGrid& g = study.record.grid;
   slice::SlicePlane plane;
-  if (general) {
+  double snapped_deg = 0;
+  if (acquired) {
+    plane = slice::frame_acquired(g, cl.number("angle"), size[0], size[1], &snapped_deg);
+    std::printf("echo4d slice: the acquired slice at %.4g degrees\n", snapped_deg);
+  } else if (general) {
     const std::vector<double> abcd = cl.numbers("plane");
     if (abcd.size() != 4) throw UsageError("--plane a,b,c,d needs four numbers");
     plane = slice::frame_general(g, Eigen::Vector4d(abcd[0], abcd[1], abcd[2], abcd[3]), size[0],

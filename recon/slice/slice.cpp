@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include "render/util/error.h"
 
@@ -27,11 +28,27 @@ void check_size(int width, int height) {
                      " must be between 1x1 and 16384x16384");
 }
 
+// Fits the rectangle [umin, umax] x [vmin, vmax] of the plane through `origin` spanned by u, v
+// into W x H square pixels, centred.
+SlicePlane fit(const Eigen::Vector3d& origin, const Eigen::Vector3d& u, const Eigen::Vector3d& v,
+               double umin, double umax, double vmin, double vmax, int width, int height,
+               double fallback_pixel_mm) {
+  check_size(width, height);
+  SlicePlane s;
+  s.u = u;
+  s.v = v;
+  // Square pixels: the rectangle's longer side (relative to the image) fills the image.
+  s.pixel_mm = std::max((umax - umin) / width, (vmax - vmin) / height);
+  if (!(s.pixel_mm > 0)) s.pixel_mm = fallback_pixel_mm;
+  const double cu = 0.5 * (umin + umax), cv = 0.5 * (vmin + vmax);
+  s.corner = origin + (cu - 0.5 * width * s.pixel_mm) * u + (cv - 0.5 * height * s.pixel_mm) * v;
+  return s;
+}
+
 // Frames the grid's bounding box [−R, R] x [y0, y1] x [−R, R] on the plane through `origin`
-// spanned by u, v: its corners' projection, fitted into W x H square pixels, centred.
+// spanned by u, v: its corners' projection.
 SlicePlane frame(const grid::CylindricalGrid& g, const Eigen::Vector3d& origin,
                  const Eigen::Vector3d& u, const Eigen::Vector3d& v, int width, int height) {
-  check_size(width, height);
   const double R = g.r(g.nr - 1), y0 = g.y0, y1 = g.y(g.ny - 1);
   double umin = std::numeric_limits<double>::infinity(), umax = -umin, vmin = umin, vmax = -umin;
   for (int c = 0; c < 8; ++c) {
@@ -40,15 +57,7 @@ SlicePlane frame(const grid::CylindricalGrid& g, const Eigen::Vector3d& origin,
     umin = std::min(umin, pu), umax = std::max(umax, pu);
     vmin = std::min(vmin, pv), vmax = std::max(vmax, pv);
   }
-  SlicePlane s;
-  s.u = u;
-  s.v = v;
-  // Square pixels: the box's longer side (relative to the image) fills the image.
-  s.pixel_mm = std::max((umax - umin) / width, (vmax - vmin) / height);
-  if (!(s.pixel_mm > 0)) s.pixel_mm = std::max(g.dr, g.dy);
-  const double cu = 0.5 * (umin + umax), cv = 0.5 * (vmin + vmax);
-  s.corner = origin + (cu - 0.5 * width * s.pixel_mm) * u + (cv - 0.5 * height * s.pixel_mm) * v;
-  return s;
+  return fit(origin, u, v, umin, umax, vmin, vmax, width, height, std::max(g.dr, g.dy));
 }
 
 }  // namespace
@@ -85,6 +94,26 @@ SlicePlane frame_general(const grid::CylindricalGrid& g, const Eigen::Vector4d& 
   v.normalize();
   const Eigen::Vector3d u = v.cross(n).normalized();
   return frame(g, origin, u, v, width, height);
+}
+
+SlicePlane frame_acquired(const grid::CylindricalGrid& g, double angle_deg, int width, int height,
+                          double* snapped_deg) {
+  if (!std::isfinite(angle_deg)) throw InputError("the acquired slice's angle must be finite");
+  // The sample k nearest to the angle, in φ modulo 180° (k or k + nphi/2 show the same plane).
+  const double angle = angle_deg * std::numbers::pi / 180.0;
+  int best = 0;
+  double best_distance = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < g.nphi; ++k) {
+    const double d = std::remainder(g.phi(k) - angle, std::numbers::pi);
+    if (std::fabs(d) < best_distance) best_distance = std::fabs(d), best = k;
+  }
+  const double phi = g.phi(best);
+  if (snapped_deg) *snapped_deg = phi * 180.0 / std::numbers::pi;
+  const Eigen::Vector3d u(std::cos(phi), 0.0, std::sin(phi));
+  // The scan plane's own extent: s in [−R, R] across the axis, the grid's depth range.
+  const double R = g.r(g.nr - 1);
+  return fit(Eigen::Vector3d(0.0, g.y0, 0.0), u, Eigen::Vector3d::UnitY(), -R, R, 0.0,
+             g.y(g.ny - 1) - g.y0, width, height, std::max(g.dr, g.dy));
 }
 
 long SliceImage::no_data_pixels() const {

@@ -42,6 +42,15 @@ SlicePlane frame_named(const grid::CylindricalGrid& g, NamedPlane plane,
 SlicePlane frame_general(const grid::CylindricalGrid& g, const Eigen::Vector4d& abcd, int width,
                          int height);
 
+// The acquired slice nearest to rotation angle `angle_deg`: the plane through the probe axis at
+// the grid's φ sample nearest to it (modulo 180°, since one scan plane covers φ and φ + 180°).
+// Columns run along (cos φ_k, 0, sin φ_k), so the right half of the image is the samples at φ_k
+// and the left half those at φ_k + 180°, rows along depth; on those samples the volume's model
+// has no φ interpolation, so the image shows the sorted samples themselves (bilinear in r, y).
+// `snapped_deg` receives φ_k in degrees.
+SlicePlane frame_acquired(const grid::CylindricalGrid& g, double angle_deg, int width, int height,
+                          double* snapped_deg = nullptr);
+
 struct SliceImage {
   int width = 0, height = 0;
   std::vector<float> value;        // row-major; 0 where there is no data

@@ -60,6 +60,23 @@ TEST(SliceCli, PngAndExrShowTheSameSamplesWithNoDataMarked) {
   EXPECT_GT(tissue, 5000);
 }
 
+// The acquired slice is the scan plane through the axis at the grid angle nearest the one asked
+// for, with the fan's data on both halves.
+TEST(SliceCli, TheAcquiredSliceIsTheScanPlaneThroughTheAxis) {
+  ScratchDir dir("slice");
+  const fs::path study = sorted_sample(dir);
+  const CliRun r = run_echo4d("slice --study " + quoted(study) + " --plane acquired --angle 31 " +
+                                  "--size 96x96 --out " + quoted(dir / "a.exr"),
+                              dir.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  // The sample study has 24 angles 7.5 degrees apart: 31 snaps to 30.
+  EXPECT_NE(r.out.find("the acquired slice at 30 degrees"), std::string::npos) << r.out;
+  const render::Image a = render::read_exr(dir / "a.exr");
+  long data = 0;
+  for (float d : a.layer("data")) data += d > 0;
+  EXPECT_GT(data, 96 * 96 / 4);  // the fan, both halves
+}
+
 TEST(SliceCli, BadPlanesPhasesAndOutputsExitTwoAndWriteNothing) {
   ScratchDir dir("slice");
   const fs::path study = sorted_sample(dir);

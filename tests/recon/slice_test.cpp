@@ -107,5 +107,44 @@ TEST(Slice, ANoDataSectorShowsAsNoData) {
   EXPECT_GT(checked_data, 3000);
 }
 
+// The acquired slice nearest to an angle is the plane through the axis at that grid φ, both
+// halves: with a field that is the sample's k, its right half shows k and its left k + nphi/2,
+// exactly (no φ interpolation on a sample's own plane), and the angle snaps modulo 180°.
+TEST(Slice, TheAcquiredSliceShowsTheSamplesOfItsAngle) {
+  grid::CylindricalGrid g;
+  g.nr = 11, g.ny = 9, g.nphi = 24, g.dr = 2.0, g.y0 = 5.0, g.dy = 3.0, g.phi0 = 0.1;
+  grid::CylindricalVolume v(g, {"intensity"});
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        v.at(0, i, j, k) = static_cast<float>(i == 0 ? 100 : k);  // the axis: one value
+        v.coverage()[g.index(i, j, k)] = grid::kMeasured;
+      }
+  const double dphi_deg = 15.0, phi0_deg = 0.1 * 180 / std::numbers::pi;
+  for (const double asked : {phi0_deg + 3 * dphi_deg + 4.0, phi0_deg + 15 * dphi_deg - 2.0,
+                             phi0_deg + 3 * dphi_deg + 184.0}) {
+    double snapped = 0;
+    const int w = 44, h = 24;
+    const SlicePlane plane = frame_acquired(g, asked, w, h, &snapped);
+    const int k = static_cast<int>(std::lround((snapped - phi0_deg) / dphi_deg));
+    EXPECT_LE(std::fabs(std::remainder(snapped - asked, 180.0)), 7.5 + 1e-9) << asked;
+    const SliceImage s = sample_slice(v, 0, plane, w, h);
+    long right = 0, left = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const Eigen::Vector3d p = pixel_centre(plane, x, y);
+        const double r = std::hypot(p.x(), p.z());
+        const std::size_t at = static_cast<std::size_t>(y * w + x);
+        if (r < g.dr || !s.data[at]) continue;  // the axis cells mix in the axis value
+        const bool on_right = (p - Eigen::Vector3d(0, p.y(), 0)).dot(plane.u) > 0;
+        EXPECT_EQ(s.value[at], static_cast<float>(on_right ? k : (k + g.nphi / 2) % g.nphi))
+            << asked << " " << x << "," << y;
+        ++(on_right ? right : left);
+      }
+    EXPECT_GT(right, 200);
+    EXPECT_GT(left, 200);
+  }
+}
+
 }  // namespace
 }  // namespace echo4d::slice
