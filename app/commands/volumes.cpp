@@ -93,9 +93,11 @@ int run_volumes(const QStringList& args) {
   const std::filesystem::path study_dir = cl.required_text("study");
   check_output_apart(out, std::vector<std::filesystem::path>{study_dir});
   const acquisition::Study study = acquisition::read_study(study_dir);
-  const Eigen::Vector3d seed =
-      cl.has("seed") ? Eigen::Vector3d(cl.vec3("seed")[0], cl.vec3("seed")[1], cl.vec3("seed")[2])
-                     : measure::default_seed_mm(study.record.grid);
+  Eigen::Vector3d seed = measure::default_seed_mm(study.record.grid);
+  if (cl.has("seed")) {
+    const std::array<double, 3> s = cl.vec3("seed");
+    seed = Eigen::Vector3d(s[0], s[1], s[2]);
+  }
 
   std::vector<PhaseVolume> phases;
   std::vector<double> volumes;

@@ -387,9 +387,14 @@ void MainWindow::openPath(const QString& path) {
 void MainWindow::measureVolumes() {
   const std::shared_ptr<const StudySource> source = service_.source();
   volume_dock_->show();
-  if (!source) return volume_plot_->setMessage("Open a study first");
-  if (source->grid_kind() != methods::GridKind::cylindrical)
-    return volume_plot_->setMessage("Cavity volumes need a cylindrical study (a .vti has none)");
+  if (!source) {
+    volume_plot_->setMessage("Open a study first");
+    return;
+  }
+  if (source->grid_kind() != methods::GridKind::cylindrical) {
+    volume_plot_->setMessage("Cavity volumes need a cylindrical study (a .vti has none)");
+    return;
+  }
   volume_plot_->setMessage("measuring " + QString::number(source->phase_count()) + " phases ...");
   const std::uint64_t request = ++measuring_;
   QPointer<MainWindow> self(this);
