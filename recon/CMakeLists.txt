@@ -9,7 +9,7 @@ find_package(ZLIB REQUIRED)
 file(GLOB ECHO4D_GRID_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/grid/*.cpp)
 add_library(echo4d_grid STATIC ${ECHO4D_GRID_SOURCES})
 target_link_libraries(echo4d_grid PUBLIC echo4d_render Eigen3::Eigen PRIVATE ZLIB::ZLIB
-  VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML VTK::IOImage)
+  VTK::CommonCore VTK::CommonDataModel VTK::IOCore VTK::IOXML VTK::IOXMLParser VTK::IOImage)
 
 # The renderers, one sub-folder per concern (docs/architecture.md gives the include order the
 # test `module_order` enforces): mapping (echo -> σ, ε), hierarchy (k-d layouts), rectilinear

@@ -4,8 +4,8 @@
 # then, on an ASan+UBSan build, every test but those labelled `slow` (tests/CMakeLists.txt names
 # them; CI runs them in the Release pass).
 #   scripts/test.sh                      both builds
-# Then a short fuzzing run of every fuzz target (scripts/fuzz.sh, docs/fuzzing.md):
-# ECHO4D_FUZZ_SECONDS per target, default 30.
+# Then the reproducible fuzzing run of every fuzz target (`scripts/fuzz.sh --ci`,
+# docs/fuzzing.md): a fixed number of inputs from a fixed seed, the same on every machine.
 #   ECHO4D_SKIP_ASAN=1 scripts/test.sh   release only (quick local loop)
 #   ECHO4D_SKIP_FUZZ=1 scripts/test.sh   without the fuzzing run
 set -euo pipefail
@@ -24,6 +24,6 @@ if [ "${ECHO4D_SKIP_ASAN:-0}" != "1" ]; then
 fi
 
 if [ "${ECHO4D_SKIP_FUZZ:-0}" != "1" ]; then
-  echo "== fuzz (libFuzzer, ${ECHO4D_FUZZ_SECONDS:-30} s per target)"
-  scripts/fuzz.sh "${ECHO4D_FUZZ_SECONDS:-30}"
+  echo "== fuzz (libFuzzer, fixed inputs per target)"
+  scripts/fuzz.sh --ci
 fi

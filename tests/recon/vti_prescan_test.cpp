@@ -1,8 +1,8 @@
 // The .vti binary headers and array attributes are checked before VTK's reader allocates for
-// them (recon/grid/vti_arrays.h): every variant VTK writes still reads, and headers claiming
+// them (recon/grid/vti_prescan.h): every variant VTK writes still reads, and headers claiming
 // more than the file holds are refused quickly, without the allocation (a fuzzed 1 KB file
 // made VTK allocate 6.4 GB).
-#include "recon/grid/vti_arrays.h"
+#include "recon/grid/vti_prescan.h"
 
 #include <gtest/gtest.h>
 #include <vtkDoubleArray.h>
@@ -133,6 +133,57 @@ TEST(VtiArrays, ACompressionHeaderClaimingMoreThanTheFileIsRefusedBeforeVtkAlloc
   // and reads every header one byte off.
   std::string text = good;
   text[header - 1] = ',';
+  spit(file, text);
+  EXPECT_EQ(refusal(file).rfind(file.string() + ": ", 0), 0u) << refusal(file);
+}
+
+// VTK allocates each block's compressed size (a header word after the three standard ones)
+// before reading the block: a fuzzed file claiming 3.9 GB for one block of a 1 KB file
+// (tests/data/fuzz/vti/regression-block-compressed-size).
+TEST(VtiArrays, ABlockCompressedSizeLargerThanTheFileIsRefused) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, false});
+  std::string text = slurp(file);
+  const std::size_t header = appended_start(text);
+  const std::uint32_t huge = 3857049061u;
+  for (int b = 0; b < 4; ++b) text[header + 12 + b] = static_cast<char>((huge >> (8 * b)) & 0xff);
+  spit(file, text);
+  EXPECT_NE(refusal(file).find("gives block 0 a compressed size of 3857049061 bytes"),
+            std::string::npos)
+      << refusal(file);
+}
+
+// The attributes are read by VTK's own XML parser, so white space other than a blank between
+// them (legal XML) changes nothing: the file still reads, and a header claiming too much is
+// still refused. A scanner looking for ' name="' missed a tab-separated header_type="UInt64"
+// and read the block count as a 32-bit word, while VTK read 2^62 blocks and threw.
+TEST(VtiArrays, AttributesSeparatedByTabsAndNewlinesAreReadAsVtkReadsThem) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, true});
+  std::string good = slurp(file);
+  for (const char* name : {" header_type=", " compressor=", " offset=", " format="})
+    for (std::size_t at = good.find(name); at != std::string::npos; at = good.find(name, at + 1))
+      good[at] = name[1] == 'h' ? '\t' : '\n';
+  spit(file, good);
+  const RectVolume volume = read_vti(file);
+  EXPECT_EQ(volume.sigma_values()[59], 5.9);
+  std::string text = good;
+  const std::size_t header = appended_start(text);
+  for (int b = 0; b < 8; ++b) text[header + b] = b == 7 ? '\x40' : '\0';  // 2^62 blocks
+  spit(file, text);
+  EXPECT_EQ(refusal(file).rfind(file.string() + ": DataArray 'absorption' (appended) holds", 0), 0u)
+      << refusal(file);
+}
+
+// VTK decodes appended data as base64 unless the encoding is exactly "raw": raw bytes under any
+// other encoding are refused, not read.
+TEST(VtiArrays, AppendedDataIsBase64UnlessTheEncodingIsRaw) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, false});
+  std::string text = slurp(file);
+  const std::size_t encoding = text.find("encoding=\"raw\"");
+  ASSERT_NE(encoding, std::string::npos);
+  text.replace(encoding, 14, "encoding=\"rax\"");
   spit(file, text);
   EXPECT_EQ(refusal(file).rfind(file.string() + ": ", 0), 0u) << refusal(file);
 }
