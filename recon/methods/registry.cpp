@@ -166,22 +166,27 @@ class CpMethod : public Method {
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(q.clip);
     check_tolerance(*this, q.tolerance);
     return timed([&](render::RenderStats& stats) {
       recon::CpOptions o{q.tolerance, q.rule};
       o.limits = p.limits;  // prepare's pass over the volume, not one per image
+      o.clip = q.clip;
       return recon::render_cp(*p.volume, q.camera, q.width, q.height, o, &stats, q.control,
                               p.occupancy.get());
     });
   }
+  using Method::cast;
   render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double tolerance,
-                            render::Rule rule) const override {
+                            render::Rule rule, const render::ClipRegion& clip) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(clip);
     check_tolerance(*this, tolerance);
     // The plain contract of `echo4d ray --method cp`: no occupancy, no emission bound (so no
     // early termination); the field limits are the volume's, computed once in prepare.
     recon::CpOptions o{tolerance, rule};
     o.limits = p.limits;
+    o.clip = clip;
     return recon::cast_cp(*p.volume, ray, o);
   }
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
@@ -211,14 +216,17 @@ class PcMethod : public Method {
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(q.clip);
     return timed([&](render::RenderStats&) {
       return recon::render_pc(*p.volume, q.camera, q.width, q.height, render::PcOptions{p.step},
                               q.control, p.occupancy.get());
     });
   }
-  render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double,
-                            render::Rule) const override {
+  using Method::cast;
+  render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double, render::Rule,
+                            const render::ClipRegion& clip) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(clip);
     const render::PcResult r = recon::cast_pc(*p.volume, ray, render::PcOptions{p.step});
     return uncertified(r.intensity, r.transparency);
   }
@@ -241,12 +249,14 @@ class BracketMethod : public Method {
   }
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(q.clip);
     if (q.progressive && kind_ == Kind::aeb) {
       recon::ProgressiveOptions o;
       o.relative = q.progressive->relative;
       o.start_relative = q.progressive->start_relative;
       o.factor = q.progressive->factor;
       o.aeb.rule = q.rule;
+      o.aeb.clip = q.clip;
       return timed([&](render::RenderStats& stats) {
         render::Image last = recon::render_progressive(
             *p.hierarchy, q.camera, q.width, q.height, o,
@@ -262,22 +272,32 @@ class BracketMethod : public Method {
     }
     check_tolerance(*this, q.tolerance);
     return timed([&](render::RenderStats& stats) {
-      if (kind_ == Kind::ftb)
-        return recon::render_ftb(*p.hierarchy, q.camera, q.width, q.height,
-                                 recon::FtbOptions{q.tolerance}, &stats, q.control);
+      if (kind_ == Kind::ftb) {
+        recon::FtbOptions f{q.tolerance};
+        f.clip = q.clip;
+        return recon::render_ftb(*p.hierarchy, q.camera, q.width, q.height, f, &stats, q.control);
+      }
       recon::AebOptions o;
       o.tolerance = q.tolerance;
       o.rule = q.rule;
+      o.clip = q.clip;
       return recon::render_aeb(*p.hierarchy, q.camera, q.width, q.height, o, &stats, q.control);
     });
   }
+  using Method::cast;
   render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double tolerance,
-                            render::Rule) const override {
+                            render::Rule, const render::ClipRegion& clip) const override {
     const auto& p = as<PreparedRect>(prepared);
+    check_clip(clip);
     check_tolerance(*this, tolerance);
-    if (kind_ == Kind::ftb) return recon::cast_ftb(*p.hierarchy, ray, recon::FtbOptions{tolerance});
+    if (kind_ == Kind::ftb) {
+      recon::FtbOptions f{tolerance};
+      f.clip = clip;
+      return recon::cast_ftb(*p.hierarchy, ray, f);
+    }
     recon::AebOptions o;
     o.tolerance = tolerance;
+    o.clip = clip;
     return recon::cast_aeb(*p.hierarchy, ray, o);
   }
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
@@ -340,6 +360,7 @@ class CylMethod : public Method {
 
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedCyl>(prepared);
+    check_clip(q.clip);
     if (info().certified) check_tolerance(*this, q.tolerance);
     return timed([&](render::RenderStats& stats) -> render::Image {
       const recon::CylField& f = *p.field;
@@ -369,9 +390,11 @@ class CylMethod : public Method {
     });
   }
 
+  using Method::cast;
   render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double tolerance,
-                            render::Rule) const override {
+                            render::Rule, const render::ClipRegion& clip) const override {
     const auto& p = as<PreparedCyl>(prepared);
+    check_clip(clip);
     if (info().certified) check_tolerance(*this, tolerance);
     const recon::CylField& f = *p.field;
     switch (kind_) {
@@ -417,8 +440,9 @@ class CylMethod : public Method {
 };
 
 MethodInfo info(std::string name, std::string family, std::string summary, GridKind grid, Mode mode,
-                std::string certified_for, std::vector<KnobSchema> knobs) {
+                std::string certified_for, std::vector<KnobSchema> knobs, bool clips = false) {
   MethodInfo i;
+  i.clips = clips;
   i.name = std::move(name);
   i.family = std::move(family);
   i.summary = std::move(summary);
@@ -489,17 +513,17 @@ MethodRegistry make_builtin() {
   r.add(std::make_unique<CpMethod>(
       info("cp", "rectilinear ray casting",
            "controlled precision: every cell segment certified, the exact ray's interval", rect,
-           comp, "rectilinear", {rel_tol_knob()}),
+           comp, "rectilinear", {rel_tol_knob()}, true),
       false));
   auto aeb = info("aeb", "rectilinear ray casting",
                   "certified adaptive error bracketing over a hierarchy of the volume", rect, comp,
-                  "rectilinear", {rel_tol_knob()});
+                  "rectilinear", {rel_tol_knob()}, true);
   aeb.progressive = true;
   r.add(std::make_unique<BracketMethod>(aeb, BracketMethod::Kind::aeb, false));
   r.add(std::make_unique<BracketMethod>(
       info("ftb", "rectilinear ray casting",
            "certified front-to-back over the hierarchy (the thesis's baseline)", rect, comp,
-           "rectilinear", {rel_tol_knob()}),
+           "rectilinear", {rel_tol_knob()}, true),
       BracketMethod::Kind::ftb, false));
   r.add(std::make_unique<PcMethod>(
       info("pc", "rectilinear ray casting", "plain piecewise-constant marching", rect, comp, "",
@@ -554,6 +578,12 @@ Scene::Resampled Scene::resampled(double spacing_mm) const {
 
 MethodSpec Method::parse(const std::string& text) const {
   return parse_knobs(text, info_.name, info_.knobs);
+}
+
+void Method::check_clip(const render::ClipRegion& clip) const {
+  if (clip.active() && !info_.clips)
+    throw InputError(info_.name +
+                     " does not support a cut-away (--crop, --clip) yet; use cp, aeb or ftb");
 }
 
 double Method::anchor_tolerance(const Prepared&, const RenderRequest&, double) const {

@@ -23,6 +23,7 @@
 #include "recon/grid/rect_volume.h"
 #include "recon/methods/method_spec.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 #include "render/ray_result.h"
@@ -52,6 +53,9 @@ struct MethodInfo {
                               // "rectilinear"; empty when uncertified
   bool progressive = false;   // renders coarse-to-fine passes (RenderRequest::progressive)
   bool single_rays = false;   // `echo4d ray` casts it ray by ray (Method::cast)
+  // Honours a cut-away (RenderRequest::clip, Method::cast's clip); a front end refuses --crop and
+  // --clip for a method without it (check_clip) rather than render the whole volume.
+  bool clips = false;
   std::vector<KnobSchema> knobs;
 };
 
@@ -117,6 +121,10 @@ struct RenderRequest {
   double tolerance = 0;  // certified methods: absolute width of every pixel's interval (> 0)
   render::Rule rule = render::Rule::automatic;  // rectilinear cp and aeb: the segment rule
   render::RenderControl control;
+  // Cut-away (render/clip_region.h): every ray is integrated only over its part in the crop box
+  // and on the kept side of the plane; certified methods stay certified for that clipped model.
+  // Only for methods with MethodInfo::clips (check_clip).
+  render::ClipRegion clip = {};
   // Progressive methods (MethodInfo::progressive) when set: pass 0 certifies every pixel to
   // start_relative × the brightest pixel, each later pass divides by `factor` and refines only
   // the pixels still too wide, down to `relative`; on_pass gets each pass's complete image and
@@ -150,8 +158,17 @@ class Method {
   virtual MethodImage render(const Prepared& prepared, const RenderRequest& request) const = 0;
   // One ray (echo4d ray). Uncertified methods fill intensity.estimate and transparency.estimate
   // only. `tolerance` as RenderRequest::tolerance.
+  render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray, double tolerance,
+                            render::Rule rule) const {
+    return cast(prepared, ray, tolerance, rule, render::ClipRegion{});
+  }
+  // The same over the ray's part that `clip` keeps (InputError for a method without
+  // MethodInfo::clips when the region is active).
   virtual render::CertifiedRay cast(const Prepared& prepared, const render::Ray& ray,
-                                    double tolerance, render::Rule rule) const = 0;
+                                    double tolerance, render::Rule rule,
+                                    const render::ClipRegion& clip) const = 0;
+  // InputError naming the method unless it honours a cut-away or `clip` is inactive.
+  void check_clip(const render::ClipRegion& clip) const;
   // Certified methods: the absolute tolerance for `relative` × a certified lower bound of the
   // brightest pixel of this view (render::anchored_tolerance); 0 if no pixel is certifiably
   // bright. Uncertified methods: InternalError.

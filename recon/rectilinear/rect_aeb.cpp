@@ -379,7 +379,7 @@ render::CertifiedRay run_aeb(const RectHierarchy& hierarchy, const render::Ray& 
                    "tolerance " << options.tolerance);
   render::CertifiedRay none;
   const GridLine line = grid_line(hierarchy.volume(), ray);
-  const BoxClip clip = clip_to_volume(hierarchy.volume(), line);
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), line, ray, options.clip);
   // The refinement certifies the computed path; the allowance makes it the exact ray's.
   const GeometryAllowance allowance = allowance_of(hierarchy, line, clip);
   if (!clip.hit) {
@@ -465,7 +465,7 @@ render::CertifiedRay cast_ftb(const RectHierarchy& hierarchy, const render::Ray&
                    "tolerance " << options.tolerance);
   render::CertifiedRay r;
   const GridLine line = grid_line(hierarchy.volume(), ray);
-  const BoxClip clip = clip_to_volume(hierarchy.volume(), line);
+  const BoxClip clip = clip_to_volume(hierarchy.volume(), line, ray, options.clip);
   const GeometryAllowance allowance = allowance_of(hierarchy, line, clip);
   if (!clip.hit) {
     const Composite c = allowance.widen(miss());

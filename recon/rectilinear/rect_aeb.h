@@ -68,6 +68,7 @@
 #include "recon/rectilinear/rect_hierarchy.h"
 #include "render/bracketing.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/compositing.h"
 #include "render/image.h"
 #include "render/image_driver.h"
@@ -105,12 +106,16 @@ struct AebOptions {
   // transparency walk (exact T from the pieces' optical depths, I from the ratio) instead of
   // splits and quadratures.
   bool transparency_walk = true;
+  // Cut-away (render/clip_region.h): the ray's kept part only, still certified (the clip's
+  // t_error covers its rounding, recon/rectilinear/rect_traversal.h).
+  render::ClipRegion clip = {};
 };
 
 struct FtbOptions {
   double tolerance = 1e-3;
   // Off: the thesis's baseline (PCB only). On: the rest's bound uses the first-order T too.
   bool first_order = false;
+  render::ClipRegion clip = {};  // as AebOptions::clip
 };
 
 // A bracketing caster's answer is render::CertifiedRay: intensity, transparency (AEB: of the

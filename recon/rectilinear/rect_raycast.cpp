@@ -229,7 +229,8 @@ class ClearSpans {
 // path is not continuous across a jump; it need not be, the allowance is per piece).
 Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ray,
                            double emission_bound, double tail_cutoff, const FieldLimits& limits,
-                           const RectOccupancy* occupancy, std::vector<SegmentRecord>& records) {
+                           const render::ClipRegion& region, const RectOccupancy* occupancy,
+                           std::vector<SegmentRecord>& records) {
   Collected out;
   // records only grows (per-thread scratch): slots are reused, not value-initialised per ray.
   std::size_t used = 0;
@@ -238,7 +239,7 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
   allowance.limits = limits;
   const bool may_stop = std::isfinite(emission_bound);
   double front_upper = 1;
-  RectTraversal walk(volume, ray);
+  RectTraversal walk(volume, ray, region);
   allowance.slack = 2 * walk.clip().t_error;
   const PositionErrors position(
       walk.line(), std::max(std::fabs(walk.clip().t_enter), std::fabs(walk.clip().t_exit)),
@@ -393,8 +394,9 @@ render::CertifiedRay cast_cp(const grid::RectVolume& volume, const render::Ray& 
   std::vector<SegmentRecord>& scratch = cp_scratch->impl().records;
   const FieldLimits limits = options.limits ? *options.limits : field_limits(volume);
   // A stopped traversal's tail takes at most 1/64 of δ, the segments share the rest.
-  const Collected collected = collect_segments(volume, ray, options.emission_bound,
-                                               options.tolerance / 64, limits, occupancy, scratch);
+  const Collected collected =
+      collect_segments(volume, ray, options.emission_bound, options.tolerance / 64, limits,
+                       options.clip, occupancy, scratch);
   const std::span<const SegmentRecord> records(scratch.data(), collected.records);
 
   render::CertifiedRay result;

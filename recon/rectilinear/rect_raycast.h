@@ -44,6 +44,9 @@ struct CpOptions {
   // volume per call (render_cp and relative_tolerance set them once per image). Like
   // emission_bound, they must be true bounds.
   std::optional<FieldLimits> limits = std::nullopt;
+  // Cut-away (render/clip_region.h): only the kept part of the ray is integrated, still
+  // certified (clip_to_volume with the region: the clip's t_error covers its rounding).
+  render::ClipRegion clip = {};
 };
 
 // cp's answer is render::CertifiedRay: intensity, transparency, met, and the counters

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <initializer_list>
 
 #include "render/float_bits.h"
 #include "render/interval.h"
@@ -23,11 +24,12 @@ constexpr double kSafety = 1 + 0x1p-48;
 
 // |t − t*| for a computed crossing t of the plane g = b along axis a (dg[a] != 0): the exact
 // ray's coordinate at t is within R of b, and it moves at speed >= |dg| − dg_error across it.
-double crossing_error(const GridLine& line, int a, double t, double b) {
+// `b_error` bounds |b − b*| for a plane known only to rounding (a crop face).
+double crossing_error(const GridLine& line, int a, double t, double b, double b_error = 0) {
   if (!std::isfinite(t)) return kInf;
   const double v = t * line.dg[a], x = line.g0[a] + v, r = x - b;
   const double reach = std::fabs(r) + 0x1p-51 * (std::fabs(v) + std::fabs(x) + std::fabs(r)) +
-                       line.g0_error[a] + std::fabs(t) * line.dg_error[a];
+                       line.g0_error[a] + std::fabs(t) * line.dg_error[a] + b_error;
   const double speed = next_down(std::fabs(line.dg[a]) - line.dg_error[a]);
   if (!(speed > 0)) return kInf;
   return next_up(next_up(reach / speed) * kSafety);
@@ -53,6 +55,55 @@ int sign_of_sum(double a, double b, double c, double d) {
   for (int i = size - 1; i >= 0; --i)
     if (e[i] != 0) return e[i] > 0 ? 1 : -1;
   return 0;
+}
+
+// The exact sign of a sum of up to 8 doubles (Grow-Expansion as above).
+int sign_of_sum(std::initializer_list<double> terms) {
+  std::array<double, 8> e{};
+  int size = 0;
+  for (const double x : terms) {
+    double q = x;
+    for (int i = 0; i < size; ++i) {
+      const double sum = q + e[i];
+      const double virtual_b = sum - q;
+      const double error = (q - (sum - virtual_b)) + (e[i] - virtual_b);
+      e[i] = error;
+      q = sum;
+    }
+    e[size++] = q;
+  }
+  for (int i = size - 1; i >= 0; --i)
+    if (e[i] != 0) return e[i] > 0 ? 1 : -1;
+  return 0;
+}
+
+// The exact sign of x − (vo + top·s) (top·s by its fma residual, all exact).
+int sign_against_plane(double x, double vo, double s, double top) {
+  const double p = top * s;
+  return sign_of_sum({x, -vo, -p, -std::fma(top, s, -p)});
+}
+
+// The exact sign of a·b + c·e + f·g + h (products split by fma: exact).
+int sign_of_dot(const Eigen::Vector3d& a, const Eigen::Vector3d& b, double h) {
+  double p[3], r[3];
+  for (int k = 0; k < 3; ++k) {
+    p[k] = a[k] * b[k];
+    r[k] = std::fma(a[k], b[k], -p[k]);
+  }
+  return sign_of_sum({p[0], r[0], p[1], r[1], p[2], r[2], h});
+}
+
+// A world coordinate x as a grid coordinate b = fl(fl(x − vo)/s), and a bound of |b − b*| (0
+// when exact, checked by error-free transformations, as GridLine's g0).
+void to_grid_coordinate(double x, double vo, double s, double& b, double& error) {
+  const double diff = x - vo;
+  const double back = diff - x;
+  const double sum_error = (x - (diff - back)) + (-vo - back);
+  b = diff / s;
+  const bool exact = sum_error == 0 && std::fma(b, s, -diff) == 0;
+  error = exact ? 0.0
+                : next_up(0x1p-52 * (1 + 0x1p-40) * std::fabs(b) +
+                          std::numeric_limits<double>::denorm_min());
 }
 
 // Whether the exact (o − vo)/s lies in [0, top] (s > 0): o >= vo, and o − vo − top·s <= 0 with
@@ -205,7 +256,64 @@ BoxClip clip_to_volume_uncertified(const grid::RectVolume& volume, const render:
   return {true, t_enter, t_exit, 0};
 }
 
+namespace {
+
+// The clip plane in grid coordinates: f(t) = m·(g0 + t·dg) − c, its rounding bound R(t), and the
+// speed bounds (rect_traversal.h, clip_to_volume with a region, says why these hold).
+struct GridPlane {
+  Eigen::Vector3d m;
+  double c = 0;
+  double c_magnitude = 0;  // |d| + Σ|n_a·vo_a|: c's rounding is a few u of it
+
+  GridPlane(const render::ClipPlane& plane, const grid::RectVolume& volume) {
+    double dot = 0;
+    c_magnitude = std::fabs(plane.offset);
+    for (int a = 0; a < 3; ++a) {
+      m[a] = plane.normal[a] * volume.spacing()[a];
+      const double p = plane.normal[a] * volume.origin()[a];
+      dot += p;
+      c_magnitude += std::fabs(p);
+    }
+    c = plane.offset - dot;
+  }
+  double value(const GridLine& line, double t) const {
+    double f = -c;
+    for (int a = 0; a < 3; ++a) f += m[a] * (line.g0[a] + t * line.dg[a]);
+    return f;
+  }
+  // >= |f̃(t) − f*(t)|: every rounding (m's, c's, the evaluation's: each a few u of a term
+  // bounded by the magnitude M, 2^-48 = 32u covers them) and GridLine's errors times |m|.
+  double rounding(const GridLine& line, double t) const {
+    double magnitude = std::fabs(c) + c_magnitude, line_error = 0;
+    for (int a = 0; a < 3; ++a) {
+      const double ma = std::fabs(m[a]);
+      magnitude += ma * (std::fabs(line.g0[a]) + std::fabs(t) * std::fabs(line.dg[a]));
+      line_error += ma * (line.g0_error[a] + std::fabs(t) * line.dg_error[a]);
+    }
+    return next_up((0x1p-48 * magnitude + (1 + 0x1p-40) * line_error) * kSafety);
+  }
+  // fl(m·dg) and a lower bound of the exact |n·u|/|u| (<= 0: unknown).
+  void speed(const GridLine& line, double& computed, double& lower) const {
+    double s = 0, magnitude = 0, error = 0;
+    for (int a = 0; a < 3; ++a) {
+      s += m[a] * line.dg[a];
+      magnitude += std::fabs(m[a] * line.dg[a]);
+      error += std::fabs(m[a]) * line.dg_error[a];
+    }
+    computed = s;
+    lower =
+        next_down(std::fabs(s) - next_up((0x1p-48 * magnitude + (1 + 0x1p-40) * error) * kSafety));
+  }
+};
+
+}  // namespace
+
 BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line) {
+  return clip_to_volume(volume, line, render::Ray{}, render::ClipRegion{});
+}
+
+BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line, const render::Ray& ray,
+                       const render::ClipRegion& region) {
   // In grid coordinates the box is [0, n-1] per axis: the slab test, divisions allowed here
   // (once per ray), never by a zero component.
   const Eigen::Vector3d& g0 = line.g0;
@@ -218,9 +326,23 @@ BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line) {
   double enter_lo = 0, enter_hi = 0, exit_lo = kInf, exit_hi = kInf;
   for (int a = 0; a < 3; ++a) {
     const double top = volume.dims()[a] - 1;
+    // The slab's faces: the volume's, or the crop box's where it lies strictly inside.
+    double b_lo = 0, b_hi = top, e_lo = 0, e_hi = 0;
+    if (region.crop) {
+      const double lo = region.crop->min()[a], hi = region.crop->max()[a];
+      ECHO4D_CHECK_MSG(std::isfinite(lo) && std::isfinite(hi), "crop box axis " << a);
+      const double vo = volume.origin()[a], s = volume.spacing()[a];
+      if (!(lo <= hi) || sign_against_plane(hi, vo, s, 0) < 0 ||
+          sign_against_plane(lo, vo, s, top) > 0)
+        return {};  // the crop slab certainly misses the volume's
+      if (dg[a] == 0 && (ray.origin[a] < lo || ray.origin[a] > hi)) return {};
+      if (sign_against_plane(lo, vo, s, 0) > 0) to_grid_coordinate(lo, vo, s, b_lo, e_lo);
+      if (sign_against_plane(hi, vo, s, top) < 0) to_grid_coordinate(hi, vo, s, b_hi, e_hi);
+    }
     if (dg[a] == 0) continue;  // inside this slab (grid_line decided it exactly)
-    double t0 = (0 - g0[a]) / dg[a], t1 = (top - g0[a]) / dg[a];
-    double e0 = crossing_error(line, a, t0, 0), e1 = crossing_error(line, a, t1, top);
+    double t0 = (b_lo - g0[a]) / dg[a], t1 = (b_hi - g0[a]) / dg[a];
+    double e0 = crossing_error(line, a, t0, b_lo, e_lo),
+           e1 = crossing_error(line, a, t1, b_hi, e_hi);
     if (t0 > t1) {
       std::swap(t0, t1);
       std::swap(e0, e1);
@@ -232,6 +354,54 @@ BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line) {
     enter_hi = std::max(enter_hi, std::isfinite(e0) ? next_up(t0 + e0) : kInf);
     exit_lo = std::min(exit_lo, std::isfinite(e1) ? next_down(t1 - e1) : -kInf);
     exit_hi = std::min(exit_hi, std::isfinite(e1) ? next_up(t1 + e1) : kInf);
+  }
+  if (region.plane) {
+    const render::ClipPlane& plane = *region.plane;
+    ECHO4D_CHECK_MSG(plane.normal.allFinite() && std::isfinite(plane.offset) &&
+                         plane.normal.cwiseAbs().maxCoeff() <= 1e100 &&
+                         std::fabs(plane.offset) <= 1e100 && plane.normal.squaredNorm() > 0,
+                     "clip plane " << plane.normal.transpose() << " " << plane.offset);
+    // sign(n·u*) = sign(n·u): exact.
+    const int direction = sign_of_dot(plane.normal, ray.direction, 0);
+    if (direction == 0) {
+      // Parallel: kept or removed whole by the exact sign of n·o − d.
+      if (sign_of_dot(plane.normal, ray.origin, -plane.offset) > 0) return {};
+    } else {
+      const GridPlane p(plane, volume);
+      // f* is increasing (direction > 0: the plane bounds the exit) or decreasing (the entry);
+      // [t_enter*, t_exit*] ⊂ [enter_lo, exit_hi] (enter_lo >= 0).
+      const auto certainly_kept = [&](double t) {
+        return std::isfinite(t) && p.value(line, t) + p.rounding(line, t) <= 0;
+      };
+      const auto certainly_removed = [&](double t) {
+        return std::isfinite(t) && p.value(line, t) - p.rounding(line, t) > 0;
+      };
+      const double first = enter_lo, last = exit_hi;
+      const bool kept_whole = direction > 0 ? certainly_kept(last) : certainly_kept(first);
+      const bool removed_whole = direction > 0 ? certainly_removed(first) : certainly_removed(last);
+      if (removed_whole) return {};
+      if (!kept_whole) {
+        double computed = 0, lower = 0;
+        p.speed(line, computed, lower);
+        double t_p = kInf, e = kInf;
+        if (lower > 0) {
+          t_p = -p.value(line, 0) / computed;
+          if (std::isfinite(t_p)) {
+            const double reach = std::fabs(p.value(line, t_p)) + p.rounding(line, t_p);
+            e = next_up(next_up(reach / lower) * kSafety);
+          }
+        }
+        if (direction > 0) {
+          if (std::isfinite(t_p)) t_exit = std::min(t_exit, t_p);
+          exit_lo = std::min(exit_lo, std::isfinite(e) ? next_down(t_p - e) : -kInf);
+          exit_hi = std::min(exit_hi, std::isfinite(e) ? next_up(t_p + e) : kInf);
+        } else {
+          if (std::isfinite(t_p)) t_enter = std::max(t_enter, t_p);
+          enter_lo = std::max(enter_lo, std::isfinite(e) ? next_down(t_p - e) : -kInf);
+          enter_hi = std::max(enter_hi, std::isfinite(e) ? next_up(t_p + e) : kInf);
+        }
+      }
+    }
   }
   const double error = std::max({next_up(t_enter - enter_lo), next_up(enter_hi - t_enter),
                                  next_up(t_exit - exit_lo), next_up(exit_hi - t_exit)});
@@ -247,6 +417,14 @@ BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line) {
   const double possible = next_up(exit_hi - enter_lo);
   if (!(possible > 0)) return clip;
   clip.t_error = std::isnan(possible) ? kInf : possible;
+  return clip;
+}
+
+BoxClip clip_to_volume_uncertified(const grid::RectVolume& volume, const render::Ray& ray,
+                                   const render::ClipRegion& region) {
+  BoxClip clip = clip_to_volume_uncertified(volume, ray);
+  if (!clip.hit || !region.active()) return clip;
+  if (!render::clip_range(region, ray, clip.t_enter, clip.t_exit)) return {};
   return clip;
 }
 
@@ -356,7 +534,11 @@ render::Composite GeometryAllowance::widen(const render::Composite& c) const {
 }
 
 RectTraversal::RectTraversal(const grid::RectVolume& volume, const render::Ray& ray)
-    : line_(grid_line(volume, ray)), clip_(clip_to_volume(volume, line_)) {
+    : RectTraversal(volume, ray, render::ClipRegion{}) {}
+
+RectTraversal::RectTraversal(const grid::RectVolume& volume, const render::Ray& ray,
+                             const render::ClipRegion& region)
+    : line_(grid_line(volume, ray)), clip_(clip_to_volume(volume, line_, ray, region)) {
   if (!clip_.hit) return;
   done_ = false;
   const auto cells = volume.cells();

@@ -33,6 +33,7 @@
 
 #include "recon/grid/rect_volume.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/compositing.h"
 #include "render/rounding_margins.h"
 
@@ -100,9 +101,35 @@ struct BoxClip {
 // (zero length inside) misses. Requires a finite, non-zero direction (checked).
 BoxClip clip_to_volume(const grid::RectVolume& volume, const render::Ray& ray);
 BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line);
+// The part of the ray in the box that a cut-away keeps (render/clip_region.h), certified the
+// same way: t_error bounds |computed − exact| of both ends against the exact kept sub-range.
+//  - Crop box: per axis its faces are two more planes g = b of the slab test, b = fl((x − vo)/s)
+//    in grid coordinates, whose conversion error |b − b*| is added to the crossing's reach (a
+//    face at or outside the volume's face, decided exactly, is not used: a crop box holding the
+//    volume gives bit for bit the unclipped clip). An axis the ray does not move along is kept
+//    or missed by the exact comparison of the origin's coordinate with the faces.
+//  - Plane n·x <= d: in grid coordinates f(t) = m·g(t) − c with m = n∘s, c = d − n·vo; the exact
+//    f* is affine in t with slope n·u/|u|, whose sign is decided exactly (an error-free
+//    expansion of n·u), so whether the plane bounds the entry or the exit is never in doubt. A
+//    rigorous R(t) >= |f̃(t) − f*(t)| (the roundings of m, c, the evaluation, and GridLine's
+//    errors) gives, at the computed crossing t_p, |t_p − t_p*| <= (|f̃(t_p)| + R(t_p)) / (a lower
+//    bound of |n·u|/|u|), folded into the slab test's enter/exit brackets like any face. Before
+//    that, f̃ ± R at the box's bracket ends decides the cases where the plane certainly does not
+//    cut the box part (kept whole, no error added) or certainly removes it all (a certain miss:
+//    I = 0, T = 1 exactly). A ray parallel to the plane (n·u = 0 exactly) is kept or removed
+//    whole by the exact sign of n·o − d.
+// So the certified casters integrate the computed kept range and the clip's slack (2·t_error)
+// covers the uncertain slivers at either end with the a priori bound the box clip already has
+// (GeometryAllowance: a sliver of length <= s adds at most ε̄·s and changes the attenuation of
+// the rest by a factor within e^{±σ̄·s}). Requires a plane normal and offset finite with
+// components at most 1e100 in magnitude, and finite crop coordinates (checked).
+BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line, const render::Ray& ray,
+                       const render::ClipRegion& region);
 // The same part without t_error (0) nor GridLine's error analysis, for uncertified casters (pc):
-// the computed slab test alone, as cheap as it ever was.
+// the computed slab test alone, as cheap as it ever was (then render::clip_range for a region).
 BoxClip clip_to_volume_uncertified(const grid::RectVolume& volume, const render::Ray& ray);
+BoxClip clip_to_volume_uncertified(const grid::RectVolume& volume, const render::Ray& ray,
+                                   const render::ClipRegion& region);
 
 // What the geometry allowance needs to know of the data: bounds of σ and ε over the volume, and
 // Lipschitz constants per grid unit in the l1 norm, |f(x) − f(y)| ≤ L·Σ_a |x_a − y_a|. For the
@@ -184,6 +211,9 @@ struct CellSegment {
 class RectTraversal {
  public:
   RectTraversal(const grid::RectVolume& volume, const render::Ray& ray);
+  // Walks only the part a cut-away keeps (clip_to_volume with the region).
+  RectTraversal(const grid::RectVolume& volume, const render::Ray& ray,
+                const render::ClipRegion& region);
 
   bool hit() const { return clip_.hit; }
   const BoxClip& clip() const { return clip_; }
