@@ -139,6 +139,58 @@ std::array<double, 3> CommandLine::vec3(const std::string& name) const {
   return {v[0], v[1], v[2]};
 }
 
+namespace {
+std::string item_text(double x) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%g", x);
+  return text;
+}
+}  // namespace
+
+void CommandLine::clip_options() {
+  option("crop",
+         "cut-away: integrate only inside this axis-aligned box of the volume's world frame "
+         "(mm; closed, min <= max per axis). Methods cp, aeb, ftb",
+         "xmin,xmax,ymin,ymax,zmin,zmax");
+  option("clip",
+         "cut-away: keep only the half-space n.x <= d (world frame, mm; n non-zero, need not be "
+         "unit). With --crop, their intersection. Certified methods stay certified for the "
+         "clipped model. Methods cp, aeb, ftb",
+         "nx,ny,nz,d");
+}
+
+render::ClipRegion CommandLine::clip_region() const {
+  render::ClipRegion region;
+  constexpr double kLargest = 1e100;
+  if (has("crop")) {
+    const std::vector<double> v = numbers("crop");
+    if (v.size() != 6)
+      fail("--crop needs six comma-separated numbers xmin,xmax,ymin,ymax,zmin,zmax");
+    Eigen::Vector3d lo, hi;
+    const char* axes = "xyz";
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = v[2 * a];
+      hi[a] = v[2 * a + 1];
+      if (std::fabs(lo[a]) > kLargest || std::fabs(hi[a]) > kLargest)
+        fail("--crop: coordinates must be within +-1e100");
+      if (lo[a] > hi[a])
+        fail(std::string("--crop: ") + axes[a] + "min " + item_text(lo[a]) + " is above " +
+             axes[a] + "max " + item_text(hi[a]));
+    }
+    region.crop = Eigen::AlignedBox3d(lo, hi);
+  }
+  if (has("clip")) {
+    const std::vector<double> v = numbers("clip");
+    if (v.size() != 4) fail("--clip needs four comma-separated numbers nx,ny,nz,d");
+    const Eigen::Vector3d normal(v[0], v[1], v[2]);
+    if (normal.cwiseAbs().maxCoeff() > kLargest || std::fabs(v[3]) > kLargest)
+      fail("--clip: the normal's components and d must be within +-1e100");
+    if (normal == Eigen::Vector3d::Zero()) fail("--clip: the normal nx,ny,nz must not be zero");
+    region.plane = render::ClipPlane{normal, v[3]};
+  }
+  return region;
+}
+
 std::array<int, 2> CommandLine::size2(const std::string& name) const {
   const std::string v = required_text(name);
   const auto x = v.find('x');

@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "render/clip_region.h"
 #include "render/util/error.h"
 
 namespace echo4d::cli {
@@ -50,6 +51,12 @@ class CommandLine {
   std::array<int, 2> size2(const std::string& name) const;     // "WxH"
   // Value must be one of `choices`.
   std::string choice(const std::string& name, const std::vector<std::string>& choices) const;
+
+  // The cut-away options --crop xmin,xmax,ymin,ymax,zmin,zmax and --clip nx,ny,nz,d
+  // (render/clip_region.h), and their value: UsageError naming the flag for a wrong count,
+  // a non-finite number, a min above its max, a zero normal or a component beyond ±1e100.
+  void clip_options();
+  render::ClipRegion clip_region() const;
 
   const std::string& name() const { return name_; }
   // What --help prints: "Usage: echo4d NAME [options] ..." and the options.

@@ -176,6 +176,7 @@ int run_ray(const QStringList& args) {
             "RAYS.jsonl");
   cl.option("origin", "one ray without --batch: its origin", "x,y,z");
   cl.option("direction", "one ray without --batch: its direction", "x,y,z");
+  cl.clip_options();
   if (!cl.parse(args)) return 0;
 
   const std::string method_name = cl.choice("method", names);
@@ -185,6 +186,12 @@ int run_ray(const QStringList& args) {
   const auto usage = [&](const std::string& message) {
     throw UsageError(message + "\n(see 'echo4d ray --help')");
   };
+  const render::ClipRegion clip = cl.clip_region();
+  try {
+    method.check_clip(clip);
+  } catch (const InputError& e) {
+    usage(e.what());
+  }
   double tolerance = 0;
   render::Rule rule = render::Rule::automatic;
   if (certified) {
@@ -225,7 +232,8 @@ int run_ray(const QStringList& args) {
   // One answer per ray, from the registry's caster.
   const auto answer = [&](const methods::Prepared& prepared) {
     return answer_batch(requests, [&](const render::Ray& ray) {
-      const render::CertifiedRay r = render::honest(method.cast(prepared, ray, tolerance, rule));
+      const render::CertifiedRay r =
+          render::honest(method.cast(prepared, ray, tolerance, rule, clip));
       if (!certified) return uncertified_ray_fields(r.intensity.estimate, r.transparency.estimate);
       // Each method counts its work in one of segments (cp, cylcp) and refinements (aeb,
       // ftb, cylaeb) and leaves the other 0.

@@ -83,6 +83,7 @@ int run_render(const QStringList& args) {
             "NAME.passK.EXT (K = 0, 1, ...); --out gets the last");
   cl.option("start-rel-tol", "--progressive: the first pass's relative tolerance", "R0", "1");
   cl.option("factor", "--progressive: tolerance divisor between passes (> 1)", "F", "4");
+  cl.clip_options();
   if (!cl.parse(args)) return 0;
   const auto usage = [&](const std::string& message) {
     throw UsageError(message + "\n(see 'echo4d render --help')");
@@ -91,6 +92,12 @@ int run_render(const QStringList& args) {
   const std::string method_name = cl.choice("method", names);
   const methods::Method& method = *registry.find(method_name);
   const bool cp = method.info().certified;
+  const render::ClipRegion clip = cl.clip_region();
+  try {
+    method.check_clip(clip);
+  } catch (const InputError& e) {
+    usage(e.what());
+  }
   const std::filesystem::path out = cl.required_text("out");
   {
     const std::string ext = out.extension().string();
@@ -163,6 +170,7 @@ int run_render(const QStringList& args) {
         prepared->seconds);
   methods::RenderRequest request(camera, size[0], size[1]);
   request.rule = rule;
+  request.clip = clip;
   request.control.progress_bar = true;
   render::Image image;
   if (progressive) {

@@ -192,7 +192,9 @@ class CpMethod : public Method {
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
                           double relative) const override {
     const auto& p = as<PreparedRect>(prepared);
-    return recon::relative_tolerance(*p.volume, q.camera, q.width, q.height, relative, q.rule);
+    check_clip(q.clip);
+    return recon::relative_tolerance(*p.volume, q.camera, q.width, q.height, relative, q.rule, 16,
+                                     q.clip);
   }
 
  private:
@@ -303,7 +305,9 @@ class BracketMethod : public Method {
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
                           double relative) const override {
     const auto& p = as<PreparedRect>(prepared);
-    return recon::relative_tolerance(*p.volume, q.camera, q.width, q.height, relative, q.rule);
+    check_clip(q.clip);
+    return recon::relative_tolerance(*p.volume, q.camera, q.width, q.height, relative, q.rule, 16,
+                                     q.clip);
   }
 
  private:

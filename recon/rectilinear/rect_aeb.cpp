@@ -567,8 +567,8 @@ render::Image render_progressive(const RectHierarchy& hierarchy, const render::C
                               << " factor " << options.factor);
   // δ anchored on a certified lower bound of the brightest pixel; 0 means no pixel is
   // certifiably bright, and then the absolute tolerance of options.aeb is used throughout.
-  const double unit =
-      relative_tolerance(hierarchy.volume(), camera, width, height, 1.0, options.aeb.rule);
+  const double unit = relative_tolerance(hierarchy.volume(), camera, width, height, 1.0,
+                                         options.aeb.rule, 16, options.aeb.clip);
   const double target = unit > 0 ? options.relative * unit : options.aeb.tolerance;
   double tolerance = unit > 0 ? options.start_relative * unit : target;
   const std::size_t pixels = static_cast<std::size_t>(width) * static_cast<std::size_t>(height);

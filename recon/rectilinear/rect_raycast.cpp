@@ -478,7 +478,8 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
 }
 
 double relative_tolerance(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                          int height, double relative, render::Rule rule, int candidates) {
+                          int height, double relative, render::Rule rule, int candidates,
+                          const render::ClipRegion& clip) {
   ECHO4D_CHECK(relative > 0 && std::isfinite(relative) && candidates > 0);
   // Candidates from a cheap pc pass, each certified by cp at 1% of its pc value (the lower bound
   // is then within about 1% of the pixel's true intensity). The pass samples every other pixel
@@ -500,7 +501,8 @@ double relative_tolerance(const grid::RectVolume& volume, const render::Camera& 
         estimate[coarse.index(stride * x, stride * y)] =
             static_cast<float>(cast_pc(volume, ray, quick).intensity);
       });
-  const CpOptions bound = with_field_bounds(volume, CpOptions{1.0, rule});
+  CpOptions bound = with_field_bounds(volume, CpOptions{1.0, rule});
+  bound.clip = clip;
   return render::anchored_tolerance(
       coarse, camera, relative,
       [&](const render::Ray& ray, double quick_value) {

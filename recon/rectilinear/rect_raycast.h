@@ -100,8 +100,11 @@ render::Image render_cp(const grid::RectVolume& volume, const render::Camera& ca
 // pixel. Found cheaply: a pc pass (every other pixel and row, four grid spacings) picks the
 // `candidates` brightest pixels, cp at a coarse tolerance (1% of each candidate's pc value)
 // certifies a lower bound for each, and the largest lower bound is used. Returns 0 if no pixel is
-// certifiably positive.
+// certifiably positive. With a cut-away `clip`, cp certifies the candidates' clipped intensities
+// (the pc pass still picks them unclipped): δ stays a real pixel's certified lower bound of the
+// clipped image, so never looser than asked, only perhaps tighter.
 double relative_tolerance(const grid::RectVolume& volume, const render::Camera& camera, int width,
-                          int height, double relative, render::Rule rule, int candidates = 16);
+                          int height, double relative, render::Rule rule, int candidates = 16,
+                          const render::ClipRegion& clip = {});
 
 }  // namespace echo4d::recon
