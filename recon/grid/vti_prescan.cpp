@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <fstream>
 #include <optional>
@@ -306,26 +307,29 @@ void check_array(VtiFile& file, vtkXMLDataElement* e, const std::string& section
                      " times its components)");
   };
 
+  // Where VTK's reader takes the data from (vtkXMLDataReader::ReadArrayValues): appended data
+  // when the array has an `offset`, whatever its format says; else inline, base64 binary when
+  // the format is exactly "binary", ASCII otherwise.
   std::uint64_t at = 0;
   bool base64 = true;
-  if (format == "ascii") {
-    // VTK takes as many values as the extent needs and ignores the rest.
-    if (counted) {
-      const std::uint64_t words = file.count_inline_words(e);
-      if (words != expected) refuse_count(std::to_string(words) + " values");
-    }
-    return;
-  } else if (format == "binary") {
-    at = file.inline_position(e);
-  } else if (format == "appended" && file.has_appended()) {
+  if (e->GetAttribute("offset")) {
+    if (!file.has_appended())
+      throw InputError(where + " '" + name + "' has an offset, but the file has no <AppendedData>");
     const std::uint64_t offset = count_attribute(path, e, "offset", 0);
     if (offset >= file.size() - std::min<std::uint64_t>(file.size(), file.appended_position()))
       throw InputError(where + "'s offset=\"" + std::to_string(offset) +
                        "\" lies beyond the end of the file");
     at = file.appended_position() + offset;
     base64 = file.appended_base64();
+  } else if (format == "binary") {
+    at = file.inline_position(e);
   } else {
-    return;  // VTK's reader refuses the format, or finds no appended data
+    // VTK takes as many values as the extent needs and ignores the rest.
+    if (counted) {
+      const std::uint64_t words = file.count_inline_words(e);
+      if (words != expected) refuse_count(std::to_string(words) + " values");
+    }
+    return;
   }
 
   const std::size_t word = file.word();
@@ -349,12 +353,11 @@ void check_array(VtiFile& file, vtkXMLDataElement* e, const std::string& section
                   : static_cast<long double>(blocks - 1) * block_size +
                         static_cast<long double>(last_size ? last_size : block_size);
   if (counted && sized && uncompressed != static_cast<long double>(array_bytes)) {
-    const std::string bytes = std::to_string(
-        static_cast<unsigned long long>(std::min<long double>(uncompressed, 1.8e19L)));
-    refuse_count(bytes + " bytes, " +
-                 std::to_string(static_cast<unsigned long long>(
-                     std::min<long double>(uncompressed / sized, 1.8e19L))) +
-                 " values");
+    // In long double: a fuzzed header's total can exceed 64 bits.
+    char holds[96];
+    std::snprintf(holds, sizeof holds, "%.0Lf bytes, %.0Lf values", uncompressed,
+                  std::floor(uncompressed / sized));
+    refuse_count(holds);
   }
   // VTK allocates for the block count, then for each block (its uncompressed size and its
   // compressed size), before it reads any of them.

@@ -273,14 +273,15 @@ TEST(RectVolume, InlineArraysMustHoldExactlyTheValuesTheExtentNeeds) {
   };
   EXPECT_EQ(read_vti(ascii("eight.vti", 8)).sigma_values()[7], 7.0);
   {
-    // An appended array written as an element with a closing tag, before the ascii ones: the
-    // scan goes on to check them.
+    // An array with an offset in a file without appended data: VTK would read its header from
+    // the start of the file (the XML text, decoded as base64), so it is refused, naming it.
     std::string text = echo4d::testing::read_file(ascii("template.vti", 9));
     text.insert(text.find("<DataArray"),
                 "<DataArray type=\"Float64\" Name=\"extra\" format=\"appended\" "
                 "offset=\"0\"></DataArray>\n");
     std::ofstream(dir / "appended_first.vti") << text;
-    expect_input_error(dir / "appended_first.vti", "DataArray 'absorption' (ascii) holds 9 values");
+    expect_input_error(dir / "appended_first.vti",
+                       "DataArray 'extra' has an offset, but the file has no <AppendedData>");
   }
   for (const int n : {9, 7, 16})
     expect_input_error(ascii("ascii" + std::to_string(n) + ".vti", n),

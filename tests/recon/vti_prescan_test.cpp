@@ -175,6 +175,25 @@ TEST(VtiArrays, AttributesSeparatedByTabsAndNewlinesAreReadAsVtkReadsThem) {
       << refusal(file);
 }
 
+// VTK reads an array from the appended data whenever it has an `offset`, whatever its format
+// says (a fuzzed format="appelded" made it allocate 16 GB past a check that trusted the format;
+// tests/data/fuzz/vti/regression-appended-with-unknown-format).
+TEST(VtiArrays, AnArrayWithAnOffsetIsCheckedAsAppendedWhateverItsFormat) {
+  ScratchDir dir("vti_arrays");
+  const fs::path file = write_variant(dir.path(), {3, true, false});
+  std::string text = slurp(file);
+  for (std::size_t at = text.find("format=\"appended\""); at != std::string::npos;
+       at = text.find("format=\"appended\"", at + 1))
+    text.replace(at, 17, "format=\"appelded\"");
+  const std::size_t header = appended_start(text);
+  const std::uint32_t huge = 4000000000u;
+  for (int b = 0; b < 4; ++b) text[header + 4 + b] = static_cast<char>((huge >> (8 * b)) & 0xff);
+  spit(file, text);
+  EXPECT_NE(refusal(file).find("compression header (1 blocks of 4000000000 bytes)"),
+            std::string::npos)
+      << refusal(file);
+}
+
 // VTK decodes appended data as base64 unless the encoding is exactly "raw": raw bytes under any
 // other encoding are refused, not read.
 TEST(VtiArrays, AppendedDataIsBase64UnlessTheEncodingIsRaw) {
