@@ -81,8 +81,14 @@ GeometryAllowance allowance_of(const RectHierarchy& h, const GridLine& line, con
         1 + std::fabs(line.g0[d]) + reach * std::fabs(line.dg[d]) + h.volume().dims()[d];
     eta += render::kRoundingMargin * magnitude + 2 * (line.g0_error[d] + reach * line.dg_error[d]);
   }
+  // The root's σ lower bound σ_m holds on every cell of the path, so in a volume dense
+  // everywhere the one piece may carry f = min(1, 1/c), c = (1 − 2^-52)·L̃·σ_m
+  // (GeometryAllowance::add_piece): whatever partition the refinement makes, piece k may take
+  // the weight w_k = e^{−σ_m·S_k} (S_k the path length in front of it bounds its front
+  // transparency), and Σ w_k·ℓ_k·∫₀¹e^{−c_k λ}dλ = ∫₀^L̃ e^{−σ_m s}ds <= L̃·f, with the ℓ_k² terms
+  // at most max ℓ_k <= L̃ times that: the one-piece terms bound the partition's.
   a.add_piece(next_up((clip.t_exit - clip.t_enter) * (1 + render::kLengthMargin)),
-              next_up(eta * 1.0001));
+              next_up(eta * 1.0001), 1, root.sigma.lower);
   return a;
 }
 

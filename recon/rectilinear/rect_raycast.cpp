@@ -270,18 +270,25 @@ Collected collect_segments(const grid::RectVolume& volume, const render::Ray& ra
     const double eta_from = jumped ? position(s.t_enter, s.cell, s.from) : eta_reached;
     jumped = false;
     eta_reached = position(s.t_exit, s.cell, s.to);
-    allowance.add_piece(s.length(), std::max(eta_from, eta_reached));
+    const double eta = std::max(eta_from, eta_reached);
     reached = s.t_exit;
     ++out.segments;
     // An empty cell (every corner σ = ε = 0: I = 0 and T = 1 exactly along the path) is not
     // recorded: nothing of it is integrated, bounded or composited.
     if (used == records.size()) records.emplace_back();
     SegmentRecord& r = records[used];
-    if (gather(s.cell, r.cell) == 0) continue;
+    // front_upper bounds the path's transparency in front of this piece (the product of the
+    // corner-minimum bounds of the recorded segments before it; empty cells have T = 1), and
+    // the corners' minimum σ the attenuation inside it.
+    if (gather(s.cell, r.cell) == 0) {
+      allowance.add_piece(s.length(), eta, front_upper);
+      continue;
+    }
     ++used;
     r.segment = s;
     r.sigma_range = corner_range(r.cell.sigma);
     r.emission_range = corner_range(r.cell.emission);
+    allowance.add_piece(s.length(), eta, front_upper, r.sigma_range.lower);
     piece_upper_bounds(r.sigma_range.lower, r.emission_range.upper, s.length(), r.intensity_upper,
                        r.transparency_upper);
     front_upper = up_nonnegative(front_upper * r.transparency_upper);

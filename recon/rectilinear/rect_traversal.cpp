@@ -250,12 +250,26 @@ BoxClip clip_to_volume(const grid::RectVolume& volume, const GridLine& line) {
   return clip;
 }
 
-void GeometryAllowance::add_piece(double length, double eta) {
-  const double l_eta = length * eta;
+void GeometryAllowance::add_piece(double length, double eta, double front_transparency,
+                                  double sigma_min) {
+  const double l_eta = length * eta, w = std::clamp(front_transparency, 0.0, 1.0);
+  // f = min(1, 1/c), c = (1 − 2^-52)·ℓ̃·(σ_min − L_σ·η), c rounded down and 1/c up (a NaN or
+  // non-positive bound gives f = 1).
+  double f = 1;
+  const double sigma_m = sigma_min - render::up_nonnegative(limits.sigma_lipschitz * eta);
+  if (sigma_m > 0 && length > 0) {
+    const double c = render::down_nonnegative(render::down_nonnegative(length * (1 - 0x1p-52)) *
+                                              render::down_nonnegative(sigma_m));
+    if (c > 1) f = render::up_nonnegative(1 / c);
+  }
   sum_l_ += length;
   sum_l_eta_ += l_eta;
-  sum_l2_ += length * length;
-  sum_l2_eta_ += length * l_eta;
+  // w·f·ℓ·… rounded to nearest: within the 2^-30 relative margin widen() gives the sums.
+  const double wf = w * f;
+  weighted_l_ += wf * length;
+  weighted_l_eta_ += wf * l_eta;
+  weighted_l2_ += wf * length * length;
+  weighted_l2_eta_ += wf * length * l_eta;
 }
 
 // Per piece, with dl = 2^-52·ℓ̃ (>= |fl(t1 − t0) − (t1 − t0)|) and l = ℓ̃ + dl (>= ℓ*):
@@ -269,8 +283,9 @@ double GeometryAllowance::depth() const {
 double GeometryAllowance::intensity() const {
   const FieldLimits& f = limits;
   const double inner =
-      0x1p-52 * f.sigma_max * sum_l2_ + (1 + 0x1p-52) * f.sigma_lipschitz * sum_l2_eta_;
-  return 0x1p-52 * f.emission_max * sum_l_ + (1 + 0x1p-52) * f.emission_lipschitz * sum_l_eta_ +
+      0x1p-52 * f.sigma_max * weighted_l2_ + (1 + 0x1p-52) * f.sigma_lipschitz * weighted_l2_eta_;
+  return 0x1p-52 * f.emission_max * weighted_l_ +
+         (1 + 0x1p-52) * f.emission_lipschitz * weighted_l_eta_ +
          (1 + 0x1p-52) * f.emission_max * inner;
 }
 

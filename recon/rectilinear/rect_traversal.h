@@ -127,8 +127,19 @@ FieldLimits field_limits(const grid::RectVolume& volume);
 //   τ = ℓ·∫σ dλ:             |τ̃ − τ*| ≤ Δτ = Δℓ·σ̄ + ℓ*·L_σ·η, and likewise for every prefix;
 //   I = ℓ·∫ε·e^{−τ(λ)} dλ:  |Ĩ − I*| ≤ ΔI = Δℓ·ε̄ + ℓ*·L_ε·η + ℓ*·ε̄·Δτ
 // (splitting ℓ̃∫ε̃ẽ − ℓ*∫εe into (ℓ̃−ℓ*)∫ε̃ẽ + ℓ*∫(ε̃−ε)ẽ + ℓ*∫ε(ẽ−e), |ẽ−e| ≤ |τ̃−τ| as
-// e^{−x} is 1-Lipschitz on x >= 0). Over the ray, with A = ΣΔI_k and B = ΣΔτ_k, every front
-// transparency of the exact ray is within e^{±B} of the path's, so
+// e^{−x} is 1-Lipschitz on x >= 0). Over the ray, with B = ΣΔτ_k, every front transparency of
+// the exact ray is within e^{±B} of the path's: T*_k ∈ T̃_k·e^{±B}, T̃_k the path's transparency
+// in front of piece k. As I* = Σ T*_k·I*_k and I*_k ∈ Ĩ_k ± ΔI_k,
+//   I* <= e^{B}·Σ T̃_k·(Ĩ_k + ΔI_k) = e^{B}·(Ĩ + A),  I* >= e^{−B}·(Ĩ − A),  A = Σ w_k·ΔI_k
+// for any w_k >= T̃_k: the error of a piece counts only as much as the path in front lets it
+// through. With w_k = 1 (no knowledge of the front) A is the plain sum, and behind opaque
+// matter it is what kept the width of a ray through σ ≈ 300 at 2.3e-10 whatever the tolerance;
+// cp passes each piece the product of the corner-minimum transparency bounds in front of it.
+// Inside a piece the same holds: where σ >= σ_m on the piece (σ_m its corners' minimum less
+// L_σ·η for the exact ray, which may lie up to η outside the cell), both depths at λ are at
+// least c·λ with c = (1 − 2^-52)·ℓ̃·σ_m, so ẽ <= e^{−cλ} and |ẽ − e| <= |τ̃ − τ|·e^{−cλ} (the
+// mean value theorem; e^{−x} has slope at most e^{−min} between the two). Each of the three
+// terms of ΔI then carries ∫₀¹ e^{−cλ} dλ <= f = min(1, 1/c) instead of 1: ΔI_k·f_k. So
 //   I* ∈ [(I_lo − A)·e^{−B}, (I_hi + A)·e^{B}],  T* ∈ [T_lo·e^{−B}, T_hi·e^{B}].
 // The clip: the exact ray's part in the box may be longer or shorter than the path's by front
 // and back slivers of total length s (`slack`); a sliver adds at most ε̄·s and changes the
@@ -143,10 +154,14 @@ class GeometryAllowance {
   double slack = 0;  // s
 
   // Accounts for one piece of computed length `length` whose end points are within `eta` of
-  // the exact ray's (position_error). The terms only grow when pieces are merged (ΔI has
-  // ℓ·Δτ(ℓ)), so one call for a whole path of total length Σℓ̃ and a common η covers any
-  // partition of it.
-  void add_piece(double length, double eta);
+  // the exact ray's (position_error), behind a path whose transparency is at most
+  // `front_transparency` (w_k, in [0, 1]). The terms only grow when pieces are merged (ΔI has
+  // ℓ·Δτ(ℓ)) under the largest of their weights, so one call for a whole path of total length
+  // Σℓ̃, a common η and weight 1 covers any partition of it (also with a σ lower bound common to
+  // the whole path: allowance_of in rect_aeb.cpp says why).
+  // `sigma_min` (default 0: unknown) is a lower bound of σ on the piece's cells (their corners'
+  // minimum, or a hierarchy node's lower bound).
+  void add_piece(double length, double eta, double front_transparency = 1, double sigma_min = 0);
   // How much widen() can add to the width of an intensity interval whose upper end is at most
   // `intensity_upper` (not rounded: for budgets, which keep their own margin).
   double width_estimate(double intensity_upper) const;
@@ -162,9 +177,11 @@ class GeometryAllowance {
   double length() const { return sum_l_; }
 
  private:
-  // A and B are linear in these sums over the pieces (ℓ̃ and η each piece's): Σℓ̃, Σℓ̃η, Σℓ̃²,
-  // Σℓ̃²η, so a piece costs four additions. Σℓ̃ also caps the result: I* <= ε̄·(Σℓ̃ + s).
-  double sum_l_ = 0, sum_l_eta_ = 0, sum_l2_ = 0, sum_l2_eta_ = 0;
+  // B is linear in Σℓ̃ and Σℓ̃η over the pieces (ℓ̃, η each piece's), A in the same sums and
+  // Σℓ̃², Σℓ̃²η, each term weighted by its piece's w·f; a piece costs six additions. Σℓ̃ also caps
+  // the result: I* <= ε̄·(Σℓ̃ + s).
+  double sum_l_ = 0, sum_l_eta_ = 0;
+  double weighted_l_ = 0, weighted_l_eta_ = 0, weighted_l2_ = 0, weighted_l2_eta_ = 0;
 };
 
 struct CellSegment {

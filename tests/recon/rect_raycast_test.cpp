@@ -10,6 +10,7 @@
 #include <cstring>
 #include <random>
 
+#include "recon/rectilinear/rect_aeb.h"
 #include "tests/recon/ray_reference.h"
 #include "tests/support/synthetic_volumes.h"
 
@@ -355,6 +356,47 @@ TEST(CpRaycast, GeometryAllowanceIsTiny) {
     }
   }
   EXPECT_GT(checked, 100);
+}
+
+// Behind opaque matter a piece's rounding error reaches the pixel only through the transparency
+// in front of it, and the allowance weighs it so (GeometryAllowance::add_piece). Without that
+// weight the width of these rays (σ from 100 to 300, I about 0.009, T down to 1e-500) stopped
+// near 2.3e-10 whatever the tolerance; now 1e-11 is met, and every interval holds the long-double
+// reference.
+TEST(CpRaycast, OpaqueVolumesMeetTightTolerances) {
+  const unsigned seed = 4242;
+  RectVolume v = random_volume(seed, {9, 8, 10}, 1.0, 1.0);
+  for (auto& s : v.sigma_values()) s = 100 + 200 * s;
+  const RectHierarchy hierarchy(v);
+  int rays = 0;
+  std::array<double, 3> widest{0, 0, 0};  // cp, aeb, ftb
+  for (const Ray& ray : probe_rays(v, seed, 60)) {
+    // σ·h must stay small for the reference's Gauss–Legendre pieces to resolve e^{−∫σ}: 16
+    // pieces per cell (the default) left errors near 1e-8 here; 256 and 512 agree to 1e-16.
+    const auto ref = testing::reference_integral(v, ray, 256);
+    if (ref.transparency > 1e-3L) continue;  // rays that miss or graze: not what this tests
+    const auto finer = testing::reference_integral(v, ray, 512);
+    ASSERT_LT(std::fabs(finer.intensity - ref.intensity), 1e-16L);
+    const double tolerance = 1e-11;
+    const std::string ctx = "seed " + std::to_string(seed) + " ray " + std::to_string(rays) +
+                            " (replay: recon_tests --gtest_filter=CpRaycast.OpaqueVolumes*)";
+    const std::array<std::pair<const char*, render::CertifiedRay>, 3> results{
+        {{"cp", cast_cp(v, ray, CpOptions{tolerance})},
+         {"aeb", cast_aeb(hierarchy, ray, AebOptions{tolerance})},
+         {"ftb", cast_ftb(hierarchy, ray, FtbOptions{tolerance})}}};
+    for (const auto& [method, r] : results) {
+      expect_contains(r.intensity, ref.intensity, ctx + " " + method);
+      EXPECT_TRUE(r.met) << ctx << " " << method << " width " << r.intensity.width();
+      double& w = widest[method[0] == 'c' ? 0 : method[0] == 'a' ? 1 : 2];
+      w = std::max(w, r.intensity.width());
+    }
+    ++rays;
+  }
+  EXPECT_GT(rays, 30);
+  std::printf(
+      "opaque volume: %d rays, widest interval at tolerance 1e-11: cp %.3g, aeb %.3g, "
+      "ftb %.3g\n",
+      rays, widest[0], widest[1], widest[2]);
 }
 
 // A dense volume: the ray becomes opaque early; the back is bounded, not integrated, and the
