@@ -17,7 +17,9 @@ CylField::CylField(const grid::CylindricalVolume& volume) : volume_(&volume) {
     for (std::size_t n = 0; n < g.sample_count(); ++n) {
       if (!(std::isfinite(v[n]) && v[n] >= 0)) {
         const std::size_t i = n % g.nr, j = (n / g.nr) % g.ny, k = n / (g.nr * std::size_t(g.ny));
-        throw InputError(std::string("field '") + name + "' sample (i=" + std::to_string(i) +
+        // The file it came from, when it came from one (read_cylindrical_nrrd sets it).
+        const std::string where = volume.source().empty() ? "" : volume.source() + ": ";
+        throw InputError(where + "field '" + name + "' sample (i=" + std::to_string(i) +
                          ", j=" + std::to_string(j) + ", k=" + std::to_string(k) + ") is " +
                          std::to_string(v[n]) + ": must be finite and >= 0");
       }

@@ -18,6 +18,7 @@
 #include <random>
 #include <sstream>
 
+#include "recon/cylindrical/cyl_field.h"
 #include "recon/grid/nrrd_io.h"
 #include "recon/grid/rect_volume.h"
 #include "render/util/error.h"
@@ -190,6 +191,28 @@ TEST_F(NrrdTest, VtkNrrdReaderSeesTwoFieldsAsComponents) {
   for (std::size_t s = 0; s < v.grid().sample_count(); ++s) {
     ASSERT_EQ(values->GetComponent(static_cast<vtkIdType>(s), 0), v.field(0)[s]);
     ASSERT_EQ(values->GetComponent(static_cast<vtkIdType>(s), 1), v.field(1)[s]);
+  }
+}
+
+// A NRRD may hold σ and ε directly: a NaN or negative sample is refused when a renderer builds
+// its field, naming the file it came from and the sample.
+TEST_F(NrrdTest, ABadFieldSampleIsRefusedNamingTheFile) {
+  CylindricalVolume v = volume({"absorption", "emission"}, 11);
+  for (int f = 0; f < 2; ++f)
+    for (float& x : v.field(f)) x = std::fabs(x);
+  v.field(1)[13 * 2 + 4] = -0.5f;  // i = 4, j = 2, k = 0
+  const fs::path vf = dir_ / "bad.nrrd", cf = dir_ / "bad_coverage.nrrd";
+  write_nrrd_fields(vf, v, 0, NrrdEncoding::raw);
+  write_nrrd_coverage(cf, v, 0, NrrdEncoding::raw);
+  const CylindricalNrrd read = read_cylindrical_nrrd(vf, cf);
+  try {
+    recon::CylField field(read.volume);
+    ADD_FAILURE() << "a negative emission sample was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(
+        std::string(e.what()).rfind(vf.string() + ": field 'emission' sample (i=4, j=2, k=0)", 0),
+        0u)
+        << e.what();
   }
 }
 
