@@ -307,7 +307,7 @@ render::CertifiedRay cast_cylaeb(const CylField& field, const CylHierarchy& hier
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   ECHO4D_CHECK_MSG(field.grid() == hierarchy.grid(), "cylaeb: field and hierarchy grids differ");
-  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  const CylClip clip = clip_to_cylinder(field.grid(), ray, options.clip);
   CylClipMargin margin{2 * clip.t_error, field.sigma_max(), field.emission_max()};
   render::CertifiedRay r;
   if (!clip.hit) {

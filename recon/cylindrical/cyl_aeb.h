@@ -32,6 +32,7 @@
 #include "recon/cylindrical/cyl_raycast.h"
 #include "render/bracketing.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 #include "render/ray_result.h"
@@ -46,6 +47,7 @@ using render::BracketObserver;
 // tests' 6×5×12 grid, and still unmet).
 struct CylAebOptions {
   double tolerance = 1e-3;  // absolute: width of the ray's intensity interval
+  render::ClipRegion clip = {};  // as CylCpOptions::clip
 };
 
 // cast_cylaeb's working memory (the ray's segments and span tree, the pieces' samples), reused

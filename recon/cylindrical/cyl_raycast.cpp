@@ -80,7 +80,7 @@ struct PcbScratch {
 Composite refine_pcb(const CylField& field, const render::Ray& ray, const CylCpOptions& options,
                      double target, render::CertifiedRay& result, PcbScratch& scratch,
                      CylPieceScratch& piece_scratch) {
-  CylTraversal walk(field.grid(), ray);
+  CylTraversal walk(field.grid(), ray, options.clip);
   const CylRayGeometry geometry(ray);
   std::vector<Piece>&pieces = scratch.pieces, &next = scratch.next;
   std::vector<double>&front_upper = scratch.front_upper, &back_upper = scratch.back_upper;
@@ -167,12 +167,13 @@ void corner_upper_bounds(const render::CellValues& c, double length, double& int
 // asking piece k for β/(T̄_front·(1 + R̄_{k+1})) keeps it <= δ when R̄ bounds the intensity behind.
 // The R̄ used is the corner heuristic (it can miss the pieces' rounding slivers outside their
 // cells); a pass whose width still exceeds δ is repeated once with the budget scaled down.
-Composite integrate_taylor(const CylField& field, const render::Ray& ray, double tolerance,
-                           double target, render::CertifiedRay& result,
-                           std::vector<CellPiece>& pieces, CylPieceScratch& piece_scratch) {
+Composite integrate_taylor(const CylField& field, const render::Ray& ray,
+                           const render::ClipRegion& clip, double tolerance, double target,
+                           render::CertifiedRay& result, std::vector<CellPiece>& pieces,
+                           CylPieceScratch& piece_scratch) {
   const grid::CylindricalGrid& grid = field.grid();
   pieces.clear();
-  CylTraversal walk(grid, ray);
+  CylTraversal walk(grid, ray, clip);
   CylSegment segment;
   while (walk.next(segment)) {
     ++result.segments;
@@ -280,7 +281,7 @@ render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
   ECHO4D_CHECK_MSG(std::isfinite(options.tolerance) && options.tolerance > 0,
                    "tolerance " << options.tolerance);
   render::CertifiedRay result;
-  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  const CylClip clip = clip_to_cylinder(field.grid(), ray, options.clip);
   // The clip's parameters may be off by t_error at either end: the exact ray may hold up to
   // 2·t_error more or less of the volume than the pieces (outside, σ = ε = 0).
   const double length_slack = 2 * clip.t_error;
@@ -308,8 +309,8 @@ render::CertifiedRay cast_cylcp(const CylField& field, const render::Ray& ray,
   const Composite total =
       options.method == CylCpOptions::Method::pcb
           ? refine_pcb(field, ray, options, target, result, memory.pcb, memory.piece)
-          : integrate_taylor(field, ray, options.tolerance, target, result, memory.cell_pieces,
-                             memory.piece);
+          : integrate_taylor(field, ray, options.clip, options.tolerance, target, result,
+                             memory.cell_pieces, memory.piece);
 
   // Widen by the clip uncertainty: a front or back sliver of length <= length_slack adds at most
   // ε_max·length_slack and changes the attenuation of the rest by a factor within
@@ -445,7 +446,8 @@ render::Image render_cylpc(const CylField& field, const render::Camera& camera, 
 }
 
 double cylcp_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
-                                int height, double relative, const render::RenderControl& control) {
+                                int height, double relative, const render::RenderControl& control,
+                                const render::ClipRegion& clip) {
   const render::Image quick =
       render_cylpc(field, camera, width, height,
                    render::PcOptions{std::min(field.grid().dr, field.grid().dy)}, control.quiet());
@@ -453,7 +455,9 @@ double cylcp_relative_tolerance(const CylField& field, const render::Camera& cam
       quick, camera, relative, [&](const render::Ray& ray, double quick_value) {
         // A coarse tolerance: 1% of the candidate's own
         // brightness is enough to anchor on.
-        return cast_cylcp(field, ray, CylCpOptions{0.01 * quick_value}).intensity.lower;
+        CylCpOptions o{0.01 * quick_value};
+        o.clip = clip;  // the clipped image's pixels (never looser than asked)
+        return cast_cylcp(field, ray, o).intensity.lower;
       });
 }
 

@@ -33,6 +33,7 @@
 #include "recon/cylindrical/cyl_occupancy.h"
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/compositing.h"
 #include "render/image.h"
 #include "render/image_driver.h"
@@ -50,6 +51,9 @@ struct CylCpOptions {
   // first-order baseline, piecewise-constant bounds bisected over the whole ray (kept for
   // comparison).
   enum class Method { taylor, pcb } method = Method::taylor;
+  // Cut-away (render/clip_region.h): the kept part only, still certified (clip_to_cylinder with
+  // the region: its t_error covers the faces' and the plane's rounding).
+  render::ClipRegion clip = {};
 };
 
 // cylcp's answer is render::CertifiedRay: intensity, transparency (of the whole ray through
@@ -107,9 +111,10 @@ render::Image render_cylpc(const CylField& field, const render::Camera& camera, 
 // references): δ = relative · (a certified lower bound of the brightest pixel). A cylpc pass at
 // steps of min(dr, dy) picks candidate pixels, cylcp at 1% of each candidate's cylpc value
 // certifies a lower bound for each (render::anchored_tolerance), the largest is used; 0 if no
-// pixel is certifiably positive.
+// pixel is certifiably positive. With a cut-away, the candidates' clipped lower bounds.
 double cylcp_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
                                 int height, double relative,
-                                const render::RenderControl& control = {});
+                                const render::RenderControl& control = {},
+                                const render::ClipRegion& clip = {});
 
 }  // namespace echo4d::recon

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include "recon/grid/ray_clip.h"
 #include "render/util/error.h"
 
 namespace echo4d::recon {
@@ -129,8 +130,21 @@ std::array<int, 3> cyl_cell_of_index(const grid::CylindricalGrid& g, double ri, 
   return {i, j, k};
 }
 
+CylClip clip_to_cylinder(const grid::CylindricalGrid& grid, const render::Ray& ray,
+                         const render::ClipRegion& region) {
+  const CylClip clip = clip_to_cylinder(grid, ray);
+  if (!region.active()) return clip;
+  const BoxClip kept =
+      clip_to_region(ray, region, BoxClip{clip.hit, clip.t_enter, clip.t_exit, clip.t_error});
+  return CylClip{kept.hit, kept.t_enter, kept.t_exit, kept.t_error};
+}
+
 CylTraversal::CylTraversal(const grid::CylindricalGrid& grid, const render::Ray& ray)
-    : grid_(&grid), ray_(ray), clip_(clip_to_cylinder(grid, ray)) {
+    : CylTraversal(grid, ray, render::ClipRegion{}) {}
+
+CylTraversal::CylTraversal(const grid::CylindricalGrid& grid, const render::Ray& ray,
+                           const render::ClipRegion& region)
+    : grid_(&grid), ray_(ray), clip_(clip_to_cylinder(grid, ray, region)) {
   t_y_ = t_r_ = t_phi_ = t_axis_ = kInf;
   if (!clip_.hit) return;
   done_ = false;

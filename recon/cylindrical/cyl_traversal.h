@@ -28,6 +28,7 @@
 
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 
 namespace echo4d::recon {
 
@@ -45,6 +46,12 @@ struct CylClip {
 // Requires a finite, non-zero direction (checked) and a grid with nr >= 2 and ny >= 2 (smaller
 // grids have no cells: every ray misses).
 CylClip clip_to_cylinder(const grid::CylindricalGrid& grid, const render::Ray& ray);
+// The part of that a cut-away keeps (render/clip_region.h), certified: the cylinder's clip
+// narrowed by recon::clip_to_region (recon/rectilinear/rect_traversal.h), whose t_error covers
+// both the cylinder's and the crop faces' and plane's rounding. An inactive region gives
+// clip_to_cylinder's clip unchanged.
+CylClip clip_to_cylinder(const grid::CylindricalGrid& grid, const render::Ray& ray,
+                         const render::ClipRegion& region);
 
 struct CylSegment {
   std::array<int, 3> cell{0, 0, 0};  // (i, j, k): i in [0, nr−2], j in [0, ny−2], k in [0, nphi)
@@ -63,6 +70,9 @@ std::array<int, 3> cyl_cell_of_index(const grid::CylindricalGrid& grid, double r
 class CylTraversal {
  public:
   CylTraversal(const grid::CylindricalGrid& grid, const render::Ray& ray);
+  // Walks only the part a cut-away keeps (clip_to_cylinder with the region).
+  CylTraversal(const grid::CylindricalGrid& grid, const render::Ray& ray,
+               const render::ClipRegion& region);
 
   bool hit() const { return clip_.hit; }
   const CylClip& clip() const { return clip_; }

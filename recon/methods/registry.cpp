@@ -364,7 +364,7 @@ class CylMethod : public Method {
 
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedCyl>(prepared);
-    check_clip(q.clip);
+    check_clip(q.clip);  // cylcp, cylaeb honour it
     if (info().certified) check_tolerance(*this, q.tolerance);
     return timed([&](render::RenderStats& stats) -> render::Image {
       const recon::CylField& f = *p.field;
@@ -374,11 +374,15 @@ class CylMethod : public Method {
         case Kind::cylcp: {
           recon::CylCpOptions o;
           o.tolerance = q.tolerance;
+          o.clip = q.clip;
           return recon::render_cylcp(f, q.camera, q.width, q.height, o, &stats, q.control);
         }
-        case Kind::cylaeb:
-          return recon::render_cylaeb(f, *p.hierarchy, q.camera, q.width, q.height,
-                                      recon::CylAebOptions{q.tolerance}, &stats, q.control);
+        case Kind::cylaeb: {
+          recon::CylAebOptions o{q.tolerance};
+          o.clip = q.clip;
+          return recon::render_cylaeb(f, *p.hierarchy, q.camera, q.width, q.height, o, &stats,
+                                      q.control);
+        }
         case Kind::cylmip: {
           recon::CylMipOptions o;
           o.tolerance = q.tolerance;
@@ -409,10 +413,14 @@ class CylMethod : public Method {
       case Kind::cylcp: {
         recon::CylCpOptions o;
         o.tolerance = tolerance;
+        o.clip = clip;
         return recon::cast_cylcp(f, ray, o);
       }
-      case Kind::cylaeb:
-        return recon::cast_cylaeb(f, *p.hierarchy, ray, recon::CylAebOptions{tolerance});
+      case Kind::cylaeb: {
+        recon::CylAebOptions o{tolerance};
+        o.clip = clip;
+        return recon::cast_cylaeb(f, *p.hierarchy, ray, o);
+      }
       case Kind::cylmip: {
         recon::CylMipOptions o;
         o.tolerance = tolerance;
@@ -429,13 +437,14 @@ class CylMethod : public Method {
   double anchor_tolerance(const Prepared& prepared, const RenderRequest& q,
                           double relative) const override {
     const auto& p = as<PreparedCyl>(prepared);
+    check_clip(q.clip);
     if (kind_ == Kind::cylmip)
       return recon::cylmip_relative_tolerance(*p.field, q.camera, q.width, q.height, relative,
                                               q.control);
     if (kind_ == Kind::cylcp || kind_ == Kind::cylaeb)
       // Both anchor on cylcp: the comparison's references share one tolerance rule.
       return recon::cylcp_relative_tolerance(*p.field, q.camera, q.width, q.height, relative,
-                                             q.control);
+                                             q.control, q.clip);
     return Method::anchor_tolerance(prepared, q, relative);
   }
 
@@ -497,12 +506,12 @@ MethodRegistry make_builtin() {
   r.add(std::make_unique<CylMethod>(
       info("cylcp", "native cylindrical ray casting",
            "certified per cell piece (Taylor models and the certified rules)", cyl, comp,
-           "cylindrical", {rel_tol_knob()}),
+           "cylindrical", {rel_tol_knob()}, true),
       CK::cylcp));
   r.add(std::make_unique<CylMethod>(
       info("cylaeb", "native cylindrical ray casting",
            "certified adaptive error bracketing over a hierarchy of the cylindrical cells", cyl,
-           comp, "cylindrical", {rel_tol_knob()}),
+           comp, "cylindrical", {rel_tol_knob()}, true),
       CK::cylaeb));
   r.add(std::make_unique<CylMethod>(
       info("cylmip", "maximum-intensity projection",
@@ -586,8 +595,10 @@ MethodSpec Method::parse(const std::string& text) const {
 
 void Method::check_clip(const render::ClipRegion& clip) const {
   if (clip.active() && !info_.clips)
-    throw InputError(info_.name +
-                     " does not support a cut-away (--crop, --clip) yet; use cp, aeb or ftb");
+    throw InputError(
+        info_.name +
+        " does not support a cut-away (--crop, --clip) yet; use cp, aeb, ftb, cylcp or "
+        "cylaeb");
 }
 
 double Method::anchor_tolerance(const Prepared&, const RenderRequest&, double) const {
