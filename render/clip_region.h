@@ -32,6 +32,13 @@ struct ClipRegion {
   bool active() const { return crop.has_value() || plane.has_value(); }
 };
 
+// Whether the point x is kept (in the closed crop box and n·x <= d), in plain floating point:
+// the splatting's test of a sample's centre.
+inline bool keeps(const ClipRegion& region, const Eigen::Vector3d& x) {
+  if (region.crop && !region.crop->contains(x)) return false;
+  return !region.plane || region.plane->normal.dot(x) <= region.plane->offset;
+}
+
 // Narrows [t0, t1] (parameters of origin + t·direction, direction of unit length) to the kept
 // part, in plain floating point (uncertified casters). Returns false when nothing is kept (t0, t1
 // then undefined). A ray parallel to the plane (n·direction == 0) is kept whole or removed whole

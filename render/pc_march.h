@@ -15,6 +15,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "render/clip_region.h"
+
 namespace echo4d::render {
 
 struct PcOptions {
@@ -26,6 +28,9 @@ struct PcOptions {
   // Exact empty-space skipping (see above); false runs the full march, for tests and
   // benchmarks.
   bool skip_empty = true;
+  // Cut-away (render/clip_region.h): the casters (pc, cylpc) march only the ray's kept part, its
+  // step lattice starting at the kept entry (render::clip_range, plain floating point).
+  ClipRegion clip = {};
 };
 
 struct PcResult {

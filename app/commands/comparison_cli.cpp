@@ -34,6 +34,7 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "composite (the emission-absorption model; the default) or mip (maximum-intensity "
             "projection of the speckle-reduced echo: reference cylmip, methods cylmip-steps)",
             "MODE", "composite");
+  cl.clip_options();
   cl.option("pc-step",
             "default step of resample-pc and cylpc, as a fraction of the smallest grid spacing",
             "F", "0.5");
@@ -87,6 +88,10 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
                        " mode (mip: cylmip, cylmip-steps; composite: the others)");
     options.methods.push_back(m);
   }
+  // A cut-away is checked against every method before anything is rendered.
+  options.clip = cl.clip_region();
+  for (const std::string& m : options.methods) spec(m).method->check_clip(options.clip);
+  reference.method->check_clip(options.clip);
   try {
     options.mapping = recon::EchoMapping::preset(cl.text("preset"));
     options.mapping.apply(cl.text("mapping"));

@@ -207,6 +207,7 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
 
   methods::RenderRequest request(camera, options.width, options.height);
   request.control = control;
+  request.clip = options.clip;
   // One absolute tolerance for every certified method: the relative request anchored on a
   // certified lower bound of the reference's brightest pixel (the reference's own rule:
   // recon::cylcp_relative_tolerance, cylmip_relative_tolerance or relative_tolerance on the
@@ -355,6 +356,16 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
   root["mode"] = QString::fromStdString(options.mode);
   root["reference_rel_tol"] = options.rel_tol;
   root["pc_step_fraction"] = options.pc_step;
+  // The cut-away, as the --crop and --clip values (absent when none).
+  if (options.clip.crop) {
+    const Eigen::AlignedBox3d& c = *options.clip.crop;
+    root["crop"] =
+        QJsonArray{c.min().x(), c.max().x(), c.min().y(), c.max().y(), c.min().z(), c.max().z()};
+  }
+  if (options.clip.plane) {
+    const render::ClipPlane& c = *options.clip.plane;
+    root["clip"] = QJsonArray{c.normal.x(), c.normal.y(), c.normal.z(), c.offset};
+  }
   root["mapping"] = QString::fromStdString(options.mapping.to_string());
   root["error_unit"] =
       "grey levels: 1 = the reference's brightest pixel / 255; max_error_bound_grey bounds "

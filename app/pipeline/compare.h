@@ -22,6 +22,7 @@
 #include "recon/methods/registry.h"
 #include "recon/resample/cyl_resample.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 
@@ -44,6 +45,9 @@ struct CompareOptions {
                                       "resample-pc", "splat",       "cylpc"};
   recon::EchoMapping mapping;  // light_frame viewer: re-shaded for the camera (for_view)
   recon::ResampleOptions resample;
+  // Cut-away (--crop, --clip; render/clip_region.h), the same for the reference and every
+  // method: each is measured against the reference of the same clipped model.
+  render::ClipRegion clip;
 };
 
 // The comparison's methods are the registry's cylindrical ones (recon/methods/registry.h): a

@@ -400,8 +400,10 @@ render::PcResult cast_cylpc(const CylField& field, const render::Ray& ray,
                             const std::vector<CylOccupancy>* levels) {
   ECHO4D_CHECK_MSG(std::isfinite(options.step) && options.step > 0, "step " << options.step);
   ECHO4D_CHECK_MSG(options.cutoff >= 0 && options.cutoff < 1, "cutoff " << options.cutoff);
-  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  CylClip clip = clip_to_cylinder(field.grid(), ray);
   if (!clip.hit) return render::PcResult{};
+  if (options.clip.active() && !render::clip_range(options.clip, ray, clip.t_enter, clip.t_exit))
+    return render::PcResult{};
   const auto sample_at = [&](double t, double& sigma, double& emission) {
     sample_on_ray(field, ray, t, sigma, emission);
   };

@@ -220,8 +220,10 @@ class PcMethod : public Method {
     const auto& p = as<PreparedRect>(prepared);
     check_clip(q.clip);
     return timed([&](render::RenderStats&) {
-      return recon::render_pc(*p.volume, q.camera, q.width, q.height, render::PcOptions{p.step},
-                              q.control, p.occupancy.get());
+      render::PcOptions o{p.step};
+      o.clip = q.clip;
+      return recon::render_pc(*p.volume, q.camera, q.width, q.height, o, q.control,
+                              p.occupancy.get());
     });
   }
   using Method::cast;
@@ -229,7 +231,9 @@ class PcMethod : public Method {
                             const render::ClipRegion& clip) const override {
     const auto& p = as<PreparedRect>(prepared);
     check_clip(clip);
-    const render::PcResult r = recon::cast_pc(*p.volume, ray, render::PcOptions{p.step});
+    render::PcOptions o{p.step};
+    o.clip = clip;
+    const render::PcResult r = recon::cast_pc(*p.volume, ray, o);
     return uncertified(r.intensity, r.transparency);
   }
 
@@ -364,13 +368,15 @@ class CylMethod : public Method {
 
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedCyl>(prepared);
-    check_clip(q.clip);  // cylcp, cylaeb honour it
+    check_clip(q.clip);  // all but the MIP methods honour it
     if (info().certified) check_tolerance(*this, q.tolerance);
+    render::PcOptions pc = p.pc;
+    pc.clip = q.clip;
     return timed([&](render::RenderStats& stats) -> render::Image {
       const recon::CylField& f = *p.field;
       switch (kind_) {
         case Kind::cylpc:
-          return recon::render_cylpc(f, q.camera, q.width, q.height, p.pc, q.control);
+          return recon::render_cylpc(f, q.camera, q.width, q.height, pc, q.control);
         case Kind::cylcp: {
           recon::CylCpOptions o;
           o.tolerance = q.tolerance;
@@ -390,9 +396,11 @@ class CylMethod : public Method {
         }
         case Kind::cylmip_steps:
           return recon::render_cylmip_steps(f, q.camera, q.width, q.height, p.pc.step, q.control);
-        case Kind::splat:
-          return recon::render_splat(*p.volume, q.camera, q.width, q.height, p.splat, nullptr,
-                                     q.control);
+        case Kind::splat: {
+          recon::SplatOptions o = p.splat;
+          o.clip = q.clip;
+          return recon::render_splat(*p.volume, q.camera, q.width, q.height, o, nullptr, q.control);
+        }
       }
       throw InternalError("CylMethod: unknown kind");
     });
@@ -407,7 +415,9 @@ class CylMethod : public Method {
     const recon::CylField& f = *p.field;
     switch (kind_) {
       case Kind::cylpc: {
-        const render::PcResult r = recon::cast_cylpc(f, ray, p.pc);
+        render::PcOptions o = p.pc;
+        o.clip = clip;
+        const render::PcResult r = recon::cast_cylpc(f, ray, o);
         return uncertified(r.intensity, r.transparency);
       }
       case Kind::cylcp: {
@@ -478,30 +488,32 @@ MethodRegistry make_builtin() {
   // The comparison's methods, in the order it lists them.
   r.add(std::make_unique<CpMethod>(
       info("resample-cp", "resampling", "resample onto a rectilinear grid, then certified cp", cyl,
-           comp, "resampled", {spacing_knob(), rel_tol_knob()}),
+           comp, "resampled", {spacing_knob(), rel_tol_knob()}, true),
       true));
   r.add(std::make_unique<BracketMethod>(
       info("resample-aeb", "resampling",
            "resample onto a rectilinear grid, then certified adaptive error bracketing", cyl, comp,
-           "resampled", {spacing_knob(), rel_tol_knob()}),
+           "resampled", {spacing_knob(), rel_tol_knob()}, true),
       BracketMethod::Kind::aeb, true));
   r.add(std::make_unique<PcMethod>(
       info("resample-pc", "resampling", "resample onto a rectilinear grid, then plain pc", cyl,
-           comp, "", {spacing_knob(), step_fraction_knob("the spacing")}),
+           comp, "", {spacing_knob(), step_fraction_knob("the spacing")}, true),
       true));
   r.add(std::make_unique<CylMethod>(
       info("splat", "splatting", "elliptical Gaussian splatting of the cylindrical samples", cyl,
            comp, "",
            {{"overlap", KnobRange::overlap, "0.6", "kernel overlap fraction"},
             {"hierarchical", KnobRange::boolean, "0", "merge distant kernels"},
-            {"merge", KnobRange::positive, "0.5", "hierarchical: largest merged footprint, px"}}),
+            {"merge", KnobRange::positive, "0.5", "hierarchical: largest merged footprint, px"}},
+           true),
       CK::splat));
   r.add(std::make_unique<CylMethod>(
       info("cylpc", "native cylindrical ray casting",
            "even steps, trilinear (r, y, phi) samples, exact empty-space skipping", cyl, comp, "",
            {step_fraction_knob("min(dr, dy)"),
             {"cutoff", KnobRange::half_open_unit, "0 (never)",
-             "early ray termination below this transparency"}}),
+             "early ray termination below this transparency"}},
+           true),
       CK::cylpc));
   r.add(std::make_unique<CylMethod>(
       info("cylcp", "native cylindrical ray casting",
@@ -540,7 +552,8 @@ MethodRegistry make_builtin() {
       BracketMethod::Kind::ftb, false));
   r.add(std::make_unique<PcMethod>(
       info("pc", "rectilinear ray casting", "plain piecewise-constant marching", rect, comp, "",
-           {{"step", KnobRange::positive, "half the smallest grid spacing", "world step length"}}),
+           {{"step", KnobRange::positive, "half the smallest grid spacing", "world step length"}},
+           true),
       false));
   return r;
 }
@@ -595,10 +608,9 @@ MethodSpec Method::parse(const std::string& text) const {
 
 void Method::check_clip(const render::ClipRegion& clip) const {
   if (clip.active() && !info_.clips)
-    throw InputError(
-        info_.name +
-        " does not support a cut-away (--crop, --clip) yet; use cp, aeb, ftb, cylcp or "
-        "cylaeb");
+    throw InputError(info_.name +
+                     " does not support a cut-away (--crop, --clip) yet; every method but the "
+                     "MIP ones (cylmip, cylmip-steps) does");
 }
 
 double Method::anchor_tolerance(const Prepared&, const RenderRequest&, double) const {

@@ -73,7 +73,7 @@ struct PcVolume {
 
 render::PcResult cast(const PcVolume& pv, const render::Ray& ray, const render::PcOptions& options,
                       const RectOccupancy* occupancy) {
-  const BoxClip clip = clip_to_volume_uncertified(pv.volume, ray);
+  const BoxClip clip = clip_to_volume_uncertified(pv.volume, ray, options.clip);
   if (!clip.hit) return render::PcResult{};
   // Exactly to_grid's and the clip's expressions: the walk, the clip and the samples see one ray.
   const Eigen::Vector3d g0 = pv.volume.to_grid(ray.origin);

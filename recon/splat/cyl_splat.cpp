@@ -49,9 +49,12 @@ class FootprintTable {
   double step_ = 1;
 };
 
-bool is_data_sample(const grid::CylindricalVolume& v, int fs, int fe, int i, int j, int k) {
+// A sample that is splatted: data, not empty, and its centre kept by the cut-away.
+bool is_data_sample(const grid::CylindricalVolume& v, int fs, int fe, int i, int j, int k,
+                    const render::ClipRegion& clip) {
   if (v.coverage_at(i, j, k) == grid::kNotData) return false;
-  return v.at(fs, i, j, k) != 0.0f || v.at(fe, i, j, k) != 0.0f;
+  if (v.at(fs, i, j, k) == 0.0f && v.at(fe, i, j, k) == 0.0f) return false;
+  return !clip.active() || render::keeps(clip, v.grid().cartesian(i, j, k));
 }
 
 // Merges kernels by moment matching (see the header): V summed, σ·V and ε·V summed, V-weighted
@@ -97,13 +100,13 @@ std::vector<SplatKernel> ring_kernels(const grid::CylindricalVolume& v, int fs, 
   const grid::CylindricalGrid& g = v.grid();
   int first_present = -1;
   for (int k = 0; k < g.nphi && first_present < 0; ++k)
-    if (is_data_sample(v, fs, fe, i, j, k)) first_present = k;
+    if (is_data_sample(v, fs, fe, i, j, k, options.clip)) first_present = k;
   if (first_present < 0) return {};  // most rings of a mapped echo volume are empty
   std::vector<SplatKernel> samples(static_cast<std::size_t>(g.nphi));
   std::vector<char> present(static_cast<std::size_t>(g.nphi), 0);
   for (int k = 0; k < g.nphi; ++k) {
     SplatKernel s = sample_kernel(g, i, j, k, options.overlap);
-    if (is_data_sample(v, fs, fe, i, j, k)) {
+    if (is_data_sample(v, fs, fe, i, j, k, options.clip)) {
       s.sigma = v.at(fs, i, j, k);
       s.emission = v.at(fe, i, j, k);
       present[static_cast<std::size_t>(k)] = 1;
@@ -236,7 +239,7 @@ std::vector<SplatKernel> volume_kernels(const grid::CylindricalVolume& volume,
   check_fields(volume, fs, fe);
   std::vector<SplatKernel> kernels;
   for (int j = 0; j < g.ny; ++j) {
-    if (!is_data_sample(volume, fs, fe, 0, j, 0)) continue;
+    if (!is_data_sample(volume, fs, fe, 0, j, 0, options.clip)) continue;
     SplatKernel axis = sample_kernel(g, 0, j, 0, options.overlap);
     axis.sigma = volume.at(fs, 0, j, 0);
     axis.emission = volume.at(fe, 0, j, 0);
@@ -411,9 +414,10 @@ render::Image render_splat(const grid::CylindricalVolume& volume, const render::
     const grid::CylindricalGrid& g = volume.grid();
     const int fs = volume.field_index("absorption"), fe = volume.field_index("emission");
     for (int j = 0; j < g.ny; ++j) {
-      stats->samples += is_data_sample(volume, fs, fe, 0, j, 0) ? 1 : 0;
+      stats->samples += is_data_sample(volume, fs, fe, 0, j, 0, options.clip) ? 1 : 0;
       for (int k = 0; k < g.nphi; ++k)
-        for (int i = 1; i < g.nr; ++i) stats->samples += is_data_sample(volume, fs, fe, i, j, k);
+        for (int i = 1; i < g.nr; ++i)
+          stats->samples += is_data_sample(volume, fs, fe, i, j, k, options.clip);
     }
     stats->splats = n_kernels;
     stats->merged_samples = merged;

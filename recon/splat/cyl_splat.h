@@ -55,6 +55,7 @@
 
 #include "recon/grid/cylindrical.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 
@@ -74,6 +75,9 @@ struct SplatOptions {
   double merge_sd_px = 0.5;         // hierarchical: largest projected standard deviation of a merge
   int footprint_table_size = 1024;  // entries over m² in [0, kFootprintCutoff²], >= 2
   double pixel_filter_variance = 0.3;  // px², >= 0 (0: no anti-aliasing low-pass)
+  // Cut-away (render/clip_region.h): only samples whose centre it keeps are splatted (before any
+  // merge), so a kernel is kept or dropped whole: the cut is as sharp as the kernels are wide.
+  render::ClipRegion clip = {};
 
   // Throws InputError unless every option is finite and in range.
   void validate() const;

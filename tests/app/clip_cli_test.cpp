@@ -1,5 +1,5 @@
-// The cut-away flags --crop and --clip (issue 16) on `echo4d ray` and `echo4d render` through the
-// real binary: certified bounds containing the closed form over the kept length on a constant
+// The cut-away flags --crop and --clip (issue 16) on `echo4d ray`, `render` and `compare` through
+// the real binary: certified bounds containing the closed form over the kept length on a constant
 // volume, an empty kept region exactly I = 0, T = 1, an image written with a cut-away, and every
 // bad value refused with exit status 2 and a message naming the flag.
 #include <gtest/gtest.h>
@@ -124,11 +124,19 @@ TEST(ClipCli, BadValuesExitTwoNamingTheFlag) {
       EXPECT_FALSE(fs::exists(dir / "bad.exr")) << command << c.flags;
     }
   }
-  // A method that does not honour a cut-away says so rather than render the whole volume.
-  const CliRun pc = run_echo4d(
-      "ray --volume " + quoted(volume) + " --method pc" + kRay + " --clip 1,0,0,2", dir.path());
-  EXPECT_EQ(pc.status, 2) << pc.err;
-  EXPECT_NE(pc.err.find("pc does not support a cut-away"), std::string::npos) << pc.err;
+}
+
+// pc marches the kept range only; on a constant volume its piecewise-constant steps are exact, so
+// it meets the closed form of the kept length to rounding.
+TEST(ClipCli, PcOnAConstantVolumeMeetsTheClosedFormOfTheKeptLength) {
+  ScratchDir dir{"clip-pc"};
+  const fs::path volume = constant_volume(dir);
+  const JsonCliRun r = run_echo4d_json(
+      "ray --volume " + quoted(volume) + " --method pc --step 0.1" + kRay + " --clip 1,0,0,2.25",
+      dir.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  ASSERT_EQ(r.objects.size(), 1u) << r.out;
+  EXPECT_NEAR(r.objects[0]["estimate"].toDouble(), 4.0 * -std::expm1(-0.5 * 1.25), 1e-12) << r.out;
 }
 
 }  // namespace

@@ -207,5 +207,47 @@ TEST_F(CompareCli, AnOutputHoldingOrInsideTheStudyIsRefusedAndTheStudySurvives) 
   }
 }
 
+// A cut-away reaches every method and the reference: with the half z > 0 clipped away, the
+// report records the plane, the certified reference still meets its tolerance everywhere, and the
+// reference image differs from the uncut one. MIP mode, whose methods do not honour a cut-away,
+// refuses it before rendering anything (status 2, naming the method, no output).
+TEST_F(CompareCli, ACutAwayReachesEveryMethodAndTheReference) {
+  const fs::path cut = dir_ / "cut", whole = dir_ / "whole";
+  const std::string common = "compare --study " + quoted(dir_ / "study") +
+                             " --phase 2 --methods cylpc,splat,resample-pc --size 24x20 --out ";
+  ASSERT_EQ(run_echo4d(common + quoted(whole), dir_.path()).status, 0);
+  const CliRun r = run_echo4d(common + quoted(cut) + " --clip 0,0,1,0", dir_.path());
+  ASSERT_EQ(r.status, 0) << r.err;
+  const QJsonObject report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(cut / "report.json"))).object();
+  const QJsonArray plane = report["clip"].toArray();
+  ASSERT_EQ(plane.size(), 4);
+  EXPECT_EQ(plane[2].toDouble(), 1.0);
+  EXPECT_FALSE(report.contains("crop"));
+  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  ASSERT_EQ(methods.size(), 4);
+  EXPECT_EQ(methods[0].toObject()["unmet_pixels"].toDouble(), 0.0);
+  const render::Image a = render::read_exr(cut / "phase_02" / "cylcp.exr");
+  const render::Image b = render::read_exr(whole / "phase_02" / "cylcp.exr");
+  // The heart fills part of the frame; the cut (the half nearer the eye) changes most of it.
+  int changed = 0, heart = 0;
+  for (std::size_t n = 0; n < a.pixel_count(); ++n) {
+    if (b.layer("estimate")[n] > 0) ++heart;
+    if (a.layer("estimate")[n] != b.layer("estimate")[n]) ++changed;
+  }
+  EXPECT_GT(heart, 20);
+  EXPECT_GT(changed, heart / 2) << heart;
+
+  const fs::path mip = dir_ / "mip-cut";
+  const CliRun refused =
+      run_echo4d("compare --study " + quoted(dir_ / "study") +
+                     " --phase 2 --mode mip --size 8x8 --clip 0,0,1,0 --out " + quoted(mip),
+                 dir_.path());
+  EXPECT_EQ(refused.status, 2) << refused.err;
+  EXPECT_NE(refused.err.find("cylmip"), std::string::npos) << refused.err;
+  EXPECT_NE(refused.err.find("cut-away"), std::string::npos) << refused.err;
+  EXPECT_FALSE(fs::exists(mip));
+}
+
 }  // namespace
 }  // namespace echo4d::testing

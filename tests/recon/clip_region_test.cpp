@@ -1,4 +1,5 @@
-// Cut-away (issue 16) for the certified rectilinear methods cp, aeb and ftb, through the
+// Cut-away (issue 16) for the certified rectilinear methods cp, aeb and ftb (and pc, and the
+// resampling methods, at the end), through the
 // registry's Method::cast: the interval must contain the exact integral over the exact kept
 // sub-range of every ray. The reference is independent: the kept range [t_a, t_b] is found in
 // long double (the crop box's slabs and the plane's crossing solved directly in world
@@ -443,19 +444,91 @@ TEST(ClipRegion, GrazingPlanesAndFacesContainTheReference) {
   }
 }
 
-TEST(ClipRegion, MethodsWithoutACutAwayRefuseIt) {
-  grid::RectVolume v({3, 3, 3}, Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(1, 1, 1));
-  const Scene scene(v);
-  const Method& pc = *MethodRegistry::builtin().find("pc");
-  const auto prepared = pc.prepare(scene, pc.parse("pc"), MethodDefaults{});
-  render::ClipRegion region;
-  region.plane = render::ClipPlane{Eigen::Vector3d(0, 0, 1), 1};
-  EXPECT_THROW(pc.cast(*prepared, user_ray(Eigen::Vector3d(1, 1, -1), Eigen::Vector3d(0, 0, 1)), 0,
-                       render::Rule::automatic, region),
-               InputError);
-  EXPECT_TRUE(MethodRegistry::builtin().find("cp")->info().clips);
-  EXPECT_TRUE(MethodRegistry::builtin().find("aeb")->info().clips);
-  EXPECT_TRUE(MethodRegistry::builtin().find("ftb")->info().clips);
+// pc (uncertified) marches only the kept range: with a step of 1/400 of the volume's spacing it
+// agrees with the long-double reference over the independently found kept range to the march's
+// discretisation error, and the cut-away changes most of these rays by far more than that.
+TEST(ClipRegion, PcMarchesOnlyTheKeptRange) {
+  const unsigned s = seed();
+  std::mt19937 rng(s + 7);
+  int changed = 0;
+  for (int volume = 0; volume < 3; ++volume) {
+    const grid::RectVolume v = random_volume(rng);
+    const Scene scene(v);
+    const Method& pc = *MethodRegistry::builtin().find("pc");
+    ASSERT_TRUE(pc.info().clips);
+    const std::string spec = "pc:step=" + std::to_string(v.spacing().minCoeff() / 400);
+    const auto prepared = pc.prepare(scene, pc.parse(spec), MethodDefaults{});
+    const Eigen::AlignedBox3d box = v.bounds();
+    for (int n = 0; n < 12; ++n) {
+      render::ClipRegion region;
+      const Eigen::Vector3d a = point_in(rng, box), b = point_in(rng, box);
+      if (n % 2 == 0) region.crop = Eigen::AlignedBox3d(a.cwiseMin(b), a.cwiseMax(b));
+      const Eigen::Vector3d target = region.crop ? point_in(rng, *region.crop) : point_in(rng, box);
+      if (n % 3 != 0) {
+        Eigen::Vector3d normal(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+        region.plane = render::ClipPlane{normal, normal.dot(target) + uniform(rng, -0.5, 2)};
+      }
+      const render::Ray ray = through_point(rng, box, target);
+      const testing::RefIntegral reference = reference_in(v, ray, kept_range(v, ray, region), 16);
+      const render::CertifiedRay clipped =
+          pc.cast(*prepared, ray, 0, render::Rule::automatic, region);
+      const render::CertifiedRay whole = pc.cast(*prepared, ray, 0, render::Rule::automatic);
+      const std::string what = describe(ray, region) + " " + replay(s, volume * 100 + n);
+      EXPECT_NEAR(clipped.intensity.estimate, static_cast<double>(reference.intensity),
+                  1e-3 * (1 + static_cast<double>(reference.intensity)))
+          << what;
+      EXPECT_NEAR(clipped.transparency.estimate, static_cast<double>(reference.transparency), 1e-3)
+          << what;
+      if (std::fabs(whole.intensity.estimate - clipped.intensity.estimate) > 0.05) ++changed;
+    }
+  }
+  EXPECT_GT(changed, 10) << replay(s, 0);  // the cut-away mattered
+}
+
+// The resampling methods clip the resampled volume in the same world frame: resample-cp's
+// certified pixels hold resample-pc's fine march of the same cut (up to the march's error), and
+// the cut changes the image.
+TEST(ClipRegion, ResamplingMethodsClipTheResampledVolume) {
+  grid::CylindricalGrid g;
+  g.nr = 6;
+  g.ny = 5;
+  g.nphi = 12;
+  g.dr = 1.3;
+  g.y0 = -2.0;
+  g.dy = 0.9;
+  grid::CylindricalVolume cyl(g, {"absorption", "emission"});
+  std::mt19937 rng(seed() + 8);
+  for (int k = 0; k < g.nphi; ++k)
+    for (int j = 0; j < g.ny; ++j)
+      for (int i = 0; i < g.nr; ++i) {
+        cyl.at(0, i, j, k) = static_cast<float>(uniform(rng, 0, 0.6));
+        cyl.at(1, i, j, k) = static_cast<float>(uniform(rng, 0, 1));
+      }
+  for (auto& x : cyl.coverage()) x = grid::kMeasured;
+  cyl.unify_axis();
+  const Scene scene(cyl);
+  const Method& cp = *MethodRegistry::builtin().find("resample-cp");
+  const Method& pc = *MethodRegistry::builtin().find("resample-pc");
+  ASSERT_TRUE(cp.info().clips && pc.info().clips);
+  const auto cp_prepared = cp.prepare(scene, cp.parse("resample-cp:spacing=0.5"), MethodDefaults{});
+  const auto pc_prepared =
+      pc.prepare(scene, pc.parse("resample-pc:spacing=0.5:step=0.005"), MethodDefaults{});
+  RenderRequest request(render::Camera::orthographic({3, 8, 30}, {0, 0, 0}, {0, 1, 0}, 16), 24, 24);
+  request.tolerance = 1e-4;
+  const render::Image whole = cp.render(*cp_prepared, request).image;
+  request.clip.plane = render::ClipPlane{Eigen::Vector3d(1, 0.2, 0.3), 0.4};
+  request.clip.crop = Eigen::AlignedBox3d(Eigen::Vector3d(-9, -1, -9), Eigen::Vector3d(9, 9, 9));
+  const render::Image certified = cp.render(*cp_prepared, request).image;
+  const render::Image marched = pc.render(*pc_prepared, request).image;
+  int changed = 0;
+  for (int y = 0; y < 24; ++y)
+    for (int x = 0; x < 24; ++x) {
+      const std::string what = "pixel " + std::to_string(x) + "," + std::to_string(y);
+      EXPECT_LE(certified.at("lower", x, y), marched.at("estimate", x, y) + 1e-3) << what;
+      EXPECT_GE(certified.at("upper", x, y), marched.at("estimate", x, y) - 1e-3) << what;
+      if (std::fabs(whole.at("estimate", x, y) - certified.at("estimate", x, y)) > 0.05) ++changed;
+    }
+  EXPECT_GT(changed, 24 * 24 / 10);
 }
 
 }  // namespace

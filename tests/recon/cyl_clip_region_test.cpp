@@ -364,5 +364,124 @@ TEST(CylClipRegion, CropBoxHoldingTheVolumeIsBitIdenticalAndEmptyRegionsAreExact
   }
 }
 
+// cylpc (uncertified) marches only the kept range: with steps of 1/64 of min(dr, dy) it agrees
+// with the long-double reference over the independently found kept range to the march's own
+// discretisation error, and the cut-away changes most of these rays by far more than that.
+TEST(CylClipRegion, CylpcMarchesOnlyTheKeptRange) {
+  const unsigned s = seed();
+  std::mt19937 rng(s + 4);
+  const grid::CylindricalVolume v =
+      recon::cyl_reference::random_volume(recon::cyl_reference::small_grid(), s + 4, 0.6, 1.0);
+  const Scene scene(v);
+  const Method& cylpc = *MethodRegistry::builtin().find("cylpc");
+  ASSERT_TRUE(cylpc.info().clips);
+  const auto prepared = cylpc.prepare(scene, cylpc.parse("cylpc:step=0.015625"), MethodDefaults{});
+  const Eigen::AlignedBox3d box = cylinder_box(v.grid());
+  int changed = 0;
+  for (int n = 0; n < 30; ++n) {
+    render::ClipRegion region;
+    const Eigen::Vector3d a = point_in(rng, box), b = point_in(rng, box);
+    if (n % 2 == 0) region.crop = Eigen::AlignedBox3d(a.cwiseMin(b), a.cwiseMax(b));
+    const Eigen::Vector3d target = region.crop ? point_in(rng, *region.crop) : point_in(rng, box);
+    if (n % 3 != 0) {
+      Eigen::Vector3d normal(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      const double offset = normal.dot(target) + uniform(rng, -0.5, 2);
+      region.plane = render::ClipPlane{normal, offset};
+    }
+    const render::Ray ray = through_point(rng, box, target);
+    const auto reference = reference_in(v, ray, kept_range(v.grid(), ray, region), 8);
+    const render::CertifiedRay clipped =
+        cylpc.cast(*prepared, ray, 0, render::Rule::automatic, region);
+    const render::CertifiedRay whole = cylpc.cast(*prepared, ray, 0, render::Rule::automatic);
+    const std::string what = describe(ray, region) + " " + replay(s, n);
+    EXPECT_NEAR(clipped.intensity.estimate, double(reference.intensity),
+                2e-3 * (1 + double(reference.intensity)))
+        << what;
+    EXPECT_NEAR(clipped.transparency.estimate, double(reference.transparency), 2e-3) << what;
+    if (std::fabs(whole.intensity.estimate - clipped.intensity.estimate) > 0.05) ++changed;
+  }
+  EXPECT_GT(changed, 10) << replay(s, 0);  // the cut-away mattered
+}
+
+// Splatting keeps or drops each sample whole by its centre: with everything at x > 0 cropped
+// away, the pixels farther right of x = 0 than a kernel's support are empty, and the pixels
+// farther left are exactly the uncut image's (no kept kernel changed, none removed reaches them).
+TEST(CylClipRegion, SplatDropsTheSamplesOutsideTheCutAway) {
+  const unsigned s = seed();
+  const grid::CylindricalVolume v =
+      recon::cyl_reference::random_volume(recon::cyl_reference::small_grid(), s + 5, 0.6, 1.0);
+  const Scene scene(v);
+  const Method& splat = *MethodRegistry::builtin().find("splat");
+  ASSERT_TRUE(splat.info().clips);
+  const auto prepared = splat.prepare(scene, splat.parse("splat"), MethodDefaults{});
+  const double yc = v.grid().y0 + 0.5 * (v.grid().ny - 1) * v.grid().dy;
+  const double height_mm = 16;
+  const int w = 96, h = 96;
+  RenderRequest request(
+      render::Camera::orthographic({0, yc, 100}, {0, yc, 0}, {0, 1, 0}, height_mm), w, h);
+  const render::Image whole = splat.render(*prepared, request).image;
+  for (const bool by_plane : {false, true}) {
+    request.clip = {};
+    if (by_plane) {
+      request.clip.plane = render::ClipPlane{Eigen::Vector3d(2, 0, 0), 0};  // 2x <= 0
+    } else {
+      request.clip.crop =
+          Eigen::AlignedBox3d(Eigen::Vector3d(-50, -50, -50), Eigen::Vector3d(0, 50, 50));
+    }
+    const render::Image cut = splat.render(*prepared, request).image;
+    // A kernel's support radius is 1.25 sample spacings (overlap 0.6), the largest spacing the
+    // outer ring's arc r·dφ; the pixel filter adds under a pixel.
+    const grid::CylindricalGrid& g = v.grid();
+    const double support = 1.25 * std::max({g.dr, g.dy, (g.nr - 1) * g.dr * g.dphi()});
+    const double mm_per_px = height_mm / h;
+    int empty = 0, same = 0;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        // The camera looks along −z with y up: image x runs along world −x... or +x; take the
+        // pixel ray's own origin to know.
+        const double wx = request.camera.pixel_ray(x + 0.5, y + 0.5, w, h).origin.x();
+        const std::string what = std::string(by_plane ? "plane" : "crop") + " pixel " +
+                                 std::to_string(x) + "," + std::to_string(y);
+        if (wx > support + 2 * mm_per_px) {
+          EXPECT_EQ(cut.at("estimate", x, y), 0.0f) << what;
+          EXPECT_EQ(cut.at("transparency", x, y), 1.0f) << what;
+          ++empty;
+        } else if (wx < -support - 2 * mm_per_px) {
+          EXPECT_EQ(cut.at("estimate", x, y), whole.at("estimate", x, y)) << what;
+          if (whole.at("estimate", x, y) > 0) ++same;
+        }
+      }
+    EXPECT_GT(empty, w * h / 8);
+    EXPECT_GT(same, w * h / 20);  // the kept side is not vacuously empty
+  }
+}
+
+// The MIP methods do not honour a cut-away yet: they refuse it rather than project the whole
+// volume, and say so.
+TEST(CylClipRegion, TheMipMethodsRefuseACutAway) {
+  const grid::CylindricalVolume v =
+      recon::cyl_reference::random_volume(recon::cyl_reference::small_grid(), seed(), 0.6, 1.0);
+  const Scene scene(v);
+  render::ClipRegion region;
+  region.plane = render::ClipPlane{Eigen::Vector3d(0, 0, 1), 0};
+  for (const char* name : {"cylmip", "cylmip-steps"}) {
+    const Method& m = *MethodRegistry::builtin().find(name);
+    EXPECT_FALSE(m.info().clips) << name;
+    const auto prepared = m.prepare(scene, m.parse(name), MethodDefaults{});
+    const render::Ray ray = user_ray(Eigen::Vector3d(0, 0, -20), Eigen::Vector3d(0, 0, 1));
+    try {
+      m.cast(*prepared, ray, 1e-3, render::Rule::automatic, region);
+      ADD_FAILURE() << name << " accepted a cut-away";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("cut-away"), std::string::npos) << e.what();
+    }
+    RenderRequest request(render::Camera::orthographic({0, 0, 100}, {0, 0, 0}, {0, 1, 0}, 16), 8,
+                          8);
+    request.tolerance = 1e-3;
+    request.clip = region;
+    EXPECT_THROW(m.render(*prepared, request), InputError) << name;
+  }
+}
+
 }  // namespace
 }  // namespace echo4d::methods
