@@ -32,6 +32,14 @@ struct ClipRegion {
   bool active() const { return crop.has_value() || plane.has_value(); }
 };
 
+// The plane facing the camera `depth` in front of its eye (along forward): keeps what lies at or
+// beyond it, removing the near part of the volume — the window's "clip to the view plane" and the
+// comparison's open-apex cut-away (app/pipeline/compare.h).
+inline ClipPlane view_plane(const Camera& camera, double depth) {
+  const Eigen::Vector3d n = -camera.forward();
+  return ClipPlane{n, n.dot(camera.eye()) - depth};
+}
+
 // Whether the point x is kept (in the closed crop box and n·x <= d), in plain floating point:
 // the splatting's test of a sample's centre.
 inline bool keeps(const ClipRegion& region, const Eigen::Vector3d& x) {

@@ -35,6 +35,11 @@ void add_comparison_options(CommandLine& cl, const std::string& default_size,
             "projection of the speckle-reduced echo: reference cylmip, methods cylmip-steps)",
             "MODE", "composite");
   cl.clip_options();
+  cl.option("cut-away",
+            "a named cut-away for each phase's camera: none, or open-apex (the half of the heart "
+            "nearer the eye removed at the probe axis, the cavity open from base to apex; sets the "
+            "clip plane, so not with --clip)",
+            "NAME", "none");
   cl.option("pc-step",
             "default step of resample-pc and cylpc, as a fraction of the smallest grid spacing",
             "F", "0.5");
@@ -90,8 +95,15 @@ app::CompareOptions comparison_options(const CommandLine& cl) {
   }
   // A cut-away is checked against every method before anything is rendered.
   options.clip = cl.clip_region();
-  for (const std::string& m : options.methods) spec(m).method->check_clip(options.clip);
-  reference.method->check_clip(options.clip);
+  options.cut_away = cl.choice("cut-away", app::cut_away_names());
+  if (options.cut_away != "none" && options.clip.plane)
+    throw UsageError("--cut-away " + options.cut_away +
+                     " sets the clip plane: give it or --clip, not both");
+  // (A stand-in plane: what matters here is only whether a cut-away is active.)
+  render::ClipRegion checked = options.clip;
+  if (options.cut_away != "none") checked.plane = render::ClipPlane{};
+  for (const std::string& m : options.methods) spec(m).method->check_clip(checked);
+  reference.method->check_clip(checked);
   try {
     options.mapping = recon::EchoMapping::preset(cl.text("preset"));
     options.mapping.apply(cl.text("mapping"));

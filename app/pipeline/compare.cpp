@@ -59,6 +59,22 @@ render::Camera default_heart_camera(const Eigen::AlignedBox3d& box, double aspec
                                      Eigen::Vector3d(0, -1, 0), fov);
 }
 
+const std::vector<std::string>& cut_away_names() {
+  static const std::vector<std::string> names = {"none", "open-apex"};
+  return names;
+}
+
+std::optional<render::ClipPlane> cut_away_plane(const std::string& name,
+                                                const render::Camera& camera) {
+  if (name == "none") return std::nullopt;
+  if (name == "open-apex") {
+    // The probe axis is the y axis of the cylindrical frame (x = r cos φ, z = r sin φ).
+    const Eigen::Vector3d on_axis(0, camera.at().y(), 0);
+    return render::view_plane(camera, camera.forward().dot(on_axis - camera.eye()));
+  }
+  throw InputError("unknown cut-away '" + name + "' (known: none, open-apex)");
+}
+
 render::Camera comparison_camera(const std::string& spec, const Eigen::AlignedBox3d& box,
                                  double aspect) {
   return spec.empty() ? default_heart_camera(box, aspect)
@@ -208,6 +224,8 @@ PhaseOutcome compare_phase(const grid::CylindricalVolume& echo, int phase,
   methods::RenderRequest request(camera, options.width, options.height);
   request.control = control;
   request.clip = options.clip;
+  if (const auto plane = cut_away_plane(options.cut_away, camera)) request.clip.plane = plane;
+  out.clip = request.clip;
   // One absolute tolerance for every certified method: the relative request anchored on a
   // certified lower bound of the reference's brightest pixel (the reference's own rule:
   // recon::cylcp_relative_tolerance, cylmip_relative_tolerance or relative_tolerance on the
@@ -336,6 +354,16 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
     QJsonObject phase;
     phase["phase"] = p.phase;
     phase["camera"] = QString::fromStdString(p.camera);
+    // The cut-away used, as --crop and --clip values (absent when none).
+    if (p.clip.crop) {
+      const Eigen::AlignedBox3d& c = *p.clip.crop;
+      phase["crop"] =
+          QJsonArray{c.min().x(), c.max().x(), c.min().y(), c.max().y(), c.min().z(), c.max().z()};
+    }
+    if (p.clip.plane) {
+      const render::ClipPlane& c = *p.clip.plane;
+      phase["clip"] = QJsonArray{c.normal.x(), c.normal.y(), c.normal.z(), c.offset};
+    }
     phase["reference"] = QString::fromStdString(p.reference);
     phase["grey_level"] = p.grey_level;
     phase["tolerance"] = p.tolerance;
@@ -356,16 +384,7 @@ void write_report(const fs::path& dir, const std::vector<PhaseOutcome>& phases,
   root["mode"] = QString::fromStdString(options.mode);
   root["reference_rel_tol"] = options.rel_tol;
   root["pc_step_fraction"] = options.pc_step;
-  // The cut-away, as the --crop and --clip values (absent when none).
-  if (options.clip.crop) {
-    const Eigen::AlignedBox3d& c = *options.clip.crop;
-    root["crop"] =
-        QJsonArray{c.min().x(), c.max().x(), c.min().y(), c.max().y(), c.min().z(), c.max().z()};
-  }
-  if (options.clip.plane) {
-    const render::ClipPlane& c = *options.clip.plane;
-    root["clip"] = QJsonArray{c.normal.x(), c.normal.y(), c.normal.z(), c.offset};
-  }
+  if (options.cut_away != "none") root["cut_away"] = QString::fromStdString(options.cut_away);
   root["mapping"] = QString::fromStdString(options.mapping.to_string());
   root["error_unit"] =
       "grey levels: 1 = the reference's brightest pixel / 255; max_error_bound_grey bounds "

@@ -14,6 +14,7 @@
 #pragma once
 
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -48,7 +49,20 @@ struct CompareOptions {
   // Cut-away (--crop, --clip; render/clip_region.h), the same for the reference and every
   // method: each is measured against the reference of the same clipped model.
   render::ClipRegion clip;
+  // A named cut-away resolved for each phase's camera (cut_away_plane): "none" or "open-apex".
+  // Sets the clip plane, so it excludes clip.plane.
+  std::string cut_away = "none";
 };
+
+// The names cut_away_plane knows, "none" first.
+const std::vector<std::string>& cut_away_names();
+// The plane of a named cut-away for `camera` (none: empty). "open-apex": the view plane
+// (render::view_plane) through the probe axis at the height of the camera's target, so the half
+// of the heart nearer the eye is removed and the cavity, from base to apex, lies open; looking
+// down the axis it removes everything above the target's height instead. Throws InputError for
+// an unknown name.
+std::optional<render::ClipPlane> cut_away_plane(const std::string& name,
+                                                const render::Camera& camera);
 
 // The comparison's methods are the registry's cylindrical ones (recon/methods/registry.h): a
 // method spec is "family[:key=value]...", e.g. "cylpc:step=0.25", with the knobs of the family's
@@ -112,6 +126,7 @@ struct MethodOutcome {
 struct PhaseOutcome {
   int phase = 0;
   std::string camera;          // the camera used, as a --camera string
+  render::ClipRegion clip;     // the cut-away used (CompareOptions::clip with cut_away resolved)
   std::string reference;       // the method the errors are measured against
   double grey_level = 0;       // intensity of one grey level (reference brightest / 255)
   double tolerance = 0;        // absolute tolerance of every certified method

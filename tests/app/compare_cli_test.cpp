@@ -220,11 +220,12 @@ TEST_F(CompareCli, ACutAwayReachesEveryMethodAndTheReference) {
   ASSERT_EQ(r.status, 0) << r.err;
   const QJsonObject report =
       QJsonDocument::fromJson(QByteArray::fromStdString(read_file(cut / "report.json"))).object();
-  const QJsonArray plane = report["clip"].toArray();
+  const QJsonObject phase = report["phases"].toArray()[0].toObject();
+  const QJsonArray plane = phase["clip"].toArray();
   ASSERT_EQ(plane.size(), 4);
   EXPECT_EQ(plane[2].toDouble(), 1.0);
-  EXPECT_FALSE(report.contains("crop"));
-  const QJsonArray methods = report["phases"].toArray()[0].toObject()["methods"].toArray();
+  EXPECT_FALSE(phase.contains("crop"));
+  const QJsonArray methods = phase["methods"].toArray();
   ASSERT_EQ(methods.size(), 4);
   EXPECT_EQ(methods[0].toObject()["unmet_pixels"].toDouble(), 0.0);
   const render::Image a = render::read_exr(cut / "phase_02" / "cylcp.exr");
@@ -237,6 +238,29 @@ TEST_F(CompareCli, ACutAwayReachesEveryMethodAndTheReference) {
   }
   EXPECT_GT(heart, 20);
   EXPECT_GT(changed, heart / 2) << heart;
+
+  // The open-apex preset is the same cut for the default camera (which looks along −z at a
+  // target on the probe axis): the plane through the axis facing the eye, z <= 0, bit for bit.
+  const fs::path apex = dir_ / "apex";
+  ASSERT_EQ(run_echo4d(common + quoted(apex) + " --cut-away open-apex", dir_.path()).status, 0);
+  const QJsonObject apex_report =
+      QJsonDocument::fromJson(QByteArray::fromStdString(read_file(apex / "report.json"))).object();
+  EXPECT_EQ(apex_report["cut_away"].toString(), "open-apex");
+  const QJsonArray apex_plane = apex_report["phases"].toArray()[0].toObject()["clip"].toArray();
+  ASSERT_EQ(apex_plane.size(), 4);
+  EXPECT_NEAR(apex_plane[2].toDouble(), 1.0, 1e-12);
+  EXPECT_NEAR(apex_plane[3].toDouble(), 0.0, 1e-9);
+  const render::Image c = render::read_exr(apex / "phase_02" / "cylcp.exr");
+  int apart = 0;
+  for (std::size_t n = 0; n < a.pixel_count(); ++n)
+    if (std::fabs(c.layer("estimate")[n] - a.layer("estimate")[n]) >
+        1e-3 * (1 + std::fabs(a.layer("estimate")[n])))
+      ++apart;
+  EXPECT_EQ(apart, 0);
+  EXPECT_EQ(run_echo4d(common + quoted(dir_ / "both") + " --cut-away open-apex --clip 1,0,0,0",
+                       dir_.path())
+                .status,
+            2);
 
   const fs::path mip = dir_ / "mip-cut";
   const CliRun refused =
