@@ -55,6 +55,7 @@ int main(int argc, char** argv) {
   setup.layout = options->layout;
   setup.mapping = options->mapping;
   setup.mip = options->mip;
+  setup.clip = options->clip;
   setup.use_settings = options->use_settings;
   if (!setup.layout && !options->methods.empty())
     setup.layout = options->methods.size() == 1   ? "1x1"

@@ -60,6 +60,9 @@ class CommandLineTest : public QObject {
         {{sample, "--phase", "8"}, "the study has 8 phases"},
         {{sample, "--camera", "eye=1,2"}, "--camera"},
         {{sample, "--mapping", "level=2"}, "--preset/--mapping"},
+        {{sample, "--crop", "1,2,3"}, "--crop needs six"},
+        {{sample, "--crop", "0,1,0,1,2,1"}, "zmin 2 is above zmax 1"},
+        {{sample, "--clip", "0,0,0,1"}, "must not be zero"},
         {{sample, "--screenshot", "x.jpg"}, "must end in .png"},
         {{sample, "--screenshot", "a.png", "--export-layout", "b.png"}, "exclude each other"},
         {{"a", "b"}, "unexpected argument 'b'"},
@@ -78,7 +81,7 @@ class CommandLineTest : public QObject {
     QCOMPARE(r.status, 0);
     QVERIFY2(r.out.startsWith("Usage: echo4d-workstation [options] [PATH]"), qPrintable(r.out));
     for (const char* flag : {"--methods", "--screenshot", "--export-layout", "--benchmark",
-                             "--camera", "--layout", "PATH"})
+                             "--camera", "--layout", "--crop", "--clip", "PATH"})
       QVERIFY2(r.out.contains(flag), flag);
   }
 
@@ -94,8 +97,15 @@ class CommandLineTest : public QObject {
     QVERIFY2(r.status == 0, qPrintable(r.err));
     const QImage panels(layout);
     QVERIFY(!panels.isNull());
+    // A cut-away with a panel whose method has none: that panel says so, the run still ends.
+    const QString cut = dir.filePath("cut.png");
+    r = run({"--methods", "cylcp,cylpc", "--size", "48x48", "--crop", "-100,0,-100,100,-100,100",
+             "--export-layout", cut},
+            true);
+    QVERIFY2(r.status == 0, qPrintable(r.err));
+    QVERIFY(!QImage(cut).isNull());
     // Nothing else was left in the folder (no temporary names).
-    QCOMPARE(QDir(dir.path()).entryList(QDir::Files | QDir::Hidden).size(), 2);
+    QCOMPARE(QDir(dir.path()).entryList(QDir::Files | QDir::Hidden).size(), 3);
   }
 };
 

@@ -37,6 +37,13 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
   cl.option("preset", "echo mapping preset: myocardium, translucent or bright", "NAME");
   cl.option("mapping", "echo mapping overrides, as 'echo4d compare --mapping'", "SPEC");
   cl.option("mip", "start in maximum-intensity projection mode");
+  // The names and the text `echo4d render` takes (CommandLine::clip_region reads both).
+  cl.option("crop",
+            "start with this cut-away crop box (world frame, mm; closed, min <= max per axis), "
+            "clamped to the volume; panels whose method has no cut-away support say so",
+            "xmin,xmax,ymin,ymax,zmin,zmax");
+  cl.option("clip", "start with this cut-away clip plane: keep n.x <= d (world frame, mm)",
+            "nx,ny,nz,d");
   cl.option("screenshot",
             "wait until every panel is final, write a PNG of the whole window and exit",
             "FILE.png");
@@ -86,6 +93,7 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
     }
   }
   o.mip = cl.has("mip");
+  o.clip = cl.clip_region();
   if (cl.has("screenshot")) o.screenshot = cl.required_text("screenshot");
   if (cl.has("export-layout")) o.export_layout = cl.required_text("export-layout");
   for (const auto& out : {o.screenshot, o.export_layout})

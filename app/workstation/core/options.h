@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "recon/mapping/echo_mapping.h"
+#include "render/clip_region.h"
 
 namespace echo4d::workstation {
 
@@ -24,6 +25,7 @@ struct WorkstationOptions {
   std::optional<std::string> layout;
   std::optional<recon::EchoMapping> mapping;
   bool mip = false;
+  render::ClipRegion clip;  // --crop, --clip: the cut-away the window opens with
   std::optional<std::filesystem::path> screenshot;
   std::optional<std::filesystem::path> export_layout;
   // playback, orbit, cycle (ui/benchmark.h); sets --size and --methods defaults of its own.

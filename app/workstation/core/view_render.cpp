@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "app/pipeline/compare.h"
+#include "app/workstation/core/cut_away.h"
 #include "render/image_io.h"
 #include "render/util/error.h"
 
@@ -58,7 +59,9 @@ std::string ViewSpec::key() const {
   std::snprintf(size, sizeof size, "|%dx%d|rel=%.17g|", width, height, rel_tol);
   const std::string mapped =
       mip ? "mip smoothing=" + std::to_string(mapping.smoothing_passes) : mapping_key(mapping);
-  return "phase=" + std::to_string(phase) + "|" + method + "|" + camera + size + mapped;
+  std::string key = "phase=" + std::to_string(phase) + "|" + method + "|" + camera + size + mapped;
+  if (clip.active()) key += "|clip=" + clip_key(clip);
+  return key;
 }
 
 std::size_t ViewImage::bytes() const {
@@ -135,6 +138,17 @@ std::pair<const methods::Method*, methods::MethodSpec> parse_view_method(const s
   return registry.parse(text);
 }
 
+std::string cut_away_refusal(const ViewSpec& view, methods::GridKind grid) {
+  if (!view.clip.active()) return {};
+  try {
+    const methods::Method* method = parse_view_method(view.method, grid, view.mip).first;
+    if (method->info().clips) return {};
+    return method->info().name + ": no cut-away support";
+  } catch (const InputError&) {
+    return {};
+  }
+}
+
 std::vector<std::string> view_method_names(methods::GridKind grid, bool mip) {
   return methods::MethodRegistry::builtin().names(
       grid, mip ? methods::Mode::mip : methods::Mode::composite);
@@ -144,6 +158,9 @@ ViewImage render_view(const StudySource& source, SceneStore& scenes, const ViewS
                       const render::RenderControl& control,
                       const std::function<void(const ViewImage&)>& on_pass) {
   const auto [method, spec] = parse_view_method(view.method, source.grid_kind(), view.mip);
+  // Never the whole volume for a cut-away the method would not honour.
+  if (const std::string refusal = cut_away_refusal(view, source.grid_kind()); !refusal.empty())
+    throw InputError(refusal);
   const double aspect = static_cast<double>(view.width) / view.height;
   const render::Camera camera = app::comparison_camera(view.camera, source.bounds(), aspect);
   control.check();
@@ -160,6 +177,7 @@ ViewImage render_view(const StudySource& source, SceneStore& scenes, const ViewS
 
   methods::RenderRequest request(camera, view.width, view.height);
   request.control = control;
+  request.clip = view.clip;
   const double relative = spec.knob("rel-tol", view.rel_tol);
   methods::MethodImage result;
   if (out.certified && method->info().progressive && on_pass) {

@@ -15,6 +15,7 @@
 #include "app/workstation/core/study_source.h"
 #include "recon/mapping/echo_mapping.h"
 #include "recon/methods/registry.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 #include "render/ray_result.h"
@@ -37,8 +38,12 @@ struct ViewSpec {
   bool mip = false;
   recon::EchoMapping mapping;
   double rel_tol = 0.002;  // certified methods without a rel-tol knob: relative tolerance
+  // The study's cut-away (CutAway::region): the render's RenderRequest::clip. The mapped volume
+  // and the methods' prepared data do not depend on it, only the render does.
+  render::ClipRegion clip;
   // Everything the image depends on, as text: the cache key. The mapping is in it (a changed
-  // mapping never serves an old image) but only the parts that reach the method's volume.
+  // mapping never serves an old image) but only the parts that reach the method's volume; the
+  // clip region only when active (an inactive one is the unclipped image).
   std::string key() const;
 };
 
@@ -95,6 +100,11 @@ struct SceneStore::Entry {
 std::pair<const methods::Method*, methods::MethodSpec> parse_view_method(const std::string& text,
                                                                          methods::GridKind grid,
                                                                          bool mip);
+// Why this view cannot be rendered as asked: its method does not honour a cut-away
+// (MethodInfo::clips) and the view's region is active, "cylpc: no cut-away support". Empty when
+// it can (or when the spec does not parse: the render then fails with the parser's message).
+// The window shows this instead of an image rather than the whole volume.
+std::string cut_away_refusal(const ViewSpec& view, methods::GridKind grid);
 // The methods a panel may choose (registry order).
 std::vector<std::string> view_method_names(methods::GridKind grid, bool mip);
 

@@ -22,11 +22,25 @@ void write_screenshot(MainWindow& window, const std::filesystem::path& path) {
 
 void write_panel_layout(const MainWindow& window, const std::filesystem::path& path) {
   std::vector<render::MontageTile> tiles;
+  // A panel that shows a notice instead of an image (a method without cut-away support) is a
+  // black tile captioned with the notice.
+  std::vector<render::Image> blanks;
+  blanks.reserve(static_cast<std::size_t>(window.panelCount()));
   for (int i = 0; i < window.panelCount(); ++i) {
     const ViewCanvas* canvas = window.panel(i)->canvas();
+    render::MontageTile tile;
+    if (!canvas->image() && !canvas->notice().isEmpty()) {
+      const ViewSpec view = window.viewFor(i, window.timeline().phase());
+      blanks.emplace_back(view.width, view.height).add_layer("estimate");
+      tile.image = &blanks.back();
+      tile.scale = 1;
+      tile.caption = view.method;
+      tile.subcaption = canvas->notice().toStdString();
+      tiles.push_back(tile);
+      continue;
+    }
     ECHO4D_CHECK(canvas->image() != nullptr);
     const QStringList lines = canvas->label().split('\n');
-    render::MontageTile tile;
     tile.image = &canvas->image()->image;
     tile.scale = canvas->white();
     tile.caption = lines.value(0).toStdString();

@@ -1,7 +1,12 @@
 #include "app/workstation/ui/controls.h"
 
 #include <QFormLayout>
+#include <QGridLayout>
+#include <QGroupBox>
 #include <QHBoxLayout>
+#include <QVBoxLayout>
+#include <algorithm>
+#include <cmath>
 
 #include "render/util/error.h"
 
@@ -209,6 +214,228 @@ void MappingDock::readControls() {
   }
   setMapping(m, mip());
   emit mappingChanged();
+}
+
+CutAwayDock::CutAwayDock(QWidget* parent) : QDockWidget("Cut-away", parent) {
+  setObjectName("cutAwayDock");
+  auto* body = new QWidget(this);
+  auto* column = new QVBoxLayout(body);
+  state_ = new QLabel(body);
+  state_->setObjectName("cutAwayState");
+  state_->setWordWrap(true);
+  column->addWidget(state_);
+
+  auto* crop = new QGroupBox("crop box (mm, world frame)", body);
+  auto* grid = new QGridLayout(crop);
+  grid->setColumnStretch(1, 1);
+  const char* const axes[] = {"x", "y", "z"};
+  for (int a = 0; a < 3; ++a) {
+    for (bool max : {false, true}) {
+      const auto k = static_cast<std::size_t>(2 * a + max);
+      auto* slider = new QSlider(Qt::Horizontal, crop);
+      slider->setObjectName(QString("crop%1%2").arg(axes[a]).arg(max ? "max" : "min"));
+      slider->setRange(0, kCropSteps);
+      slider->setFocusPolicy(Qt::NoFocus);  // the arrow keys belong to the timeline
+      slider->setToolTip(max ? "the crop box's upper face on this axis (right end: the volume's)"
+                             : "the crop box's lower face on this axis (left end: the volume's)");
+      crop_[k] = slider;
+      crop_text_[k] = new QLabel(crop);
+      crop_text_[k]->setMinimumWidth(crop_text_[k]->fontMetrics().horizontalAdvance("-0000.0"));
+      crop_text_[k]->setAlignment(Qt::AlignRight | Qt::AlignVCenter);
+      const int row = 2 * a + max;
+      grid->addWidget(new QLabel(QString("%1 %2").arg(axes[a]).arg(max ? "max" : "min"), crop), row,
+                      0);
+      grid->addWidget(slider, row, 1);
+      grid->addWidget(crop_text_[k], row, 2);
+      connect(slider, &QSlider::valueChanged, this, [this, a, max] {
+        if (!updating_) readCrop(a, max);
+      });
+      // Let go: the finals now, not after the settle delay.
+      connect(slider, &QSlider::sliderReleased, this, [this] { emit cutAwayChanged(false); });
+    }
+  }
+  column->addWidget(crop);
+
+  auto* plane = new QGroupBox("clip plane", body);
+  auto* form = new QFormLayout(plane);
+  plane_on_ = new QCheckBox(QString::fromUtf8("keep n\u00b7x \u2264 d"), plane);
+  plane_on_->setObjectName("clipPlane");
+  plane_on_->setToolTip(
+      QString::fromUtf8("cut away the half-space n\u00b7x > d (world frame, mm)"));
+  form->addRow(plane_on_);
+  auto* normal_row = new QHBoxLayout();
+  for (int a = 0; a < 3; ++a) {
+    auto* n = new QDoubleSpinBox(plane);
+    n->setObjectName(QString("clipN%1").arg(axes[a]));
+    n->setRange(-1000, 1000);
+    n->setDecimals(4);
+    n->setSingleStep(0.1);
+    n->setKeyboardTracking(false);  // one re-render per finished value, not per keystroke
+    n->setToolTip(
+        QString("n%1: the plane's normal (need not be unit length; not all zero)").arg(axes[a]));
+    normal_[static_cast<std::size_t>(a)] = n;
+    normal_row->addWidget(n);
+    connect(n, &QDoubleSpinBox::valueChanged, this, [this, a](double v) {
+      if (updating_) return;
+      Eigen::Vector3d normal = cut_.plane.normal;
+      normal[a] = v;
+      if (normal == Eigen::Vector3d::Zero()) {
+        // As --clip refuses it: the last good normal stays.
+        for (QDoubleSpinBox* box : normal_)
+          box->setStyleSheet("QDoubleSpinBox { background: #5a1e1e; }");
+        return;
+      }
+      cut_.plane.normal = normal;
+      changed();
+    });
+  }
+  form->addRow("normal n", normal_row);
+  offset_ = new QDoubleSpinBox(plane);
+  offset_->setObjectName("clipOffset");
+  offset_->setRange(-1e6, 1e6);
+  offset_->setDecimals(3);
+  offset_->setSingleStep(1);
+  offset_->setKeyboardTracking(false);
+  offset_->setToolTip("d, mm (times |n|)");
+  form->addRow("offset d", offset_);
+  auto* depth_row = new QHBoxLayout();
+  depth_ = new QSlider(Qt::Horizontal, plane);
+  depth_->setObjectName("clipDepth");
+  depth_->setFocusPolicy(Qt::NoFocus);
+  depth_->setToolTip(
+      "where the plane passes: this far (mm) past the volume's centre, against the normal; with "
+      "the normal towards the viewer, how deep the cut goes");
+  depth_text_ = new QLabel(plane);
+  depth_text_->setMinimumWidth(depth_text_->fontMetrics().horizontalAdvance("-000.0 mm"));
+  depth_text_->setAlignment(Qt::AlignRight | Qt::AlignVCenter);
+  depth_row->addWidget(depth_, 1);
+  depth_row->addWidget(depth_text_);
+  form->addRow("depth", depth_row);
+  auto* to_view = new QPushButton("Clip to view plane", plane);
+  to_view->setObjectName("clipToView");
+  to_view->setToolTip(
+      "the plane facing the first panel's camera at the depth above: what lies in front of it "
+      "is cut away");
+  form->addRow(to_view);
+  column->addWidget(plane);
+  auto* reset_button = new QPushButton("Reset cut-away", body);
+  reset_button->setObjectName("resetCutAway");
+  reset_button->setToolTip("the whole volume, no plane");
+  column->addWidget(reset_button);
+  column->addStretch(1);
+  setWidget(body);
+  for (QWidget* w : body->findChildren<QWidget*>())
+    if (w->focusPolicy() != Qt::NoFocus) w->setFocusPolicy(Qt::ClickFocus);
+
+  connect(plane_on_, &QCheckBox::toggled, this, [this](bool on) {
+    if (updating_) return;
+    cut_.plane_on = on;
+    changed();
+  });
+  connect(offset_, &QDoubleSpinBox::valueChanged, this, [this](double d) {
+    if (updating_) return;
+    cut_.plane.offset = d;
+    changed();
+  });
+  connect(depth_, &QSlider::valueChanged, this, [this](int position) {
+    if (updating_) return;
+    cut_.set_plane_depth(position * kDepthStep);
+    changed();
+  });
+  connect(depth_, &QSlider::sliderReleased, this, [this] { emit cutAwayChanged(false); });
+  connect(to_view, &QPushButton::clicked, this, [this] { clipToViewPlane(); });
+  connect(reset_button, &QPushButton::clicked, this, [this] { reset(); });
+  showState();
+}
+
+void CutAwayDock::setCutAway(const CutAway& cut) {
+  cut_ = cut;
+  showState();
+}
+
+void CutAwayDock::clipToViewPlane() {
+  const Eigen::Vector3d direction =
+      view_direction_ ? view_direction_() : Eigen::Vector3d(-Eigen::Vector3d::UnitZ());
+  if (!direction.allFinite() || direction == Eigen::Vector3d::Zero()) return;
+  cut_.clip_to_view(direction, depth_->value() * kDepthStep);
+  changed();
+}
+
+void CutAwayDock::reset() {
+  cut_ = CutAway::whole(cut_.bounds);
+  changed();
+}
+
+double CutAwayDock::cropValue(int axis, bool max, int position) const {
+  (void)max;
+  const double lo = cut_.bounds.min()[axis], hi = cut_.bounds.max()[axis];
+  // The ends are the bounds exactly, so a slider at its end crops nothing.
+  if (position <= 0) return lo;
+  if (position >= kCropSteps) return hi;
+  return lo + (hi - lo) * position / kCropSteps;
+}
+
+void CutAwayDock::readCrop(int axis, bool max) {
+  const double v = cropValue(axis, max, crop_[static_cast<std::size_t>(2 * axis + max)]->value());
+  Eigen::Vector3d lo = cut_.crop.min(), hi = cut_.crop.max();
+  // The face moved wins: pushed past the other, it takes the other along.
+  if (max) {
+    hi[axis] = v;
+    lo[axis] = std::min(lo[axis], v);
+  } else {
+    lo[axis] = v;
+    hi[axis] = std::max(hi[axis], v);
+  }
+  cut_.set_crop(Eigen::AlignedBox3d(lo, hi));
+  changed();
+}
+
+void CutAwayDock::changed() {
+  showState();
+  bool dragging = depth_->isSliderDown();
+  for (QSlider* s : crop_) dragging = dragging || s->isSliderDown();
+  emit cutAwayChanged(dragging);
+}
+
+void CutAwayDock::showState() {
+  updating_ = true;
+  const char* const axes[] = {"x", "y", "z"};
+  QStringList cropped;
+  for (int a = 0; a < 3; ++a) {
+    const double lo = cut_.bounds.min()[a], hi = cut_.bounds.max()[a];
+    for (bool max : {false, true}) {
+      const auto k = static_cast<std::size_t>(2 * a + max);
+      const double v = max ? cut_.crop.max()[a] : cut_.crop.min()[a];
+      const QSignalBlocker block(crop_[k]);
+      crop_[k]->setValue(hi > lo ? static_cast<int>(std::lround((v - lo) / (hi - lo) * kCropSteps))
+                                 : (max ? kCropSteps : 0));
+      crop_text_[k]->setText(QString::number(v, 'f', 1));
+    }
+    if (cut_.crop.min()[a] != lo || cut_.crop.max()[a] != hi) cropped << axes[a];
+  }
+  const QSignalBlocker b1(plane_on_), b2(offset_), b3(depth_);
+  plane_on_->setChecked(cut_.plane_on);
+  for (int a = 0; a < 3; ++a) {
+    QDoubleSpinBox* n = normal_[static_cast<std::size_t>(a)];
+    const QSignalBlocker block(n);
+    n->setValue(cut_.plane.normal[a]);
+    n->setStyleSheet({});
+  }
+  offset_->setValue(cut_.plane.offset);
+  const double reach = 0.5 * cut_.bounds.diagonal().norm();
+  const int steps = std::max(1, static_cast<int>(std::ceil(reach / kDepthStep)));
+  depth_->setRange(-steps, steps);
+  const double depth = cut_.plane_depth();
+  depth_->setValue(
+      static_cast<int>(std::lround(std::clamp(depth / kDepthStep, -1.0 * steps, 1.0 * steps))));
+  depth_text_->setText(QString("%1 mm").arg(depth, 0, 'f', 1));
+  QStringList parts;
+  if (!cropped.isEmpty()) parts << "crop (" + cropped.join(", ") + ")";
+  if (cut_.plane_on) parts << "plane";
+  state_->setText(parts.isEmpty() ? QString("none: the whole volume")
+                                  : "active: " + parts.join(" + ") +
+                                        "; methods without cut-away support show none");
+  updating_ = false;
 }
 
 }  // namespace echo4d::workstation

@@ -1,6 +1,7 @@
-// The window's two control strips: the timeline bar (phase slider labelled with the phase and
-// its time in the cycle, play / pause, loop, rate, playback mode) bound to a Timeline, and the
-// classification dock (the echo-mapping presets and the controls of `--mapping`, MIP mode).
+// The window's control strips: the timeline bar (phase slider labelled with the phase and its
+// time in the cycle, play / pause, loop, rate, playback mode) bound to a Timeline, the
+// classification dock (the echo-mapping presets and the controls of `--mapping`, MIP mode), and
+// the cut-away dock (the study's crop box and clip plane, a CutAway).
 #pragma once
 
 #include <QCheckBox>
@@ -13,8 +14,10 @@
 #include <QSlider>
 #include <QSpinBox>
 #include <QWidget>
+#include <array>
 #include <functional>
 
+#include "app/workstation/core/cut_away.h"
 #include "app/workstation/core/timeline.h"
 #include "recon/mapping/echo_mapping.h"
 
@@ -74,6 +77,62 @@ class MappingDock : public QDockWidget {
   QLineEdit* light_;
   QComboBox* lights_;
   QCheckBox* mip_;
+  bool updating_ = false;
+};
+
+// The cut-away: six crop sliders (x, y, z min and max, over the volume's bounds, in mm), the
+// clip plane (on/off, normal nx, ny, nz, offset d, and its depth past the volume's centre),
+// "Clip to view plane" and "Reset cut-away". The dock holds the CutAway; the window reads it
+// for every panel's view.
+class CutAwayDock : public QDockWidget {
+  Q_OBJECT
+
+ public:
+  static constexpr int kCropSteps = 200;     // slider positions across each axis of the bounds
+  static constexpr double kDepthStep = 0.1;  // mm per depth-slider position
+
+  explicit CutAwayDock(QWidget* parent = nullptr);
+  // Shows `cut` (the sliders range over its bounds). Emits nothing.
+  void setCutAway(const CutAway& cut);
+  const CutAway& cutAway() const { return cut_; }
+  // Where "Clip to view plane" looks along (the window's first panel's view direction).
+  void setViewDirection(std::function<Eigen::Vector3d()> direction) {
+    view_direction_ = std::move(direction);
+  }
+  // The actions (the buttons, and the window's View menu): the plane normal to the view,
+  // through the point the depth slider says; the whole volume, no plane.
+  void clipToViewPlane();
+  void reset();
+
+  // axis 0..2 (x, y, z); max: the upper face.
+  QSlider* cropSlider(int axis, bool max) const {
+    return crop_[static_cast<std::size_t>(2 * axis + max)];
+  }
+  QCheckBox* planeBox() const { return plane_on_; }
+  QSlider* depthSlider() const { return depth_; }
+  QDoubleSpinBox* normalBox(int axis) const { return normal_[static_cast<std::size_t>(axis)]; }
+  QDoubleSpinBox* offsetBox() const { return offset_; }
+
+ signals:
+  // The cut-away changed; `dragging` while a slider is held (previews), false once it is let
+  // go or for any other control (finals).
+  void cutAwayChanged(bool dragging);
+
+ private:
+  double cropValue(int axis, bool max, int position) const;
+  void readCrop(int axis, bool max);
+  void showState();
+  void changed();
+  CutAway cut_;
+  std::array<QSlider*, 6> crop_{};
+  std::array<QLabel*, 6> crop_text_{};
+  QCheckBox* plane_on_;
+  std::array<QDoubleSpinBox*, 3> normal_{};
+  QDoubleSpinBox* offset_;
+  QSlider* depth_;
+  QLabel* depth_text_;
+  QLabel* state_;
+  std::function<Eigen::Vector3d()> view_direction_;
   bool updating_ = false;
 };
 

@@ -75,6 +75,10 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   setCentralWidget(central);
   mapping_dock_ = new MappingDock(this);
   addDockWidget(Qt::RightDockWidgetArea, mapping_dock_);
+  cut_dock_ = new CutAwayDock(this);
+  addDockWidget(Qt::RightDockWidgetArea, cut_dock_);
+  // "Clip to view plane" faces the first panel's camera (all of them, when linked).
+  cut_dock_->setViewDirection([this] { return cameras_[0].camera().forward(); });
   volume_dock_ = new QDockWidget("Cavity volume", this);
   volume_dock_->setObjectName("volumeDock");
   volume_plot_ = new VolumePlot(volume_dock_);
@@ -165,11 +169,16 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
     }
   });
   timeline_.setReadiness([this](int phase) {
-    for (int i = 0; i < panelCount(); ++i)
-      if (!service_.cache().contains(viewFor(i, phase).key())) return false;
+    for (int i = 0; i < panelCount(); ++i) {
+      const ViewSpec view = viewFor(i, phase);
+      if (refusal(view).empty() && !service_.cache().contains(view.key())) return false;
+    }
     return true;
   });
   connect(mapping_dock_, &MappingDock::mappingChanged, this, [this] { applyMode(); });
+  // One cut-away for every panel: a slider held down gets previews, anything else finals.
+  connect(cut_dock_, &CutAwayDock::cutAwayChanged, this,
+          [this](bool dragging) { refresh(dragging ? Change::interactive : Change::settled); });
 
   buildMenus();
   buildShortcuts();
@@ -177,6 +186,7 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   fixed_size_ = setup.render_size;
   initial_camera_ = setup.camera;
   initial_phase_ = setup.phase;
+  initial_clip_ = setup.clip;
   if (setup.mapping)
     mapping_dock_->setMapping(*setup.mapping, setup.mip);
   else if (setup.mip)
@@ -246,6 +256,12 @@ void MainWindow::buildMenus() {
     updateStatus();
   });
   cache->setObjectName("cacheSize");
+  view->addSeparator();
+  QAction* to_view =
+      view->addAction("Clip to &view plane", this, [this] { cut_dock_->clipToViewPlane(); });
+  to_view->setObjectName("clipToViewPlane");
+  QAction* reset_cut = view->addAction("Reset c&ut-away", this, [this] { cut_dock_->reset(); });
+  reset_cut->setObjectName("resetCutAway");
   view->addSeparator();
   view->addAction("&Reset camera\tR", this,
                   [this] { resetCamera(OrbitCamera::StandardView::side); });
@@ -327,6 +343,9 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
     initial_camera_.clear();
   }
   cameras_.fill(start);
+  // The cut-away is the study's: a new one starts whole (or with --crop/--clip, the first).
+  cut_dock_->setCutAway(CutAway::from_region(source->bounds(), initial_clip_));
+  initial_clip_ = {};
   if (ortho_action_->isChecked())
     for (OrbitCamera& c : cameras_) c.set_orthographic(true);
   for (ViewPanel* p : panels_) {
@@ -471,7 +490,12 @@ ViewSpec MainWindow::viewFor(int i, int phase) const {
   v.width = size.width();
   v.height = size.height();
   v.camera = cameras_[static_cast<std::size_t>(i)].text();
+  v.clip = cut_dock_->cutAway().region();
   return v;
+}
+
+std::string MainWindow::refusal(const ViewSpec& view) const {
+  return service_.source() ? cut_away_refusal(view, service_.source()->grid_kind()) : std::string();
 }
 
 void MainWindow::applyMode() {
@@ -489,10 +513,20 @@ void MainWindow::applyMode() {
 void MainWindow::refresh(Change change) {
   if (!service_.source()) return;
   const int phase = timeline_.phase();
+  bool noticed = false;
   for (int i = 0; i < panelCount(); ++i) {
     const auto slot = static_cast<std::size_t>(i);
     const ViewSpec view = viewFor(i, phase);
-    const std::shared_ptr<const ViewImage>& shown = panels_[slot]->canvas()->image();
+    ViewCanvas* canvas = panels_[slot]->canvas();
+    if (const std::string why = refusal(view); !why.empty()) {
+      // Its method would render the whole volume: the reason instead of a misleading image.
+      service_.cancel(i);
+      shown_final_[slot] = false;
+      if (canvas->notice().toStdString() != why) canvas->setNotice(QString::fromStdString(why));
+      noticed = true;
+      continue;
+    }
+    const std::shared_ptr<const ViewImage>& shown = canvas->image();
     if (shown_final_[slot] && shown && shown->view.key() == view.key()) continue;
     shown_final_[slot] = false;
     // A quick preview at reduced size first, unless the final is in the cache: while the view
@@ -502,6 +536,9 @@ void MainWindow::refresh(Change change) {
     if (!cached) {
       ViewSpec preview = view;
       preview.method = preview_spec(*service_.source(), view.mip);
+      // A quick method that ignores the cut-away would preview the whole volume: the panel's
+      // own method then, at the preview's size.
+      if (!refusal(preview).empty()) preview.method = view.method;
       preview.width = std::max(8, view.width / kPreviewDivisor);
       preview.height = std::max(8, view.height / kPreviewDivisor);
       service_.submit(i, preview, Stage::preview, RenderService::Priority::preview);
@@ -513,6 +550,8 @@ void MainWindow::refresh(Change change) {
   }
   if (change == Change::interactive) settle_.start();
   updateStatus();
+  // A notice is final too: the last panel to settle may be one that shows no image.
+  if (noticed && allFinal()) emit allPanelsFinal();
 }
 
 void MainWindow::requestFinal(int i) {
@@ -525,6 +564,7 @@ void MainWindow::onImage(int slot, quint64 ticket, const std::shared_ptr<const V
   const auto s = static_cast<std::size_t>(slot);
   const ViewSpec current = viewFor(slot, timeline_.phase());
   ViewCanvas* canvas = panels_[s]->canvas();
+  if (!refusal(current).empty()) return;  // it shows why it has no image
   if (stage == Stage::preview) {
     // A preview stands in only until the panel's final image for the current view lands. One
     // of a camera the view has just left is still shown (it is newer than the last shown, and a
@@ -578,8 +618,9 @@ bool MainWindow::allFinal() const {
   for (int i = 0; i < panelCount(); ++i) {
     const auto s = static_cast<std::size_t>(i);
     const auto& img = panels_[s]->canvas()->image();
-    if (!shown_final_[s] || !img || img->view.key() != viewFor(i, timeline_.phase()).key())
-      return false;
+    const ViewSpec view = viewFor(i, timeline_.phase());
+    if (!refusal(view).empty()) continue;  // shows its notice: nothing more will come
+    if (!shown_final_[s] || !img || img->view.key() != view.key()) return false;
   }
   return true;
 }
@@ -606,7 +647,7 @@ void MainWindow::onPhaseChanged(int) {
 void MainWindow::onPhaseWanted(int phase) {
   for (int i = 0; i < panelCount(); ++i) {
     const ViewSpec view = viewFor(i, phase);
-    if (service_.cache().contains(view.key())) continue;
+    if (service_.cache().contains(view.key()) || !refusal(view).empty()) continue;
     // One prefetch per panel at a time, so the clock's next wish never cancels the last.
     if (service_.pending(i, RenderService::Priority::prefetch) > 0) continue;
     service_.submit(i, view, Stage::final, RenderService::Priority::prefetch);

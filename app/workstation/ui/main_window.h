@@ -38,6 +38,7 @@ struct WindowSetup {
   std::optional<std::string> layout;  // "1x1", "1x2", "2x2"
   std::optional<recon::EchoMapping> mapping;
   bool mip = false;
+  render::ClipRegion clip;   // the cut-away the first study opens with (--crop, --clip)
   bool use_settings = true;  // read and write QSettings (off for tests and scripted runs)
 };
 
@@ -79,6 +80,7 @@ class MainWindow : public QMainWindow {
   // volumesMeasured() follows.
   void measureVolumes();
   VolumePlot* volumePlot() const { return volume_plot_; }
+  CutAwayDock* cutAwayDock() const { return cut_dock_; }
 
  signals:
   void allPanelsFinal();
@@ -113,6 +115,9 @@ class MainWindow : public QMainWindow {
   void loadSettings(const WindowSetup& setup);
   void saveSettings() const;
   QSize renderSize(int i) const;
+  // Non-empty when panel i's view cannot be rendered as asked (cut_away_refusal): the panel
+  // shows this instead of an image.
+  std::string refusal(const ViewSpec& view) const;
   std::string defaultSpec(int i) const;
 
   RenderService service_;
@@ -125,6 +130,7 @@ class MainWindow : public QMainWindow {
   QGridLayout* grid_ = nullptr;
   TimelineBar* timeline_bar_ = nullptr;
   MappingDock* mapping_dock_ = nullptr;
+  CutAwayDock* cut_dock_ = nullptr;
   QDockWidget* volume_dock_ = nullptr;
   VolumePlot* volume_plot_ = nullptr;
   std::uint64_t measuring_ = 0;  // the latest measureVolumes request
@@ -145,6 +151,7 @@ class MainWindow : public QMainWindow {
   std::optional<QSize> fixed_size_;
   std::string initial_camera_;
   std::optional<int> initial_phase_;
+  render::ClipRegion initial_clip_;
   QStringList recent_;
   std::uint64_t opening_ = 0;  // the latest openPath request
 };

@@ -27,6 +27,7 @@ void ViewCanvas::setImage(std::shared_ptr<const ViewImage> image, Stage stage, d
   white_ = white;
   progress_ = -1;
   error_.clear();
+  notice_.clear();
   rebuild();
 }
 
@@ -52,7 +53,13 @@ void ViewCanvas::clearImage() {
   displayed_ = QImage();
   progress_ = -1;
   error_.clear();
+  notice_.clear();
   update();
+}
+
+void ViewCanvas::setNotice(const QString& message) {
+  clearImage();
+  notice_ = message;
 }
 
 void ViewCanvas::setHelpVisible(bool visible) {
@@ -110,7 +117,10 @@ std::optional<QPoint> ViewCanvas::imagePixel(const QPoint& p) const {
 }
 
 QString ViewCanvas::label() const {
-  if (!image_) return error_.isEmpty() ? QString("waiting for the first image") : error_;
+  if (!image_)
+    return !notice_.isEmpty() ? notice_
+           : error_.isEmpty() ? QString("waiting for the first image")
+                              : error_;
   const ViewImage& v = *image_;
   char line2[160];
   if (v.certified && stage_ != Stage::preview) {
@@ -137,21 +147,30 @@ void ViewCanvas::paintEvent(QPaintEvent*) {
     p.setRenderHint(QPainter::SmoothPixmapTransform, stage_ == Stage::preview);
     p.drawImage(imageRect(), displayed_);
   }
-  // The corner label on a translucent plate, so it reads over any image.
-  const QString text = label();
-  QFont font = p.font();
-  font.setPointSizeF(std::max(7.0, font.pointSizeF() * 0.9));
-  p.setFont(font);
-  const QRect box = p.fontMetrics()
-                        .boundingRect(QRect(0, 0, width() - 16, height()), Qt::TextWordWrap, text)
-                        .adjusted(-4, -3, 4, 3)
-                        .translated(8, 6);
-  p.fillRect(box, QColor(0, 0, 0, 150));
-  const bool failed = !error_.isEmpty();
-  p.setPen(failed                   ? QColor(255, 120, 110)
-           : stage_ == Stage::final ? QColor(170, 240, 170)
-                                    : QColor(255, 220, 120));
-  p.drawText(box.adjusted(4, 3, -4, -3), Qt::TextWordWrap, text);
+  if (!notice_.isEmpty() && !image_) {
+    // No image on purpose: the reason, large, where the image would be.
+    QFont big = p.font();
+    big.setPointSizeF(big.pointSizeF() * 1.3);
+    p.setFont(big);
+    p.setPen(QColor(255, 220, 120));
+    p.drawText(rect().adjusted(12, 12, -12, -12), Qt::AlignCenter | Qt::TextWordWrap, notice_);
+  } else {
+    // The corner label on a translucent plate, so it reads over any image.
+    const QString text = label();
+    QFont font = p.font();
+    font.setPointSizeF(std::max(7.0, font.pointSizeF() * 0.9));
+    p.setFont(font);
+    const QRect box = p.fontMetrics()
+                          .boundingRect(QRect(0, 0, width() - 16, height()), Qt::TextWordWrap, text)
+                          .adjusted(-4, -3, 4, 3)
+                          .translated(8, 6);
+    p.fillRect(box, QColor(0, 0, 0, 150));
+    const bool failed = !error_.isEmpty();
+    p.setPen(failed                   ? QColor(255, 120, 110)
+             : stage_ == Stage::final ? QColor(170, 240, 170)
+                                      : QColor(255, 220, 120));
+    p.drawText(box.adjusted(4, 3, -4, -3), Qt::TextWordWrap, text);
+  }
   if (help_) {
     const QString keys =
         "Keys\n"

@@ -32,6 +32,10 @@ class ViewCanvas : public QWidget {
   void setProgress(double fraction);  // of the render under way; < 0: none
   void setError(const QString& message);
   void clearImage();
+  // Instead of an image: why this panel shows none ("cylpc: no cut-away support"), in the
+  // middle of the panel. The next image replaces it.
+  void setNotice(const QString& message);
+  const QString& notice() const { return notice_; }
   void setHelpVisible(bool visible);
 
   const std::shared_ptr<const ViewImage>& image() const { return image_; }
@@ -73,6 +77,7 @@ class ViewCanvas : public QWidget {
   double white_ = 0;
   double progress_ = -1;
   QString error_;
+  QString notice_;
   QImage displayed_;
   QPoint last_;
   Qt::MouseButton dragging_ = Qt::NoButton;
