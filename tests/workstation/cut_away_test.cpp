@@ -369,8 +369,19 @@ class CutAwayTest : public QObject {
     QVERIFY(std::abs(dock->offsetBox()->value() - dock->cutAway().plane.offset) < 1e-3);
     // A zero normal is refused, as --clip refuses it; the last good one stays.
     const Eigen::Vector3d normal = dock->cutAway().plane.normal;
-    for (int a = 0; a < 3; ++a) dock->normalBox(a)->setValue(0);
-    QCOMPARE(dock->cutAway().plane.normal, normal);
+    QSignalSpy changed(dock, &CutAwayDock::cutAwayChanged);
+    for (const char* bad : {"0,0,0", "1,2", "1,x,2"}) {
+      dock->normalEdit()->setText(bad);
+      emit dock->normalEdit()->editingFinished();
+      QCOMPARE(dock->cutAway().plane.normal, normal);
+      QVERIFY(dock->normalEdit()->toolTip().startsWith("not a normal"));
+    }
+    QCOMPARE(changed.count(), 0);
+    dock->normalEdit()->setText("1, 0, -1");
+    emit dock->normalEdit()->editingFinished();
+    QCOMPARE(changed.count(), 1);
+    QCOMPARE(dock->cutAway().plane.normal, Eigen::Vector3d(1, 0, -1));
+    QCOMPARE(w.viewFor(0, 0).clip.plane->normal, Eigen::Vector3d(1, 0, -1));
   }
 };
 

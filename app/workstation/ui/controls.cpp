@@ -13,6 +13,9 @@
 namespace echo4d::workstation {
 
 namespace {
+const char* const kNormalHelp =
+    "the clip plane's normal n, x,y,z in the world frame (need not be unit length); the plane "
+    "keeps n.x <= d";
 const char* const kLightHelp =
     "towards the light, x,y,z (object: world coordinates; viewer: x right, y up, z towards you, "
     "so 0,0,1 is a headlight)";
@@ -263,33 +266,11 @@ CutAwayDock::CutAwayDock(QWidget* parent) : QDockWidget("Cut-away", parent) {
   plane_on_->setToolTip(
       QString::fromUtf8("cut away the half-space n\u00b7x > d (world frame, mm)"));
   form->addRow(plane_on_);
-  auto* normal_row = new QHBoxLayout();
-  for (int a = 0; a < 3; ++a) {
-    auto* n = new QDoubleSpinBox(plane);
-    n->setObjectName(QString("clipN%1").arg(axes[a]));
-    n->setRange(-1000, 1000);
-    n->setDecimals(4);
-    n->setSingleStep(0.1);
-    n->setKeyboardTracking(false);  // one re-render per finished value, not per keystroke
-    n->setToolTip(
-        QString("n%1: the plane's normal (need not be unit length; not all zero)").arg(axes[a]));
-    normal_[static_cast<std::size_t>(a)] = n;
-    normal_row->addWidget(n);
-    connect(n, &QDoubleSpinBox::valueChanged, this, [this, a](double v) {
-      if (updating_) return;
-      Eigen::Vector3d normal = cut_.plane.normal;
-      normal[a] = v;
-      if (normal == Eigen::Vector3d::Zero()) {
-        // As --clip refuses it: the last good normal stays.
-        for (QDoubleSpinBox* box : normal_)
-          box->setStyleSheet("QDoubleSpinBox { background: #5a1e1e; }");
-        return;
-      }
-      cut_.plane.normal = normal;
-      changed();
-    });
-  }
-  form->addRow("normal n", normal_row);
+  // One field, as the classification dock's light: compact, and the normal is one quantity.
+  normal_ = new QLineEdit(plane);
+  normal_->setObjectName("clipNormal");
+  normal_->setToolTip(kNormalHelp);
+  form->addRow("normal x,y,z", normal_);
   offset_ = new QDoubleSpinBox(plane);
   offset_->setObjectName("clipOffset");
   offset_->setRange(-1e6, 1e6);
@@ -332,6 +313,7 @@ CutAwayDock::CutAwayDock(QWidget* parent) : QDockWidget("Cut-away", parent) {
     cut_.plane_on = on;
     changed();
   });
+  connect(normal_, &QLineEdit::editingFinished, this, [this] { readNormal(); });
   connect(offset_, &QDoubleSpinBox::valueChanged, this, [this](double d) {
     if (updating_) return;
     cut_.plane.offset = d;
@@ -346,6 +328,29 @@ CutAwayDock::CutAwayDock(QWidget* parent) : QDockWidget("Cut-away", parent) {
   connect(to_view, &QPushButton::clicked, this, [this] { clipToViewPlane(); });
   connect(reset_button, &QPushButton::clicked, this, [this] { reset(); });
   showState();
+}
+
+void CutAwayDock::readNormal() {
+  // Three finite numbers, not all zero, as --clip takes them; else the last good normal stays.
+  const QStringList parts = normal_->text().split(',');
+  Eigen::Vector3d n = Eigen::Vector3d::Zero();
+  bool good = parts.size() == 3;
+  for (int a = 0; good && a < 3; ++a) {
+    n[a] = parts[a].trimmed().toDouble(&good);
+    good = good && std::isfinite(n[a]) && std::fabs(n[a]) <= 1e100;
+  }
+  if (!good || n == Eigen::Vector3d::Zero()) {
+    normal_->setStyleSheet("QLineEdit { background: #5a1e1e; }");
+    normal_->setToolTip(QString("not a normal: three numbers x,y,z, not all zero (") + kNormalHelp +
+                        ")");
+    return;
+  }
+  if (n == cut_.plane.normal) {
+    showState();
+    return;
+  }
+  cut_.plane.normal = n;
+  changed();
 }
 
 void CutAwayDock::setCutAway(const CutAway& cut) {
@@ -415,12 +420,11 @@ void CutAwayDock::showState() {
   }
   const QSignalBlocker b1(plane_on_), b2(offset_), b3(depth_);
   plane_on_->setChecked(cut_.plane_on);
-  for (int a = 0; a < 3; ++a) {
-    QDoubleSpinBox* n = normal_[static_cast<std::size_t>(a)];
-    const QSignalBlocker block(n);
-    n->setValue(cut_.plane.normal[a]);
-    n->setStyleSheet({});
-  }
+  const Eigen::Vector3d& n = cut_.plane.normal;
+  normal_->setText(
+      QString("%1,%2,%3").arg(n.x(), 0, 'g', 6).arg(n.y(), 0, 'g', 6).arg(n.z(), 0, 'g', 6));
+  normal_->setStyleSheet({});
+  normal_->setToolTip(kNormalHelp);
   offset_->setValue(cut_.plane.offset);
   const double reach = 0.5 * cut_.bounds.diagonal().norm();
   const int steps = std::max(1, static_cast<int>(std::ceil(reach / kDepthStep)));

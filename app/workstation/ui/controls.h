@@ -110,7 +110,7 @@ class CutAwayDock : public QDockWidget {
   }
   QCheckBox* planeBox() const { return plane_on_; }
   QSlider* depthSlider() const { return depth_; }
-  QDoubleSpinBox* normalBox(int axis) const { return normal_[static_cast<std::size_t>(axis)]; }
+  QLineEdit* normalEdit() const { return normal_; }
   QDoubleSpinBox* offsetBox() const { return offset_; }
 
  signals:
@@ -121,13 +121,14 @@ class CutAwayDock : public QDockWidget {
  private:
   double cropValue(int axis, bool max, int position) const;
   void readCrop(int axis, bool max);
+  void readNormal();
   void showState();
   void changed();
   CutAway cut_;
   std::array<QSlider*, 6> crop_{};
   std::array<QLabel*, 6> crop_text_{};
   QCheckBox* plane_on_;
-  std::array<QDoubleSpinBox*, 3> normal_{};
+  QLineEdit* normal_;
   QDoubleSpinBox* offset_;
   QSlider* depth_;
   QLabel* depth_text_;

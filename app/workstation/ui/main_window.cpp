@@ -77,6 +77,9 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   addDockWidget(Qt::RightDockWidgetArea, mapping_dock_);
   cut_dock_ = new CutAwayDock(this);
   addDockWidget(Qt::RightDockWidgetArea, cut_dock_);
+  // Tabbed with the classification, not below it: the panels keep their room.
+  tabifyDockWidget(mapping_dock_, cut_dock_);
+  mapping_dock_->raise();
   // "Clip to view plane" faces the first panel's camera (all of them, when linked).
   cut_dock_->setViewDirection([this] { return cameras_[0].camera().forward(); });
   volume_dock_ = new QDockWidget("Cavity volume", this);
@@ -345,6 +348,7 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
   cameras_.fill(start);
   // The cut-away is the study's: a new one starts whole (or with --crop/--clip, the first).
   cut_dock_->setCutAway(CutAway::from_region(source->bounds(), initial_clip_));
+  if (initial_clip_.active()) cut_dock_->raise();  // started with one: show it
   initial_clip_ = {};
   if (ortho_action_->isChecked())
     for (OrbitCamera& c : cameras_) c.set_orthographic(true);
