@@ -4,8 +4,8 @@
 // of half the volume empties the rays that lie only in that half and leaves the certified
 // intervals of rays that never reach it consistent with the unclipped ones), and the window's
 // dock: a crop slider re-renders every panel, back at the volume's bounds the image is the
-// unclipped one again, a method without cut-away support shows why instead of an image, and
-// Reset restores everything.
+// unclipped one again, a method without cut-away support shows why instead of an image, a held
+// slider's previews are of the clipped volume too, and Reset restores everything.
 #include "app/workstation/core/cut_away.h"
 
 #include <QAction>
@@ -347,6 +347,45 @@ class CutAwayTest : public QObject {
     QVERIFY(waitFinal(w));
     QVERIFY(same_layers(w.panel(0)->canvas()->image()->image, plain0->image));
     QVERIFY(same_layers(w.panel(1)->canvas()->image()->image, plain1->image));
+  }
+
+  void aHeldSliderPreviewsTheCutAwayNotTheWholeVolume() {
+    WindowSetup setup;
+    setup.use_settings = false;
+    setup.render_size = QSize(32, 32);
+    setup.methods = {"cylcp"};
+    setup.layout = "1x1";
+    MainWindow w(setup);
+    w.setSource(sample());
+    QVERIFY(waitFinal(w));
+    CutAwayDock* dock = w.cutAwayDock();
+    QSlider* zmax = dock->cropSlider(2, true);
+    QSignalSpy changed(dock, &CutAwayDock::cutAwayChanged);
+    QSignalSpy ready(&w.service(), &RenderService::imageReady);
+    zmax->setSliderDown(true);  // as while the mouse holds it
+    zmax->setValue(CutAwayDock::kCropSteps / 2);
+    QCOMPARE(changed.count(), 1);
+    QCOMPARE(changed.first().at(0).toBool(), true);
+    // The quick preview method ignores a cut-away (or not: whichever is used must honour it):
+    // the preview is of the clipped volume, at the preview's size.
+    QVERIFY(QTest::qWaitFor(
+        [&] {
+          for (const QList<QVariant>& r : ready)
+            if (r.at(3).value<Stage>() == Stage::preview) return true;
+          return false;
+        },
+        60000));
+    for (const QList<QVariant>& r : ready) {
+      const auto image = r.at(2).value<std::shared_ptr<const ViewImage>>();
+      QVERIFY(image->view.clip.active());
+      QVERIFY(cut_away_refusal(image->view, methods::GridKind::cylindrical).empty());
+      if (r.at(3).value<Stage>() == Stage::preview)
+        QCOMPARE(image->view.width, 32 / kPreviewDivisor);
+    }
+    zmax->setSliderDown(false);  // let go: the final
+    QCOMPARE(changed.last().at(0).toBool(), false);
+    QVERIFY(waitFinal(w));
+    QVERIFY(w.panel(0)->canvas()->image()->view.clip.crop.has_value());
   }
 
   void aCropFaceMovedPastTheOtherTakesItAlong() {
