@@ -371,8 +371,7 @@ void CutAwayDock::reset() {
   changed();
 }
 
-double CutAwayDock::cropValue(int axis, bool max, int position) const {
-  (void)max;
+double CutAwayDock::cropValue(int axis, int position) const {
   const double lo = cut_.bounds.min()[axis], hi = cut_.bounds.max()[axis];
   // The ends are the bounds exactly, so a slider at its end crops nothing.
   if (position <= 0) return lo;
@@ -381,7 +380,7 @@ double CutAwayDock::cropValue(int axis, bool max, int position) const {
 }
 
 void CutAwayDock::readCrop(int axis, bool max) {
-  const double v = cropValue(axis, max, crop_[static_cast<std::size_t>(2 * axis + max)]->value());
+  const double v = cropValue(axis, crop_[static_cast<std::size_t>(2 * axis + max)]->value());
   Eigen::Vector3d lo = cut_.crop.min(), hi = cut_.crop.max();
   // The face moved wins: pushed past the other, it takes the other along.
   if (max) {

@@ -119,7 +119,7 @@ class CutAwayDock : public QDockWidget {
   void cutAwayChanged(bool dragging);
 
  private:
-  double cropValue(int axis, bool max, int position) const;
+  double cropValue(int axis, int position) const;
   void readCrop(int axis, bool max);
   void readNormal();
   void showState();
