@@ -51,6 +51,19 @@ std::string method_without_clips() {
   return {};
 }
 
+// Any cylindrical view method without a cut-away, composite first, then the MIP ones (which do
+// not honour it today); the view of it set to its mode.
+bool any_view_without_clips(ViewSpec& v) {
+  for (const bool mip : {false, true})
+    for (const std::string& name : view_method_names(methods::GridKind::cylindrical, mip))
+      if (!methods::MethodRegistry::builtin().find(name)->info().clips) {
+        v.method = name;
+        v.mip = mip;
+        return true;
+      }
+  return false;
+}
+
 // The crop of the sample study's volume that removes its +x half.
 Eigen::AlignedBox3d half_crop(const Eigen::AlignedBox3d& bounds) {
   Eigen::AlignedBox3d box = bounds;
@@ -231,9 +244,9 @@ class CutAwayTest : public QObject {
   }
 
   void aMethodWithoutCutAwaySupportIsRefusedNotRenderedWhole() {
-    const std::string name = method_without_clips();
-    if (name.empty()) QSKIP("every composite cylindrical method honours a cut-away");
-    ViewSpec v = view(name, 32);
+    ViewSpec v = view("", 32);
+    if (!any_view_without_clips(v)) QSKIP("every cylindrical view method honours a cut-away");
+    const std::string name = v.method;
     QVERIFY(cut_away_refusal(v, methods::GridKind::cylindrical).empty());  // no cut-away
     CutAway cut = CutAway::whole(sample()->bounds());
     cut.plane_on = true;
@@ -248,6 +261,7 @@ class CutAwayTest : public QObject {
     }
     // A clipping method is not refused.
     v.method = "cylcp";
+    v.mip = false;
     QVERIFY(cut_away_refusal(v, methods::GridKind::cylindrical).empty());
   }
 
