@@ -833,6 +833,10 @@ StudyRecord sort_frames(const SortRequest& req, const PhaseSink& sink) {
   if (plan.gate) {
     record.gating.interval_s = req.gating.interval_s;
     record.gating.arrhythmia_tolerance = req.gating.arrhythmia_tolerance;
+    // Beat b runs from R wave b to R wave b + 1: the starts and the last end are the trace.
+    for (const Beat& b : plan.gate->beats()) record.gating.r_peaks_s.push_back(b.start_s);
+    if (!plan.gate->beats().empty())
+      record.gating.r_peaks_s.push_back(plan.gate->beats().back().end_s);
   }
 
   const SliceSampler sampler(plan.probe, plan.grid);

@@ -231,6 +231,11 @@ void write_study_json(const fs::path& path, const StudyRecord& s) {
   if (s.gating.interval_s) gating["interval_s"] = *s.gating.interval_s;
   if (s.gating.arrhythmia_tolerance)
     gating["arrhythmia_tolerance"] = *s.gating.arrhythmia_tolerance;
+  if (!s.gating.r_peaks_s.empty()) {
+    QJsonArray peaks;
+    for (const double t : s.gating.r_peaks_s) peaks.append(t);
+    gating["r_peaks_s"] = peaks;
+  }
   root["gating"] = gating;
   root["probe"] = "probe.json";  // the geometry used, copied beside study.json
 
@@ -352,6 +357,17 @@ Study read_study(const fs::path& dir) {
     r.gating.interval_s = j.number(gating, "gating.", "interval_s");
   if (gating.contains("arrhythmia_tolerance"))
     r.gating.arrhythmia_tolerance = j.number(gating, "gating.", "arrhythmia_tolerance");
+  if (gating.contains("r_peaks_s")) {
+    // Optional (studies sorted before it was written have none): finite and increasing, as
+    // ekg.csv itself must be.
+    for (const auto& v : j.array(gating, "gating.", "r_peaks_s")) {
+      if (!v.isDouble() || !std::isfinite(v.toDouble()))
+        j.fail("gating.r_peaks_s", "must hold finite numbers");
+      if (!r.gating.r_peaks_s.empty() && !(v.toDouble() > r.gating.r_peaks_s.back()))
+        j.fail("gating.r_peaks_s", "must increase strictly");
+      r.gating.r_peaks_s.push_back(v.toDouble());
+    }
+  }
   const std::string probe_name = j.text(root, "", "probe");
   check_plain_name(j, "probe", probe_name);
   r.probe = read_probe_json(dir / probe_name);
@@ -370,6 +386,17 @@ Study read_study(const fs::path& dir) {
     gap.filled = o.value("filled").toBool();
     r.qc.gaps.push_back(gap);
   }
+  if (qc.contains("rejected_beats"))
+    for (const auto& v : j.array(qc, "qc.", "rejected_beats")) {
+      const QJsonObject o = v.toObject();
+      RejectedBeat beat;
+      beat.index = j.integer(o, "qc.rejected_beats.", "index");
+      beat.start_s = j.number(o, "qc.rejected_beats.", "start_s");
+      beat.rr_s = j.number(o, "qc.rejected_beats.", "rr_s");
+      beat.frames = j.integer(o, "qc.rejected_beats.", "frames");
+      r.qc.rejected_beats.push_back(beat);
+    }
+  if (qc.contains("median_rr_s")) r.qc.median_rr_s = j.number(qc, "qc.", "median_rr_s");
   for (const auto& v : j.array(qc, "qc.", "warnings"))
     r.qc.warnings.push_back(v.toString().toStdString());
   for (const auto& v : j.array(qc, "qc.", "notes"))

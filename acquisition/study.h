@@ -96,6 +96,9 @@ struct Gating {
   std::string source;  // "manifest" (the phase column) or "ekg"
   std::optional<double> interval_s;
   std::optional<double> arrhythmia_tolerance;
+  // EKG gating: the trace's R waves (ekg.csv's r_peak_s, strictly increasing), kept in the study
+  // so the workstation's EKG strip can show where in the beat each phase lies; empty otherwise.
+  std::vector<double> r_peaks_s;
 };
 
 struct StudyRecord {

@@ -137,8 +137,8 @@ std::string default_coverage_path(const std::string& volume_path) {
 
 int run_ray(const QStringList& args) {
   CommandLine cl("ray",
-                 "integrate along rays through a .vti volume (certified cp, or pc) or a "
-                 "cylindrical .nrrd volume (certified cylcp, or cylpc)");
+                 "integrate along rays through a .vti volume (certified cp, aeb, ftb, or plain pc) "
+                 "or a cylindrical .nrrd volume (certified cylcp, cylaeb, or plain cylpc)");
   cl.option(
       "volume",
       "VTK XML ImageData with point arrays 'absorption' and 'emission' (trilinear); for "

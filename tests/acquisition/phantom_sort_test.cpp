@@ -8,6 +8,7 @@
 #include "acquisition/phantom.h"
 #include "acquisition/probe_simulation.h"
 #include "acquisition/sorter.h"
+#include "acquisition/study.h"
 #include "synthetic_study.h"
 
 namespace echo4d::acquisition {
@@ -143,6 +144,45 @@ TEST_F(PhantomSort, EkgGatedPhasesGiveTheSameVolumes) {
     ASSERT_TRUE(std::equal(x.begin(), x.end(), y.begin())) << "phase " << p;
   }
   expect_shells(b);
+}
+
+// An EKG-gated study keeps its trace: study.json's gating.r_peaks_s are ekg.csv's R waves, read
+// back exactly; a manifest-gated study has none.
+TEST_F(PhantomSort, AnEkgGatedStudyKeepsItsRWaves) {
+  SortRequest gated = request();
+  gated.ekg = dir_->path() / "raw" / "ekg.csv";
+  gated.gating = {options_.phases, options_.rr_interval_s / options_.phases, 0.2};
+  const fs::path out = dir_->path() / "gated_study";
+  sort_study(gated, out);
+  const Study study = read_study(out);
+  const EkgTrace trace = read_ekg_csv(*gated.ekg);
+  ASSERT_GE(trace.r_peaks_s.size(), 3u);
+  EXPECT_EQ(study.record.gating.source, "ekg");
+  EXPECT_EQ(study.record.gating.r_peaks_s, trace.r_peaks_s);
+
+  // With an arrhythmia, the rejected beats come back as the sort reported them.
+  AcquisitionOptions irregular = options_;
+  irregular.image_size = 64;
+  irregular.arrhythmia = true;
+  write_phantom_study(dir_->path() / "irregular_raw", Phantom(), irregular);
+  SortRequest r = gated;
+  r.manifest = dir_->path() / "irregular_raw" / "manifest.csv";
+  r.probe = dir_->path() / "irregular_raw" / "probe.json";
+  r.ekg = dir_->path() / "irregular_raw" / "ekg.csv";
+  r.allow_gaps = true;
+  const StudyRecord sorted = sort_study(r, dir_->path() / "irregular_study");
+  ASSERT_FALSE(sorted.qc.rejected_beats.empty());
+  const Study back = read_study(dir_->path() / "irregular_study");
+  ASSERT_EQ(back.record.qc.rejected_beats.size(), sorted.qc.rejected_beats.size());
+  for (std::size_t b = 0; b < sorted.qc.rejected_beats.size(); ++b) {
+    EXPECT_EQ(back.record.qc.rejected_beats[b].index, sorted.qc.rejected_beats[b].index);
+    EXPECT_EQ(back.record.qc.rejected_beats[b].start_s, sorted.qc.rejected_beats[b].start_s);
+  }
+  EXPECT_EQ(back.record.qc.median_rr_s, sorted.qc.median_rr_s);
+
+  const fs::path plain = dir_->path() / "manifest_study";
+  sort_study(request(), plain);
+  EXPECT_TRUE(read_study(plain).record.gating.r_peaks_s.empty());
 }
 
 }  // namespace

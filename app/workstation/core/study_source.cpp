@@ -87,6 +87,7 @@ std::shared_ptr<const StudySource> StudySource::open(const fs::path& path) {
 }
 
 void StudySource::set_timing(const acquisition::StudyRecord& record) {
+  ekg_ = ekg_strip(record, static_cast<int>(record.phases.size()));
   // The phase interval: the EKG gating's, else the acquisition's (probe.json): successive
   // phases are that far apart in the cycle, phase 0 at the R wave.
   std::optional<double> interval = record.gating.interval_s;

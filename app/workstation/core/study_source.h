@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "app/workstation/core/ekg_strip.h"
 #include "recon/grid/cylindrical.h"
 #include "recon/grid/rect_volume.h"
 #include "recon/methods/registry.h"
@@ -46,6 +47,9 @@ class StudySource {
   // Time of phase k after the R wave (EKG-gated studies; else k times the acquisition's phase
   // interval when probe.json gives it), or nothing.
   std::optional<double> phase_time_s(int k) const;
+  // Where in the beat each phase lies (the EKG strip): the recording's R waves for an EKG-gated
+  // study, else one cycle of phase ticks.
+  const EkgStrip& ekg() const { return ekg_; }
   // Phases per second of the acquisition (1 / the gating interval), when the study knows it.
   std::optional<double> frame_rate() const { return frame_rate_; }
   std::string grid_text() const;  // "64 x 120 x 48 (r, y, phi)" or "96 x 96 x 64 voxels"
@@ -66,6 +70,7 @@ class StudySource {
   std::vector<grid::CylindricalVolume> phases_;
   std::vector<std::optional<double>> phase_times_;
   std::optional<double> frame_rate_;
+  EkgStrip ekg_;
   std::unique_ptr<grid::RectVolume> rect_;
 };
 
