@@ -9,6 +9,8 @@
 
 #include "acquisition/study.h"
 #include "app/workstation/ui/ekg_strip_widget.h"
+#include "app/workstation/ui/main_window.h"
+#include "tests/workstation/sample_study.h"
 
 using echo4d::workstation::EkgStrip;
 using echo4d::workstation::EkgStripWidget;
@@ -102,6 +104,32 @@ class EkgStripTest : public QObject {
     QVERIFY(per_pixel < 0.1);  // a pixel is finer than a phase window
     w.setPhase(12);            // clamped
     QCOMPARE(w.phase(), 7);
+  }
+
+  // In the window on the sample study (phases from its manifest): the strip shows one cycle of
+  // its phases, follows the timeline, and a click on it moves the timeline.
+  void inTheWindowTheStripAndTheTimelineFollowEachOther() {
+    using namespace echo4d::workstation;
+    WindowSetup setup;
+    setup.use_settings = false;
+    setup.render_size = QSize(32, 32);
+    setup.methods = {"cylpc"};
+    setup.layout = "1x1";
+    MainWindow w(setup);
+    w.setSource(testing::sample());
+    w.show();
+    QVERIFY(QTest::qWaitForWindowExposed(&w));
+    EkgStripWidget* strip = w.ekgStrip();
+    QVERIFY(strip != nullptr);
+    QVERIFY(!strip->strip().gated);
+    QCOMPARE(strip->strip().phases, testing::sample()->phase_count());
+    w.timeline().setPhase(2);
+    QCOMPARE(strip->phase(), 2);
+    const double t = 5.0 / strip->strip().phases;  // phase 5's tick
+    QTest::mouseClick(strip, Qt::LeftButton, {},
+                      QPoint(static_cast<int>(std::lround(strip->xAt(t))), 30));
+    QCOMPARE(w.timeline().phase(), 5);
+    QCOMPARE(strip->phase(), 5);
   }
 };
 

@@ -72,6 +72,10 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   column->addLayout(grid_, 1);
   timeline_bar_ = new TimelineBar(&timeline_, central);
   column->addWidget(timeline_bar_);
+  // Under the timeline: where in the beat the phase lies; a click there selects a phase.
+  ekg_strip_ = new EkgStripWidget(central);
+  column->addWidget(ekg_strip_);
+  connect(ekg_strip_, &EkgStripWidget::phaseClicked, &timeline_, &Timeline::setPhase);
   setCentralWidget(central);
   mapping_dock_ = new MappingDock(this);
   addDockWidget(Qt::RightDockWidgetArea, mapping_dock_);
@@ -364,6 +368,8 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
     initial_phase_.reset();
   }
   timeline_bar_->setPhaseTimes([source](int k) { return source->phase_time_s(k); });
+  ekg_strip_->setStrip(source->ekg());
+  ekg_strip_->setPhase(timeline_.phase());
   ++measuring_;  // a measurement of the previous study is not this one's
   volume_plot_->setMessage("Measure ▸ Cavity volumes and EF");
   applyMode();
@@ -631,6 +637,7 @@ bool MainWindow::allFinal() const {
 
 void MainWindow::onPhaseChanged(int) {
   volume_plot_->setCurrentPhase(timeline_.phase());
+  ekg_strip_->setPhase(timeline_.phase());
   if (timeline_.playing() && timeline_.mode() == Timeline::Mode::real_time) {
     // Real time: show what the cache has and keep the last image otherwise (a visible render
     // would be cancelled by the next tick before it finished; the prefetch fills the cache).

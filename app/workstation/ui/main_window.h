@@ -19,6 +19,7 @@
 #include "app/workstation/core/render_service.h"
 #include "app/workstation/core/timeline.h"
 #include "app/workstation/ui/controls.h"
+#include "app/workstation/ui/ekg_strip_widget.h"
 #include "app/workstation/ui/view_panel.h"
 #include "app/workstation/ui/volume_plot.h"
 
@@ -81,6 +82,7 @@ class MainWindow : public QMainWindow {
   void measureVolumes();
   VolumePlot* volumePlot() const { return volume_plot_; }
   CutAwayDock* cutAwayDock() const { return cut_dock_; }
+  EkgStripWidget* ekgStrip() const { return ekg_strip_; }
 
  signals:
   void allPanelsFinal();
@@ -129,6 +131,7 @@ class MainWindow : public QMainWindow {
   std::array<quint64, kMaxPanels> last_preview_{};  // ticket of the last preview shown
   QGridLayout* grid_ = nullptr;
   TimelineBar* timeline_bar_ = nullptr;
+  EkgStripWidget* ekg_strip_ = nullptr;
   MappingDock* mapping_dock_ = nullptr;
   CutAwayDock* cut_dock_ = nullptr;
   QDockWidget* volume_dock_ = nullptr;
