@@ -23,6 +23,7 @@ int run_sort(const QStringList& args);
 int run_export(const QStringList& args);
 int run_demo(const QStringList& args);
 int run_compare(const QStringList& args);
+int run_movie(const QStringList& args);
 int run_integrate(const QStringList& args);
 int run_ray(const QStringList& args);
 int run_render(const QStringList& args);

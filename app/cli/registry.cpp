@@ -14,6 +14,8 @@ std::span<const Command> commands() {
       Command{"compare",
               "render phases of a sorted study by several methods against a certified reference",
               run_compare},
+      Command{"movie", "a video of the cardiac cycle of a sorted study, one frame per phase",
+              run_movie},
       Command{"demo", "sort the bundled sample study and compare every rendering method", run_demo},
       Command{"integrate", "certified bounds of one-cell volume rendering integrals (JSON lines)",
               run_integrate},
