@@ -66,9 +66,18 @@ int run_movie(const QStringList& args) {
   options.rows = 1;
   options.columns = static_cast<int>(options.view.methods.size());
   if (cl.has("layout")) {
-    const auto layout = cl.size2("layout");
-    options.rows = layout[0];
-    options.columns = layout[1];
+    // (Not size2: its message speaks of width and height, a layout is rows by columns.)
+    const std::string text = cl.text("layout");
+    const std::size_t x = text.find('x');
+    try {
+      if (x == std::string::npos) throw InputError("no 'x'");
+      options.rows = static_cast<int>(parse_integer(text.substr(0, x), "rows"));
+      options.columns = static_cast<int>(parse_integer(text.substr(x + 1), "columns"));
+    } catch (const InputError&) {
+      throw UsageError("--layout " + text + ": must look like ROWSxCOLUMNS, e.g. 1x2 or 2x2");
+    }
+    if (options.rows < 1 || options.columns < 1)
+      throw UsageError("--layout " + text + ": rows and columns must be >= 1");
   }
   options.fps = cl.number("fps");
   if (!(options.fps > 0 && options.fps <= 1000))

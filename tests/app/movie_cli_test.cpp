@@ -153,7 +153,8 @@ TEST_F(MovieCli, BadInputExitsTwoAndWritesNothing) {
   for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
            {"--methods cylpc,cylcp --layout 2x2", "--layout 2x2: 2 methods do not fill it"},
            {"--methods cylpc,cylcp --layout 1x3", "--layout 1x3"},
-           {"--methods cylpc --layout 1by1", "--layout"},
+           {"--methods cylpc --layout 1by1", "--layout 1by1: must look like ROWSxCOLUMNS"},
+           {"--methods cylpc --layout 0x1", "rows and columns must be >= 1"},
            {"--methods cylpc --fps 0", "--fps must be in (0, 1000]"},
            {"--methods cylpc --fps -2", "--fps must be in (0, 1000]"},
            {"--methods cylpc --loops 0", "--loops must be in 1..1000"},
