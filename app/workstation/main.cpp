@@ -5,6 +5,7 @@
 #include <QTimer>
 #include <cstdio>
 #include <exception>
+#include <vector>
 
 #include "app/cli/command_line.h"
 #include "app/cli/third_party_log.h"
@@ -56,12 +57,26 @@ int main(int argc, char** argv) {
   setup.mapping = options->mapping;
   setup.mip = options->mip;
   setup.clip = options->clip;
+  setup.error_views = options->error_views;
+  setup.reference = options->reference;
   setup.use_settings = options->use_settings;
   if (!setup.layout && !options->methods.empty())
     setup.layout = options->methods.size() == 1   ? "1x1"
                    : options->methods.size() == 2 ? "1x2"
                                                   : "2x2";
   MainWindow window(setup);
+  // Panels named by --error-view and --reference must be in the layout.
+  std::vector<int> named;
+  for (const auto& view : options->error_views) named.push_back(view.first);
+  if (options->reference) named.push_back(*options->reference);
+  for (const int panel : named)
+    if (panel >= window.panelCount()) {
+      std::fprintf(stderr,
+                   "echo4d-workstation: error: --error-view/--reference: panel %d, but the "
+                   "layout has %d\n",
+                   panel + 1, window.panelCount());
+      return 2;
+    }
   if (options->size && (options->screenshot || options->export_layout || options->benchmark)) {
     // Room for the panels at their render size, so the screenshot shows them 1:1.
     const int panels_wide = window.panelCount() == 1 ? 1 : 2;

@@ -65,6 +65,11 @@ class CommandLineTest : public QObject {
         {{sample, "--clip", "0,0,0,1"}, "must not be zero"},
         {{sample, "--screenshot", "x.jpg"}, "must end in .png"},
         {{sample, "--screenshot", "a.png", "--export-layout", "b.png"}, "exclude each other"},
+        {{sample, "--error-view", "5"}, "--error-view 5: a panel number, 1 to 4"},
+        {{sample, "--error-view", "1:colour"}, "the kind is width or difference"},
+        {{sample, "--methods", "cylcp", "--error-view", "2"}, "panel 2, but the layout has 1"},
+        {{sample, "--methods", "cylcp,splat", "--reference", "3"}, "panel 3, but the layout has 2"},
+        {{sample, "--reference", "first"}, "--reference first: a panel number"},
         {{"a", "b"}, "unexpected argument 'b'"},
     };
     for (const Case& c : cases) {
@@ -80,8 +85,9 @@ class CommandLineTest : public QObject {
     const Run r = run({"--help"}, false);
     QCOMPARE(r.status, 0);
     QVERIFY2(r.out.startsWith("Usage: echo4d-workstation [options] [PATH]"), qPrintable(r.out));
-    for (const char* flag : {"--methods", "--screenshot", "--export-layout", "--benchmark",
-                             "--camera", "--layout", "--crop", "--clip", "PATH"})
+    for (const char* flag :
+         {"--methods", "--screenshot", "--export-layout", "--benchmark", "--camera", "--layout",
+          "--crop", "--clip", "--error-view", "--reference", "PATH"})
       QVERIFY2(r.out.contains(flag), flag);
   }
 
@@ -104,8 +110,15 @@ class CommandLineTest : public QObject {
             true);
     QVERIFY2(r.status == 0, qPrintable(r.err));
     QVERIFY(!QImage(cut).isNull());
+    // The error view of both panels, measured against the second.
+    const QString errors = dir.filePath("errors.png");
+    r = run({"--methods", "cylcp,splat", "--size", "48x48", "--error-view", "1,2", "--reference",
+             "2", "--screenshot", errors},
+            true);
+    QVERIFY2(r.status == 0, qPrintable(r.err));
+    QVERIFY(!QImage(errors).isNull());
     // Nothing else was left in the folder (no temporary names).
-    QCOMPARE(QDir(dir.path()).entryList(QDir::Files | QDir::Hidden).size(), 3);
+    QCOMPARE(QDir(dir.path()).entryList(QDir::Files | QDir::Hidden).size(), 4);
   }
 };
 

@@ -44,6 +44,15 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
             "xmin,xmax,ymin,ymax,zmin,zmax");
   cl.option("clip", "start with this cut-away clip plane: keep n.x <= d (world frame, mm)",
             "nx,ny,nz,d");
+  cl.option("error-view",
+            "panels (1-4) that open in the error view: PANEL shows the width (upper - lower) of "
+            "a certified method and |this - reference| otherwise, PANEL:width or "
+            "PANEL:difference says which; in grey levels of the reference, with a colour bar",
+            "PANEL[:width|difference],...");
+  cl.option("reference",
+            "the panel (1-4) the errors are measured against and whose brightest pixel is white "
+            "(default: the first panel showing a certified method)",
+            "PANEL");
   cl.option("screenshot",
             "wait until every panel is final, write a PNG of the whole window and exit",
             "FILE.png");
@@ -94,6 +103,50 @@ std::optional<WorkstationOptions> parse_workstation_options(const QStringList& a
   }
   o.mip = cl.has("mip");
   o.clip = cl.clip_region();
+  const auto panel_number = [](const std::string& flag, const std::string& text) {
+    if (text.size() != 1 || text[0] < '1' || text[0] > '4')
+      throw cli::UsageError("--" + flag + " " + text +
+                            ": a panel number, 1 to 4\n(see 'echo4d-workstation --help')");
+    return text[0] - '1';
+  };
+  if (cl.has("error-view")) {
+    std::stringstream list(cl.required_text("error-view"));
+    for (std::string item; std::getline(list, item, ',');) {
+      const std::size_t colon = item.find(':');
+      std::optional<PanelView> kind;
+      if (colon != std::string::npos) {
+        const std::string name = item.substr(colon + 1);
+        if (name == "width")
+          kind = PanelView::width;
+        else if (name == "difference")
+          kind = PanelView::difference;
+        else
+          throw cli::UsageError("--error-view " + item +
+                                ": the kind is width or difference\n(see 'echo4d-workstation "
+                                "--help')");
+      }
+      o.error_views.emplace_back(panel_number("error-view", item.substr(0, colon)), kind);
+    }
+  }
+  if (cl.has("reference")) o.reference = panel_number("reference", cl.required_text("reference"));
+  // With the layout known now (--layout, or one panel per --methods spec), a panel outside it
+  // is refused before any window (else the window checks against its saved layout).
+  const int panels = o.layout                ? (*o.layout == "1x1"   ? 1
+                                                : *o.layout == "1x2" ? 2
+                                                                     : 4)
+                     : o.methods.empty()     ? 4
+                     : o.methods.size() == 1 ? 1
+                     : o.methods.size() == 2 ? 2
+                                             : 4;
+  for (const auto& [panel, kind] : o.error_views)
+    if (panel >= panels)
+      throw cli::UsageError("--error-view: panel " + std::to_string(panel + 1) +
+                            ", but the layout has " + std::to_string(panels) +
+                            "\n(see 'echo4d-workstation --help')");
+  if (o.reference && *o.reference >= panels)
+    throw cli::UsageError("--reference: panel " + std::to_string(*o.reference + 1) +
+                          ", but the layout has " + std::to_string(panels) +
+                          "\n(see 'echo4d-workstation --help')");
   if (cl.has("screenshot")) o.screenshot = cl.required_text("screenshot");
   if (cl.has("export-layout")) o.export_layout = cl.required_text("export-layout");
   for (const auto& out : {o.screenshot, o.export_layout})

@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "app/workstation/core/error_view.h"
 #include "recon/mapping/echo_mapping.h"
 #include "render/clip_region.h"
 
@@ -26,6 +27,10 @@ struct WorkstationOptions {
   std::optional<recon::EchoMapping> mapping;
   bool mip = false;
   render::ClipRegion clip;  // --crop, --clip: the cut-away the window opens with
+  // --error-view PANEL[:width|difference],...: panels (0-based here) opening in an error view;
+  // no kind: the width for a certified method, else the difference to the reference.
+  std::vector<std::pair<int, std::optional<PanelView>>> error_views;
+  std::optional<int> reference;  // --reference PANEL (0-based here)
   std::optional<std::filesystem::path> screenshot;
   std::optional<std::filesystem::path> export_layout;
   // playback, orbit, cycle (ui/benchmark.h); sets --size and --methods defaults of its own.

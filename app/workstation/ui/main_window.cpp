@@ -119,6 +119,9 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
         return e.what();
       }
     });
+    connect(p, &ViewPanel::viewChanged, this, [this] { updateErrorViews(); });
+    connect(p, &ViewPanel::referenceToggled, this,
+            [this](int index, bool marked) { setReferencePanel(marked ? index : -1); });
     connect(p, &ViewPanel::specChanged, this, [this](int index, const std::string& spec) {
       (mapping_dock_->mip() ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(index)] =
           spec;
@@ -190,6 +193,8 @@ MainWindow::MainWindow(const WindowSetup& setup, QWidget* parent)
   initial_camera_ = setup.camera;
   initial_phase_ = setup.phase;
   initial_clip_ = setup.clip;
+  initial_views_ = setup.error_views;
+  if (setup.reference) reference_ = *setup.reference;
   if (setup.mapping)
     mapping_dock_->setMapping(*setup.mapping, setup.mip);
   else if (setup.mip)
@@ -366,6 +371,28 @@ void MainWindow::setSource(std::shared_ptr<const StudySource> source) {
   timeline_bar_->setPhaseTimes([source](int k) { return source->phase_time_s(k); });
   ++measuring_;  // a measurement of the previous study is not this one's
   volume_plot_->setMessage("Measure ▸ Cavity volumes and EF");
+  // --error-view: the views the first study opens with (the kind left out: the width for a
+  // certified method, else the difference to the reference).
+  for (const auto& [i, kind] : initial_views_) {
+    if (i < 0 || i >= kMaxPanels) continue;
+    PanelView view = PanelView::difference;
+    if (kind) {
+      view = *kind;
+    } else {
+      try {
+        const std::string& spec =
+            (mapping_dock_->mip() ? mip_specs_ : composite_specs_)[static_cast<std::size_t>(i)];
+        if (parse_view_method(spec, source->grid_kind(), mapping_dock_->mip())
+                .first->info()
+                .certified)
+          view = PanelView::width;
+      } catch (const InputError&) {
+      }
+    }
+    panels_[static_cast<std::size_t>(i)]->setView(view);
+  }
+  initial_views_.clear();
+  hover_readout_.reset();
   applyMode();
   updateTitle();
   updateStatus();
@@ -594,16 +621,32 @@ void MainWindow::onImage(int slot, quint64 ticket, const std::shared_ptr<const V
   if (allFinal()) emit allPanelsFinal();
 }
 
-// One white for every panel: the brightest pixel of the first certified panel's image (the
-// comparison's reference), else of the first panel's, so equal greys are equal intensities and
-// the panels' pixels are the comparison's PNG pixels.
-void MainWindow::updateWhite() {
-  int reference = -1;
-  for (int i = 0; i < panelCount() && reference < 0; ++i) {
+int MainWindow::referencePanel() const {
+  if (reference_ >= 0 && reference_ < panelCount()) return reference_;
+  for (int i = 0; i < panelCount(); ++i) {
     const auto& img = panels_[static_cast<std::size_t>(i)]->canvas()->image();
-    if (img && img->certified) reference = i;
+    if (img && img->certified) return i;
   }
-  if (reference < 0) reference = 0;
+  return 0;
+}
+
+void MainWindow::setReferencePanel(int i) {
+  reference_ = i >= 0 && i < kMaxPanels ? i : -1;
+  updateWhite();
+}
+
+void MainWindow::setPanelView(int i, PanelView view) {
+  panels_[static_cast<std::size_t>(i)]->setView(view);
+  updateErrorViews();
+}
+
+// One white for every panel: the brightest pixel of the reference panel's image (the one
+// marked, else the first certified panel's: the comparison's reference rule), so equal greys are
+// equal intensities and the panels' pixels are the comparison's PNG pixels.
+void MainWindow::updateWhite() {
+  const int reference = referencePanel();
+  for (int i = 0; i < kMaxPanels; ++i)
+    panels_[static_cast<std::size_t>(i)]->setReferenceShown(i == reference);
   const auto& ref = panels_[static_cast<std::size_t>(reference)]->canvas()->image();
   for (int i = 0; i < panelCount(); ++i) {
     ViewCanvas* c = panels_[static_cast<std::size_t>(i)]->canvas();
@@ -614,6 +657,79 @@ void MainWindow::updateWhite() {
         ref->view.camera == c->image()->view.camera && c->stage() != Stage::preview &&
         panels_[static_cast<std::size_t>(reference)]->canvas()->stage() != Stage::preview;
     c->setWhite(same_view ? ref->brightest : c->image()->brightest);
+  }
+  updateErrorViews();
+}
+
+namespace {
+
+// Whether two images show the same view but for the method (the same pixels of the same rays).
+bool same_view_but_method(const ViewSpec& a, const ViewSpec& b) {
+  ViewSpec v = a;
+  v.method = b.method;
+  v.rel_tol = b.rel_tol;
+  return v.key() == b.key();
+}
+
+}  // namespace
+
+// Each panel's error view from the images on screen. On the GUI thread on purpose: the inputs
+// are two finished images at panel size and the work is one pass over their pixels plus an
+// nth_element (a millisecond or two at 512 × 512, about what converting the image to grey
+// costs), done once per new image, reference or grey scale — not a render.
+void MainWindow::updateErrorViews() {
+  const int reference = referencePanel();
+  const ViewCanvas* ref_canvas = panels_[static_cast<std::size_t>(reference)]->canvas();
+  const std::shared_ptr<const ViewImage>& ref = ref_canvas->image();
+  for (int i = 0; i < kMaxPanels; ++i) {
+    const auto slot = static_cast<std::size_t>(i);
+    ViewCanvas* c = panels_[slot]->canvas();
+    const PanelView kind = panels_[slot]->view();
+    const std::shared_ptr<const ViewImage>& img = c->image();
+    ErrorState& state = errors_[slot];
+    if (kind == PanelView::image || i >= panelCount()) {
+      state = {};
+      c->setErrorField(nullptr, {});
+      continue;
+    }
+    const QString name = kind == PanelView::width ? "width" : "|this - ref|";
+    QString why;
+    if (!img)
+      why = "no image";
+    else if (c->stage() == Stage::preview)
+      why = "waiting for the final image";
+    else if (kind == PanelView::width &&
+             !(img->certified && img->image.has_layer("lower") && img->image.has_layer("upper")))
+      why = "uncertified, no interval";
+    else if (kind == PanelView::difference && (!ref || ref_canvas->stage() == Stage::preview ||
+                                               !same_view_but_method(img->view, ref->view)))
+      why = QString("waiting for the reference's image (panel %1)").arg(reference + 1);
+    if (!why.isEmpty()) {
+      state = {};
+      c->setErrorField(nullptr, name + ": " + why);
+      continue;
+    }
+    const double grey = grey_level(c->white());
+    const bool current = state.field && state.kind == kind && state.image.lock() == img &&
+                         state.grey == grey &&
+                         (kind == PanelView::width || state.reference.lock() == ref);
+    if (!current) {
+      state.image = img;
+      state.reference = ref;
+      state.kind = kind;
+      state.grey = grey;
+      state.field = std::make_shared<const ErrorField>(
+          kind == PanelView::width ? width_field(img->image, grey)
+                                   : difference_field(img->image, ref->image, grey));
+    }
+    const QString of = kind == PanelView::difference && i == reference
+                           ? QString(" (the reference itself)")
+                           : QString(" (grey of panel %1)").arg(reference + 1);
+    c->setErrorField(state.field, QString("%1: max %2 grey, p99 %3 grey%4")
+                                      .arg(name)
+                                      .arg(state.field->max, 0, 'g', 4)
+                                      .arg(state.field->p99, 0, 'g', 4)
+                                      .arg(of));
   }
 }
 
@@ -685,22 +801,21 @@ void MainWindow::resetCamera(OrbitCamera::StandardView view) {
 }
 
 void MainWindow::showHover(int i, int x, int y) {
-  const auto& img = panels_[static_cast<std::size_t>(i)]->canvas()->image();
+  const ViewCanvas* c = panels_[static_cast<std::size_t>(i)]->canvas();
+  const auto& img = c->image();
   if (x < 0 || !img || x >= img->image.width() || y >= img->image.height()) {
     hover_->clear();
+    hover_readout_.reset();
     return;
   }
-  const render::Image& im = img->image;
-  QString text = QString("panel %1 (%2, %3): %4")
-                     .arg(i + 1)
-                     .arg(x)
-                     .arg(y)
-                     .arg(im.at("estimate", x, y), 0, 'g', 6);
-  if (img->certified && im.has_layer("lower") && im.has_layer("upper"))
-    text += QString(" in [%1, %2]")
-                .arg(im.at("lower", x, y), 0, 'g', 6)
-                .arg(im.at("upper", x, y), 0, 'g', 6);
-  hover_->setText(text);
+  // In grey levels of the scale the panel is shown at (the reference's brightest / 255, or its
+  // own while the reference is not there), and raw; the error where the error view shows one.
+  const ErrorField* field = c->errorField().get();
+  if (field && (field->width != img->image.width() || field->height != img->image.height()))
+    field = nullptr;
+  hover_readout_ = read_pixel(img->image, x, y, grey_level(c->white()), field);
+  hover_->setText(QString("panel %1 ").arg(i + 1) +
+                  QString::fromStdString(readout_text(*hover_readout_)));
 }
 
 QString MainWindow::statusText() const {

@@ -39,6 +39,10 @@ struct WindowSetup {
   std::optional<recon::EchoMapping> mapping;
   bool mip = false;
   render::ClipRegion clip;   // the cut-away the first study opens with (--crop, --clip)
+  // --error-view: panels (0-based) that open in an error view; unset kind: the width for a
+  // certified method, the difference to the reference otherwise.
+  std::vector<std::pair<int, std::optional<PanelView>>> error_views;
+  std::optional<int> reference;  // --reference: the panel marked as the reference (0-based)
   bool use_settings = true;  // read and write QSettings (off for tests and scripted runs)
 };
 
@@ -73,6 +77,17 @@ class MainWindow : public QMainWindow {
   bool allFinal() const;
   QString statusText() const;
   QLabel* hoverLabel() const { return hover_; }
+  // The values under the cursor the hover label shows (none when it is off every image).
+  const std::optional<PixelReadout>& hoverReadout() const { return hover_readout_; }
+  // The error view (issue 16): what panel i shows (its image, its certified width, or its
+  // difference to the reference panel's image), as its header's view box sets it.
+  void setPanelView(int i, PanelView view);
+  PanelView panelView(int i) const { return panels_[static_cast<std::size_t>(i)]->view(); }
+  // The reference the errors are measured against and whose brightest pixel is white: the
+  // panel marked (its "reference" box), else the first panel showing a certified image, else
+  // the first. setReferencePanel(-1) goes back to that default.
+  int referencePanel() const;
+  void setReferencePanel(int i);
   // Orbits, zooms or pans panel i's camera (and the others when linked), as the mouse does.
   void orbitCamera(int i, double dx_pixels, double dy_pixels);
   // Measure ▸ Cavity volumes: every phase's cavity volume on a worker thread (the same
@@ -107,6 +122,7 @@ class MainWindow : public QMainWindow {
   void changeCamera(int i, const std::function<void(OrbitCamera&)>& change);
   void applyMode();
   void updateWhite();
+  void updateErrorViews();
   void updateStatus();
   void updateTitle();
   void showHover(int panel, int x, int y);
@@ -127,6 +143,17 @@ class MainWindow : public QMainWindow {
   std::array<std::string, kMaxPanels> composite_specs_, mip_specs_;
   std::array<bool, kMaxPanels> shown_final_{};
   std::array<quint64, kMaxPanels> last_preview_{};  // ticket of the last preview shown
+  // Each panel's error field with what it was computed from (recomputed when one changes).
+  struct ErrorState {
+    std::weak_ptr<const ViewImage> image, reference;
+    PanelView kind = PanelView::image;
+    double grey = 0;
+    std::shared_ptr<const ErrorField> field;
+  };
+  std::array<ErrorState, kMaxPanels> errors_{};
+  int reference_ = -1;  // the marked reference panel; -1: the default rule
+  std::optional<PixelReadout> hover_readout_;
+  std::vector<std::pair<int, std::optional<PanelView>>> initial_views_;
   QGridLayout* grid_ = nullptr;
   TimelineBar* timeline_bar_ = nullptr;
   MappingDock* mapping_dock_ = nullptr;

@@ -28,6 +28,14 @@ void ViewCanvas::setImage(std::shared_ptr<const ViewImage> image, Stage stage, d
   progress_ = -1;
   error_.clear();
   notice_.clear();
+  field_.reset();
+  rebuild();
+}
+
+void ViewCanvas::setErrorField(std::shared_ptr<const ErrorField> field, const QString& caption) {
+  if (field == field_ && caption == field_caption_) return;
+  field_ = std::move(field);
+  field_caption_ = caption;
   rebuild();
 }
 
@@ -50,6 +58,7 @@ void ViewCanvas::setError(const QString& message) {
 
 void ViewCanvas::clearImage() {
   image_.reset();
+  field_.reset();
   displayed_ = QImage();
   progress_ = -1;
   error_.clear();
@@ -73,6 +82,23 @@ void ViewCanvas::rebuild() {
     update();
     return;
   }
+  const render::Image& img = image_->image;
+  if (field_ && field_->width == img.width() && field_->height == img.height()) {
+    // The error view: each value's colour, the colour bar's top the field's maximum.
+    const double top = error_scale_top(*field_);
+    const std::array<Rgb, 256>& colours = error_colours();
+    QImage q(img.width(), img.height(), QImage::Format_RGB32);
+    for (int y = 0; y < img.height(); ++y) {
+      auto* line = reinterpret_cast<QRgb*>(q.scanLine(y));
+      for (int x = 0; x < img.width(); ++x) {
+        const Rgb c = colours[static_cast<std::size_t>(error_colour_index(field_->at(x, y), top))];
+        line[x] = qRgb(c.r, c.g, c.b);
+      }
+    }
+    displayed_ = std::move(q);
+    update();
+    return;
+  }
   // Playback shows the same few images over and over: each is converted once per white.
   for (const Converted& c : converted_)
     if (c.white == white_ && c.image.lock() == image_) {
@@ -80,7 +106,6 @@ void ViewCanvas::rebuild() {
       update();
       return;
     }
-  const render::Image& img = image_->image;
   // The same grey levels the comparison's PNG files hold (render::grey_levels).
   const std::vector<unsigned char> grey = render::grey_levels(img, "estimate", white_);
   QImage q(img.width(), img.height(), QImage::Format_Grayscale8);
@@ -136,6 +161,7 @@ QString ViewCanvas::label() const {
   if (progress_ >= 0) line3 += QString("   rendering %1%").arg(qRound(100 * progress_));
   QString text =
       QString::fromStdString(v.view.method) + "\n" + QString::fromUtf8(line2) + "\n" + line3;
+  if (!field_caption_.isEmpty()) text += "\n" + field_caption_;
   if (!error_.isEmpty()) text += "\n" + error_;
   return text;
 }
@@ -170,6 +196,7 @@ void ViewCanvas::paintEvent(QPaintEvent*) {
              : stage_ == Stage::final ? QColor(170, 240, 170)
                                       : QColor(255, 220, 120));
     p.drawText(box.adjusted(4, 3, -4, -3), Qt::TextWordWrap, text);
+    if (field_ && !displayed_.isNull()) paintColourBar(p);
   }
   if (help_) {
     const QString keys =
@@ -189,6 +216,33 @@ void ViewCanvas::paintEvent(QPaintEvent*) {
   }
   p.end();
   emit painted(image_.get(), stage_);
+}
+
+void ViewCanvas::paintColourBar(QPainter& p) const {
+  // Top right: the colour map from 0 (bottom) to the field's maximum (top), in grey levels.
+  const double top = error_scale_top(*field_);
+  const int bar_height = std::clamp(height() / 2, 40, 256);
+  const QRect bar(width() - 26, 28, 14, bar_height);
+  const std::array<Rgb, 256>& colours = error_colours();
+  const QString high = QString("%1 grey").arg(top, 0, 'g', 3);
+  const QString name = field_->kind == PanelView::width ? "width" : "|this - ref|";
+  const int text_width =
+      std::max(p.fontMetrics().horizontalAdvance(high), p.fontMetrics().horizontalAdvance(name));
+  p.fillRect(QRect(bar.left() - text_width - 10, bar.top() - 20, text_width + 34, bar_height + 40),
+             QColor(0, 0, 0, 150));
+  for (int row = 0; row < bar_height; ++row) {
+    const int index = 255 - row * 255 / std::max(1, bar_height - 1);
+    const Rgb c = colours[static_cast<std::size_t>(index)];
+    p.fillRect(QRect(bar.left(), bar.top() + row, bar.width(), 1), QColor(c.r, c.g, c.b));
+  }
+  p.setPen(QColor(200, 200, 200));
+  p.drawRect(bar.adjusted(0, 0, -1, -1));
+  p.setPen(Qt::white);
+  const int tx = bar.left() - text_width - 6;
+  p.drawText(QRect(tx, bar.top() - 18, text_width + 30, 16), Qt::AlignLeft | Qt::AlignVCenter,
+             name);
+  p.drawText(QRect(tx, bar.top(), text_width, 16), Qt::AlignRight | Qt::AlignVCenter, high);
+  p.drawText(QRect(tx, bar.bottom() - 15, text_width, 16), Qt::AlignRight | Qt::AlignVCenter, "0");
 }
 
 void ViewCanvas::mousePressEvent(QMouseEvent* event) {
@@ -244,8 +298,25 @@ ViewPanel::ViewPanel(int index, QWidget* parent) : QWidget(parent), index_(index
   knobs_->setPlaceholderText("knobs, e.g. step=0.25 or rel-tol=0.01");
   knobs_->setFocusPolicy(Qt::ClickFocus);
   family_->setFocusPolicy(Qt::ClickFocus);
+  view_ = new QComboBox(this);
+  view_->setObjectName(QString("view%1").arg(index));
+  view_->addItem("image", static_cast<int>(PanelView::image));
+  view_->addItem("width", static_cast<int>(PanelView::width));
+  view_->addItem("|this - ref|", static_cast<int>(PanelView::difference));
+  view_->setToolTip(
+      "error view: the image; its certified width (upper - lower); or |this - reference|, in grey "
+      "levels of the reference (its brightest / 255), with a colour bar");
+  view_->setFocusPolicy(Qt::ClickFocus);
+  reference_ = new QCheckBox("reference", this);
+  reference_->setObjectName(QString("reference%1").arg(index));
+  reference_->setToolTip(
+      "the panel the others are measured against and whose brightest pixel is white (one at a "
+      "time; unchecked: the first certified panel)");
+  reference_->setFocusPolicy(Qt::ClickFocus);
   header->addWidget(family_);
   header->addWidget(knobs_, 1);
+  header->addWidget(view_);
+  header->addWidget(reference_);
   layout->addLayout(header);
   canvas_ = new ViewCanvas(this);
   canvas_->setObjectName(QString("canvas%1").arg(index));
@@ -255,6 +326,23 @@ ViewPanel::ViewPanel(int index, QWidget* parent) : QWidget(parent), index_(index
     commit();
   });
   connect(knobs_, &QLineEdit::editingFinished, this, [this] { commit(); });
+  connect(view_, &QComboBox::activated, this, [this] { emit viewChanged(index_, view()); });
+  connect(reference_, &QCheckBox::clicked, this,
+          [this](bool checked) { emit referenceToggled(index_, checked); });
+}
+
+PanelView ViewPanel::view() const {
+  return static_cast<PanelView>(view_->currentData().toInt());
+}
+
+void ViewPanel::setView(PanelView view) {
+  const QSignalBlocker block(view_);
+  view_->setCurrentIndex(view_->findData(static_cast<int>(view)));
+}
+
+void ViewPanel::setReferenceShown(bool reference) {
+  const QSignalBlocker block(reference_);
+  reference_->setChecked(reference);
 }
 
 void ViewPanel::setMethods(const std::vector<std::string>& names) {

@@ -1,10 +1,14 @@
 // One view of the window: a header to choose the method (from the registry) and its knobs, and
 // a canvas that paints the panel's CPU-rendered image (QImage; no OpenGL) with its label in a
 // corner: the method spec, the last render time, "certified ±x grey" or "uncertified", and the
-// stage (preview, refining, final). The canvas turns mouse input into camera requests; it never
-// renders: the window sends the requests to the RenderService and hands images back.
+// stage (preview, refining, final). The header's view box turns the panel's error view on
+// (issue 16: the width of a certified image, or its difference to the reference panel's, painted
+// with a colour map and a colour bar) and its "reference" box marks the panel the others are
+// measured against. The canvas turns mouse input into camera requests; it never renders: the
+// window sends the requests to the RenderService and hands images back.
 #pragma once
 
+#include <QCheckBox>
 #include <QComboBox>
 #include <QImage>
 #include <QLineEdit>
@@ -15,6 +19,7 @@
 #include <memory>
 #include <optional>
 
+#include "app/workstation/core/error_view.h"
 #include "app/workstation/core/view_render.h"
 
 namespace echo4d::workstation {
@@ -37,13 +42,22 @@ class ViewCanvas : public QWidget {
   void setNotice(const QString& message);
   const QString& notice() const { return notice_; }
   void setHelpVisible(bool visible);
+  // The error view: `field` (of the image's size, in grey levels) painted with error_colours()
+  // and a colour bar instead of the grey image; `caption` is the label's last line ("width: max
+  // 1.2 grey, p99 0.8 grey"). A null field with a caption: the view is on but has nothing to show
+  // for this image (the caption says why) and the image is shown. An empty caption: off. A new
+  // image turns the field off until the window gives the new one.
+  void setErrorField(std::shared_ptr<const ErrorField> field, const QString& caption);
+  const std::shared_ptr<const ErrorField>& errorField() const { return field_; }
+  const QString& errorCaption() const { return field_caption_; }
 
   const std::shared_ptr<const ViewImage>& image() const { return image_; }
   Stage stage() const { return stage_; }
   double white() const { return white_; }
   const QImage& displayed() const { return displayed_; }
   const QString& error() const { return error_; }
-  // The label text of the corner (three lines), for tests and screenshots.
+  // The label text of the corner (three lines, a fourth with the error view's caption), for
+  // tests and screenshots.
   QString label() const;
   // The image pixel under a widget position, if any.
   std::optional<QPoint> imagePixel(const QPoint& widget_position) const;
@@ -72,7 +86,10 @@ class ViewCanvas : public QWidget {
  private:
   QRect imageRect() const;
   void rebuild();
+  void paintColourBar(QPainter& p) const;
   std::shared_ptr<const ViewImage> image_;
+  std::shared_ptr<const ErrorField> field_;
+  QString field_caption_;
   Stage stage_ = Stage::preview;
   double white_ = 0;
   double progress_ = -1;
@@ -113,16 +130,30 @@ class ViewPanel : public QWidget {
   QString specError() const { return knobs_->toolTip(); }
   QComboBox* familyBox() const { return family_; }
   QLineEdit* knobEdit() const { return knobs_; }
+  // What the panel shows: its image, its width or its difference to the reference (the view
+  // box, "view%1"); setView does not emit viewChanged.
+  PanelView view() const;
+  void setView(PanelView view);
+  QComboBox* viewBox() const { return view_; }
+  // The "reference" box ("reference%1"): checked on the panel the window measures against
+  // (the one marked, else the first certified panel); setReferenceShown does not emit.
+  void setReferenceShown(bool reference);
+  QCheckBox* referenceBox() const { return reference_; }
 
  signals:
   // A valid new spec was chosen (family in the list, knobs accepted by the registry's schema).
   void specChanged(int index, const std::string& spec);
+  void viewChanged(int index, echo4d::workstation::PanelView view);
+  // The user checked (mark this panel the reference) or unchecked (back to the default) the box.
+  void referenceToggled(int index, bool marked);
 
  private:
   void commit();
   int index_;
   QComboBox* family_;
   QLineEdit* knobs_;
+  QComboBox* view_;
+  QCheckBox* reference_;
   ViewCanvas* canvas_;
   std::string spec_;
   std::vector<std::string> names_;
