@@ -724,7 +724,7 @@ void MainWindow::updateErrorViews() {
     }
     const QString of = kind == PanelView::difference && i == reference
                            ? QString(" (the reference itself)")
-                           : QString(" (grey of panel %1)").arg(reference + 1);
+                           : QString(" (reference: panel %1)").arg(reference + 1);
     c->setErrorField(state.field, QString("%1: max %2 grey, p99 %3 grey%4")
                                       .arg(name)
                                       .arg(state.field->max, 0, 'g', 4)

@@ -219,10 +219,11 @@ void ViewCanvas::paintEvent(QPaintEvent*) {
 }
 
 void ViewCanvas::paintColourBar(QPainter& p) const {
-  // Top right: the colour map from 0 (bottom) to the field's maximum (top), in grey levels.
+  // Bottom right (the label holds the top left and may run across): the colour map from 0
+  // (bottom) to the field's maximum (top), in grey levels.
   const double top = error_scale_top(*field_);
-  const int bar_height = std::clamp(height() / 2, 40, 256);
-  const QRect bar(width() - 26, 28, 14, bar_height);
+  const int bar_height = std::clamp(height() / 3, 32, 200);
+  const QRect bar(width() - 26, height() - bar_height - 12, 14, bar_height);
   const std::array<Rgb, 256>& colours = error_colours();
   const QString high = QString("%1 grey").arg(top, 0, 'g', 3);
   const QString name = field_->kind == PanelView::width ? "width" : "|this - ref|";
