@@ -150,12 +150,12 @@ std::string item_text(double x) {
 void CommandLine::clip_options() {
   option("crop",
          "cut-away: integrate only inside this axis-aligned box of the volume's world frame "
-         "(mm; closed, min <= max per axis). Every method but the MIP ones",
+         "(mm; closed, min <= max per axis). Every method",
          "xmin,xmax,ymin,ymax,zmin,zmax");
   option("clip",
          "cut-away: keep only the half-space n.x <= d (world frame, mm; n non-zero, need not be "
          "unit). With --crop, their intersection. Certified methods stay certified for the "
-         "clipped model. Every method but the MIP ones",
+         "clipped model. Every method",
          "nx,ny,nz,d");
 }
 

@@ -55,7 +55,7 @@ render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
   ECHO4D_CHECK(options.tolerance >= 0);
   render::CertifiedRay result;
   const grid::CylindricalGrid& grid = field.grid();
-  CylTraversal walk(grid, ray);
+  CylTraversal walk(grid, ray, options.clip);
   if (!walk.hit()) {
     result.intensity = {0, 0, 0};
     result.met = true;
@@ -124,10 +124,12 @@ render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
   return result;
 }
 
-double cast_cylmip_steps(const CylField& field, const render::Ray& ray, double step) {
+double cast_cylmip_steps(const CylField& field, const render::Ray& ray, double step,
+                         const render::ClipRegion& region) {
   ECHO4D_CHECK(step > 0);
-  const CylClip clip = clip_to_cylinder(field.grid(), ray);
+  CylClip clip = clip_to_cylinder(field.grid(), ray);
   if (!clip.hit) return 0;
+  if (region.active() && !render::clip_range(region, ray, clip.t_enter, clip.t_exit)) return 0;
   const grid::CylindricalGrid& g = field.grid();
   double best = 0;
   for (double t = clip.t_enter; t < clip.t_exit; t += step) {
@@ -157,24 +159,28 @@ render::Image render_cylmip(const CylField& field, const render::Camera& camera,
 }
 
 render::Image render_cylmip_steps(const CylField& field, const render::Camera& camera, int width,
-                                  int height, double step, const render::RenderControl& control) {
+                                  int height, double step, const render::RenderControl& control,
+                                  const render::ClipRegion& clip) {
   render::Image image(width, height);
   auto& estimate = image.add_layer("estimate");
   render::for_each_pixel(width, height, control.labelled("cylmip steps"), [&](int x, int y) {
-    estimate[image.index(x, y)] =
-        static_cast<float>(cast_cylmip_steps(field, camera.pixel_ray(x, y, width, height), step));
+    estimate[image.index(x, y)] = static_cast<float>(
+        cast_cylmip_steps(field, camera.pixel_ray(x, y, width, height), step, clip));
   });
   return image;
 }
 
 double cylmip_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
-                                 int height, double relative,
-                                 const render::RenderControl& control) {
-  const render::Image quick = render_cylmip_steps(
-      field, camera, width, height, std::min(field.grid().dr, field.grid().dy), control.quiet());
+                                 int height, double relative, const render::RenderControl& control,
+                                 const render::ClipRegion& clip) {
+  const render::Image quick =
+      render_cylmip_steps(field, camera, width, height, std::min(field.grid().dr, field.grid().dy),
+                          control.quiet(), clip);
   return render::anchored_tolerance(
       quick, camera, relative, [&](const render::Ray& ray, double quick_value) {
-        return cast_cylmip(field, ray, CylMipOptions{0.01 * quick_value}).intensity.lower;
+        CylMipOptions o{0.01 * quick_value};
+        o.clip = clip;  // the clipped image's pixels (never looser than asked)
+        return cast_cylmip(field, ray, o).intensity.lower;
       });
 }
 

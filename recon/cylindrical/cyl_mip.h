@@ -22,6 +22,7 @@
 #include "recon/grid/cylindrical.h"
 #include "recon/mapping/echo_mapping.h"
 #include "render/camera.h"
+#include "render/clip_region.h"
 #include "render/image.h"
 #include "render/image_driver.h"
 #include "render/ray_result.h"
@@ -38,6 +39,9 @@ grid::CylindricalVolume mip_volume(const grid::CylindricalVolume& echo, const Ec
 struct CylMipOptions {
   double tolerance = 1e-3;     // absolute: width of each pixel's interval
   long max_pieces = 1L << 16;  // bisection budget per ray; beyond it the result is unmet
+  // Cut-away (render/clip_region.h): the maximum over the kept part only, still certified (the
+  // traversal walks clip_to_cylinder's narrowed clip, whose t_error the ends are widened by).
+  render::ClipRegion clip = {};
 };
 
 // cylmip's answer is render::CertifiedRay with the maximum as its intensity (lower <= exact
@@ -64,8 +68,10 @@ class CylMipScratch {
 // null: a local one for this call).
 render::CertifiedRay cast_cylmip(const CylField& field, const render::Ray& ray,
                                  const CylMipOptions& options, CylMipScratch* scratch = nullptr);
-// Uncertified: the largest value at the midpoints of even steps from the entry point.
-double cast_cylmip_steps(const CylField& field, const render::Ray& ray, double step);
+// Uncertified: the largest value at the midpoints of even steps from the entry point (the kept
+// part's entry with a cut-away: render::clip_range).
+double cast_cylmip_steps(const CylField& field, const render::Ray& ray, double step,
+                         const render::ClipRegion& clip = {});
 
 // Images (OpenMP over rows; independent of the thread count). cylmip: layers estimate, lower,
 // upper, error (stats as RenderStats: quadratures = bound evaluations); steps: estimate.
@@ -75,13 +81,15 @@ render::Image render_cylmip(const CylField& field, const render::Camera& camera,
                             const render::RenderControl& control = {});
 render::Image render_cylmip_steps(const CylField& field, const render::Camera& camera, int width,
                                   int height, double step,
-                                  const render::RenderControl& control = {});
+                                  const render::RenderControl& control = {},
+                                  const render::ClipRegion& clip = {});
 
 // The tolerance for a relative request on cylmip: relative × a certified lower bound of the
 // brightest pixel (cylmip-steps at min(dr, dy) picks candidates, cylmip at 1% of each
 // candidate's value certifies a lower bound, render::anchored_tolerance); 0 if none is positive.
 double cylmip_relative_tolerance(const CylField& field, const render::Camera& camera, int width,
                                  int height, double relative,
-                                 const render::RenderControl& control = {});
+                                 const render::RenderControl& control = {},
+                                 const render::ClipRegion& clip = {});
 
 }  // namespace echo4d::recon

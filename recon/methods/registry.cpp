@@ -368,7 +368,7 @@ class CylMethod : public Method {
 
   MethodImage render(const Prepared& prepared, const RenderRequest& q) const override {
     const auto& p = as<PreparedCyl>(prepared);
-    check_clip(q.clip);  // all but the MIP methods honour it
+    check_clip(q.clip);  // every cylindrical method honours it
     if (info().certified) check_tolerance(*this, q.tolerance);
     render::PcOptions pc = p.pc;
     pc.clip = q.clip;
@@ -392,10 +392,12 @@ class CylMethod : public Method {
         case Kind::cylmip: {
           recon::CylMipOptions o;
           o.tolerance = q.tolerance;
+          o.clip = q.clip;
           return recon::render_cylmip(f, q.camera, q.width, q.height, o, &stats, q.control);
         }
         case Kind::cylmip_steps:
-          return recon::render_cylmip_steps(f, q.camera, q.width, q.height, p.pc.step, q.control);
+          return recon::render_cylmip_steps(f, q.camera, q.width, q.height, p.pc.step, q.control,
+                                            q.clip);
         case Kind::splat: {
           recon::SplatOptions o = p.splat;
           o.clip = q.clip;
@@ -434,10 +436,11 @@ class CylMethod : public Method {
       case Kind::cylmip: {
         recon::CylMipOptions o;
         o.tolerance = tolerance;
+        o.clip = clip;
         return recon::cast_cylmip(f, ray, o);
       }
       case Kind::cylmip_steps:
-        return uncertified(recon::cast_cylmip_steps(f, ray, p.pc.step), 1);
+        return uncertified(recon::cast_cylmip_steps(f, ray, p.pc.step, clip), 1);
       case Kind::splat:
         break;
     }
@@ -450,7 +453,7 @@ class CylMethod : public Method {
     check_clip(q.clip);
     if (kind_ == Kind::cylmip)
       return recon::cylmip_relative_tolerance(*p.field, q.camera, q.width, q.height, relative,
-                                              q.control);
+                                              q.control, q.clip);
     if (kind_ == Kind::cylcp || kind_ == Kind::cylaeb)
       // Both anchor on cylcp: the comparison's references share one tolerance rule.
       return recon::cylcp_relative_tolerance(*p.field, q.camera, q.width, q.height, relative,
@@ -528,11 +531,11 @@ MethodRegistry make_builtin() {
   r.add(std::make_unique<CylMethod>(
       info("cylmip", "maximum-intensity projection",
            "certified maximum of the speckle-reduced echo along each ray", cyl, mip, "cylindrical",
-           {rel_tol_knob()}),
+           {rel_tol_knob()}, true),
       CK::cylmip));
   r.add(std::make_unique<CylMethod>(info("cylmip-steps", "maximum-intensity projection",
                                          "largest value at the midpoints of even steps", cyl, mip,
-                                         "", {step_fraction_knob("min(dr, dy)")}),
+                                         "", {step_fraction_knob("min(dr, dy)")}, true),
                                     CK::cylmip_steps));
   // Rectilinear volumes (.vti).
   r.add(std::make_unique<CpMethod>(
@@ -608,9 +611,7 @@ MethodSpec Method::parse(const std::string& text) const {
 
 void Method::check_clip(const render::ClipRegion& clip) const {
   if (clip.active() && !info_.clips)
-    throw InputError(info_.name +
-                     " does not support a cut-away (--crop, --clip) yet; every method but the "
-                     "MIP ones (cylmip, cylmip-steps) does");
+    throw InputError(info_.name + " does not support a cut-away (--crop, --clip)");
 }
 
 double Method::anchor_tolerance(const Prepared&, const RenderRequest&, double) const {

@@ -209,8 +209,7 @@ TEST_F(CompareCli, AnOutputHoldingOrInsideTheStudyIsRefusedAndTheStudySurvives) 
 
 // A cut-away reaches every method and the reference: with the half z > 0 clipped away, the
 // report records the plane, the certified reference still meets its tolerance everywhere, and the
-// reference image differs from the uncut one. MIP mode, whose methods do not honour a cut-away,
-// refuses it before rendering anything (status 2, naming the method, no output).
+// reference image differs from the uncut one; in MIP mode the cut's maxima are the kept part's.
 TEST_F(CompareCli, ACutAwayReachesEveryMethodAndTheReference) {
   const fs::path cut = dir_ / "cut", whole = dir_ / "whole";
   const std::string common = "compare --study " + quoted(dir_ / "study") +
@@ -262,15 +261,22 @@ TEST_F(CompareCli, ACutAwayReachesEveryMethodAndTheReference) {
                 .status,
             2);
 
-  const fs::path mip = dir_ / "mip-cut";
-  const CliRun refused =
-      run_echo4d("compare --study " + quoted(dir_ / "study") +
-                     " --phase 2 --mode mip --size 8x8 --clip 0,0,1,0 --out " + quoted(mip),
-                 dir_.path());
-  EXPECT_EQ(refused.status, 2) << refused.err;
-  EXPECT_NE(refused.err.find("cylmip"), std::string::npos) << refused.err;
-  EXPECT_NE(refused.err.find("cut-away"), std::string::npos) << refused.err;
-  EXPECT_FALSE(fs::exists(mip));
+  // MIP mode clips too: the certified maximum over the kept half is never above the uncut one
+  // (a maximum over a subset), and the cut lowers it somewhere on the heart.
+  const std::string mip =
+      "compare --study " + quoted(dir_ / "study") + " --phase 2 --mode mip --size 24x20 --out ";
+  ASSERT_EQ(run_echo4d(mip + quoted(dir_ / "mip-whole"), dir_.path()).status, 0);
+  const CliRun cut_mip =
+      run_echo4d(mip + quoted(dir_ / "mip-cut") + " --clip 0,0,1,0", dir_.path());
+  ASSERT_EQ(cut_mip.status, 0) << cut_mip.err;
+  const render::Image mw = render::read_exr(dir_ / "mip-whole" / "phase_02" / "cylmip.exr");
+  const render::Image mc = render::read_exr(dir_ / "mip-cut" / "phase_02" / "cylmip.exr");
+  int lowered = 0;
+  for (std::size_t n = 0; n < mw.pixel_count(); ++n) {
+    EXPECT_LE(mc.layer("lower")[n], mw.layer("upper")[n]) << n;
+    if (mc.layer("upper")[n] < mw.layer("lower")[n]) ++lowered;
+  }
+  EXPECT_GT(lowered, 10);
 }
 
 }  // namespace

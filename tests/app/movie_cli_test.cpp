@@ -160,8 +160,7 @@ TEST_F(MovieCli, BadInputExitsTwoAndWritesNothing) {
            {"--methods cylpc --loops 0", "--loops must be in 1..1000"},
            {"--methods cylpc,bogus", "unknown method 'bogus'"},
            {"--methods cylpc --size 31x32", "needs even frame dimensions"},
-           {"--methods cylpc --cut-away open-apex --clip 1,0,0,0", "give it or --clip"},
-           {"--mode mip --methods cylmip --clip 0,0,1,0", "cylmip"}}) {
+           {"--methods cylpc --cut-away open-apex --clip 1,0,0,0", "give it or --clip"}}) {
     const CliRun r = run_echo4d(movie("--size 8x8 " + args + out), dir_.path());
     EXPECT_EQ(r.status, 2) << args << ": " << r.err;
     EXPECT_NE(r.err.find(message), std::string::npos) << args << ": " << r.err;

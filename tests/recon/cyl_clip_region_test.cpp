@@ -456,31 +456,66 @@ TEST(CylClipRegion, SplatDropsTheSamplesOutsideTheCutAway) {
   }
 }
 
-// The MIP methods do not honour a cut-away yet: they refuse it rather than project the whole
-// volume, and say so.
-TEST(CylClipRegion, TheMipMethodsRefuseACutAway) {
+// The certified MIP over the kept range: its interval holds the maximum of σ over the range the
+// reference keeps, found by sampling the long-double field at 20001 points there. The samples'
+// maximum is below the exact one, so the upper bound must reach it; the exact maximum exceeds it
+// by at most L·h/2 (h the sample spacing, under 8e-4 mm; L the field's slope along the ray, under
+// 2 per mm for values below 0.6 on cells of 1.3 mm × 0.9 mm × 30°), so the lower bound may pass it
+// by no more than 2e-3. cylmip-steps (uncertified) is at most the certified upper bound.
+TEST(CylClipRegion, TheMipMaximumIsTheKeptRangesMaximum) {
+  const unsigned s = seed();
+  std::mt19937 rng(s + 6);
   const grid::CylindricalVolume v =
-      recon::cyl_reference::random_volume(recon::cyl_reference::small_grid(), seed(), 0.6, 1.0);
+      recon::cyl_reference::random_volume(recon::cyl_reference::small_grid(), s + 6, 0.6, 1.0);
   const Scene scene(v);
-  render::ClipRegion region;
-  region.plane = render::ClipPlane{Eigen::Vector3d(0, 0, 1), 0};
-  for (const char* name : {"cylmip", "cylmip-steps"}) {
-    const Method& m = *MethodRegistry::builtin().find(name);
-    EXPECT_FALSE(m.info().clips) << name;
-    const auto prepared = m.prepare(scene, m.parse(name), MethodDefaults{});
-    const render::Ray ray = user_ray(Eigen::Vector3d(0, 0, -20), Eigen::Vector3d(0, 0, 1));
-    try {
-      m.cast(*prepared, ray, 1e-3, render::Rule::automatic, region);
-      ADD_FAILURE() << name << " accepted a cut-away";
-    } catch (const InputError& e) {
-      EXPECT_NE(std::string(e.what()).find("cut-away"), std::string::npos) << e.what();
+  const recon::cyl_reference::Reference ref{v};
+  const Method& mip = *MethodRegistry::builtin().find("cylmip");
+  const Method& steps = *MethodRegistry::builtin().find("cylmip-steps");
+  ASSERT_TRUE(mip.info().clips && steps.info().clips);
+  const auto mip_prepared = mip.prepare(scene, mip.parse("cylmip"), MethodDefaults{});
+  const auto steps_prepared = steps.prepare(scene, steps.parse("cylmip-steps"), MethodDefaults{});
+  const Eigen::AlignedBox3d box = cylinder_box(v.grid());
+  const auto sampled_max = [&](const render::Ray& ray, const KeptRange& k) {
+    Real best = 0;
+    for (int q = 0; q <= 20000; ++q) {
+      Real sg, em;
+      ref.fields(ray, k.t_a + (k.t_b - k.t_a) * q / 20000, sg, em);
+      best = std::max(best, sg);
     }
-    RenderRequest request(render::Camera::orthographic({0, 0, 100}, {0, 0, 0}, {0, 1, 0}, 16), 8,
-                          8);
-    request.tolerance = 1e-3;
-    request.clip = region;
-    EXPECT_THROW(m.render(*prepared, request), InputError) << name;
+    return best;
+  };
+  int lowered = 0, kept = 0;
+  for (int n = 0; n < 24; ++n) {
+    render::ClipRegion region;
+    const Eigen::Vector3d a = point_in(rng, box), b = point_in(rng, box);
+    if (n % 2 == 0) region.crop = Eigen::AlignedBox3d(a.cwiseMin(b), a.cwiseMax(b));
+    const Eigen::Vector3d target = region.crop ? point_in(rng, *region.crop) : point_in(rng, box);
+    if (n % 3 != 0) {
+      Eigen::Vector3d normal(uniform(rng, -1, 1), uniform(rng, -1, 1), uniform(rng, -1, 1));
+      region.plane = render::ClipPlane{normal, normal.dot(target) + uniform(rng, -0.5, 2)};
+    }
+    const render::Ray ray = through_point(rng, box, target);
+    const KeptRange k = kept_range(v.grid(), ray, region);
+    const std::string what = describe(ray, region) + " " + replay(s, n);
+    const render::CertifiedRay r =
+        mip.cast(*mip_prepared, ray, 1e-4, render::Rule::automatic, region);
+    const double plain =
+        steps.cast(*steps_prepared, ray, 0, render::Rule::automatic, region).intensity.estimate;
+    EXPECT_LE(plain, r.intensity.upper) << what;
+    if (!k.hit || !(k.t_b - k.t_a > 1e-6L)) {
+      EXPECT_LE(r.intensity.lower, 1e-12) << what;  // nothing (or a sliver) kept
+      continue;
+    }
+    ++kept;
+    const Real m = sampled_max(ray, k);
+    EXPECT_GE(Real(r.intensity.upper), m - 1e-12L) << what;
+    EXPECT_LE(Real(r.intensity.lower), m + 2e-3L) << what;
+    EXPECT_TRUE(r.met) << what;
+    const KeptRange whole = kept_range(v.grid(), ray, render::ClipRegion{});
+    if (sampled_max(ray, whole) > m + 0.05L) ++lowered;
   }
+  EXPECT_GT(kept, 12) << replay(s, 0);
+  EXPECT_GT(lowered, 4) << replay(s, 0);  // the cut-away mattered
 }
 
 }  // namespace
