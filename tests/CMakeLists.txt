@@ -61,6 +61,7 @@ echo4d_test_suite(app echo4d_cli ${OpenCV_LIBS} VTK::IOXML VTK::CommonDataModel 
 # controllers run on the offscreen platform; gui_test drives the real window on the X server
 # scripts/test.sh starts (xvfb-run), so it is not given QT_QPA_PLATFORM.
 find_package(Qt6 REQUIRED COMPONENTS Test)
+set(ECHO4D_SLOW_WORKSTATION_TESTS cut_away_test command_line_test)
 file(GLOB ECHO4D_WORKSTATION_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/workstation/*_test.cpp)
 foreach(source ${ECHO4D_WORKSTATION_TESTS})
   get_filename_component(name ${source} NAME_WE)
@@ -77,6 +78,12 @@ foreach(source ${ECHO4D_WORKSTATION_TESTS})
     list(APPEND environment "QT_QPA_PLATFORM=offscreen")
   endif()
   set_tests_properties(workstation.${name} PROPERTIES ENVIRONMENT "${environment}" TIMEOUT 600)
+  # The window suites that render certified panels many times take about a minute each under
+  # ASan (measured in a fresh-clone .ci/run: 58 s and 55 s of a 4.5-minute ASan pass): `slow`
+  # keeps them to the Release pass, where they take a few seconds.
+  if(name IN_LIST ECHO4D_SLOW_WORKSTATION_TESTS)
+    set_tests_properties(workstation.${name} PROPERTIES LABELS slow)
+  endif()
 endforeach()
 
 # The one-way module order of docs/architecture.md, on every #include of the libraries.
